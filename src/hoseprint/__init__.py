@@ -1,0 +1,33 @@
+"""hoseprint: model, simulate, plan and run concrete prints with a tendon-driven hose.
+
+The public entry points::
+
+    from hoseprint import Robot, model
+    robot = Robot.prototype()            # or Robot.from_file("robot.toml")
+    euler = model("euler", robot)        # "constant", "euler", ...
+    lengths = euler.tendon_lengths(shape)   # (..., n_sections, 2) -> (..., n_tendons)
+"""
+
+from hoseprint.models import (
+    InconsistentLengthsError,
+    KinematicModel,
+    ShapeFromLengths,
+    known_models,
+    model,
+)
+from hoseprint.robot import Drive, Robot, RobotFileError, Section, TendonSpec
+
+__all__ = [
+    "Drive",
+    "InconsistentLengthsError",
+    "KinematicModel",
+    "Robot",
+    "RobotFileError",
+    "Section",
+    "ShapeFromLengths",
+    "TendonSpec",
+    "known_models",
+    "model",
+]
+
+__version__ = "0.1.0"

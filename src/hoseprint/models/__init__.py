@@ -1,0 +1,67 @@
+"""Kinematic models, one module each, one contract (:class:`KinematicModel`), one registry.
+
+>>> from hoseprint import Robot, model
+>>> model("constant", Robot.prototype()).name
+'constant'
+"""
+
+from __future__ import annotations
+
+from hoseprint.models.base import (
+    InconsistentLengthsError,
+    KinematicModel,
+    ShapeFromLengths,
+    check_lengths,
+    check_shape,
+)
+from hoseprint.models.constant import ConstantCurvature
+from hoseprint.models.euler import EulerCurve
+from hoseprint.robot import Robot
+
+__all__ = [
+    "ConstantCurvature",
+    "EulerCurve",
+    "InconsistentLengthsError",
+    "KinematicModel",
+    "ShapeFromLengths",
+    "check_lengths",
+    "check_shape",
+    "known_models",
+    "model",
+    "register",
+]
+
+_REGISTRY: dict[str, type[KinematicModel]] = {
+    ConstantCurvature.name: ConstantCurvature,
+    EulerCurve.name: EulerCurve,
+}
+
+
+def register(cls: type[KinematicModel]) -> type[KinematicModel]:
+    """Add a model class to the registry under ``cls.name`` (usable as a decorator)."""
+    if not (isinstance(cls, type) and issubclass(cls, KinematicModel)):
+        raise TypeError(f"register expects a KinematicModel subclass, got {cls!r}")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def known_models() -> tuple[str, ...]:
+    """Names of the registered models, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def model(name: str, robot: Robot | None = None) -> KinematicModel:
+    """The kinematic model ``name`` for ``robot`` (default: :meth:`Robot.prototype`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the known names.
+    """
+    try:
+        cls = _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown kinematic model {name!r}; known models: {', '.join(known_models())}"
+        ) from None
+    return cls(Robot.prototype() if robot is None else robot)

@@ -1,0 +1,494 @@
+"""Robot description: sections, tendons, collars, masses and drive.
+
+The description is a set of frozen dataclasses loaded from (and written back to) the TOML
+format of ``docs/conventions.md`` (DESIGN.md §6). Every value is SI; degrees appear only in
+the file key ``tendon_angles_deg``. :meth:`Robot.prototype` is the paper's two-section,
+six-tendon hose; values the paper does not publish are marked *assumed* below and in
+``docs/robot.md``.
+
+Tendons are numbered in section order: the tendons listed in section 1's
+``tendon_angles_deg`` come first (ending at section 1's end), then section 2's, and so on.
+A tendon runs from the drive through every section up to the one where it ends, at the same
+azimuth in every section frame (the no-torsion convention of DESIGN.md §2).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
+
+
+class RobotFileError(ValueError):
+    """A robot description (file or constructor arguments) is invalid.
+
+    The message names where (file, section), the key, the value and what is allowed.
+    """
+
+
+def _where(context: str, key: str) -> str:
+    return f"{context}: {key}" if context else key
+
+
+def _finite(context: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RobotFileError(
+            f"{_where(context, key)} must be a number, got {value!r} ({type(value).__name__})"
+        )
+    value = float(value)
+    if not math.isfinite(value):
+        raise RobotFileError(f"{_where(context, key)} must be finite, got {value!r}")
+    return value
+
+
+def _positive(context: str, key: str, value: Any) -> float:
+    value = _finite(context, key, value)
+    if value <= 0.0:
+        raise RobotFileError(f"{_where(context, key)} must be > 0, got {value!r}")
+    return value
+
+
+def _nonnegative(context: str, key: str, value: Any) -> float:
+    value = _finite(context, key, value)
+    if value < 0.0:
+        raise RobotFileError(f"{_where(context, key)} must be >= 0, got {value!r}")
+    return value
+
+
+def _count(context: str, key: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise RobotFileError(
+            f"{_where(context, key)} must be an integer >= {minimum}, got {value!r}"
+        )
+    if value < minimum:
+        raise RobotFileError(f"{_where(context, key)} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
+class _Values:
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.__dict__.update(values)
+        for name in _SECTION_OPTIONAL:
+            self.__dict__.setdefault(name, None)
+
+
+def _validate_section(values: dict[str, Any], context: str) -> None:
+    """Check every section field; raise :class:`RobotFileError` naming ``context`` and the key."""
+    v = _Values(values)
+    length = _positive(context, "length_m", v.length_m)
+    offset = _positive(context, "tendon_offset_m", v.tendon_offset_m)
+    if offset >= length:
+        raise RobotFileError(
+            f"{_where(context, 'tendon_offset_m')} must be smaller than length_m "
+            f"({length!r}), got {offset!r}"
+        )
+    angles = v.tendon_angles_deg
+    if not isinstance(angles, (tuple, list)) or len(angles) < 3:
+        raise RobotFileError(
+            f"{_where(context, 'tendon_angles_deg')} must list at least 3 azimuths, "
+            f"got {angles!r}"
+        )
+    wrapped = [_finite(context, "tendon_angles_deg", a) % 360.0 for a in angles]
+    for i in range(len(wrapped)):
+        for j in range(i):
+            gap = abs(wrapped[i] - wrapped[j])
+            if min(gap, 360.0 - gap) < 1e-9:
+                raise RobotFileError(
+                    f"{_where(context, 'tendon_angles_deg')} must be distinct modulo "
+                    f"360°, got {angles[j]!r} and {angles[i]!r} in {list(angles)!r}"
+                )
+    _positive(context, "bending_stiffness_Nm2", v.bending_stiffness_Nm2)
+    _positive(context, "torsional_stiffness_Nm2", v.torsional_stiffness_Nm2)
+    _nonnegative(context, "mass_per_length_kg_m", v.mass_per_length_kg_m)
+    _count(context, "collars", v.collars, 1)
+    _nonnegative(context, "collar_mass_kg", v.collar_mass_kg)
+    if v.curvature_exponent is not None:
+        n = _finite(context, "curvature_exponent", v.curvature_exponent)
+        if n < 0.0:
+            raise RobotFileError(
+                f"{_where(context, 'curvature_exponent')} must be >= 0, got {n!r}"
+            )
+    if v.actuator_gain is not None:
+        _positive(context, "actuator_gain", v.actuator_gain)
+    if v.effective_offset_m is not None:
+        eff = _positive(context, "effective_offset_m", v.effective_offset_m)
+        if eff >= length:
+            raise RobotFileError(
+                f"{_where(context, 'effective_offset_m')} must be smaller than length_m "
+                f"({length!r}), got {eff!r}"
+            )
+
+
+_SECTION_OPTIONAL = ("curvature_exponent", "actuator_gain", "effective_offset_m")
+
+
+@dataclass(frozen=True)
+class Section:
+    """One continuum section of the hose, base to tip.
+
+    Parameters
+    ----------
+    length_m
+        Backbone arc length of the section, m (inextensible).
+    tendon_offset_m
+        Distance from the backbone axis to the tendons routed through this section, m (the
+        paper's "half the section thickness" ``d``). Must be smaller than ``length_m``.
+    tendon_angles_deg
+        Azimuths, in degrees about the section's base ``z`` from its base ``x``, of the tendons
+        that *end* at this section's end (at least 3, all distinct modulo 360°).
+    bending_stiffness_Nm2
+        Flexural rigidity ``EI``, N·m².
+    torsional_stiffness_Nm2
+        Torsional rigidity ``GJ``, N·m².
+    mass_per_length_kg_m
+        Mass of the (empty) hose per unit length, kg/m.
+    collars
+        Number of tendon collars, evenly spaced, the last one at the section end.
+    collar_mass_kg
+        Mass of one collar with its bearings, kg.
+    curvature_exponent, actuator_gain, effective_offset_m
+        Optional parameters of the ``"calibrated"`` kinematic model (curvature ∝ sⁿ, gain g on
+        the tendon displacement, effective offset); ``None`` when not calibrated.
+    """
+
+    length_m: float
+    tendon_offset_m: float
+    tendon_angles_deg: tuple[float, ...]
+    bending_stiffness_Nm2: float
+    torsional_stiffness_Nm2: float
+    mass_per_length_kg_m: float
+    collars: int
+    collar_mass_kg: float
+    curvature_exponent: float | None = None
+    actuator_gain: float | None = None
+    effective_offset_m: float | None = None
+
+    def __post_init__(self) -> None:
+        _validate_section({f.name: getattr(self, f.name) for f in fields(self)}, "section")
+        object.__setattr__(
+            self, "tendon_angles_deg", tuple(float(a) for a in self.tendon_angles_deg)
+        )
+
+    @property
+    def tendon_angles_rad(self) -> NDArray[np.float64]:
+        """Azimuths of the tendons ending at this section, rad, shape ``(n,)``."""
+        return np.deg2rad(np.asarray(self.tendon_angles_deg, dtype=np.float64))
+
+    @property
+    def collar_positions_m(self) -> NDArray[np.float64]:
+        """Arc length of each collar from the section base, m, shape ``(collars,)``."""
+        return self.length_m * np.arange(1, self.collars + 1) / self.collars
+
+
+@dataclass(frozen=True)
+class TendonSpec:
+    """The tendon cables (one spec for all).
+
+    Parameters
+    ----------
+    stiffness_N
+        Axial stiffness ``EA`` of the cable, N (strain = tension / EA).
+    """
+
+    stiffness_N: float
+
+    def __post_init__(self) -> None:
+        _positive("tendon", "stiffness_N", self.stiffness_N)
+
+
+@dataclass(frozen=True)
+class Drive:
+    """Tendon drive: motor, gearbox, capstan, encoder and travel limits (one per tendon).
+
+    Parameters
+    ----------
+    capstan_radius_m
+        Effective winding radius of the capstan, m.
+    gear_ratio
+        Motor revolutions per capstan revolution.
+    encoder_counts_per_rev
+        Counts of the absolute encoder per capstan-shaft revolution.
+    motor_speed_rpm
+        Motor no-load speed, rev/min.
+    travel_min_m, travel_max_m
+        Allowed tendon displacement from its straight-hose length, m (negative: hauled in).
+    max_accel_mps2
+        Largest tendon acceleration the drive may be commanded, m/s².
+    """
+
+    capstan_radius_m: float
+    gear_ratio: float
+    encoder_counts_per_rev: int
+    motor_speed_rpm: float
+    travel_min_m: float
+    travel_max_m: float
+    max_accel_mps2: float
+
+    def __post_init__(self) -> None:
+        _positive("drive", "capstan_radius_m", self.capstan_radius_m)
+        _positive("drive", "gear_ratio", self.gear_ratio)
+        _count("drive", "encoder_counts_per_rev", self.encoder_counts_per_rev, 1)
+        _positive("drive", "motor_speed_rpm", self.motor_speed_rpm)
+        lo = _finite("drive", "travel_min_m", self.travel_min_m)
+        hi = _finite("drive", "travel_max_m", self.travel_max_m)
+        if not lo < 0.0 < hi:
+            raise RobotFileError(
+                f"drive: travel_min_m < 0 < travel_max_m is required, got "
+                f"travel_min_m={lo!r}, travel_max_m={hi!r}"
+            )
+        _positive("drive", "max_accel_mps2", self.max_accel_mps2)
+
+    @property
+    def max_tendon_speed_mps(self) -> float:
+        """Largest tendon speed, m/s: motor speed through the gearbox onto the capstan."""
+        return self.motor_speed_rpm / 60.0 / self.gear_ratio * 2.0 * math.pi * self.capstan_radius_m
+
+    @property
+    def metres_per_count(self) -> float:
+        """Tendon length per encoder count, m."""
+        return 2.0 * math.pi * self.capstan_radius_m / self.encoder_counts_per_rev
+
+
+_SECTION_KEYS = tuple(f.name for f in fields(Section))
+_TENDON_KEYS = tuple(f.name for f in fields(TendonSpec))
+_DRIVE_KEYS = tuple(f.name for f in fields(Drive))
+_TOP_KEYS = ("name", "tip_mass_kg", "section", "tendon", "drive")
+
+
+def _check_keys(context: str, table: Any, allowed: tuple[str, ...], optional: tuple[str, ...]) -> None:
+    if not isinstance(table, dict):
+        raise RobotFileError(f"{context} must be a table, got {table!r}")
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise RobotFileError(
+            f"{context}: unknown key {unknown[0]!r}; allowed keys are {', '.join(allowed)}"
+        )
+    missing = [k for k in allowed if k not in table and k not in optional]
+    if missing:
+        raise RobotFileError(f"{context}: missing key {missing[0]!r}")
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A tendon-actuated continuum hose: sections base to tip, tendons, tip mass and drive.
+
+    Parameters
+    ----------
+    name
+        Human-readable name.
+    sections
+        The sections, base (at the drive) to tip (at the nozzle).
+    tip_mass_kg
+        Mass of the metal end and nozzle at the tip of the last section, kg.
+    tendon
+        Cable properties.
+    drive
+        Drive properties (the same for every tendon).
+
+    Examples
+    --------
+    >>> robot = Robot.prototype()
+    >>> robot.n_sections, robot.n_tendons
+    (2, 6)
+    >>> robot.tendon_angles_deg
+    (0.0, 120.0, 240.0, 60.0, 180.0, 300.0)
+    """
+
+    name: str
+    sections: tuple[Section, ...]
+    tip_mass_kg: float
+    tendon: TendonSpec
+    drive: Drive
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise RobotFileError(f"name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.sections, tuple):
+            object.__setattr__(self, "sections", tuple(self.sections))
+        if len(self.sections) < 1:
+            raise RobotFileError("section: at least one [[section]] is required, got 0")
+        for k, sec in enumerate(self.sections):
+            if not isinstance(sec, Section):
+                raise RobotFileError(f"section {k + 1} must be a Section, got {sec!r}")
+        _nonnegative("", "tip_mass_kg", self.tip_mass_kg)
+
+    # -- derived quantities -------------------------------------------------------------
+    @property
+    def n_sections(self) -> int:
+        """Number of sections."""
+        return len(self.sections)
+
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons over all sections."""
+        return sum(len(s.tendon_angles_deg) for s in self.sections)
+
+    @property
+    def tendon_angles_deg(self) -> tuple[float, ...]:
+        """Azimuth of every tendon in paper order, degrees."""
+        return tuple(float(a) for s in self.sections for a in s.tendon_angles_deg)
+
+    @property
+    def tendon_angles_rad(self) -> NDArray[np.float64]:
+        """Azimuth of every tendon in paper order, rad, shape ``(n_tendons,)``."""
+        return np.deg2rad(np.asarray(self.tendon_angles_deg, dtype=np.float64))
+
+    @property
+    def tendon_end_section(self) -> NDArray[np.intp]:
+        """Index (0-based) of the section at whose end each tendon ends, ``(n_tendons,)``."""
+        return np.repeat(
+            np.arange(self.n_sections), [len(s.tendon_angles_deg) for s in self.sections]
+        )
+
+    @property
+    def routing(self) -> NDArray[np.bool_]:
+        """``routing[i, k]`` is True when tendon ``i`` runs through section ``k``."""
+        return self.tendon_end_section[:, None] >= np.arange(self.n_sections)[None, :]
+
+    @property
+    def lengths_m(self) -> NDArray[np.float64]:
+        """Section lengths, m, shape ``(n_sections,)``."""
+        return np.array([s.length_m for s in self.sections], dtype=np.float64)
+
+    @property
+    def offsets_m(self) -> NDArray[np.float64]:
+        """Tendon offsets ``d`` per section, m, shape ``(n_sections,)``."""
+        return np.array([s.tendon_offset_m for s in self.sections], dtype=np.float64)
+
+    @property
+    def total_length_m(self) -> float:
+        """Backbone length from the base to the tip, m."""
+        return float(sum(s.length_m for s in self.sections))
+
+    @property
+    def straight_tendon_lengths_m(self) -> NDArray[np.float64]:
+        """Length of each tendon along the straight hose, m, shape ``(n_tendons,)``."""
+        return self.routing.astype(np.float64) @ self.lengths_m
+
+    def with_sections(self, **changes: Any) -> Robot:
+        """Return a copy with the given :class:`Section` fields changed in every section."""
+        return replace(self, sections=tuple(replace(s, **changes) for s in self.sections))
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def prototype(cls) -> Robot:
+        """The paper's prototype: 2 × 0.7 m sections, 6 tendons, 5 collars per section.
+
+        Published: section count and length, tendon layout (120°, distal +60°), five collars
+        per section, 5300 rpm motors with 100:1 gearboxes. Assumed (not in the paper; see
+        ``docs/robot.md``): tendon offset 0.055 m (OD/2 + bearing offset), EI = 250 N·m²
+        (inside the 80–600 N·m² span of vendor-based estimates, to be identified), GJ, the
+        empty-hose mass 2.6 kg/m (vendor table, typical 2" ID hose), collar mass 0.15 kg,
+        metal end 1.5 kg, cable EA, capstan radius, encoder resolution, travel and
+        acceleration limits.
+        """
+        def section(angles: tuple[float, ...]) -> Section:
+            return Section(
+                length_m=0.7,  # paper
+                tendon_offset_m=0.055,  # assumed: OD/2 (~0.034 m) + bearing offset
+                tendon_angles_deg=angles,  # paper: 120° apart, distal +60°
+                bending_stiffness_Nm2=250.0,  # assumed: to be identified (80–600 span)
+                torsional_stiffness_Nm2=190.0,  # assumed: GJ ≈ EI/1.3 (ν ≈ 0.3)
+                mass_per_length_kg_m=2.6,  # assumed: vendor table, empty 2" ID hose
+                collars=5,  # paper
+                collar_mass_kg=0.15,  # assumed: 3D-printed collar with bearings
+            )
+
+        return cls(
+            name="paper prototype (2 sections, 6 tendons)",
+            sections=(section((0.0, 120.0, 240.0)), section((60.0, 180.0, 300.0))),
+            tip_mass_kg=1.5,  # assumed: standard metal hose end
+            tendon=TendonSpec(stiffness_N=7.0e5),  # assumed: ~3 mm steel wire rope
+            drive=Drive(
+                capstan_radius_m=0.03,  # assumed
+                gear_ratio=100.0,  # paper
+                encoder_counts_per_rev=4096,  # assumed: 12-bit multi-turn absolute
+                motor_speed_rpm=5300.0,  # paper
+                travel_min_m=-0.6,  # assumed
+                travel_max_m=0.3,  # assumed
+                max_accel_mps2=0.5,  # assumed
+            ),
+        )
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str = "robot") -> Robot:
+        """Build a robot from the parsed TOML tables; errors name ``source``."""
+        _check_keys(source, data, _TOP_KEYS, ())
+        sections_data = data["section"]
+        if not isinstance(sections_data, list) or not sections_data:
+            raise RobotFileError(
+                f"{source}: section must be one or more [[section]] tables, got {sections_data!r}"
+            )
+        sections = []
+        for k, table in enumerate(sections_data):
+            context = f"{source}: section {k + 1}"
+            _check_keys(context, table, _SECTION_KEYS, _SECTION_OPTIONAL)
+            angles = table["tendon_angles_deg"]
+            if not isinstance(angles, list):
+                raise RobotFileError(
+                    f"{context}: tendon_angles_deg must be a list of numbers, got {angles!r}"
+                )
+            values = {**table, "tendon_angles_deg": tuple(angles)}
+            _validate_section(values, context)
+            values["tendon_angles_deg"] = tuple(float(a) for a in angles)
+            sections.append(Section(**values))
+        _check_keys(f"{source}: tendon", data["tendon"], _TENDON_KEYS, ())
+        _check_keys(f"{source}: drive", data["drive"], _DRIVE_KEYS, ())
+        try:
+            tendon = TendonSpec(**data["tendon"])
+            drive = Drive(**data["drive"])
+            return cls(
+                name=data["name"],
+                sections=tuple(sections),
+                tip_mass_kg=data["tip_mass_kg"],
+                tendon=tendon,
+                drive=drive,
+            )
+        except RobotFileError as exc:
+            raise RobotFileError(f"{source}: {exc}") from None
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Robot:
+        """Load a robot TOML file (DESIGN.md §6). Unknown or missing keys are errors."""
+        path = Path(path)
+        try:
+            with path.open("rb") as fh:
+                data = tomllib.load(fh)
+        except FileNotFoundError:
+            raise RobotFileError(f"robot file {str(path)!r} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise RobotFileError(f"{path}: not valid TOML: {exc}") from None
+        return cls.from_dict(data, source=str(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML tables of this robot (the inverse of :meth:`from_dict`)."""
+        sections = []
+        for s in self.sections:
+            table: dict[str, Any] = {}
+            for name in _SECTION_KEYS:
+                value = getattr(s, name)
+                if value is None:
+                    continue
+                table[name] = list(value) if name == "tendon_angles_deg" else value
+            sections.append(table)
+        return {
+            "name": self.name,
+            "tip_mass_kg": self.tip_mass_kg,
+            "section": sections,
+            "tendon": {k: getattr(self.tendon, k) for k in _TENDON_KEYS},
+            "drive": {k: getattr(self.drive, k) for k in _DRIVE_KEYS},
+        }
+
+    def to_file(self, path: str | Path) -> None:
+        """Write this robot as TOML; :meth:`from_file` reads back an equal robot."""
+        import tomli_w
+
+        Path(path).write_text(tomli_w.dumps(self.to_dict()), encoding="utf-8")
