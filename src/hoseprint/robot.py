@@ -262,7 +262,9 @@ _DRIVE_KEYS = tuple(f.name for f in fields(Drive))
 _TOP_KEYS = ("name", "tip_mass_kg", "section", "tendon", "drive")
 
 
-def _check_keys(context: str, table: Any, allowed: tuple[str, ...], optional: tuple[str, ...]) -> None:
+def _check_keys(
+    context: str, table: Any, allowed: tuple[str, ...], optional: tuple[str, ...]
+) -> None:
     if not isinstance(table, dict):
         raise RobotFileError(f"{context} must be a table, got {table!r}")
     unknown = sorted(set(table) - set(allowed))

@@ -108,7 +108,7 @@ def check_shape(shape: ArrayLike, n_sections: int) -> F64:
         which = "theta" if np.argwhere(bad)[0][-1] == 0 else "phi"
         value = arr[tuple(np.argwhere(bad)[0])]
         raise ValueError(
-            f"shape: {which} of section {k + 1} must be finite, got {value!r}"
+            f"shape: {which} of section {k + 1} must be finite, got {float(value)!r}"
             f"{_batch_index(bad.any(axis=(-1, -2)))}"
         )
     theta = arr[..., 0]
@@ -117,7 +117,7 @@ def check_shape(shape: ArrayLike, n_sections: int) -> F64:
         pos = tuple(np.argwhere(neg)[0])
         raise ValueError(
             f"shape: theta of section {pos[-1] + 1} must be >= 0 (the bending direction is "
-            f"phi), got {theta[pos]!r}{_batch_index(neg.any(axis=-1))}"
+            f"phi), got {float(theta[pos])!r}{_batch_index(neg.any(axis=-1))}"
         )
     return arr
 
@@ -134,7 +134,7 @@ def check_lengths(lengths: ArrayLike, n_tendons: int) -> F64:
     if not ok.all():
         pos = tuple(np.argwhere(~ok)[0])
         raise ValueError(
-            f"tendon lengths: l_{pos[-1] + 1}_m must be finite and > 0, got {arr[pos]!r}"
+            f"tendon lengths: l_{pos[-1] + 1}_m must be finite and > 0, got {float(arr[pos])!r}"
             f"{_batch_index((~ok).any(axis=-1))}"
         )
     return arr

@@ -1,0 +1,214 @@
+"""The ``hoseprint`` command line: thin, it parses arguments and calls the library.
+
+Each subcommand is one ``_add_<name>(subparsers)`` function that declares its arguments and
+sets ``func`` to a handler ``_<name>(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoseprint.models import known_models, model
+from hoseprint.robot import Robot
+
+
+class CliError(Exception):
+    """An error the user can fix; printed without a traceback, exit status 2."""
+
+
+# -- shared argument handling -------------------------------------------------------------
+def _robot(args: argparse.Namespace) -> Robot:
+    return Robot.prototype() if args.robot is None else Robot.from_file(args.robot)
+
+
+def _add_robot(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", metavar="FILE", help="robot TOML file (default: the prototype)")
+
+
+def _add_shape_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "shape", nargs="+", type=float, metavar="THETA_PHI",
+        help="THETA_1 PHI_1 THETA_2 PHI_2 ... one (theta, phi) pair per section",
+    )
+    p.add_argument("--deg", action="store_true", help="angles are in degrees")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_robot(p)
+
+
+def _shape(args: argparse.Namespace, robot: Robot) -> np.ndarray:
+    values = np.asarray(args.shape, dtype=float)
+    if values.size != 2 * robot.n_sections:
+        raise CliError(
+            f"expected {2 * robot.n_sections} angles (THETA PHI for each of the "
+            f"{robot.n_sections} sections), got {values.size}"
+        )
+    if args.deg:
+        values = np.deg2rad(values)
+    return values.reshape(robot.n_sections, 2)
+
+
+def _model_arg(p: argparse.ArgumentParser, default: str = "euler") -> None:
+    p.add_argument(
+        "--model", default=default,
+        help=f"kinematic model: {', '.join(known_models())} (default: {default})",
+    )
+
+
+def _pose_dict(pose: np.ndarray) -> dict[str, Any]:
+    return {
+        "position_m": pose[:3, 3].tolist(),
+        "nozzle_axis": pose[:3, 2].tolist(),
+        "rotation": pose[:3, :3].tolist(),
+    }
+
+
+def _print(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
+    print(json.dumps(data, indent=2) if getattr(args, "json", False) else text)
+
+
+def _fmt(values: np.ndarray, digits: int = 6) -> str:
+    return "  ".join(f"{v:.{digits}f}" for v in np.ravel(values))
+
+
+# -- ik / fk / shape --------------------------------------------------------------------
+def _add_ik(sub: Any) -> None:
+    p = sub.add_parser("ik", help="shape -> tendon lengths (the actuator-space IK)")
+    _add_shape_args(p)
+    _model_arg(p)
+    p.set_defaults(func=_ik)
+
+
+def _ik(args: argparse.Namespace) -> int:
+    robot = _robot(args)
+    m = model(args.model, robot)
+    lengths = m.tendon_lengths(_shape(args, robot))
+    data = {"model": m.name, "tendon_lengths_m": lengths.tolist()}
+    text = "\n".join(f"l_{i + 1}_m  {v:.6f}" for i, v in enumerate(lengths))
+    _print(args, data, text)
+    return 0
+
+
+def _add_fk(sub: Any) -> None:
+    p = sub.add_parser("fk", help="shape -> nozzle pose in the base frame")
+    _add_shape_args(p)
+    _model_arg(p)
+    p.set_defaults(func=_fk)
+
+
+def _fk(args: argparse.Namespace) -> int:
+    robot = _robot(args)
+    m = model(args.model, robot)
+    pose = m.tip_pose(_shape(args, robot))
+    text = (
+        f"nozzle position (m, base frame): {_fmt(pose[:3, 3])}\n"
+        f"nozzle axis (base frame):        {_fmt(pose[:3, 2])}\n"
+        f"base2tip:\n{np.array2string(pose, precision=6, suppress_small=True)}"
+    )
+    _print(args, {"model": m.name, **_pose_dict(pose)}, text)
+    return 0
+
+
+def _add_shape(sub: Any) -> None:
+    p = sub.add_parser("shape", help="tendon lengths -> shape (what encoder readings mean)")
+    p.add_argument("lengths", nargs="+", type=float, metavar="L_M", help="l_1 ... l_n in metres")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--tol", type=float, default=1e-3, metavar="M",
+        help="largest accepted residual in metres (default 0.001)",
+    )
+    _add_robot(p)
+    _model_arg(p)
+    p.set_defaults(func=_shape_cmd)
+
+
+def _shape_cmd(args: argparse.Namespace) -> int:
+    robot = _robot(args)
+    m = model(args.model, robot)
+    res = m.shape_from_tendon_lengths(np.asarray(args.lengths), tol_m=args.tol)
+    rows = [
+        f"section {k + 1}: theta {t:.6f} rad ({np.rad2deg(t):.3f} deg)  "
+        f"phi {p:.6f} rad ({np.rad2deg(p):.3f} deg)"
+        for k, (t, p) in enumerate(res.shape)
+    ]
+    rows.append(f"residual {float(res.residual_m):.3e} m")
+    data = {
+        "model": m.name,
+        "shape_rad": res.shape.tolist(),
+        "residual_m": float(res.residual_m),
+        "tendon_residual_m": res.tendon_residual_m.tolist(),
+    }
+    _print(args, data, "\n".join(rows))
+    return 0
+
+
+# -- compare -----------------------------------------------------------------------------
+def _add_compare(sub: Any) -> None:
+    p = sub.add_parser("compare", help="constant curvature vs Euler curve for one shape")
+    _add_shape_args(p)
+    p.add_argument("--png", metavar="FILE", help="write a 3D figure of both backbones")
+    p.set_defaults(func=_compare)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from hoseprint.compare import compare_models
+
+    robot = _robot(args)
+    report = compare_models(robot, _shape(args, robot))
+    if args.png:
+        from hoseprint.view.plots import backbone_figure
+
+        backbone_figure(report, Path(args.png))
+    _print(args, report.to_dict(), report.to_text())
+    return 0
+
+
+# -- demo --------------------------------------------------------------------------------
+def _add_demo(sub: Any) -> None:
+    p = sub.add_parser("demo", help="the main job on the built-in prototype: writes out/demo/")
+    p.add_argument("-o", "--out", default="out/demo", metavar="DIR", help="output folder")
+    p.set_defaults(func=_demo)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from hoseprint.demo import run_demo
+
+    for line in run_demo(Path(args.out)):
+        print(line)
+    return 0
+
+
+# -- entry point -------------------------------------------------------------------------
+_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="hoseprint",
+        description="Model, simulate and plan 3D concrete printing with a continuum robot hose.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 user error)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (CliError, ValueError, OSError) as exc:
+        print(f"hoseprint {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
