@@ -186,6 +186,14 @@ class KinematicModel(ABC):
         """Tendon offset ``d_k`` used by the model per section, m, ``(n_sections,)``."""
         return self.robot.offsets_m
 
+    def section_planar(self, section: int, theta: F64, sigma: F64) -> tuple[F64, F64, F64]:
+        """:meth:`planar` of section ``section`` (0-based); used by :meth:`backbone`.
+
+        The default ignores ``section``; a model whose curve differs per section (the
+        ``"calibrated"`` model) overrides it.
+        """
+        return self.planar(theta, sigma)
+
     @abstractmethod
     def planar(self, theta: F64, sigma: F64) -> tuple[F64, F64, F64]:
         """Backbone of one section in its bending plane.
@@ -376,7 +384,7 @@ class KinematicModel(ABC):
         for k in range(self.robot.n_sections):
             theta = s[..., k, 0][..., None]  # (..., 1)
             phi = s[..., k, 1][..., None]
-            x, z, ang = self.planar(theta, sigma)
+            x, z, ang = self.section_planar(k, theta, sigma)
             cp, sp = np.cos(phi), np.sin(phi)
             length = self.lengths_m[k]
             local = np.stack(
