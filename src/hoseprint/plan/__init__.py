@@ -1,0 +1,1 @@
+"""Planning: paths, G-code import, layers, timing, task-space IK and programs."""

@@ -1,0 +1,557 @@
+"""Process relations for printing mortar through the hose: bead, flow, pump and mix.
+
+Pure math (numpy and the standard library only). SI units inside: m, s, kg, m^3.
+Litres per minute (``*_lpm``), litres (``*_l``) and bar (``*_bar``) appear only in names
+that say so.
+
+Contents
+--------
+Bead
+    Cross-section of a deposited bead (rectangle or stadium) and its area.
+flow_lpm, speed_mps
+    Volumetric flow <-> nozzle travel speed for a bead, ``Q = v * A``, batched.
+Pump
+    The progressive-cavity pump's operating range (paper: 2-15 L/min, 15 bar max).
+MixDesign, MixProportions, PAPER_MIX
+    Mortar proportions by the absolute-volume method, per cubic metre and per job.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "BEAD_SHAPES",
+    "LPM_PER_M3S",
+    "PAPER_MIX",
+    "Bead",
+    "MixDesign",
+    "MixProportions",
+    "Pump",
+    "flow_lpm",
+    "speed_mps",
+]
+
+#: Litres per minute in one cubic metre per second (1000 L/m^3 * 60 s/min).
+LPM_PER_M3S: float = 60_000.0
+
+#: Bead cross-section shapes understood by :class:`Bead`.
+BEAD_SHAPES: tuple[str, ...] = ("rectangle", "stadium")
+
+
+def _fmt(value: object) -> str:
+    """``repr`` of a value, with numpy scalars shown as plain Python numbers."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return repr(value)
+
+
+def _check_finite_positive(name: str, value: float) -> None:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0, got {_fmt(value)}")
+
+
+def _check_fraction(name: str, value: float, *, upper_open: bool) -> None:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
+    if upper_open:
+        if not 0.0 <= value < 1.0:
+            raise ValueError(f"{name} must be in [0, 1), got {_fmt(value)}")
+    elif not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} must be in [0, 1], got {_fmt(value)}")
+
+
+def _check_non_negative(name: str, value: float) -> None:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
+    if value < 0:
+        raise ValueError(f"{name} must be >= 0, got {_fmt(value)}")
+
+
+def _as_non_negative_array(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number or array of them, got {values!r}") from exc
+    bad = ~np.isfinite(arr)
+    if np.any(bad):
+        raise ValueError(f"{name} must be finite, got {_fmt(arr[bad].flat[0])}")
+    neg = arr < 0
+    if np.any(neg):
+        raise ValueError(f"{name} must be >= 0, got {_fmt(arr[neg].flat[0])}")
+    return arr
+
+
+def _scalar_or_array(arr: NDArray[np.float64]) -> float | NDArray[np.float64]:
+    return float(arr) if arr.ndim == 0 else arr
+
+
+# --------------------------------------------------------------------------------------------
+# Bead and flow
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Bead:
+    """Cross-section of one deposited bead of mortar.
+
+    Parameters
+    ----------
+    width_m : float
+        Bead width across the path, m (> 0).
+    height_m : float
+        Bead (layer) height, m (> 0).
+    shape : {"rectangle", "stadium"}
+        ``"rectangle"`` (default): a ``width_m`` x ``height_m`` rectangle.
+        ``"stadium"``: a rectangle with semicircular sides of diameter ``height_m``, the
+        usual idealisation of a squashed extruded bead; requires ``width_m >= height_m``
+        (with equality it is a circle).
+
+    Raises
+    ------
+    ValueError
+        If a dimension is not a finite positive number, the shape is unknown, or a stadium
+        is narrower than it is tall.
+    """
+
+    width_m: float
+    height_m: float
+    shape: str = "rectangle"
+
+    def __post_init__(self) -> None:
+        _check_finite_positive("width_m", self.width_m)
+        _check_finite_positive("height_m", self.height_m)
+        if self.shape not in BEAD_SHAPES:
+            raise ValueError(f"shape must be one of {BEAD_SHAPES}, got {self.shape!r}")
+        if self.shape == "stadium" and self.width_m < self.height_m:
+            raise ValueError(
+                f"width_m must be >= height_m for a stadium bead, got width_m={_fmt(self.width_m)} "
+                f"< height_m={_fmt(self.height_m)}"
+            )
+
+    @property
+    def area_m2(self) -> float:
+        """Cross-section area, m^2.
+
+        Rectangle: ``w * h``. Stadium: ``(w - h) * h + pi * h**2 / 4`` (the central rectangle
+        plus two half discs of diameter ``h``).
+        """
+        w, h = float(self.width_m), float(self.height_m)
+        if self.shape == "rectangle":
+            return w * h
+        return (w - h) * h + math.pi * h * h / 4.0
+
+
+def _check_bead(bead: object) -> Bead:
+    if not isinstance(bead, Bead):
+        raise ValueError(f"bead must be a Bead, got {type(bead).__name__}")
+    return bead
+
+
+def flow_lpm(speed_mps: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
+    """Volumetric flow that lays ``bead`` at nozzle speed ``speed_mps``.
+
+    ``Q = v * A``, converted to litres per minute (1 m^3/s = 60000 L/min).
+
+    Parameters
+    ----------
+    speed_mps : float or array_like
+        Nozzle travel speed(s), m/s (finite, >= 0). Any shape.
+    bead : Bead
+        Bead cross-section.
+
+    Returns
+    -------
+    float or ndarray
+        Flow in L/min, same shape as ``speed_mps`` (a float for a scalar input).
+
+    Raises
+    ------
+    ValueError
+        If a speed is negative or not finite, or ``bead`` is not a :class:`Bead`.
+    """
+    area = _check_bead(bead).area_m2
+    v = _as_non_negative_array("speed_mps", speed_mps)
+    return _scalar_or_array(v * area * LPM_PER_M3S)
+
+
+def speed_mps(flow_lpm: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
+    """Nozzle speed at which flow ``flow_lpm`` lays ``bead``: ``v = Q / A``.
+
+    Parameters
+    ----------
+    flow_lpm : float or array_like
+        Volumetric flow(s), L/min (finite, >= 0). Any shape.
+    bead : Bead
+        Bead cross-section.
+
+    Returns
+    -------
+    float or ndarray
+        Speed in m/s, same shape as ``flow_lpm`` (a float for a scalar input).
+
+    Raises
+    ------
+    ValueError
+        If a flow is negative or not finite, or ``bead`` is not a :class:`Bead`.
+    """
+    area = _check_bead(bead).area_m2
+    q = _as_non_negative_array("flow_lpm", flow_lpm)
+    return _scalar_or_array(q / LPM_PER_M3S / area)
+
+
+# --------------------------------------------------------------------------------------------
+# Pump
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Pump:
+    """Operating range of the mortar pump.
+
+    Defaults are the paper's progressive-cavity pump (MAI 2PUMP-PICTOR): 2-15 L/min,
+    15 bar maximum pressure.
+
+    Parameters
+    ----------
+    min_flow_lpm : float
+        Lowest steady flow, L/min (>= 0).
+    max_flow_lpm : float
+        Highest flow, L/min (> ``min_flow_lpm``).
+    max_pressure_bar : float
+        Maximum delivery pressure, bar (> 0).
+    """
+
+    min_flow_lpm: float = 2.0
+    max_flow_lpm: float = 15.0
+    max_pressure_bar: float = 15.0
+
+    def __post_init__(self) -> None:
+        _check_non_negative("min_flow_lpm", self.min_flow_lpm)
+        _check_finite_positive("max_flow_lpm", self.max_flow_lpm)
+        _check_finite_positive("max_pressure_bar", self.max_pressure_bar)
+        if self.max_flow_lpm <= self.min_flow_lpm:
+            raise ValueError(
+                f"max_flow_lpm must be > min_flow_lpm ({_fmt(self.min_flow_lpm)}), "
+                f"got {_fmt(self.max_flow_lpm)}"
+            )
+
+    @property
+    def max_pressure_pa(self) -> float:
+        """Maximum delivery pressure, Pa (1 bar = 1e5 Pa)."""
+        return float(self.max_pressure_bar) * 1e5
+
+    def _range_text(self) -> str:
+        return f"{self.min_flow_lpm:g}\u2013{self.max_flow_lpm:g} L/min"
+
+    def within_range(self, flow_lpm: ArrayLike) -> bool | NDArray[np.bool_]:
+        """Whether each flow lies in ``[min_flow_lpm, max_flow_lpm]``.
+
+        Parameters
+        ----------
+        flow_lpm : float or array_like
+            Flow(s), L/min. NaN is never in range.
+
+        Returns
+        -------
+        bool or ndarray of bool
+            Same shape as ``flow_lpm`` (a bool for a scalar input).
+        """
+        q = np.asarray(flow_lpm, dtype=np.float64)
+        ok = (q >= self.min_flow_lpm) & (q <= self.max_flow_lpm)
+        return bool(ok) if ok.ndim == 0 else ok
+
+    def check_flow(self, flow_lpm: ArrayLike) -> None:
+        """Raise if any flow is outside the pump's range.
+
+        Parameters
+        ----------
+        flow_lpm : float or array_like
+            Flow(s), L/min. Any shape.
+
+        Raises
+        ------
+        ValueError
+            Naming the first offending value and the range, e.g.
+            ``"flow_lpm 17.3 is outside the pump's range 2–15 L/min"``; NaN or infinite
+            flows are reported as not finite.
+        """
+        try:
+            q = np.asarray(flow_lpm, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"flow_lpm must be a real number or array of them, got {flow_lpm!r}"
+            ) from exc
+        nonfinite = ~np.isfinite(q)
+        if np.any(nonfinite):
+            raise ValueError(
+                f"flow_lpm must be finite, got {_fmt(q[nonfinite].flat[0])} "
+                f"(the pump's range is {self._range_text()})"
+            )
+        bad = (q < self.min_flow_lpm) | (q > self.max_flow_lpm)
+        if np.any(bad):
+            value = float(q[bad].flat[0])
+            raise ValueError(f"flow_lpm {value!r} is outside the pump's range {self._range_text()}")
+
+
+# --------------------------------------------------------------------------------------------
+# Mortar mix (absolute-volume method)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MixProportions:
+    """Quantities of each mortar component for a volume of fresh mortar.
+
+    Masses in kg, admixture volumes in litres (as dosed), volume fractions dimensionless
+    (absolute volume of the component per volume of mortar). The volume fractions and
+    ``air_fraction`` sum to 1.
+
+    Attributes
+    ----------
+    volume_m3 : float
+        Volume of mortar these quantities make, m^3 (1.0 for :meth:`MixDesign.per_cubic_metre`).
+    cement_kg, metakaolin_kg, sand_kg, water_kg : float
+        Masses, kg. Sand is saturated-surface-dry (SSD).
+    hrwr_l, vma_l : float
+        High-range water reducer and viscosity-modifying agent, litres.
+    hrwr_kg, vma_kg : float
+        The same admixtures as masses, kg.
+    cement_fraction, metakaolin_fraction, sand_fraction, water_fraction : float
+        Absolute-volume fractions of the solids and water.
+    hrwr_fraction, vma_fraction, air_fraction : float
+        Absolute-volume fractions of the admixtures and entrapped air.
+    """
+
+    volume_m3: float
+    cement_kg: float
+    metakaolin_kg: float
+    sand_kg: float
+    water_kg: float
+    hrwr_l: float
+    vma_l: float
+    hrwr_kg: float
+    vma_kg: float
+    cement_fraction: float
+    metakaolin_fraction: float
+    sand_fraction: float
+    water_fraction: float
+    hrwr_fraction: float
+    vma_fraction: float
+    air_fraction: float
+
+    @property
+    def binder_kg(self) -> float:
+        """Cement + metakaolin, kg."""
+        return self.cement_kg + self.metakaolin_kg
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Mass of all components (air weightless), kg."""
+        return (
+            self.cement_kg
+            + self.metakaolin_kg
+            + self.sand_kg
+            + self.water_kg
+            + self.hrwr_kg
+            + self.vma_kg
+        )
+
+    @property
+    def fresh_density_kg_m3(self) -> float:
+        """Fresh (wet) density of the mortar, kg/m^3."""
+        return self.total_mass_kg / self.volume_m3
+
+    @property
+    def volume_fractions(self) -> dict[str, float]:
+        """Absolute-volume fraction of each component and air, keyed by name."""
+        return {
+            "cement": self.cement_fraction,
+            "metakaolin": self.metakaolin_fraction,
+            "sand": self.sand_fraction,
+            "water": self.water_fraction,
+            "hrwr": self.hrwr_fraction,
+            "vma": self.vma_fraction,
+            "air": self.air_fraction,
+        }
+
+
+_QUANTITY_FIELDS = (
+    "cement_kg",
+    "metakaolin_kg",
+    "sand_kg",
+    "water_kg",
+    "hrwr_l",
+    "vma_l",
+    "hrwr_kg",
+    "vma_kg",
+)
+
+
+@dataclass(frozen=True)
+class MixDesign:
+    """Mortar mix by ratios, proportioned by the absolute-volume method.
+
+    Defaults are the paper's printable mortar: binder 80 % Type III cement + 20 %
+    metakaolin by mass, water/binder 0.38, sand/binder 1.2, HRWR 5 mL/kg binder, VMA
+    3 mL/kg binder. The paper gives no air content or densities; the defaults here are
+    *typical values, assumed*.
+
+    The absolute-volume method: for ``B`` kg of binder per m^3, each component's absolute
+    volume is its mass over its density (admixtures: their dosed volume, counted as their own
+    volume, with no split into water and solids); these plus the air content must fill 1 m^3,
+    which fixes ``B = (1 - air) / v_B`` with ``v_B`` the absolute volume per kg of binder.
+
+    Parameters
+    ----------
+    metakaolin_fraction_of_binder : float
+        Metakaolin share of the binder by mass, in [0, 1]; cement is the rest. Paper: 0.20.
+    water_binder_ratio : float
+        Water / binder by mass (> 0). Paper: 0.38.
+    sand_binder_ratio : float
+        Sand (SSD) / binder by mass (>= 0). Paper: 1.2.
+    hrwr_ml_per_kg_binder : float
+        High-range water reducer dose, mL per kg of binder (>= 0). Paper: 5.
+    vma_ml_per_kg_binder : float
+        Viscosity-modifying agent dose, mL per kg of binder (>= 0). Paper: 3.
+    air_content : float
+        Entrapped-air volume fraction of the mortar, in [0, 1). Default 0.02
+        (typical value, assumed).
+    cement_density_kg_m3 : float
+        Type III Portland cement particle density. Default 3150 (typical value, assumed).
+    metakaolin_density_kg_m3 : float
+        Default 2500 (typical value, assumed).
+    sand_density_kg_m3 : float
+        Sand density, saturated-surface-dry. Default 2650 (typical value, assumed).
+    water_density_kg_m3 : float
+        Default 1000 (typical value, assumed).
+    hrwr_density_kg_m3 : float
+        Default 1070 (typical value, assumed).
+    vma_density_kg_m3 : float
+        Default 1010 (typical value, assumed).
+
+    Raises
+    ------
+    ValueError
+        If any value is non-finite or out of its range.
+    """
+
+    metakaolin_fraction_of_binder: float = 0.20
+    water_binder_ratio: float = 0.38
+    sand_binder_ratio: float = 1.2
+    hrwr_ml_per_kg_binder: float = 5.0
+    vma_ml_per_kg_binder: float = 3.0
+    air_content: float = 0.02  # typical value, assumed
+    cement_density_kg_m3: float = 3150.0  # typical value, assumed
+    metakaolin_density_kg_m3: float = 2500.0  # typical value, assumed
+    sand_density_kg_m3: float = 2650.0  # SSD; typical value, assumed
+    water_density_kg_m3: float = 1000.0  # typical value, assumed
+    hrwr_density_kg_m3: float = 1070.0  # typical value, assumed
+    vma_density_kg_m3: float = 1010.0  # typical value, assumed
+
+    def __post_init__(self) -> None:
+        _check_fraction(
+            "metakaolin_fraction_of_binder", self.metakaolin_fraction_of_binder, upper_open=False
+        )
+        _check_finite_positive("water_binder_ratio", self.water_binder_ratio)
+        _check_non_negative("sand_binder_ratio", self.sand_binder_ratio)
+        _check_non_negative("hrwr_ml_per_kg_binder", self.hrwr_ml_per_kg_binder)
+        _check_non_negative("vma_ml_per_kg_binder", self.vma_ml_per_kg_binder)
+        _check_fraction("air_content", self.air_content, upper_open=True)
+        for f in fields(self):
+            if f.name.endswith("_density_kg_m3"):
+                _check_finite_positive(f.name, getattr(self, f.name))
+
+    @property
+    def cement_fraction_of_binder(self) -> float:
+        """Cement share of the binder by mass, ``1 - metakaolin_fraction_of_binder``."""
+        return 1.0 - self.metakaolin_fraction_of_binder
+
+    def per_cubic_metre(self) -> MixProportions:
+        """Quantities for exactly 1 m^3 of fresh mortar.
+
+        Returns
+        -------
+        MixProportions
+            ``volume_m3 = 1``; masses in kg/m^3, admixtures in L/m^3. The absolute volumes
+            (mass / density for each material, dosed volume for each admixture) plus
+            ``air_content`` sum to 1 m^3.
+        """
+        mk = float(self.metakaolin_fraction_of_binder)
+        c = 1.0 - mk
+        # absolute volume per kg of binder, m^3/kg
+        v_cement = c / self.cement_density_kg_m3
+        v_mk = mk / self.metakaolin_density_kg_m3
+        v_sand = self.sand_binder_ratio / self.sand_density_kg_m3
+        v_water = self.water_binder_ratio / self.water_density_kg_m3
+        v_hrwr = self.hrwr_ml_per_kg_binder * 1e-6
+        v_vma = self.vma_ml_per_kg_binder * 1e-6
+        v_binder = v_cement + v_mk + v_sand + v_water + v_hrwr + v_vma
+        air = float(self.air_content)
+        binder = (1.0 - air) / v_binder  # kg binder per m^3 of mortar
+
+        hrwr_m3 = v_hrwr * binder
+        vma_m3 = v_vma * binder
+        return MixProportions(
+            volume_m3=1.0,
+            cement_kg=c * binder,
+            metakaolin_kg=mk * binder,
+            sand_kg=self.sand_binder_ratio * binder,
+            water_kg=self.water_binder_ratio * binder,
+            hrwr_l=hrwr_m3 * 1e3,
+            vma_l=vma_m3 * 1e3,
+            hrwr_kg=hrwr_m3 * self.hrwr_density_kg_m3,
+            vma_kg=vma_m3 * self.vma_density_kg_m3,
+            cement_fraction=v_cement * binder,
+            metakaolin_fraction=v_mk * binder,
+            sand_fraction=v_sand * binder,
+            water_fraction=v_water * binder,
+            hrwr_fraction=hrwr_m3,
+            vma_fraction=vma_m3,
+            air_fraction=air,
+        )
+
+    def batch(self, volume_m3: float, waste_fraction: float = 0.1) -> MixProportions:
+        """Quantities to batch for a job of ``volume_m3`` of printed mortar.
+
+        Parameters
+        ----------
+        volume_m3 : float
+            Net volume to print, m^3 (> 0).
+        waste_fraction : float
+            Extra fraction batched for hose filling, purging and losses (>= 0);
+            default 0.1 (10 %, assumed).
+
+        Returns
+        -------
+        MixProportions
+            Quantities for ``volume_m3 * (1 + waste_fraction)`` of mortar (its
+            ``volume_m3``); volume fractions as per cubic metre.
+        """
+        _check_finite_positive("volume_m3", volume_m3)
+        _check_non_negative("waste_fraction", waste_fraction)
+        total = float(volume_m3) * (1.0 + float(waste_fraction))
+        per_m3 = self.per_cubic_metre()
+        scaled = {name: getattr(per_m3, name) * total for name in _QUANTITY_FIELDS}
+        fractions = {
+            f.name: getattr(per_m3, f.name)
+            for f in fields(MixProportions)
+            if f.name.endswith("_fraction")
+        }
+        return MixProportions(volume_m3=total, **scaled, **fractions)
+
+
+#: The paper's mortar with the stated (assumed) air content and densities.
+PAPER_MIX: MixDesign = MixDesign()
