@@ -1,0 +1,80 @@
+"""The command line: arguments reach the library, output is right, errors are clean."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint.cli import main
+
+D = 0.055
+
+
+def run_json(capsys, *argv: str) -> dict:
+    assert main([*argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_ik_degrees_equals_paper_equations(capsys) -> None:
+    out = run_json(capsys, "ik", "0", "0", "90", "60", "--deg")
+    expected_l4 = 1.4 - 2 * (np.pi / 2) * D  # eq. (17) with theta_d = pi/2 in tendon 4's plane
+    assert out["model"] == "euler"
+    assert out["tendon_lengths_m"][3] == pytest.approx(expected_l4, abs=1e-12)
+    out = run_json(capsys, "ik", "0", "0", "1.5707963267948966", "1.0471975511965976",
+                   "--model", "constant")
+    assert out["tendon_lengths_m"][3] == pytest.approx(1.4 - (np.pi / 2) * D, abs=1e-12)
+
+
+def test_fk_straight_and_shape_round_trip(capsys) -> None:
+    out = run_json(capsys, "fk", "0", "0", "0", "0")
+    assert out["position_m"] == pytest.approx([0.0, 0.0, 1.4], abs=1e-15)
+    lengths = [0.6136062, 0.7431969, 0.7431969, 1.4, 1.4, 1.4]  # CC, Fig. 7, to 1e-7 m
+    out = run_json(capsys, "shape", *map(str, lengths), "--model", "constant")
+    np.testing.assert_allclose(out["shape_rad"][0], [np.pi / 2, 0.0], atol=3e-6)
+    assert out["residual_m"] < 1e-6
+
+
+def test_compare_writes_png_and_reports_difference(capsys, tmp_path: Path) -> None:
+    png = tmp_path / "cmp.png"
+    out = run_json(capsys, "compare", "90", "0", "90", "180", "--deg", "--png", str(png))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    cc = np.array(out["models"]["constant"]["nozzle_position_m"])
+    # Fig. 7 with CC: two quarter arcs of radius 0.7/(pi/2), the second bending back
+    r = 0.7 / (np.pi / 2)
+    np.testing.assert_allclose(cc, [2 * r, 0.0, 2 * r], atol=1e-12)
+    eu = np.array(out["models"]["euler"]["nozzle_position_m"])
+    assert out["nozzle_position_difference_m"] == pytest.approx(np.linalg.norm(cc - eu))
+
+
+def test_user_errors_exit_2_with_message(capsys, tmp_path: Path) -> None:
+    assert main(["ik", "0.1", "0.2", "0.3"]) == 2
+    assert "expected 4 angles" in capsys.readouterr().err
+    assert main(["fk", "0", "0", "-1", "0"]) == 2
+    assert "theta of section 2 must be >= 0" in capsys.readouterr().err
+    assert main(["ik", "0", "0", "0", "0", "--model", "nope"]) == 2
+    assert "known models: " in (err := capsys.readouterr().err) and "constant" in err
+    assert main(["shape", "0.7", "0.7", "0.7", "1.5", "1.5", "1.5"]) == 2
+    assert "from any shape" in capsys.readouterr().err
+    assert main(["fk", "0", "0", "0", "0", "--robot", str(tmp_path / "none.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
+    """Through the installed console script, as a user runs it."""
+    exe = Path(sys.executable).with_name("hoseprint")
+    proc = subprocess.run([str(exe), "demo", "-o", str(tmp_path)], capture_output=True,
+                          text=True, check=True)
+    assert "fig6_distal_bend" in proc.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    fig6 = summary["fig6_distal_bend"]["models"]
+    # CC, Fig. 6: the distal quarter arc in the pi/3 plane below a straight proximal section
+    r = 0.7 / (np.pi / 2)
+    expected = [r * np.cos(np.pi / 3), r * np.sin(np.pi / 3), 0.7 + r]
+    np.testing.assert_allclose(fig6["constant"]["nozzle_position_m"], expected, atol=1e-12)
+    for name in ("fig6_distal_bend", "fig7_both_sections"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000

@@ -1,0 +1,131 @@
+"""Robot description: prototype values, TOML round trip, validation messages."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from hoseprint import Robot, RobotFileError, Section
+
+
+def test_prototype_matches_design_table(prototype: Robot) -> None:
+    assert prototype.n_sections == 2 and prototype.n_tendons == 6
+    assert [s.length_m for s in prototype.sections] == [0.7, 0.7]
+    assert prototype.tendon_angles_deg == (0.0, 120.0, 240.0, 60.0, 180.0, 300.0)
+    assert all(s.collars == 5 for s in prototype.sections)
+    assert all(s.tendon_offset_m == 0.055 for s in prototype.sections)
+    assert prototype.tip_mass_kg == 1.5
+    assert prototype.drive.gear_ratio == 100.0 and prototype.drive.motor_speed_rpm == 5300.0
+    # 5300 rpm / 100 = 53 rpm on a 30 mm capstan: 53/60 * 2 pi * 0.03 m/s
+    assert prototype.drive.max_tendon_speed_mps == pytest.approx(53 / 60 * 2 * math.pi * 0.03)
+    np.testing.assert_array_equal(prototype.straight_tendon_lengths_m, [0.7] * 3 + [1.4] * 3)
+    np.testing.assert_array_equal(prototype.tendon_end_section, [0, 0, 0, 1, 1, 1])
+    np.testing.assert_allclose(prototype.sections[0].collar_positions_m,
+                               [0.14, 0.28, 0.42, 0.56, 0.70])
+
+
+def test_round_trip_is_lossless(tmp_path: Path, prototype: Robot) -> None:
+    path = tmp_path / "robot.toml"
+    prototype.to_file(path)
+    assert Robot.from_file(path) == prototype
+    calibrated = prototype.with_sections(curvature_exponent=0.7, actuator_gain=1.6)
+    calibrated.to_file(path)
+    again = Robot.from_file(path)
+    assert again == calibrated and again.sections[1].actuator_gain == 1.6
+
+
+def three_sections() -> dict:
+    base = Robot.prototype().to_dict()
+    sec = dict(base["section"][0])
+    return {
+        **base,
+        "name": "three sections, four tendons each",
+        "section": [
+            {**sec, "tendon_angles_deg": [0.0, 90.0, 180.0, 270.0]},
+            {**sec, "length_m": 0.5, "tendon_angles_deg": [30.0, 120.0, 210.0, 300.0]},
+            {**sec, "length_m": 0.3, "tendon_angles_deg": [10.0, 100.0, 250.0]},
+        ],
+    }
+
+
+def write(tmp_path: Path, data: dict) -> Path:
+    path = tmp_path / "robot.toml"
+    path.write_text(tomli_w.dumps(data), encoding="utf-8")
+    return path
+
+
+def test_any_number_of_sections_and_tendons(tmp_path: Path) -> None:
+    robot = Robot.from_file(write(tmp_path, three_sections()))
+    assert robot.n_sections == 3 and robot.n_tendons == 11
+    np.testing.assert_allclose(robot.straight_tendon_lengths_m,
+                               [0.7] * 4 + [1.2] * 4 + [1.5] * 3)
+    robot.to_file(tmp_path / "again.toml")
+    assert Robot.from_file(tmp_path / "again.toml") == robot
+
+
+def mutate(path_keys: tuple, value) -> dict:
+    data = Robot.prototype().to_dict()
+    target = data
+    for key in path_keys[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[path_keys[-1]]
+    else:
+        target[path_keys[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    "keys,value,match",
+    [
+        (("section", 1, "length_m"), -0.7, r"section 2: length_m must be > 0, got -0\.7"),
+        (("section", 0, "length_m"), 0.0, r"section 1: length_m must be > 0, got 0\.0"),
+        (("section", 0, "bending_stiffness_Nm2"), math.nan,
+         r"section 1: bending_stiffness_Nm2 must be finite, got nan"),
+        (("section", 1, "torsional_stiffness_Nm2"), math.inf,
+         r"section 2: torsional_stiffness_Nm2 must be finite, got inf"),
+        (("section", 0, "tendon_offset_m"), 0.7,
+         r"section 1: tendon_offset_m must be smaller than length_m \(0\.7\), got 0\.7"),
+        (("section", 0, "tendon_offset_m"), -0.01,
+         r"section 1: tendon_offset_m must be > 0, got -0\.01"),
+        (("section", 1, "tendon_angles_deg"), [60.0, 180.0, 420.0],
+         r"section 2: tendon_angles_deg must be distinct modulo 360°, got 60\.0 and 420\.0"),
+        (("section", 1, "tendon_angles_deg"), [0.0, 180.0],
+         r"section 2: tendon_angles_deg must list at least 3 azimuths"),
+        (("section", 0, "collars"), 0, r"section 1: collars must be >= 1, got 0"),
+        (("section", 0, "collars"), 2.5, r"section 1: collars must be an integer >= 1, got 2\.5"),
+        (("section", 0, "mass_per_length_kg_m"), -2.6,
+         r"section 1: mass_per_length_kg_m must be >= 0, got -2\.6"),
+        (("section", 0, "collar_mass_kg"), KeyError, r"section 1: missing key 'collar_mass_kg'"),
+        (("section", 0, "colour"), "red", r"section 1: unknown key 'colour'; allowed keys are"),
+        (("tip_mass_kg",), -1.5, r"tip_mass_kg must be >= 0, got -1\.5"),
+        (("tendon", "stiffness_N"), 0.0, r"tendon: stiffness_N must be > 0, got 0\.0"),
+        (("drive", "gear_ratio"), "100", r"drive: gear_ratio must be a number, got '100'"),
+        (("drive", "travel_min_m"), 0.1, r"travel_min_m < 0 < travel_max_m is required"),
+        (("drive",), KeyError, r"missing key 'drive'"),
+        (("pump",), {"x": 1}, r"unknown key 'pump'"),
+    ],
+)
+def test_bad_files_are_rejected_with_named_errors(tmp_path, keys, value, match) -> None:
+    path = write(tmp_path, mutate(keys, value))
+    with pytest.raises(RobotFileError, match=match) as info:
+        Robot.from_file(path)
+    assert str(path) in str(info.value)
+
+
+def test_file_errors(tmp_path: Path) -> None:
+    with pytest.raises(RobotFileError, match="does not exist"):
+        Robot.from_file(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = [", encoding="utf-8")
+    with pytest.raises(RobotFileError, match="not valid TOML"):
+        Robot.from_file(bad)
+
+
+def test_constructor_validates_too() -> None:
+    with pytest.raises(RobotFileError, match=r"section: length_m must be > 0, got -1\.0"):
+        Section(-1.0, 0.05, (0.0, 120.0, 240.0), 250.0, 190.0, 2.6, 5, 0.15)
