@@ -14,11 +14,13 @@ from hoseprint.models.base import (
     check_lengths,
     check_shape,
 )
+from hoseprint.models.calibrated import CalibratedModel
 from hoseprint.models.constant import ConstantCurvature
 from hoseprint.models.euler import EulerCurve
 from hoseprint.robot import Robot
 
 __all__ = [
+    "CalibratedModel",
     "ConstantCurvature",
     "EulerCurve",
     "InconsistentLengthsError",
@@ -34,6 +36,7 @@ __all__ = [
 _REGISTRY: dict[str, type[KinematicModel]] = {
     ConstantCurvature.name: ConstantCurvature,
     EulerCurve.name: EulerCurve,
+    CalibratedModel.name: CalibratedModel,
 }
 
 
