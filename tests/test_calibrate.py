@@ -262,3 +262,21 @@ def test_too_few_rows_and_wrong_robot(prototype):
     )
     with pytest.raises(MeasurementFileError, match=r"6 tendon-length columns, the robot 'one'"):
         fit(one_section, data)
+
+
+def test_cli_calibrate(tmp_path, capsys, prototype):
+    from hoseprint.cli import main
+
+    truth = CalibratedModel(prototype, exponents=(0.8, 1.4), gains=(1.5, 2.1))
+    data = synthetic(truth, np.random.default_rng(12), 20, noise=False)
+    meas, robot_file, out = tmp_path / "m.csv", tmp_path / "robot.toml", tmp_path / "cal.toml"
+    write_measurements(meas, data)
+    prototype.to_file(robot_file)
+    assert main(["calibrate", str(meas), "--robot", str(robot_file), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "section 1: n = 0.8000, g = 1.5000" in text and f"wrote {out}" in text
+    loaded = hp.Robot.from_file(out)
+    assert loaded.sections[1].actuator_gain == pytest.approx(2.1, abs=1e-7)
+    (tmp_path / "bad.csv").write_text("l_1_m,tip_x_m\n0.7,0\n")
+    assert main(["calibrate", str(tmp_path / "bad.csv"), "-o", str(out)]) == 2
+    assert "expected 6 tendon-length columns" in capsys.readouterr().err

@@ -184,8 +184,33 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- calibrate ---------------------------------------------------------------------------
+def _add_calibrate(sub: Any) -> None:
+    p = sub.add_parser(
+        "calibrate", help="fit the calibrated model (n, g per section) to measured tip poses"
+    )
+    p.add_argument("measurements", metavar="MEASUREMENTS.csv", help="measurement CSV file")
+    p.add_argument("-o", "--out", required=True, metavar="CALIBRATED.toml",
+                   help="robot file to write, with the fitted values")
+    p.add_argument("--fit-offset", action="store_true",
+                   help="fit the effective tendon offset instead of the actuator gain")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_robot(p)
+    p.set_defaults(func=_calibrate)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from hoseprint.calibrate import calibrate_file
+
+    result = calibrate_file(
+        args.measurements, args.out, robot_path=args.robot, fit_offset=args.fit_offset
+    )
+    _print(args, result.to_dict(), f"{result.to_text()}\nwrote {args.out}")
+    return 0 if result.converged else 1
+
+
 # -- entry point -------------------------------------------------------------------------
-_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo)
+_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate)
 
 
 def build_parser() -> argparse.ArgumentParser:
