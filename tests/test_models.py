@@ -306,3 +306,35 @@ def test_unknown_model_lists_known_names() -> None:
 def test_backbone_points_per_section_validated() -> None:
     with pytest.raises(ValueError, match=r"points_per_section must be an integer >= 1, got 0"):
         hp.model("euler").backbone(np.zeros((2, 2)), 0)
+
+
+def test_compiled_sincos_matches_libm() -> None:
+    """The IK's vectorised sincos (fdlibm kernels) against numpy's libm, quadrant edges too."""
+    from hoseprint.models._kernels import fill_bending_vectors
+
+    edges = np.pi / 4 * np.arange(-400, 401)
+    x = np.concatenate([
+        np.random.default_rng(3).uniform(-8e5, 8e5, 100_000),
+        np.linspace(-7.0, 7.0, 100_001),
+        edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf),
+    ])
+    shape = np.stack([np.ones_like(x), x], axis=-1)[:, None, :]  # (N, 1, 2)
+    y = np.empty((3, x.size))
+    assert fill_bending_vectors(shape, y) == 0
+    np.testing.assert_allclose(y[0], np.cos(x), atol=2.3e-16, rtol=0)
+    np.testing.assert_allclose(y[1], np.sin(x), atol=2.3e-16, rtol=0)
+
+
+def test_huge_phi_takes_the_checked_path() -> None:
+    """phi far outside the kernel's reduction range still follows eqs. (14)-(19).
+
+    The reference expands cos(beta - phi) = cos beta cos phi + sin beta sin phi, since
+    ``beta - 1e7`` in floating point would itself lose 1e-9 rad."""
+    shape = np.array([[0.3, 1.0e7], [1.2, -3.0e9]])
+    beta = np.deg2rad([0, 120, 240, 60, 180, 300])
+    expected = np.full(6, L) + np.array([0, 0, 0, 1, 1, 1]) * L
+    for k, (theta, phi) in enumerate(shape):
+        through = np.arange(6) >= 3 * k
+        cos_diff = np.cos(beta) * np.cos(phi) + np.sin(beta) * np.sin(phi)
+        expected -= through * 2 * theta * D * cos_diff
+    np.testing.assert_allclose(hp.model("euler").tendon_lengths(shape), expected, atol=1e-15)

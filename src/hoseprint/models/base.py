@@ -21,6 +21,7 @@ What differs between models is the backbone curve in the bending plane: a subcla
 
 from __future__ import annotations
 
+import threading
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, Literal, overload
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hoseprint.frames import section_rotation
+from hoseprint.models._kernels import fill_bending_vectors
 from hoseprint.robot import Robot
 
 __all__ = [
@@ -40,6 +42,7 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
+_SCRATCH_MAX = 1 << 21  # largest batch whose scratch buffer a model keeps between calls
 
 
 class InconsistentLengthsError(ValueError):
@@ -169,6 +172,9 @@ class KinematicModel(ABC):
         self._l0 = routing @ self.lengths_m
         m = np.concatenate([self._m_u, self._m_v], axis=0)  # (2K, n_t)
         self._m = m
+        # [M_u; M_v; l0]^T for the compiled path: lengths^T = _m_ext @ [u; v; 1]
+        self._m_ext = np.ascontiguousarray(np.concatenate([m, self._l0[None, :]]).T)
+        self._scratch = threading.local()
         self._m_pinv = np.linalg.pinv(m)  # (n_t, 2K)
         rank = np.linalg.matrix_rank(m)
         if rank < m.shape[0]:
@@ -234,15 +240,33 @@ class KinematicModel(ABC):
         lengths
             ``(..., n_tendons)``, m, tendons in the paper's order (section by section).
         """
-        s = check_shape(shape, self.robot.n_sections)
+        k = self.robot.n_sections
+        arr = np.asarray(shape, dtype=np.float64)
+        if arr.ndim >= 2 and arr.shape[-2:] == (k, 2) and arr.size:
+            flat = arr.reshape(-1, k, 2)
+            y = self._bending_buffer(flat.shape[0])
+            if not fill_bending_vectors(flat, y):
+                out = (self._m_ext @ y).T  # (N, n_tendons), Fortran-ordered
+                return out.reshape(arr.shape[:-2] + (self.robot.n_tendons,))
+        # the checked path: reports bad input, and handles |phi| too large for the kernel
+        s = check_shape(arr, k)
         theta = s[..., 0]
         phi = s[..., 1]
-        u = theta * np.cos(phi)
-        v = theta * np.sin(phi)
-        out = u @ self._m_u
-        out += v @ self._m_v
+        out = (theta * np.cos(phi)) @ self._m_u
+        out += (theta * np.sin(phi)) @ self._m_v
         out += self._l0
         return out
+
+    def _bending_buffer(self, n: int) -> F64:
+        """Per-thread scratch ``(2K + 1, n)`` whose last row is ones (reused when small)."""
+        k = self.robot.n_sections
+        buf = getattr(self._scratch, "y", None)
+        if buf is None or buf.shape[1] < n:
+            buf = np.empty((2 * k + 1, n))
+            buf[2 * k] = 1.0
+            if n <= _SCRATCH_MAX:
+                self._scratch.y = buf
+        return buf[:, :n]
 
     def shape_from_tendon_lengths(
         self, lengths: ArrayLike, *, tol_m: float = 1e-3
