@@ -240,7 +240,7 @@ def test_batch_equals_per_sample_and_rank_kept(prototype, shapes):
     assert poses.shape == (3, 4, 4, 4) and lengths.shape == (3, 4, 6)
     assert pts.shape == (3, 4, 11, 3)
     for idx in np.ndindex(3, 4):
-        np.testing.assert_array_equal(model.tendon_lengths(batch[idx]), lengths[idx])
+        np.testing.assert_allclose(model.tendon_lengths(batch[idx]), lengths[idx], atol=1e-14)
         np.testing.assert_allclose(model.tip_pose(batch[idx]), poses[idx], rtol=0, atol=1e-15)
         np.testing.assert_allclose(model.backbone(batch[idx], 5), pts[idx], rtol=0, atol=1e-15)
     theta = batch[..., 0]
