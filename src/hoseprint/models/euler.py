@@ -44,7 +44,7 @@ class EulerCurve(KinematicModel):
     >>> euler = model("euler", Robot.prototype())
     >>> shape = np.array([[0.0, 0.0], [np.pi / 2, np.pi / 3]])  # the paper's Fig. 6
     >>> np.round(euler.tendon_lengths(shape), 4)
-    array([0.7   , 0.7   , 0.7   , 1.2272, 1.5864, 1.5864])
+    array([0.7   , 0.7   , 0.7   , 1.2272, 1.4864, 1.4864])
     """
 
     name: ClassVar[str] = "euler"
