@@ -152,7 +152,10 @@ def _shape_cmd(args: argparse.Namespace) -> int:
 def _add_compare(sub: Any) -> None:
     p = sub.add_parser("compare", help="constant curvature vs Euler curve for one shape")
     _add_shape_args(p)
-    p.add_argument("--png", metavar="FILE", help="write a 3D figure of both backbones")
+    p.add_argument(
+        "--png", metavar="FILE", default="compare.png",
+        help="3D figure of both backbones (default: compare.png; '' for none)",
+    )
     p.set_defaults(func=_compare)
 
 
