@@ -280,3 +280,67 @@ def test_cli_calibrate(tmp_path, capsys, prototype):
     (tmp_path / "bad.csv").write_text("l_1_m,tip_x_m\n0.7,0\n")
     assert main(["calibrate", str(tmp_path / "bad.csv"), "-o", str(out)]) == 2
     assert "expected 6 tendon-length columns" in capsys.readouterr().err
+
+
+# -- with the mechanics twin -------------------------------------------------------------------
+def test_generate_twin_measurements_matches_the_twin_and_the_noise(prototype):
+    from hoseprint.calibrate import generate_twin_measurements
+    from hoseprint.twin import Twin
+
+    samples = generate_twin_measurements(
+        prototype, 120, rng=3, theta_max_rad=0.3, pretension_m=1e-3
+    )
+    n = len(samples.exact)
+    assert samples.failed == 120 - n and n >= 110
+    # the commands are the Euler IK minus the pretension
+    want = hp.model("euler", prototype).tendon_lengths(samples.shapes) - 1e-3
+    np.testing.assert_allclose(samples.exact.lengths_m, want, rtol=0, atol=1e-15)
+    twin = Twin(prototype, gravity_mps2=(0.0, 0.0, 9.81))
+    for i in (0, n // 2, n - 1):
+        pose = twin.solve(lengths_m=samples.exact.lengths_m[i]).tip_pose
+        np.testing.assert_allclose(samples.exact.tip_position_m[i], pose[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(samples.exact.tip_axis[i], pose[:3, 2], atol=1e-9)
+    dp = samples.measured.tip_position_m - samples.exact.tip_position_m
+    assert np.std(dp) == pytest.approx(SIGMA_P, rel=0.1)
+    noise_angle = np.arctan2(
+        np.linalg.norm(np.cross(samples.measured.tip_axis, samples.exact.tip_axis), axis=1),
+        np.sum(samples.measured.tip_axis * samples.exact.tip_axis, axis=1),
+    )
+    assert np.sqrt(np.mean(noise_angle**2)) == pytest.approx(math.sqrt(2) * SIGMA_A, rel=0.1)
+
+
+def test_twin_calibration_improves_held_out_error():
+    from hoseprint.calibrate import twin_calibration_demo
+
+    rep = twin_calibration_demo(n_train=40, n_test=20, seed=0)  # bends up to about pi/2
+    assert rep.n_test >= 17 and rep.result.converged
+    fitted = rep.row("calibrated (fitted)")
+    for name in ("robot as given", "constant", "euler"):
+        other = rep.row(name)
+        assert fitted.measured.rms_position_m < 0.75 * other.measured.rms_position_m
+        assert fitted.measured.rms_axis_rad < 0.75 * other.measured.rms_axis_rad
+        assert fitted.exact.rms_position_m < 0.75 * other.exact.rms_position_m
+
+
+def test_twin_small_taut_bends_fit_near_the_noise_floor():
+    from hoseprint.calibrate import twin_calibration_demo
+
+    rep = twin_calibration_demo(seed=1, theta_max_rad=0.15, pretension_m=2e-3)
+    fitted, given = rep.row("calibrated (fitted)"), rep.row("robot as given")
+    assert fitted.measured.rms_position_m < 1.6 * rep.position_floor_m
+    assert fitted.measured.rms_position_m < 0.3 * given.measured.rms_position_m
+    assert fitted.measured.rms_axis_rad < given.measured.rms_axis_rad
+
+
+def test_twin_with_stiff_cables_fits_to_the_noise_floor(prototype):
+    from dataclasses import replace
+
+    from hoseprint.calibrate import twin_calibration_demo
+
+    stiff = replace(prototype, tendon=replace(prototype.tendon, stiffness_N=7e6))
+    rep = twin_calibration_demo(stiff, seed=2, theta_max_rad=0.15, pretension_m=2e-3)
+    fitted, given = rep.row("calibrated (fitted)"), rep.row("robot as given")
+    assert fitted.measured.rms_position_m < 1.2 * rep.position_floor_m
+    assert fitted.measured.rms_axis_rad < 1.2 * rep.axis_floor_rad
+    assert fitted.exact.rms_position_m < 0.8e-3
+    assert fitted.measured.rms_position_m < given.measured.rms_position_m

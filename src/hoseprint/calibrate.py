@@ -37,13 +37,18 @@ from hoseprint.robot import Robot
 
 __all__ = [
     "CalibrationResult",
+    "HoldoutRow",
     "MeasurementFileError",
     "Measurements",
     "PredictionErrors",
+    "TwinCalibrationReport",
+    "TwinSamples",
     "calibrate_file",
     "fit",
+    "generate_twin_measurements",
     "prediction_errors",
     "read_measurements",
+    "twin_calibration_demo",
     "write_measurements",
 ]
 
@@ -744,3 +749,249 @@ def calibrate_file(
     result = fit(robot, data, fit_offset=fit_offset, **options)
     result.robot.to_file(out_path)
     return result
+
+
+# -- the demonstration with the mechanics twin ---------------------------------------------------
+@dataclass(frozen=True)
+class TwinSamples:
+    """Measurements generated with the mechanics twin (:func:`generate_twin_measurements`).
+
+    Attributes
+    ----------
+    measured
+        Commanded lengths with the twin's nozzle poses plus noise (what a sensor reports).
+    exact
+        The same rows without noise (the twin's poses).
+    shapes
+        The shapes the lengths were commanded for, ``(N, n_sections, 2)``, rad.
+    failed
+        Sampled poses dropped because the twin did not converge.
+    """
+
+    measured: Measurements
+    exact: Measurements
+    shapes: F64
+    failed: int
+
+
+def generate_twin_measurements(
+    robot: Robot,
+    n_poses: int,
+    *,
+    rng: np.random.Generator | int | None = None,
+    position_noise_m: float = 1e-3,
+    axis_noise_rad: float = math.radians(0.5),
+    command_model: str = "euler",
+    theta_max_rad: float = math.pi / 4,
+    pretension_m: float = 0.0,
+    gravity_mps2: ArrayLike = (0.0, 0.0, 9.81),
+) -> TwinSamples:
+    """Command random shapes through a model's IK, solve the twin, add sensor noise.
+
+    Parameters
+    ----------
+    robot
+        The robot (the twin's mechanics come from it).
+    n_poses
+        Number of shapes sampled; poses where the twin does not converge are dropped and
+        counted in :attr:`TwinSamples.failed`.
+    rng
+        Random generator or seed.
+    position_noise_m
+        Standard deviation of the Gaussian noise on each nozzle coordinate, m.
+    axis_noise_rad
+        Standard deviation of the Gaussian noise on each component of the nozzle axis before
+        it is renormalised, rad (each of the two tangent directions gets this much).
+    command_model
+        Registered model whose IK turns the sampled shapes into commanded lengths.
+    theta_max_rad
+        Per-section bending angles are sampled uniformly in ``[0, theta_max_rad]``, bending
+        planes uniformly in ``[-pi, pi)``. (Commanded through the Euler model, whose gain is 2,
+        the twin bends about twice as far: the default π/4 reaches about π/2, the paper's
+        printing trajectory.)
+    pretension_m
+        Subtracted from every commanded length, m (the drive hauls each tendon in by this
+        much more, so fewer tendons go slack).
+    gravity_mps2
+        Gravity in the base frame B, m/s² (``+z_B`` down for the vertical mount).
+    """
+    from hoseprint.models import model as get_model
+    from hoseprint.twin import Twin, UnreachableError
+
+    if isinstance(n_poses, bool) or not isinstance(n_poses, int) or n_poses < 1:
+        raise ValueError(f"n_poses must be an integer >= 1, got {n_poses!r}")
+    if not (math.isfinite(position_noise_m) and position_noise_m >= 0.0):
+        raise ValueError(f"position_noise_m must be finite and >= 0, got {position_noise_m!r}")
+    if not (math.isfinite(axis_noise_rad) and axis_noise_rad >= 0.0):
+        raise ValueError(f"axis_noise_rad must be finite and >= 0, got {axis_noise_rad!r}")
+    if not (math.isfinite(theta_max_rad) and theta_max_rad > 0.0):
+        raise ValueError(f"theta_max_rad must be finite and > 0, got {theta_max_rad!r}")
+    if not (math.isfinite(pretension_m) and pretension_m >= 0.0):
+        raise ValueError(f"pretension_m must be finite and >= 0, got {pretension_m!r}")
+    rng = np.random.default_rng(rng)
+    k = robot.n_sections
+    shapes = np.stack(
+        [rng.uniform(0.0, theta_max_rad, (n_poses, k)), rng.uniform(-np.pi, np.pi, (n_poses, k))],
+        axis=-1,
+    )
+    lengths = get_model(command_model, robot).tendon_lengths(shapes) - pretension_m
+    twin = Twin(robot, gravity_mps2=gravity_mps2)
+    try:  # the twin solves a batch in order, warm-starting each sample from the previous
+        result = twin.solve(lengths_m=lengths, raise_on_failure=False)
+        poses = result.tip_pose
+        ok = np.asarray(result.converged, dtype=bool)
+    except UnreachableError:
+        # one command outside the twin's domain stops a batch: solve one by one, drop those
+        poses = np.empty((n_poses, 4, 4))
+        ok = np.zeros(n_poses, dtype=bool)
+        for i in range(n_poses):
+            try:
+                one = twin.solve(lengths_m=lengths[i], raise_on_failure=False)
+            except UnreachableError:
+                continue
+            ok[i] = bool(one.converged)
+            poses[i] = one.tip_pose
+    if not ok.any():
+        raise RuntimeError(f"the twin converged for none of the {n_poses} sampled poses")
+    poses, lengths, shapes = poses[ok], lengths[ok], shapes[ok]
+    n = int(ok.sum())
+    pos = poses[:, :3, 3]
+    axis = poses[:, :3, 2]
+    noisy_axis = axis + rng.normal(0.0, axis_noise_rad, (n, 3))
+    noisy_axis /= np.linalg.norm(noisy_axis, axis=1, keepdims=True)
+    return TwinSamples(
+        measured=Measurements(lengths, pos + rng.normal(0.0, position_noise_m, (n, 3)),
+                              noisy_axis),
+        exact=Measurements(lengths, pos, axis),
+        shapes=shapes,
+        failed=n_poses - n,
+    )
+
+
+@dataclass(frozen=True)
+class HoldoutRow:
+    """Held-out errors of one model: against the noisy measurements and the exact twin."""
+
+    name: str
+    measured: PredictionErrors
+    exact: PredictionErrors
+
+
+@dataclass(frozen=True)
+class TwinCalibrationReport:
+    """Outcome of :func:`twin_calibration_demo`.
+
+    Attributes
+    ----------
+    result
+        The fit on the training rows.
+    rows
+        Held-out errors of the robot as given, the published models and the fitted model.
+    n_train, n_test, failed
+        Rows used for fitting and for testing; sampled poses the twin dropped.
+    position_floor_m, axis_floor_rad
+        RMS error a perfect model would show against the noisy rows: ``sqrt(3) sigma_p`` and
+        ``sqrt(2) sigma_a``.
+    """
+
+    result: CalibrationResult
+    rows: tuple[HoldoutRow, ...]
+    n_train: int
+    n_test: int
+    failed: int
+    position_floor_m: float
+    axis_floor_rad: float
+
+    def row(self, name: str) -> HoldoutRow:
+        """The row called ``name``."""
+        for r in self.rows:
+            if r.name == name:
+                return r
+        raise KeyError(f"no row {name!r}; rows are {[r.name for r in self.rows]}")
+
+    def to_text(self) -> str:
+        """A Markdown table of held-out errors (mm, deg) and the fitted parameters."""
+        lines = [
+            f"{self.n_train} training and {self.n_test} held-out poses "
+            f"({self.failed} sampled poses dropped: twin not converged); noise floor "
+            f"{1e3 * self.position_floor_m:.3f} mm, {math.degrees(self.axis_floor_rad):.3f} deg",
+            "",
+            "| model | rms position vs measured (mm) | rms axis vs measured (deg) "
+            "| rms position vs twin (mm) | rms axis vs twin (deg) |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for r in self.rows:
+            cells = [
+                1e3 * (r.measured.rms_position_m or 0.0),
+                math.degrees(r.measured.rms_axis_rad or 0.0),
+                1e3 * (r.exact.rms_position_m or 0.0),
+                math.degrees(r.exact.rms_axis_rad or 0.0),
+            ]
+            lines.append(f"| {r.name} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
+        lines += ["", "Fit (training rows):", "", self.result.to_text()]
+        return "\n".join(lines)
+
+
+def twin_calibration_demo(
+    robot: Robot | None = None,
+    *,
+    n_train: int = 40,
+    n_test: int = 20,
+    seed: int = 0,
+    fit_offset: bool = False,
+    **sample_options: Any,
+) -> TwinCalibrationReport:
+    """Generate noisy twin measurements, fit on a training set, report held-out errors.
+
+    Parameters
+    ----------
+    robot
+        The robot; default :meth:`Robot.prototype` (uncalibrated, so "before" is CC).
+    n_train, n_test
+        Poses sampled for fitting and for the held-out test.
+    seed
+        Seed of the random generator (shapes and noise).
+    fit_offset
+        Passed to :func:`fit`.
+    **sample_options
+        Passed to :func:`generate_twin_measurements` (noise levels, command model, ...).
+    """
+    from hoseprint.models import model as get_model
+
+    robot = Robot.prototype() if robot is None else robot
+    sigma_p = float(sample_options.get("position_noise_m", 1e-3))
+    sigma_a = float(sample_options.get("axis_noise_rad", math.radians(0.5)))
+    samples = generate_twin_measurements(
+        robot, n_train + n_test, rng=np.random.default_rng(seed), **sample_options
+    )
+    n = len(samples.measured)
+    n_fit = min(n_train, n - 1)
+    train = samples.measured.subset(np.arange(n_fit))
+    test_idx = np.arange(n_fit, n)
+    result = fit(
+        robot, train, fit_offset=fit_offset, position_sigma_m=max(sigma_p, 1e-6),
+        axis_sigma_rad=max(sigma_a, 1e-6),
+    )
+    models = [
+        ("robot as given", CalibratedModel(robot)),
+        ("constant", get_model("constant", robot)),
+        ("euler", get_model("euler", robot)),
+        ("calibrated (fitted)", result.model),
+    ]
+    rows = tuple(
+        HoldoutRow(
+            name,
+            prediction_errors(m, samples.measured.subset(test_idx)),
+            prediction_errors(m, samples.exact.subset(test_idx)),
+        )
+        for name, m in models
+    )
+    return TwinCalibrationReport(
+        result=result,
+        rows=rows,
+        n_train=n_fit,
+        n_test=int(test_idx.size),
+        failed=samples.failed,
+        position_floor_m=math.sqrt(3.0) * sigma_p,
+        axis_floor_rad=math.sqrt(2.0) * sigma_a,
+    )
