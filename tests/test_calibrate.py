@@ -280,6 +280,8 @@ def test_cli_calibrate(tmp_path, capsys, prototype):
     (tmp_path / "bad.csv").write_text("l_1_m,tip_x_m\n0.7,0\n")
     assert main(["calibrate", str(tmp_path / "bad.csv"), "-o", str(out)]) == 2
     assert "expected 6 tendon-length columns" in capsys.readouterr().err
+    assert main(["calibrate", str(meas), "-o", str(out), "--position-sigma-m", "0"]) == 2
+    assert "position_sigma_m must be finite and > 0, got 0.0" in capsys.readouterr().err
 
 
 # -- with the mechanics twin -------------------------------------------------------------------

@@ -197,6 +197,10 @@ def _add_calibrate(sub: Any) -> None:
                    help="robot file to write, with the fitted values")
     p.add_argument("--fit-offset", action="store_true",
                    help="fit the effective tendon offset instead of the actuator gain")
+    p.add_argument("--position-sigma-m", type=float, default=1e-3, metavar="M",
+                   help="position noise per coordinate, m (residual weight; default 0.001)")
+    p.add_argument("--axis-sigma-deg", type=float, default=0.5, metavar="DEG",
+                   help="nozzle-axis noise per component, degrees (residual weight; default 0.5)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     _add_robot(p)
     p.set_defaults(func=_calibrate)
@@ -206,7 +210,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     from hoseprint.calibrate import calibrate_file
 
     result = calibrate_file(
-        args.measurements, args.out, robot_path=args.robot, fit_offset=args.fit_offset
+        args.measurements, args.out, robot_path=args.robot, fit_offset=args.fit_offset,
+        position_sigma_m=args.position_sigma_m, axis_sigma_rad=np.deg2rad(args.axis_sigma_deg),
     )
     _print(args, result.to_dict(), f"{result.to_text()}\nwrote {args.out}")
     return 0 if result.converged else 1
