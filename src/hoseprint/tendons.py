@@ -46,7 +46,7 @@ def bearing_points(m: KinematicModel, shape: ArrayLike) -> NDArray[np.float64]:
         sigma = np.arange(1, sec.collars + 1) / sec.collars
         theta = s[..., k, 0][..., None]
         phi = s[..., k, 1][..., None]
-        x, z, ang = m.planar(theta, sigma)
+        x, z, ang = m.section_planar(k, theta, sigma)
         cp, sp = np.cos(phi), np.sin(phi)
         local = np.stack(
             np.broadcast_arrays(sec.length_m * x * cp, sec.length_m * x * sp, sec.length_m * z),
