@@ -217,8 +217,28 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0 if result.converged else 1
 
 
+# -- plan --------------------------------------------------------------------------------
+def _add_plan(sub: Any) -> None:
+    p = sub.add_parser(
+        "plan", help="job TOML -> timed program (DIR/program.csv, summary.json, figures)"
+    )
+    p.add_argument("job", metavar="JOB.toml", help="job file")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--no-preview", action="store_true", help="do not draw the preview figures")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of text")
+    p.set_defaults(func=_plan)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from hoseprint.plan.program import plan_job
+
+    summary = plan_job(args.job, Path(args.out), preview=not args.no_preview)
+    _print(args, summary.to_dict(), summary.to_text())
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
-_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate)
+_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan)
 
 
 def build_parser() -> argparse.ArgumentParser:

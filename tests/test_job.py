@@ -1,0 +1,160 @@
+"""Tests for hoseprint.plan.job: job files are validated before planning, errors name keys.
+
+References: the values written in each job (hand arithmetic for the derived speed and the
+angle conversions) and the exact messages promised by the loader (file, table, key, value).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+
+import pytest
+
+from hoseprint.plan.job import JobError, job_from_dict, load_job
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+
+BASE = {
+    "robot": "prototype",
+    "model": "euler",
+    "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 2.0], "z_range_m": [1.2, 3.0]},
+    "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+    "layers": {"count": 3, "height_m": 0.015},
+    "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05},
+}
+
+
+def _with(replace: tuple[str, ...] = (), **tables: dict) -> dict:
+    """BASE with tables merged (or, for names in ``replace``, replaced)."""
+    data = copy.deepcopy(BASE)
+    for name, change in tables.items():
+        if change is None:
+            data.pop(name)
+        elif name not in replace and isinstance(data.get(name), dict):
+            data[name] = {**data[name], **change}
+        else:
+            data[name] = change
+    return data
+
+
+def test_defaults_and_derived_values() -> None:
+    job = job_from_dict(_with(), source="job.toml")
+    assert job.model == "euler" and job.robot.n_tendons == 6 and job.mount.kind == "vertical-axis"
+    assert job.process.flow_lpm == pytest.approx(0.05 * 0.05 * 0.015 * 60_000)  # 2.25 L/min
+    assert job.process.rate_hz == 50.0 and job.process.on_limit == "slow"
+    assert job.layers.z_m.tolist() == pytest.approx([0.015, 0.03, 0.045])
+    assert job.path.direction_w == (0.0, 0.0, -1.0)
+    assert job.material.preset == "paper" and job.material.waste_fraction == 0.1
+
+
+def test_flow_gives_the_speed() -> None:
+    proc = {"bead_width_m": 0.05, "bead_height_m": 0.015, "flow_lpm": 4.5}
+    job = job_from_dict(_with(process=proc, replace=("process",)))
+    assert job.process.speed_mps == pytest.approx(4.5 / 60_000 / (0.05 * 0.015))  # 0.1 m/s
+    assert not job.process.speed_given
+
+
+def test_angles_in_degrees_or_radians() -> None:
+    job = job_from_dict(_with(layers={"seam_rotation_deg": 15.0},
+                              path={"start_angle_rad": 0.5}))
+    assert job.layers.seam_rotation_rad == pytest.approx(math.radians(15.0))
+    assert job.path.params["start_angle_rad"] == 0.5
+    with pytest.raises(JobError, match="seam_rotation_rad or seam_rotation_deg, not both"):
+        job_from_dict(_with(layers={"seam_rotation_deg": 15.0, "seam_rotation_rad": 0.2}))
+
+
+@pytest.mark.parametrize(
+    ("tables", "message"),
+    [
+        ({"speed": 3}, "job.toml: unknown key 'speed'"),
+        ({"path": {"radius": 0.2}}, r"\[path\]: unknown key 'radius'"),
+        ({"layers": {"heigth_m": 0.01}}, r"\[layers\]: unknown key 'heigth_m'"),
+        ({"process": {"speed": 0.05}}, r"\[process\]: unknown key 'speed'"),
+        ({"material": {"cement": 1}}, r"\[material\]: unknown key 'cement'"),
+        ({"pump": {"max_flow": 10}}, r"\[pump\]: unknown key 'max_flow'"),
+        ({"ik": {"tol": 1}}, r"\[ik\]: unknown key 'tol'"),
+        ({"mount": {"kind": "vertical-axis", "base_m": [0, 0, 2], "z_range_m": [1, 3],
+                    "speed": 1}}, r"\[mount\]: unknown key 'speed'"),
+    ],
+)
+def test_unknown_keys_are_errors_naming_the_key(tables: dict, message: str) -> None:
+    data = _with()
+    for k, v in tables.items():
+        if isinstance(v, dict) and k in data:
+            data[k] = {**data[k], **v}
+        else:
+            data[k] = v
+    with pytest.raises(JobError, match=message):
+        job_from_dict(data, source="job.toml")
+
+
+@pytest.mark.parametrize(
+    ("tables", "message"),
+    [
+        ({"path": None}, r"missing table \[path\]"),
+        ({"layers": None}, r"missing table \[layers\]"),
+        ({"path": {"kind": "spiral"}}, "kind must be one of shape-sweep, circle"),
+        ({"path": {"kind": "circle", "center_m": [0, 0]}}, "missing key 'radius_m'"),
+        ({"path": {"radius_m": -0.2}}, "radius_m must be > 0, got -0.2"),
+        ({"path": {"center_m": [0, 0, 0]}}, "center_m must be a list of 2 finite numbers"),
+        ({"layers": {"count": 0}}, "count must be an integer >= 1, got 0"),
+        ({"layers": {"count": 2.5}}, "count must be an integer >= 1, got 2.5"),
+        ({"process": {"flow_lpm": 3.0}}, "exactly one of speed_mps and flow_lpm"),
+        ({"process": {"speed_mps": "fast"}}, "speed_mps must be a number, got 'fast'"),
+        ({"process": {"on_limit": "ignore"}}, "on_limit must be one of 'slow', 'refuse'"),
+        ({"process": {"bead_shape": "oval"}}, "bead_shape must be one of"),
+        ({"process": {"bead_width_m": 0.01, "bead_shape": "stadium"}}, "bead"),
+        ({"model": "spline"}, "model must be one of"),
+        ({"robot": 3}, "robot must be \"prototype\" or a robot file path"),
+        ({"material": {"preset": "granite"}}, "preset must be one of 'paper'"),
+        ({"material": {"water_binder_ratio": -1}}, "water_binder_ratio must be > 0"),
+        ({"mount": {"kind": "crane"}}, "unknown mount kind 'crane'"),
+        ({"path": {"kind": "line", "start_m": [0, 0], "end_m": [0, 0]}}, "end_m must differ"),
+        ({"path": {"kind": "shape-sweep", "theta_rad": 1.0, "section": 3}}, "section must be"),
+        ({"path": {"kind": "polyline", "points_m": [[0, 0], [1, 0]], "file": "x.csv"}},
+         "exactly one of file and points_m"),
+    ],
+)
+def test_bad_values_are_errors_naming_the_key(tables: dict, message: str) -> None:
+    data = copy.deepcopy(BASE)
+    for k, v in tables.items():
+        if v is None:
+            data.pop(k)
+        elif isinstance(v, dict) and k in data and "kind" not in v:
+            data[k] = {**data[k], **v}
+        else:
+            data[k] = v
+    with pytest.raises(JobError, match=message):
+        job_from_dict(data, source="job.toml")
+
+
+def test_gcode_jobs_take_their_layers_from_the_gcode(tmp_path: Path) -> None:
+    g = tmp_path / "part.gcode"
+    g.write_text("G1 Z1 E1\n", encoding="utf-8")
+    data = _with(path={"kind": "gcode", "file": "part.gcode"}, replace=("path",))
+    with pytest.raises(JobError, match=r"\[layers\] is not allowed"):
+        job_from_dict(data, base_dir=tmp_path)
+    data.pop("layers")
+    job = job_from_dict(data, base_dir=tmp_path)
+    assert job.layers is None and job.path.params["file"] == str(tmp_path / "part.gcode")
+    with pytest.raises(JobError, match=r"'missing\.gcode' does not exist"):
+        job_from_dict({**data, "path": {"kind": "gcode", "file": "missing.gcode"}},
+                      base_dir=tmp_path)
+
+
+def test_files(tmp_path: Path) -> None:
+    with pytest.raises(JobError, match="does not exist"):
+        load_job(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[path\nkind = 1\n", encoding="utf-8")
+    with pytest.raises(JobError, match="not valid TOML"):
+        load_job(bad)
+
+
+@pytest.mark.parametrize("name", ["triangle.toml", "cylinder.toml", "wall.toml",
+                                  "gcode_tower.toml"])
+def test_examples_load(name: str) -> None:
+    job = load_job(EXAMPLES / name)
+    assert job.source.endswith(name) and job.process.speed_mps > 0

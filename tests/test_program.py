@@ -1,0 +1,424 @@
+"""End-to-end planning tests: job -> program.csv + summary.json, checked independently.
+
+Every program written here is read back with the ``csv`` module (not the package's reader)
+and checked against references computed in the tests: the model's tendon lengths of each
+row's shape, the model's forward kinematics mapped to the world frame plus the platform,
+finite-difference tendon speeds and accelerations against the drive's limits, least-squares
+circle and line fits, the bead area written out, Euler-curve tip offsets by scipy quadrature,
+hand arithmetic on G-code fixtures, and the absolute-volume closure of the mortar mix.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from hoseprint import Robot, model
+from hoseprint.cli import main
+from hoseprint.plan.ik import WorkspaceError
+from hoseprint.plan.job import job_from_dict
+from hoseprint.plan.program import (
+    OpenTimeError,
+    ProgramFormatError,
+    plan,
+    plan_job,
+    read_program,
+)
+from hoseprint.plan.timing import LimitError
+from hoseprint.process import MixDesign
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+GCODE = Path(__file__).parent / "data" / "gcode"
+R_WB = np.diag([1.0, -1.0, -1.0])
+RATE = 50.0
+V = 0.05
+A = 0.25
+W, H = 0.05, 0.015
+
+
+def _job(path: dict, *, layers: dict | None = None, process: dict | None = None,
+         mount: dict | None = None, material: dict | None = None, robot: str = "prototype",
+         base_dir: Path = Path(".")):
+    data = {
+        "robot": robot,
+        "model": "euler",
+        "mount": mount or {"kind": "vertical-axis", "base_m": [0.0, 0.0, 2.0],
+                           "z_range_m": [1.2, 3.5]},
+        "path": path,
+        "process": {"bead_width_m": W, "bead_height_m": H, "speed_mps": V, "rate_hz": RATE,
+                    "accel_mps2": A, **(process or {})},
+        "material": material or {"preset": "paper", "open_time_s": 1200},
+    }
+    if layers is not None:
+        data["layers"] = layers
+    return job_from_dict(data, source="test.toml", base_dir=base_dir)
+
+
+def _read_csv(path: Path) -> tuple[dict[str, str], dict[str, np.ndarray]]:
+    meta, rows, header = {}, [], None
+    with path.open(encoding="utf-8") as fh:
+        for line in csv.reader(fh):
+            if not line:
+                continue
+            if line[0].startswith("#"):
+                text = ",".join(line)[1:].strip()
+                if ":" in text:
+                    k, v = text.split(":", 1)
+                    meta[k.strip()] = v.strip()
+            elif header is None:
+                header = line
+            else:
+                rows.append([float(x) for x in line])
+    data = np.array(rows)
+    return meta, {name: data[:, i] for i, name in enumerate(header)}
+
+
+def _check_rows(cols: dict[str, np.ndarray], robot: Robot, name: str = "euler") -> None:
+    """The per-row references every program must meet."""
+    kin = model(name, robot)
+    k, n = robot.n_sections, robot.n_tendons
+    shape = np.stack([np.column_stack([cols[f"theta_{s + 1}_rad"], cols[f"phi_{s + 1}_rad"]])
+                      for s in range(k)], axis=1)
+    lengths = np.column_stack([cols[f"l_{i + 1}_m"] for i in range(n)])
+    np.testing.assert_allclose(lengths, kin.tendon_lengths(shape), rtol=0, atol=2e-9)
+    nozzle = np.column_stack([cols[f"nozzle_{a}_m"] for a in "xyz"])
+    platform = np.column_stack([cols[f"platform_{a}_m"] for a in "xyz"])
+    tip_b = kin.tip_pose(shape)[:, :3, 3]
+    np.testing.assert_allclose(nozzle, platform + tip_b @ R_WB.T, rtol=0, atol=5e-9)
+    t = cols["t_s"]
+    np.testing.assert_allclose(np.diff(t), 1.0 / RATE, rtol=1e-6)
+    # drive limits, by finite differences, at rest before the first and after the last row
+    d = robot.drive
+    speed = np.abs(np.diff(lengths, axis=0)) * RATE
+    padded = np.concatenate([lengths[:1], lengths, lengths[-1:]])
+    accel = np.abs(padded[2:] - 2 * padded[1:-1] + padded[:-2]) * RATE**2
+    assert speed.max() <= d.motor_speed_rpm / 60 / d.gear_ratio * 2 * math.pi * \
+        d.capstan_radius_m * (1 + 1e-6)
+    assert accel.max() <= d.max_accel_mps2 * (1 + 1e-6) + 2e-9 * RATE**2
+    assert set(np.unique(cols["printing"])) <= {0.0, 1.0}
+    np.testing.assert_array_equal(cols["flow_lpm"][cols["printing"] == 0], 0.0)
+
+
+def _cruise(cols: dict[str, np.ndarray], v: float = V, a: float = A) -> np.ndarray:
+    """Row pairs (i, i+1) both printing and further than a ramp from any start or stop."""
+    pr = cols["printing"] == 1
+    nozzle = np.column_stack([cols[f"nozzle_{x}_m"] for x in "xyz"])
+    speed = np.linalg.norm(np.diff(nozzle, axis=0), axis=1) * RATE
+    ramp_rows = math.ceil(v / a * RATE) + 2
+    edges = np.flatnonzero(np.diff(pr.astype(int)) != 0)
+    near = np.zeros(pr.size, dtype=bool)
+    for e in [0, pr.size - 1, *edges]:
+        near[max(0, e - ramp_rows): e + ramp_rows + 1] = True
+    ok = pr[:-1] & pr[1:] & ~near[:-1] & ~near[1:]
+    return np.flatnonzero(ok), speed
+
+
+def _kasa(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares circle x^2 + y^2 + D x + E y + F = 0 (Kasa fit)."""
+    a = np.column_stack([xy, np.ones(len(xy))])
+    b = -(xy**2).sum(axis=1)
+    d, e, f = np.linalg.lstsq(a, b, rcond=None)[0]
+    c = np.array([-d / 2, -e / 2])
+    return c, float(math.sqrt(c @ c - f))
+
+
+# -- a small cylinder, written and read back ------------------------------------------------
+@pytest.fixture(scope="module")
+def cylinder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, dict]:
+    out = tmp_path_factory.mktemp("cyl")
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 3, "height_m": H})
+    plan_job(job, out, preview=False)
+    meta, cols = _read_csv(out / "program.csv")
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    return out, meta, cols, summary
+
+
+def test_cylinder_rows_match_model_and_limits(cylinder) -> None:
+    _, meta, cols, _ = cylinder
+    assert meta["robot"] == Robot.prototype().name and meta["model"] == "euler"
+    assert "units" in meta and meta["rate_hz"] == "50"
+    _check_rows(cols, Robot.prototype())
+
+
+def test_cylinder_speed_is_constant_and_round(cylinder) -> None:
+    _, _, cols, _ = cylinder
+    idx, speed = _cruise(cols)
+    assert idx.size > 1000
+    np.testing.assert_allclose(speed[idx], V, rtol=0.02)
+    pr = cols["printing"] == 1
+    for k in range(3):
+        sel = pr & (cols["layer"] == k)
+        xy = np.column_stack([cols["nozzle_x_m"][sel], cols["nozzle_y_m"][sel]])
+        c, r = _kasa(xy)
+        assert np.linalg.norm(c) < 1e-3 and abs(r - 0.2) < 1e-3
+        assert np.abs(np.hypot(*(xy - c).T) - r).max() < 1e-3  # round to 1 mm
+        # between IK targets the shape is interpolated: within the stated 0.1 mm deviation
+        np.testing.assert_allclose(cols["nozzle_z_m"][sel], (k + 1) * H, atol=1e-4)
+
+
+def test_cylinder_flow_is_speed_times_bead_area(cylinder) -> None:
+    _, _, cols, summary = cylinder
+    idx, speed = _cruise(cols)
+    area = W * H  # rectangle
+    np.testing.assert_allclose(cols["flow_lpm"][idx + 1], speed[idx] * area * 60_000, rtol=0.02)
+    # volume: the flow integrated over time equals the bead area times the printed length
+    pr = cols["printing"] == 1
+    nozzle = np.column_stack([cols[f"nozzle_{x}_m"] for x in "xyz"])
+    printed = np.linalg.norm(np.diff(nozzle, axis=0), axis=1)[pr[1:] & pr[:-1]].sum()
+    assert printed == pytest.approx(3 * 2 * math.pi * 0.2, rel=2e-3)
+    q = cols["flow_lpm"] / 60_000
+    assert np.sum(0.5 * (q[1:] + q[:-1])) / RATE == pytest.approx(area * printed, rel=5e-3)
+    assert summary["volume_m3"] == pytest.approx(area * printed, rel=5e-3)
+
+
+def test_cylinder_summary_mix_closes_to_one_cubic_metre(cylinder) -> None:
+    _, _, cols, s = cylinder
+    assert s["n_setpoints"] == cols["t_s"].size
+    assert s["duration_s"] == pytest.approx(cols["t_s"][-1])
+    m = s["mix"]["per_m3"]
+    d = MixDesign()  # the paper's mix and its stated densities
+    volume = (m["cement_kg"] / d.cement_density_kg_m3 + m["metakaolin_kg"] /
+              d.metakaolin_density_kg_m3 + m["sand_kg"] / d.sand_density_kg_m3 +
+              m["water_kg"] / d.water_density_kg_m3 + (m["hrwr_l"] + m["vma_l"]) / 1000 +
+              d.air_content)
+    assert volume == pytest.approx(1.0, abs=1e-12)
+    assert m["water_kg"] / (m["cement_kg"] + m["metakaolin_kg"]) == pytest.approx(0.38)
+    batch = s["mix"]["batch"]
+    assert batch["cement_kg"] == pytest.approx(m["cement_kg"] * s["volume_m3"] * 1.1)
+    lim = s["limits"]["tendon_speed"]
+    assert lim["limit_mps"] == pytest.approx(5300 / 60 / 100 * 2 * math.pi * 0.03)
+    assert lim["max_used_mps"] <= lim["limit_mps"]
+    assert s["slowdowns"] == []
+    assert len(s["layers"]) == 3 and all(r["within_open_time"] for r in s["layers"])
+    assert s["workspace"]["tendon_travel_margin_m"] > 0
+
+
+def test_read_program_round_trip(cylinder) -> None:
+    out, _, cols, _ = cylinder
+    prog = read_program(out / "program.csv")
+    np.testing.assert_allclose(prog.lengths_m[:, 3], cols["l_4_m"])
+    np.testing.assert_allclose(prog.shape[:, 1, 1], cols["phi_2_rad"])
+    np.testing.assert_array_equal(prog.printing, cols["printing"] == 1)
+    assert prog.rate_hz == RATE and prog.columns[:5] == (
+        "t_s", "theta_1_rad", "phi_1_rad", "theta_2_rad", "phi_2_rad")
+    broken = out / "broken.csv"
+    broken.write_text("# format: 1\nt_s,flow_lpm\n0,1\n", encoding="utf-8")
+    with pytest.raises(ProgramFormatError, match="missing column"):
+        read_program(broken)
+
+
+# -- other paths --------------------------------------------------------------------------
+def test_wall_is_straight(tmp_path: Path) -> None:
+    job = _job({"kind": "line", "start_m": [-0.25, 0.05], "end_m": [0.25, -0.05]},
+               layers={"count": 3, "height_m": H})
+    plan_job(job, tmp_path, preview=False)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    pr = cols["printing"] == 1
+    for k in range(3):
+        sel = pr & (cols["layer"] == k)
+        xy = np.column_stack([cols["nozzle_x_m"][sel], cols["nozzle_y_m"][sel]])
+        centred = xy - xy.mean(axis=0)
+        normal = np.linalg.svd(centred)[2][1]
+        assert np.abs(centred @ normal).max() < 1e-3  # straight to 1 mm
+        span = centred @ np.linalg.svd(centred)[2][0]
+        assert span.max() - span.min() == pytest.approx(math.hypot(0.5, 0.1), abs=1e-3)
+    idx, speed = _cruise(cols)
+    np.testing.assert_allclose(speed[idx], V, rtol=0.02)
+
+
+def test_paper_shape_sweep(tmp_path: Path) -> None:
+    job = _job({"kind": "shape-sweep", "theta_rad": math.pi / 2, "section": 2,
+                "step_deg": 0.5},
+               layers={"count": 2, "height_m": H},
+               mount={"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.6],
+                      "z_range_m": [1.0, 2.5]})
+    plan_job(job, tmp_path, preview=False)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    pr = cols["printing"] == 1
+    np.testing.assert_allclose(cols["theta_2_rad"][pr], math.pi / 2, atol=1e-4)
+    np.testing.assert_allclose(cols["theta_1_rad"], 0.0, atol=1e-12)
+    # Euler curve at theta = pi/2: the tip sits L * int_0^1 sin(theta s^2) ds off the axis
+    offset = 0.7 * quad(lambda s: math.sin(math.pi / 2 * s * s), 0.0, 1.0)[0]
+    for k in range(2):
+        sel = pr & (cols["layer"] == k)
+        r = np.hypot(cols["nozzle_x_m"][sel], cols["nozzle_y_m"][sel])
+        # rows between the 0.5 degree set-points are interpolated in bending vectors: theta
+        # dips by at most pi/2 (1 - cos 0.25 deg) = 1.5e-5 rad there (micrometres at the tip)
+        np.testing.assert_allclose(r, offset, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(cols["nozzle_z_m"][sel], (k + 1) * H, atol=1e-5)
+        phi = cols["phi_2_rad"][sel]
+        assert phi.max() - phi.min() == pytest.approx(2 * math.pi, abs=0.02)
+    idx, speed = _cruise(cols)
+    np.testing.assert_allclose(speed[idx], V, rtol=0.02)
+
+
+def test_fixed_mount_sweep_notes_the_manual_bed() -> None:
+    tip_depth = 0.7 + 0.7 * quad(lambda s: math.cos(math.pi / 2 * s * s), 0.0, 1.0)[0]
+    job = _job({"kind": "shape-sweep", "theta_deg": 90.0},
+               layers={"count": 2, "height_m": H},
+               mount={"kind": "fixed", "base_m": [0.0, 0.0, tip_depth + H]})
+    result = plan(job)
+    assert any("lower the bed" in n for n in result.summary["notes"])
+    pr = result.program.printing
+    np.testing.assert_allclose(result.program.nozzle_w[pr, 2], H, atol=1e-5)
+    platform = np.broadcast_to([0.0, 0.0, tip_depth + H], result.program.platform_w.shape)
+    np.testing.assert_allclose(result.program.platform_w, platform)
+
+
+def test_slicer_gcode_plans_as_it_is(tmp_path: Path) -> None:
+    job = _job({"kind": "gcode", "file": str(GCODE / "slicer_sample.gcode"),
+                "center_xy_m": [0.0, 0.0]})
+    summary = plan_job(job, tmp_path, preview=True)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    assert {Path(f).name for f in summary.files} >= {"program.csv", "summary.json", "path.png",
+                                                     "tendons.png", "flow_speed.png"}
+    s = summary.to_dict()
+    # layers: Z 0.2 mm and 0.4 mm (the intro line is on the first)
+    np.testing.assert_allclose(s["layer_z_m"], [0.0002, 0.0004])
+    # printed: intro line 60 + 40 mm, then per layer 20 + 20 + 20 + 19.4 mm
+    assert s["printed_length_m"] == pytest.approx(0.100 + 2 * 0.0794, abs=2e-4)
+    skipped = " ".join(s["notes"])
+    for code in ("M104", "M140", "M106", "G28", "G80"):
+        assert code in skipped
+    pr = cols["printing"] == 1
+    assert set(np.unique(cols["layer"][pr])) == {0.0, 1.0}
+
+
+def test_flow_given_instead_of_speed(tmp_path: Path) -> None:
+    area = (0.06 - H) * H + math.pi * H * H / 4  # stadium: rectangle + two half discs
+    job = job_from_dict({
+        "mount": {"kind": "vertical-axis", "base_m": [0, 0, 2.0], "z_range_m": [1.2, 3.5]},
+        "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.15},
+        "layers": {"count": 1, "height_m": H},
+        "process": {"bead_width_m": 0.06, "bead_height_m": H, "bead_shape": "stadium",
+                    "flow_lpm": 3.0, "rate_hz": RATE, "accel_mps2": A},
+    })
+    v = 3.0 / 60_000 / area
+    result = plan(job)
+    prog = result.program
+    cols = {"printing": prog.printing.astype(float),
+            **{f"nozzle_{x}_m": prog.nozzle_w[:, i] for i, x in enumerate("xyz")}}
+    idx, speed = _cruise(cols, v=v)
+    np.testing.assert_allclose(speed[idx], v, rtol=0.02)
+    np.testing.assert_allclose(prog.flow_lpm[idx + 1], 3.0, rtol=0.02)
+
+
+def test_cable_mount_columns_are_cable_lengths(tmp_path: Path) -> None:
+    anchors = [[-2.0, -2.0, 4.0], [2.0, -2.0, 4.0], [0.0, 2.5, 4.0]]
+    attach = [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.0, 0.1, 0.0]]
+    job = _job({"kind": "line", "start_m": [-0.1, 0.0], "end_m": [0.1, 0.0]},
+               layers={"count": 1, "height_m": H},
+               mount={"kind": "cable", "anchors_m": anchors, "attachments_m": attach,
+                      "cable_length_range_m": [0.5, 6.0]})
+    plan_job(job, tmp_path, preview=False)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    plat = np.column_stack([cols[f"platform_{a}_m"] for a in "xyz"])
+    for k in range(3):
+        expected = np.linalg.norm(np.array(anchors[k]) - (plat + np.array(attach[k])), axis=1)
+        np.testing.assert_allclose(cols[f"cable_{k + 1}_m"], expected, rtol=0, atol=1e-8)
+
+
+# -- errors -------------------------------------------------------------------------------
+def test_unreachable_path_raises_workspace_error() -> None:
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 1.6},
+               layers={"count": 2, "height_m": H})
+    with pytest.raises(WorkspaceError, match="layer 0") as info:
+        plan(job)
+    assert np.hypot(*info.value.target_position_w[:2]) == pytest.approx(1.6, rel=1e-6)
+
+
+def _slow_robot(tmp_path: Path) -> Path:
+    base = Robot.prototype()
+    slow = replace(base, drive=replace(base.drive, motor_speed_rpm=200.0))
+    path = tmp_path / "slow.toml"
+    slow.to_file(path)
+    return path
+
+
+def test_drive_limit_slows_down_and_is_reported(tmp_path: Path) -> None:
+    robot_file = _slow_robot(tmp_path)
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 1, "height_m": H}, robot=str(robot_file))
+    out = tmp_path / "out"
+    summary = plan_job(job, out, preview=False)
+    _, cols = _read_csv(out / "program.csv")
+    robot = Robot.from_file(robot_file)
+    _check_rows(cols, robot)  # no row past the slow drive's limits
+    vmax = 200 / 60 / 100 * 2 * math.pi * 0.03
+    sd = summary["slowdowns"]
+    assert sd and all(s["limit"] == "tendon speed" and s["drive_limit"] for s in sd)
+    assert all(s["allowed"] == pytest.approx(vmax) for s in sd)
+    assert max(s["value_at_requested"] for s in sd) > vmax
+    assert any("drive limit" in w for w in summary.warnings)
+    idx, speed = _cruise(cols)
+    assert speed[idx].min() < 0.95 * V
+
+
+def test_drive_limit_refused_when_asked(tmp_path: Path) -> None:
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 1, "height_m": H}, robot=str(_slow_robot(tmp_path)),
+               process={"on_limit": "refuse"})
+    out = tmp_path / "out"
+    with pytest.raises(LimitError, match="tendon speed") as info:
+        plan_job(job, out, preview=False)
+    assert info.value.allowed == pytest.approx(200 / 60 / 100 * 2 * math.pi * 0.03)
+    assert info.value.value > info.value.allowed
+    assert "set-point" in str(info.value)
+    assert not (out / "program.csv").exists()
+
+
+def test_pump_range_is_checked() -> None:
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 1, "height_m": H}, process={"speed_mps": 0.02})
+    with pytest.raises(ValueError, match="pump's range"):  # 0.02 * 0.05 * 0.015 -> 0.9 L/min
+        plan(job)
+
+
+def test_open_time(tmp_path: Path) -> None:
+    path = {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2}
+    layers = {"count": 2, "height_m": H}
+    warn = plan(_job(path, layers=layers, material={"open_time_s": 10.0}))
+    assert any("open time" in w for w in warn.summary.warnings)
+    assert not warn.summary["layers"][0]["within_open_time"]
+    with pytest.raises(OpenTimeError, match="open time"):
+        plan(_job(path, layers=layers,
+                  material={"open_time_s": 10.0, "strict_open_time": True}))
+
+
+# -- examples and the command line ----------------------------------------------------------
+@pytest.mark.parametrize("name", ["triangle.toml", "wall.toml", "gcode_tower.toml"])
+def test_examples_plan(name: str, tmp_path: Path) -> None:
+    summary = plan_job(EXAMPLES / name, tmp_path, preview=False)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    assert summary.n_setpoints == cols["t_s"].size and summary["slowdowns"] == []
+
+
+@pytest.mark.slow
+def test_cylinder_example_plans() -> None:
+    result = plan(EXAMPLES / "cylinder.toml")
+    assert result.program.n_setpoints >= 100_000
+    assert result.summary["n_layers"] == 100
+
+
+def test_cli_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "wall"
+    assert main(["plan", str(EXAMPLES / "wall.toml"), "-o", str(out), "--no-preview"]) == 0
+    assert (out / "program.csv").is_file() and (out / "summary.json").is_file()
+    assert "set-points" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text((EXAMPLES / "wall.toml").read_text() + "\nspeed = 3\n", encoding="utf-8")
+    assert main(["plan", str(bad), "-o", str(tmp_path / "bad")]) == 2
+    assert "unknown key 'speed'" in capsys.readouterr().err
