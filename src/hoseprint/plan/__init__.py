@@ -1,1 +1,14 @@
 """Planning: paths, G-code import, layers, timing, task-space IK and programs."""
+
+from hoseprint.plan.ik import DOWN_W, IKResult, TaskIK, WorkspaceError
+from hoseprint.plan.mount import Mount, MountError, mount_from_table
+
+__all__ = [
+    "DOWN_W",
+    "IKResult",
+    "Mount",
+    "MountError",
+    "TaskIK",
+    "WorkspaceError",
+    "mount_from_table",
+]

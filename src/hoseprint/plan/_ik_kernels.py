@@ -1,0 +1,322 @@
+"""Compiled kernel of the task-space IK (numba): the section chain and its Jacobian.
+
+numpy spends most of the time of a batched chain of 3×3 products in per-call overhead on
+tiny trailing axes; this kernel does the same arithmetic per sample in one compiled loop.
+The model-specific part (the planar end point of a section and its derivative) stays in the
+model's numpy methods and comes in as arrays, so the kernel serves every model.
+
+Frames and formulas are those of :func:`hoseprint.plan.ik.nozzle_jacobian`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def hose_chain(lengths, u, v, x, z, dx, dz, jac, sign):  # pragma: no cover - compiled
+    """Nozzle pose in B and its Jacobian wrt the bending vectors, for ``N`` samples.
+
+    Parameters
+    ----------
+    lengths
+        ``(K,)`` section lengths, m.
+    u, v
+        ``(N, K)`` bending vectors, rad.
+    x, z, dx, dz
+        ``(N, K)`` the model's planar end point ``(x, z) / L`` at ``theta = |(u, v)|`` and its
+        derivatives wrt ``theta``.
+    jac
+        Also fill the Jacobians (otherwise they are returned empty, ``(0, 3, 2K)``).
+    sign
+        ``(3,)`` factors on the rows of every output (``(1, -1, -1)`` gives them in W).
+
+    Returns
+    -------
+    p, n
+        ``(N, 3)`` nozzle position (m) and axis in B.
+    jp, jn
+        ``(N, 3, 2K)`` their derivatives wrt ``(u_1, v_1, ..., u_K, v_K)``.
+    """
+    n_s, k_s = u.shape
+    p = np.empty((n_s, 3))
+    nz = np.empty((n_s, 3))
+    if jac:
+        jp = np.empty((n_s, 3, 2 * k_s))
+        jn = np.empty((n_s, 3, 2 * k_s))
+    else:
+        jp = np.empty((0, 3, 2 * k_s))
+        jn = np.empty((0, 3, 2 * k_s))
+    r_pre = np.empty((k_s, 3, 3))
+    o_end = np.empty((k_s, 3))
+    cols = np.empty((k_s, 3, 4))
+    rk = np.empty((3, 3))
+    r = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    for i in range(n_s):
+        for a in range(3):
+            for b in range(3):
+                r[a, b] = 1.0 if a == b else 0.0
+        o0 = 0.0
+        o1 = 0.0
+        o2 = 0.0
+        for k in range(k_s):
+            uk = u[i, k]
+            vk = v[i, k]
+            th = math.hypot(uk, vk)
+            if th > 0.0:
+                c = uk / th
+                s = vk / th
+            else:
+                c = 1.0
+                s = 0.0
+            ct = math.cos(th)
+            st = math.sin(th)
+            length = lengths[k]
+            # Rz(phi) Ry(theta) Rz(-phi) (frames.section_rotation)
+            c1 = ct - 1.0
+            cs1 = c * s * c1
+            rk[0, 0] = 1.0 + c * c * c1
+            rk[0, 1] = cs1
+            rk[0, 2] = c * st
+            rk[1, 0] = cs1
+            rk[1, 1] = 1.0 + s * s * c1
+            rk[1, 2] = s * st
+            rk[2, 0] = -c * st
+            rk[2, 1] = -s * st
+            rk[2, 2] = ct
+            xl = x[i, k] * length
+            pl0 = xl * c
+            pl1 = xl * s
+            pl2 = z[i, k] * length
+            for a in range(3):
+                for b in range(3):
+                    r_pre[k, a, b] = r[a, b]
+            o0 += r[0, 0] * pl0 + r[0, 1] * pl1 + r[0, 2] * pl2
+            o1 += r[1, 0] * pl0 + r[1, 1] * pl1 + r[1, 2] * pl2
+            o2 += r[2, 0] * pl0 + r[2, 1] * pl1 + r[2, 2] * pl2
+            o_end[k, 0] = o0
+            o_end[k, 1] = o1
+            o_end[k, 2] = o2
+            for a in range(3):
+                for b in range(3):
+                    tmp[a, b] = r[a, 0] * rk[0, b] + r[a, 1] * rk[1, b] + r[a, 2] * rk[2, b]
+            for a in range(3):
+                for b in range(3):
+                    r[a, b] = tmp[a, b]
+            if jac:
+                ax = x[i, k] / th if th > 0.0 else dx[i, k]
+                half = 0.5 * th
+                if th < 0.1:
+                    t2 = th * th
+                    aa = 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0))
+                    bb = 1.0 / 6.0 + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 + t2 * (
+                        -1.0 / 362880.0 + t2 / 39916800.0)))
+                else:
+                    sh = math.sin(half) / half
+                    aa = 0.5 * sh * sh
+                    bb = (th - st) / (th * th * th)
+                dxk = dx[i, k]
+                dzk = dz[i, k]
+                dxa = dxk - ax
+                cols[k, 0, 0] = length * (dxk * c * c + ax * s * s)
+                cols[k, 1, 0] = length * dxa * c * s
+                cols[k, 2, 0] = length * dzk * c
+                cols[k, 0, 1] = length * dxa * c * s
+                cols[k, 1, 1] = length * (dxk * s * s + ax * c * c)
+                cols[k, 2, 1] = length * dzk * s
+                buv = bb * uk * vk
+                cols[k, 0, 2] = -buv
+                cols[k, 1, 2] = 1.0 - bb * vk * vk
+                cols[k, 2, 2] = -aa * vk
+                cols[k, 0, 3] = -1.0 + bb * uk * uk
+                cols[k, 1, 3] = buv
+                cols[k, 2, 3] = aa * uk
+        p[i, 0] = sign[0] * o0
+        p[i, 1] = sign[1] * o1
+        p[i, 2] = sign[2] * o2
+        n0 = r[0, 2]
+        n1 = r[1, 2]
+        n2 = r[2, 2]
+        nz[i, 0] = sign[0] * n0
+        nz[i, 1] = sign[1] * n1
+        nz[i, 2] = sign[2] * n2
+        if not jac:
+            continue
+        for k in range(k_s):
+            a0 = o0 - o_end[k, 0]
+            a1 = o1 - o_end[k, 1]
+            a2 = o2 - o_end[k, 2]
+            for j in range(2):
+                d0 = 0.0
+                d1 = 0.0
+                d2 = 0.0
+                w0 = 0.0
+                w1 = 0.0
+                w2 = 0.0
+                for b in range(3):
+                    d0 += r_pre[k, 0, b] * cols[k, b, j]
+                    d1 += r_pre[k, 1, b] * cols[k, b, j]
+                    d2 += r_pre[k, 2, b] * cols[k, b, j]
+                    w0 += r_pre[k, 0, b] * cols[k, b, 2 + j]
+                    w1 += r_pre[k, 1, b] * cols[k, b, 2 + j]
+                    w2 += r_pre[k, 2, b] * cols[k, b, 2 + j]
+                col = 2 * k + j
+                jp[i, 0, col] = sign[0] * (d0 + w1 * a2 - w2 * a1)
+                jp[i, 1, col] = sign[1] * (d1 + w2 * a0 - w0 * a2)
+                jp[i, 2, col] = sign[2] * (d2 + w0 * a1 - w1 * a0)
+                jn[i, 0, col] = sign[0] * (w1 * n2 - w2 * n1)
+                jn[i, 1, col] = sign[1] * (w2 * n0 - w0 * n2)
+                jn[i, 2, col] = sign[2] * (w0 * n1 - w1 * n0)
+    return p, nz, jp, jn
+
+
+@njit(cache=True, nogil=True)
+def _gauss(a, r, out):  # pragma: no cover - compiled
+    """Solve ``a x = r`` into ``out`` (``a``, ``r`` overwritten): Gaussian elimination with
+    partial pivoting; a pivot below ``1e-300`` is replaced by ``1e-300`` (never raises)."""
+    n = r.shape[0]
+    for col in range(n):
+        piv = col
+        big = abs(a[col, col])
+        for row in range(col + 1, n):
+            if abs(a[row, col]) > big:
+                big = abs(a[row, col])
+                piv = row
+        if piv != col:
+            for k in range(n):
+                t = a[col, k]
+                a[col, k] = a[piv, k]
+                a[piv, k] = t
+            t = r[col]
+            r[col] = r[piv]
+            r[piv] = t
+        if abs(a[col, col]) < 1e-300:
+            a[col, col] = 1e-300
+        inv = 1.0 / a[col, col]
+        for row in range(col + 1, n):
+            f = a[row, col] * inv
+            if f != 0.0:
+                for k in range(col + 1, n):
+                    a[row, k] -= f * a[col, k]
+                r[row] -= f * r[col]
+    for col in range(n - 1, -1, -1):
+        acc = r[col]
+        for k in range(col + 1, n):
+            acc -= a[col, k] * out[k]
+        out[col] = acc / a[col, col]
+
+
+@njit(cache=True, nogil=True)
+def solve_batched(m, b):  # pragma: no cover - compiled
+    """Solve ``m[i] x[i] = b[i]`` for ``(N, n, n)`` and ``(N, n)`` (see :func:`_gauss`)."""
+    n_s, n = b.shape
+    out = np.empty((n_s, n))
+    a = np.empty((n, n))
+    r = np.empty(n)
+    for i in range(n_s):
+        for j in range(n):
+            r[j] = b[i, j]
+            for k in range(n):
+                a[j, k] = m[i, j, k]
+        _gauss(a, r, out[i])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def normal_step(a, e, mu_rel):  # pragma: no cover - compiled
+    """Levenberg–Marquardt step ``(A^T A + mu I) dx = A^T e`` per sample,
+    ``mu = mu_rel (1 + trace A^T A)``; ``a`` is ``(N, m, n)``, ``e`` ``(N, m)``."""
+    n_s, m, n = a.shape
+    out = np.empty((n_s, n))
+    ata = np.empty((n, n))
+    atb = np.empty(n)
+    for i in range(n_s):
+        tr = 0.0
+        for j in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += a[i, r, j] * e[i, r]
+            atb[j] = acc
+            for k in range(j, n):
+                acc = 0.0
+                for r in range(m):
+                    acc += a[i, r, j] * a[i, r, k]
+                ata[j, k] = acc
+                ata[k, j] = acc
+            tr += ata[j, j]
+        mu = mu_rel * (1.0 + tr)
+        for j in range(n):
+            ata[j, j] += mu
+        _gauss(ata, atb, out[i])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _tangent_basis(n0, n1, n2):  # pragma: no cover - compiled
+    """Duff et al. (JCGT 6(1), 2017): two unit vectors completing unit ``n``."""
+    sgn = 1.0 if n2 >= 0.0 else -1.0
+    a = -1.0 / (sgn + n2)
+    b = n0 * n1 * a
+    return (1.0 + sgn * n0 * n0 * a, sgn * b, -sgn * n0), (b, sgn + n1 * n1 * a, -n1)
+
+
+@njit(cache=True, nogil=True)
+def task_residuals(p_w, n_w, pos, dirn, with_dir):  # pragma: no cover - compiled
+    """Position error norm (m) and axis angle error (rad, 0 without a direction), ``(N,)``."""
+    n_s = p_w.shape[0]
+    pos_res = np.empty(n_s)
+    ang = np.zeros(n_s)
+    for i in range(n_s):
+        e0 = pos[i, 0] - p_w[i, 0]
+        e1 = pos[i, 1] - p_w[i, 1]
+        e2 = pos[i, 2] - p_w[i, 2]
+        pos_res[i] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if with_dir:
+            a0, a1, a2 = n_w[i, 0], n_w[i, 1], n_w[i, 2]
+            b0, b1, b2 = dirn[i, 0], dirn[i, 1], dirn[i, 2]
+            c0 = a1 * b2 - a2 * b1
+            c1 = a2 * b0 - a0 * b2
+            c2 = a0 * b1 - a1 * b0
+            ang[i] = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), a0 * b0 + a1 * b1 + a2 * b2)
+    return pos_res, ang
+
+
+@njit(cache=True, nogil=True)
+def task_system(p_w, n_w, jp, jn, pos, dirn, selection, w, with_dir):  # pragma: no cover
+    """Linearised task ``A dx = e`` per sample, with the residual norms.
+
+    Rows: the 3 position errors (m), then (with a direction) ``w`` times the geodesic axis
+    error in the tangent plane of the current axis ``n``: ``E_n^T n_t angle / sin(angle)``
+    (``E_n`` from :func:`_tangent_basis`). Columns: the bending vectors, then the mount
+    coordinates (``selection`` ``(3, n_dof)``).
+    """
+    n_s = p_w.shape[0]
+    ny = jp.shape[2]
+    nq = selection.shape[1]
+    m = 5 if with_dir else 3
+    a_mat = np.zeros((n_s, m, ny + nq))
+    e = np.empty((n_s, m))
+    pos_res, ang = task_residuals(p_w, n_w, pos, dirn, with_dir)
+    for i in range(n_s):
+        for r in range(3):
+            e[i, r] = pos[i, r] - p_w[i, r]
+            for j in range(ny):
+                a_mat[i, r, j] = jp[i, r, j]
+            for j in range(nq):
+                a_mat[i, r, ny + j] = selection[r, j]
+        if not with_dir:
+            continue
+        t1, t2 = _tangent_basis(n_w[i, 0], n_w[i, 1], n_w[i, 2])
+        a = ang[i]
+        sinc = math.sin(a) / a if a > 1e-8 else 1.0 - a * a / 6.0
+        gain = w / max(sinc, 1e-12)
+        e[i, 3] = gain * (t1[0] * dirn[i, 0] + t1[1] * dirn[i, 1] + t1[2] * dirn[i, 2])
+        e[i, 4] = gain * (t2[0] * dirn[i, 0] + t2[1] * dirn[i, 1] + t2[2] * dirn[i, 2])
+        for j in range(ny):
+            a_mat[i, 3, j] = w * (t1[0] * jn[i, 0, j] + t1[1] * jn[i, 1, j] + t1[2] * jn[i, 2, j])
+            a_mat[i, 4, j] = w * (t2[0] * jn[i, 0, j] + t2[1] * jn[i, 1, j] + t2[2] * jn[i, 2, j])
+    return a_mat, e, pos_res, ang
