@@ -262,15 +262,37 @@ def test_gcode_offset_scale_and_centre() -> None:
     np.testing.assert_allclose(centred.points_w[-1], [0.01, 0.005, 0.001])
 
 
-def test_gcode_arcs_and_inches_toolpath() -> None:
+def _printed_length(tp) -> float:
+    seg = np.linalg.norm(np.diff(tp.points_w, axis=0), axis=1)
+    return float(seg[tp.printing].sum())
+
+
+def test_gcode_inch_relative_square_equals_the_mm_absolute_one() -> None:
+    kw = {"print_speed_mps": 0.05, "travel_speed_mps": 0.05, "step_m": 0.002}
+    mm = gcode_toolpath(read_gcode(GCODE / "square_abs_mm.gcode"), **kw)
+    inch = gcode_toolpath(read_gcode(GCODE / "square_rel_inch.gcode"), scale=1 / 25.4, **kw)
+    assert _printed_length(mm) == pytest.approx(0.080)  # 4 x 20 mm
+    np.testing.assert_allclose(inch.points_w, mm.points_w, atol=1e-12)
+    np.testing.assert_array_equal(inch.printing, mm.printing)
+    np.testing.assert_array_equal(inch.stop, mm.stop)
+    # the square's corners (90 degrees > 30) are stops: (30,10), (30,30), (10,30) mm
+    for corner in ([0.03, 0.01, 0.001], [0.03, 0.03, 0.001], [0.01, 0.03, 0.001]):
+        hit = np.flatnonzero(np.all(np.isclose(mm.points_w, corner, atol=1e-12), axis=1))
+        assert hit.size and mm.stop[hit].all()
+
+
+def test_gcode_arcs_toolpath_length_by_hand() -> None:
     tp = gcode_toolpath(read_gcode(GCODE / "arcs.gcode"), print_speed_mps=0.05,
                         travel_speed_mps=0.05, step_m=0.005)
-    assert tp.printing.any()
-    inch = gcode_toolpath(read_gcode(GCODE / "square_rel_inch.gcode"), print_speed_mps=0.05,
-                          travel_speed_mps=0.05, step_m=0.005)
-    mm = gcode_toolpath(read_gcode(GCODE / "square_abs_mm.gcode"), print_speed_mps=0.05,
-                        travel_speed_mps=0.05, step_m=0.005)
-    assert inch.printing.any() and mm.printing.any()
+    # (radius, sweep) of: quarter r10, quarter r10, half r10, 60 deg r20, 300 deg r20, full r10
+    arcs = [(10, math.pi / 2), (10, math.pi / 2), (10, math.pi), (20, math.pi / 3),
+            (20, 5 * math.pi / 3), (10, 2 * math.pi)]
+    length = sum(r * a for r, a in arcs) * 1e-3
+    # chords within 0.1 mm of the arc span at most 2 acos(1 - 0.1 / r): length ratio sin(x)/x
+    low = sum(r * a * math.sin(math.acos(1 - 0.1 / r)) / math.acos(1 - 0.1 / r)
+              for r, a in arcs) * 1e-3
+    assert low <= _printed_length(tp) < length
+    np.testing.assert_allclose(tp.layer_z_m, [0.0005])
 
 
 def test_gcode_without_printing_is_refused() -> None:

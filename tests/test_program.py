@@ -295,6 +295,46 @@ def test_slicer_gcode_plans_as_it_is(tmp_path: Path) -> None:
     assert set(np.unique(cols["layer"][pr])) == {0.0, 1.0}
 
 
+def test_gcode_fixtures_plan_alike_in_inches_and_mm(tmp_path: Path) -> None:
+    progs = []
+    for name, scale in (("square_abs_mm.gcode", 1.0), ("square_rel_inch.gcode", 1 / 25.4)):
+        out = tmp_path / name
+        plan_job(_job({"kind": "gcode", "file": str(GCODE / name), "scale": scale}), out,
+                 preview=False)
+        progs.append(_read_csv(out / "program.csv")[1])
+    _check_rows(progs[0], Robot.prototype())
+    for col in ("nozzle_x_m", "nozzle_y_m", "nozzle_z_m", "l_4_m", "printing", "flow_lpm"):
+        np.testing.assert_allclose(progs[1][col], progs[0][col], atol=1e-9)
+    pr = progs[0]["printing"] == 1
+    nozzle = np.column_stack([progs[0][f"nozzle_{a}_m"] for a in "xyz"])
+    printed = np.linalg.norm(np.diff(nozzle, axis=0), axis=1)[pr[1:] & pr[:-1]].sum()
+    assert printed == pytest.approx(0.080, abs=1e-4)  # the 20 mm square
+
+
+def test_arcs_fixture_plans_on_its_circles(tmp_path: Path) -> None:
+    plan_job(_job({"kind": "gcode", "file": str(GCODE / "arcs.gcode")}), tmp_path,
+             preview=False)
+    _, cols = _read_csv(tmp_path / "program.csv")
+    _check_rows(cols, Robot.prototype())
+    xy = np.column_stack([cols["nozzle_x_m"], cols["nozzle_y_m"]])[cols["printing"] == 1] * 1e3
+    # the fixture's arcs (mm): centres worked out from I/J, or from R and the chord
+    h = math.sqrt(20**2 - 10**2)  # R = 20 over a 20 mm chord: centre 17.32 mm off its middle
+    circles = [((0, 0), 10), ((0, 20), 10), ((-20, 20), 10), ((-30 + h, 30), 20),
+               ((-30 + h, 50), 20), ((-20, 60), 10)]
+    off = np.min([np.abs(np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) - r)
+                  for (cx, cy), r in circles], axis=0)
+    assert off.max() < 0.1 + 0.01  # chord tolerance 0.1 mm, IK interpolation 10 um
+
+
+def test_malformed_gcode_names_the_line(tmp_path: Path) -> None:
+    from hoseprint.plan.gcode import GcodeError
+
+    bad = tmp_path / "bad.gcode"
+    bad.write_text("G21\nG90\nG1 X10 Y10 E1\nG1 X20 Q5 E2\n", encoding="utf-8")
+    with pytest.raises(GcodeError, match="line 4"):
+        plan(_job({"kind": "gcode", "file": str(bad)}))
+
+
 def test_flow_given_instead_of_speed(tmp_path: Path) -> None:
     area = (0.06 - H) * H + math.pi * H * H / 4  # stadium: rectangle + two half discs
     job = job_from_dict({
@@ -406,7 +446,6 @@ def test_examples_plan(name: str, tmp_path: Path) -> None:
     assert summary.n_setpoints == cols["t_s"].size and summary["slowdowns"] == []
 
 
-@pytest.mark.slow
 def test_cylinder_example_plans() -> None:
     result = plan(EXAMPLES / "cylinder.toml")
     assert result.program.n_setpoints >= 100_000

@@ -461,7 +461,8 @@ def _toolpath(job: Job, kin: KinematicModel, ik: TaskIK) -> tuple[Toolpath, list
         )
         return tp, notes + list(tp.notes)
     spec = job.layers
-    assert spec is not None  # validated by the job loader: only G-code jobs have no [layers]
+    if spec is None:
+        raise JobError(f"{job.source}: missing table [layers] (needed by kind {job.path.kind!r})")
     if job.path.kind == "shape-sweep":
         sweep = shape_sweep(
             kin.robot.n_sections,
@@ -562,8 +563,10 @@ def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None) -> IKResult:
 
 
 def _split(tp: Toolpath, points: F64, mask: NDArray[np.bool_]) -> tuple[Toolpath, F64]:
-    """Insert the midpoint of every segment where ``mask``; returns the toolpath and the new
-    points' indices are those where the returned ``is_new`` is True."""
+    """Insert the midpoint of every segment where ``mask``.
+
+    Returns the refined toolpath and ``is_new`` ``(N',)``: True at the inserted points.
+    """
     seg = np.flatnonzero(mask)
     mid = 0.5 * (points[seg] + points[seg + 1])
     new_points = np.insert(points, seg + 1, mid, axis=0)
