@@ -211,22 +211,6 @@ def _gauss(a, r, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def solve_batched(m, b):  # pragma: no cover - compiled
-    """Solve ``m[i] x[i] = b[i]`` for ``(N, n, n)`` and ``(N, n)`` (see :func:`_gauss`)."""
-    n_s, n = b.shape
-    out = np.empty((n_s, n))
-    a = np.empty((n, n))
-    r = np.empty(n)
-    for i in range(n_s):
-        for j in range(n):
-            r[j] = b[i, j]
-            for k in range(n):
-                a[j, k] = m[i, j, k]
-        _gauss(a, r, out[i])
-    return out
-
-
-@njit(cache=True, nogil=True)
 def normal_step(a, e, mu_rel):  # pragma: no cover - compiled
     """Levenberg–Marquardt step ``(A^T A + mu I) dx = A^T e`` per sample,
     ``mu = mu_rel (1 + trace A^T A)``; ``a`` is ``(N, m, n)``, ``e`` ``(N, m)``."""
@@ -320,3 +304,82 @@ def task_system(p_w, n_w, jp, jn, pos, dirn, selection, w, with_dir):  # pragma:
             a_mat[i, 3, j] = w * (t1[0] * jn[i, 0, j] + t1[1] * jn[i, 1, j] + t1[2] * jn[i, 2, j])
             a_mat[i, 4, j] = w * (t2[0] * jn[i, 0, j] + t2[1] * jn[i, 1, j] + t2[2] * jn[i, 2, j])
     return a_mat, e, pos_res, ang
+
+
+@njit(cache=True, nogil=True)
+def kkt_step(a, e, grad, hess, reg, delta):  # pragma: no cover - compiled
+    """One SQP step per sample: the KKT system of the objective's quadratic model under the
+    linearised constraints, and the minimum-norm step onto those constraints.
+
+    Solves ``[[H + reg I, A^T], [A, -delta I]] [dx; nu] = [-grad; e]`` and
+    ``feas = A^T (A A^T + delta' I)^-1 e`` with ``delta' = delta (1 + trace A A^T)``.
+
+    Parameters
+    ----------
+    a
+        ``(N, m, n)`` constraint Jacobians.
+    e
+        ``(N, m)`` constraint errors (target minus reached).
+    grad
+        ``(N, n)`` objective gradients.
+    hess
+        ``(N, n, n)`` or ``(1, n, n)`` (shared) objective Hessians.
+    reg
+        ``(N,)`` damping added to the Hessian's diagonal.
+    delta
+        Regularisation of the constraint block (keeps a rank-deficient ``A`` solvable).
+
+    Returns
+    -------
+    step, nu, feas
+        ``(N, n)``, ``(N, m)`` and ``(N, n)``.
+    """
+    n_s, m, n = a.shape
+    shared = hess.shape[0] == 1
+    size = n + m
+    kkt = np.empty((size, size))
+    rhs = np.empty(size)
+    sol = np.empty(size)
+    aat = np.empty((m, m))
+    rm = np.empty(m)
+    ym = np.empty(m)
+    step = np.empty((n_s, n))
+    nu = np.empty((n_s, m))
+    feas = np.empty((n_s, n))
+    for i in range(n_s):
+        h = 0 if shared else i
+        for j in range(n):
+            for k in range(n):
+                kkt[j, k] = hess[h, j, k]
+            kkt[j, j] += reg[i]
+            rhs[j] = -grad[i, j]
+        for r in range(m):
+            for k in range(n):
+                kkt[n + r, k] = a[i, r, k]
+                kkt[k, n + r] = a[i, r, k]
+            for k in range(m):
+                kkt[n + r, n + k] = 0.0
+            kkt[n + r, n + r] = -delta
+            rhs[n + r] = e[i, r]
+        tr = 0.0
+        for r in range(m):
+            for c in range(m):
+                acc = 0.0
+                for k in range(n):
+                    acc += a[i, r, k] * a[i, c, k]
+                aat[r, c] = acc
+            tr += aat[r, r]
+            rm[r] = e[i, r]
+        for r in range(m):
+            aat[r, r] += delta * (1.0 + tr)
+        _gauss(kkt, rhs, sol)
+        _gauss(aat, rm, ym)
+        for j in range(n):
+            step[i, j] = sol[j]
+            acc = 0.0
+            for r in range(m):
+                acc += a[i, r, j] * ym[r]
+            feas[i, j] = acc
+        for r in range(m):
+            nu[i, r] = sol[n + r]
+    return step, nu, feas

@@ -55,8 +55,8 @@ from numpy.typing import ArrayLike, NDArray
 from hoseprint.models.base import KinematicModel, check_shape
 from hoseprint.plan._ik_kernels import (
     hose_chain,
+    kkt_step,
     normal_step,
-    solve_batched,
     task_residuals,
     task_system,
 )
@@ -586,32 +586,42 @@ class TaskIK:
                               dirn is not None)
 
     def _objective(
-        self, y: F64, st: _State, free_direction: bool
+        self, y: F64, st: _State, free_direction: bool, derivatives: bool = True
     ) -> tuple[F64, F64, F64]:
         """Secondary objective value ``(N,)``, gradient ``(N, n)`` and (Gauss–Newton) Hessian
-        ``(N, n, n)`` wrt the unknowns."""
+        wrt the unknowns: ``(1, n, n)`` where it is the same for every sample (least bending,
+        travel margin), else ``(N, n, n)``. Without ``derivatives`` only the value is
+        computed (the others are empty)."""
         n = y.shape[0]
-        yf = y.reshape(n, self._ny)
-        grad = np.zeros((n, self.n_variables))
-        hess = np.zeros((n, self.n_variables, self.n_variables))
+        nv = self.n_variables
         ny = self._ny
+        yf = y.reshape(n, ny)
+        vertical = self.secondary == "vertical" and free_direction
         if self.secondary == "travel-margin":
             r = (yf @ self._dl - self._travel_centre) / self._travel_half
             value = np.sum(r * r, axis=-1)
-            grad[:, :ny] = 2.0 * (r / self._travel_half) @ self._dl.T
-            hess[:, :ny, :ny] = 2.0 * (self._dl / self._travel_half**2) @ self._dl.T
-            return value, grad, hess
-        if self.secondary == "vertical" and free_direction:
+        elif vertical:
             d = st.n_w - DOWN_W
+            value = np.sum(d * d, axis=-1) + _VERTICAL_TIE_BREAK * np.sum(yf * yf, axis=-1)
+        else:
+            value = np.sum(yf * yf, axis=-1)
+        if not derivatives:
+            return value, np.empty((0, nv)), np.empty((0, nv, nv))
+        grad = np.zeros((n, nv))
+        if self.secondary == "travel-margin":
+            hess = np.zeros((1, nv, nv))
+            grad[:, :ny] = 2.0 * (r / self._travel_half) @ self._dl.T
+            hess[0, :ny, :ny] = 2.0 * (self._dl / self._travel_half**2) @ self._dl.T
+        elif vertical:
             eps = _VERTICAL_TIE_BREAK
-            value = np.sum(d * d, axis=-1) + eps * np.sum(yf * yf, axis=-1)
-            grad[:, :ny] = 2.0 * np.einsum("ni,nij->nj", d, st.jn) + 2.0 * eps * yf
-            hess[:, :ny, :ny] = 2.0 * np.einsum("nij,nik->njk", st.jn, st.jn)
+            hess = np.zeros((n, nv, nv))
+            grad[:, :ny] = 2.0 * np.matmul(d[:, None, :], st.jn)[:, 0, :] + 2.0 * eps * yf
+            hess[:, :ny, :ny] = 2.0 * np.matmul(np.swapaxes(st.jn, 1, 2), st.jn)
             hess[:, :ny, :ny] += 2.0 * eps * np.eye(ny)
-            return value, grad, hess
-        value = np.sum(yf * yf, axis=-1)
-        grad[:, :ny] = 2.0 * yf
-        hess[:, :ny, :ny] = 2.0 * np.eye(ny)
+        else:
+            hess = np.zeros((1, nv, nv))
+            grad[:, :ny] = 2.0 * yf
+            hess[0, :ny, :ny] = 2.0 * np.eye(ny)
         return value, grad, hess
 
     def _lagrangian_hessian(self, y: F64, nu_p: F64) -> F64:
@@ -681,32 +691,18 @@ class TaskIK:
                     # Newton on the KKT conditions: add the position constraints' curvature
                     exact = newton[idx] & (task_norm <= near) & (iterations[idx] > 0)
                     if exact.any():
+                        hess = np.repeat(hess, idx.size, axis=0) if hess.shape[0] == 1 else hess
                         hess[exact, :ny, :ny] = self._lagrangian_hessian(
-                            y[idx[exact]], nu[idx[exact], :3]
+                            ysub[exact], nu[idx[exact], :3]
                         )
-                kkt = np.zeros((idx.size, nv + m, nv + m))
                 scale = 1.0 + np.abs(hess).max(axis=(1, 2))
                 reg = (1e-12 + damp[idx]) * scale
-                kkt[:, :nv, :nv] = hess + reg[:, None, None] * np.eye(nv)
-                kkt[:, :nv, nv:] = np.swapaxes(a_mat, 1, 2)
-                kkt[:, nv:, :nv] = a_mat
-                kkt[:, nv:, nv:] = -1e-14 * np.eye(m)
-                rhs = np.concatenate([-grad, e], axis=1)
-                sol = solve_batched(kkt, rhs)
-                step = sol[:, :nv]
-                nu_new = sol[:, nv:]
+                # Newton/SQP step, multipliers, and the minimum-norm step onto the linearised
+                # constraints; the rest of the step moves along them and is capped apart
+                step, nu_new, feas = kkt_step(a_mat, e, grad, hess, reg, 1e-14)
+                along = step - feas
             else:
                 step = normal_step(a_mat, e, 1e-12)
-            if redundant:
-                # split off the minimum-norm step onto the linearised constraints; the rest
-                # moves along them (the objective) and is capped on its own below
-                at = np.swapaxes(a_mat, 1, 2)
-                aat = np.matmul(a_mat, at)
-                aat += (1e-14 * (1.0 + np.trace(aat, axis1=1, axis2=2)))[:, None, None] * (
-                    np.eye(m)
-                )
-                feas = np.matmul(at, solve_batched(aat, e)[..., None])[..., 0]
-                along = step - feas
             dy = step[:, :ny]
             dq = step[:, ny:]
             step_y = np.abs(dy).max(axis=1, initial=0.0)
@@ -760,7 +756,7 @@ class TaskIK:
             norm_t = np.sqrt(pos_t**2 + (w * ang_t) ** 2)
             norm_c = task_norm[keep]
             if redundant:
-                val_t, _, _ = self._objective(y_try, st_try, free_direction)
+                val_t, _, _ = self._objective(y_try, st_try, free_direction, False)
                 val_c = value[keep]
                 accept = (
                     (norm_t < (1.0 - 1e-4) * norm_c)
