@@ -426,6 +426,13 @@ def test_pump_range_is_checked() -> None:
         plan(job)
 
 
+def test_gcode_feeds_are_checked_against_the_pump() -> None:
+    path = {"kind": "gcode", "file": str(GCODE / "square_abs_mm.gcode"), "use_feed": True}
+    # F1200 mm/min = 0.02 m/s on the printing moves: 0.02 * 0.05 * 0.015 * 60000 = 0.9 L/min
+    with pytest.raises(ValueError, match=r"flow_lpm 0\.9\d* is outside the pump's range"):
+        plan(_job(path))
+
+
 def test_open_time(tmp_path: Path) -> None:
     path = {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2}
     layers = {"count": 2, "height_m": H}

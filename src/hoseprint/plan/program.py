@@ -780,6 +780,14 @@ def plan(job: Job | str | Path) -> Plan:
     kin = model(job.model, job.robot)
     ik = TaskIK(kin, job.mount, secondary=job.ik.secondary)
     tp, notes = _toolpath(job, kin, ik)
+    if tp.printing.any():  # per-segment speeds (G-code feeds with use_feed) each need a flow
+        requested = np.unique(tp.speed_mps[tp.printing]) * proc.bead.area_m2 * LPM_PER_M3S
+        try:
+            job.pump.check_flow(requested)
+        except ValueError as exc:
+            raise ValueError(
+                f"{job.source}: a printing move's requested speed x bead area: {exc}"
+            ) from None
     ik_info: dict[str, Any] = {}
     if tp.is_task_space:
         tp, shapes, plats, ik_info = _solve_task(job, tp, ik)

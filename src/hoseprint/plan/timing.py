@@ -584,15 +584,22 @@ def plan_timing(
         if not (bad_s.any() or bad_a.any()):
             break
         if iteration == opt.max_iterations:
-            k = int(np.flatnonzero(bad_s)[0] + 1) if bad_s.any() else int(np.flatnonzero(bad_a)[0])
+            if bad_s.any():
+                k = int(np.flatnonzero(bad_s)[0])
+                ch = int(np.argmax(sp[k] / vmax))
+                what, value, allowed, k = "speed", float(sp[k, ch]), float(vmax[ch]), k + 1
+            else:
+                k = int(np.flatnonzero(bad_a)[0])
+                ch = int(np.argmax(ac[k] / amax))
+                what, value, allowed = "acceleration", float(ac[k, ch]), float(amax[ch])
             raise LimitError(
                 f"could not bring the plan within the {limits.kind} limits of {limits.source} "
-                f"after {opt.max_iterations} rounds (first violation at set-point {k}, "
-                f"t = {t[k]:.3f} s)",
-                limit=f"{limits.kind} speed" if bad_s.any() else f"{limits.kind} acceleration",
-                channel="?",
-                value=float("nan"),
-                allowed=float("nan"),
+                f"after {opt.max_iterations} rounds: {limits.kind} {what} {value:.6g} on "
+                f"{limits.names[ch]} at set-point {k} (t = {t[k]:.3f} s) exceeds {allowed:.6g}",
+                limit=f"{limits.kind} {what}",
+                channel=limits.names[ch],
+                value=value,
+                allowed=allowed,
                 setpoint=k,
                 t_s=float(t[k]),
             )
