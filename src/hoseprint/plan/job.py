@@ -459,10 +459,11 @@ def _material(data: Any, source: str) -> MaterialSpec:
     except ValueError as exc:
         raise JobError(f"{t.where}: {exc}") from None
     open_time = t.number("open_time_s", 1200.0, positive=True)
+    waste = t.number("waste_fraction", 0.1, nonneg=True)
     return MaterialSpec(
         preset=preset,
         mix=mix,
-        waste_fraction=float(t.number("waste_fraction", 0.1, nonneg=True)),  # type: ignore[arg-type]
+        waste_fraction=float(waste),  # type: ignore[arg-type]
         open_time_s=open_time,
         strict_open_time=t.boolean("strict_open_time", False),
     )
@@ -470,13 +471,14 @@ def _material(data: Any, source: str) -> MaterialSpec:
 
 def _pump(data: Any, source: str) -> Pump:
     t = _Table(source, "pump", data, _PUMP_KEYS)
-    default = Pump()
+    d = Pump()
+    values = {
+        "min_flow_lpm": t.number("min_flow_lpm", d.min_flow_lpm, nonneg=True),
+        "max_flow_lpm": t.number("max_flow_lpm", d.max_flow_lpm, positive=True),
+        "max_pressure_bar": t.number("max_pressure_bar", d.max_pressure_bar, positive=True),
+    }
     try:
-        return Pump(
-            min_flow_lpm=t.number("min_flow_lpm", default.min_flow_lpm, nonneg=True),  # type: ignore[arg-type]
-            max_flow_lpm=t.number("max_flow_lpm", default.max_flow_lpm, positive=True),  # type: ignore[arg-type]
-            max_pressure_bar=t.number("max_pressure_bar", default.max_pressure_bar, positive=True),  # type: ignore[arg-type]
-        )
+        return Pump(**values)  # type: ignore[arg-type]
     except ValueError as exc:
         raise JobError(f"{t.where}: {exc}") from None
 
@@ -484,10 +486,12 @@ def _pump(data: Any, source: str) -> Pump:
 def _ik(data: Any, source: str) -> IKSpec:
     t = _Table(source, "ik", data, _IK_KEYS)
     d = IKSpec()
+    step = t.number("step_m", d.step_m, positive=True)
+    deviation = t.number("max_deviation_m", d.max_deviation_m, positive=True)
     return IKSpec(
         secondary=t.string("secondary", d.secondary, choices=_SECONDARY),
-        step_m=float(t.number("step_m", d.step_m, positive=True)),  # type: ignore[arg-type]
-        max_deviation_m=float(t.number("max_deviation_m", d.max_deviation_m, positive=True)),  # type: ignore[arg-type]
+        step_m=float(step),  # type: ignore[arg-type]
+        max_deviation_m=float(deviation),  # type: ignore[arg-type]
     )
 
 
