@@ -83,10 +83,22 @@ SPECIAL = [
 ]
 
 
-@pytest.mark.parametrize("name", MODELS)
+def calibrated_robot() -> hp.Robot:
+    """The prototype with calibrated-model parameters (curvature ~ s^0.6 and s^2.4)."""
+    proto = hp.Robot.prototype()
+    s1, s2 = proto.sections
+    return replace(proto, sections=(
+        replace(s1, curvature_exponent=0.6, actuator_gain=1.3, effective_offset_m=0.05),
+        replace(s2, curvature_exponent=2.4),
+    ))
+
+
+@pytest.mark.parametrize("name", [*MODELS, "calibrated-fit"])
 @pytest.mark.parametrize("case", range(len(SPECIAL) + 3))
 def test_jacobian_matches_central_differences(name, case):
-    kin = hp.model(name)
+    kin = hp.model("calibrated", calibrated_robot()) if name == "calibrated-fit" else (
+        hp.model(name)
+    )
     rng = np.random.default_rng(case)
     bend = SPECIAL[case] if case < len(SPECIAL) else rng.normal(0.0, 0.8, (2, 2))
     ik = TaskIK(kin, GantryMount((-9, 9), (-9, 9), (-9, 9)))
@@ -147,11 +159,13 @@ def test_bending_coordinates_round_trip():
 
 
 # -- reaching targets ----------------------------------------------------------------------
-@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("name", [*MODELS, "calibrated-fit"])
 @pytest.mark.parametrize("kind", ["fixed", "vertical-axis", "gantry", "cable"])
 @pytest.mark.parametrize("with_direction", [True, False])
 def test_solution_reaches_the_target(name, kind, with_direction):
-    kin = hp.model(name)
+    kin = hp.model("calibrated", calibrated_robot()) if name == "calibrated-fit" else (
+        hp.model(name)
+    )
     mount = mounts()[kind]
     ik = TaskIK(kin, mount)
     rng = np.random.default_rng(7)
@@ -518,3 +532,12 @@ def test_fixed_mount_raises_the_nozzle_from_the_straight_start(name):
     p, _ = ref_forward(kin, res.shape, res.platform_m)
     np.testing.assert_allclose(p, [0.0, 0.0, 0.7], atol=1e-9)
     assert (res.shape[:, 0] > 0.1).all()
+
+
+def test_empty_batches_keep_their_shape():
+    ik = TaskIK(hp.model("euler"), mounts()["cable"])
+    res = ik.solve(np.zeros((2, 0, 3)), DOWN_W)
+    assert res.shape.shape == (2, 0, 2, 2) and res.axes.shape == (2, 0, 4)
+    assert res.converged.shape == (2, 0)
+    res = TaskIK(hp.model("euler"), mounts()["fixed"]).solve(np.zeros((0, 3)))
+    assert res.axes.shape == (0, 0) and res.tendon_lengths_m.shape == (0, 6)

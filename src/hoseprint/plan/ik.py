@@ -38,11 +38,14 @@ derivative of the end point (from the model's :meth:`planar_tip` and
 :meth:`planar_tip_derivative`) and the left Jacobian of the section rotation ``exp([w]x)``,
 ``w = (-v, u, 0)`` (which is ``Rz(phi) Ry(theta) Rz(-phi)`` of DESIGN.md §2). The direction
 is matched in the tangent plane of the current nozzle axis (2 rows, the geodesic error). All
-targets are solved at once: damped Gauss–Newton (Levenberg–Marquardt) where the mount has no
-more unknowns than constraints, a sequential-quadratic-programming step (the KKT system of
-the secondary objective's quadratic model under the linearised constraints) where it has
-more, a per-sample step length that halves on a rejected step, and no Python loop over
-samples.
+targets are solved at once, each with its own step length and damping: Levenberg–Marquardt
+where the mount has no more unknowns than constraints; where it has more, a
+sequential-quadratic-programming step (the KKT system of the secondary objective's quadratic
+model under the linearised constraints, with Levenberg damping of the objective's part as a
+trust region), switching for position-only targets near a solution to Newton on the KKT
+conditions (the position constraints' curvature from forward differences of the analytic
+gradient). The per-sample arithmetic is compiled (:mod:`hoseprint.plan._ik_kernels`); there
+is no Python loop over samples. Details and measurements: ``docs/planning.md``.
 """
 
 from __future__ import annotations
@@ -832,11 +835,12 @@ class TaskIK:
         travel_bad = (travel < drive.travel_min_m) | (travel > drive.travel_max_m)
         platform_bad = self.mount.outside(plat)
         within = ~(travel_bad.any(axis=-1) | platform_bad)
+        axes = self.mount.axes(plat)
         result = IKResult(
             shape=shape.reshape(batch + (self._k, 2)),
             platform_m=plat.reshape(batch + (3,)),
-            axes=self.mount.axes(plat).reshape(batch + (-1,)),
-            tendon_lengths_m=lengths.reshape(batch + (-1,)),
+            axes=axes.reshape(batch + axes.shape[-1:]),
+            tendon_lengths_m=lengths.reshape(batch + lengths.shape[-1:]),
             position_w=p_w.reshape(batch + (3,)),
             direction_w=n_w.reshape(batch + (3,)),
             converged=(converged & reached).reshape(batch),
