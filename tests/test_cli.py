@@ -78,3 +78,17 @@ def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
     np.testing.assert_allclose(fig6["constant"]["nozzle_position_m"], expected, atol=1e-12)
     for name in ("fig6_distal_bend", "fig7_both_sections"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    # the planned print: every row's tendon lengths are eqs. (14)-(19) of its shape columns
+    import csv
+
+    with (tmp_path / "print_cylinder" / "program.csv").open() as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    assert len(rows) > 10_000
+    beta = np.deg2rad([0, 120, 240, 60, 180, 300])
+    for row in rows[::997]:
+        tp, pp, td, pd = (float(row[k]) for k in ("theta_1_rad", "phi_1_rad", "theta_2_rad",
+                                                    "phi_2_rad"))
+        expected = 0.7 - 2 * tp * D * np.cos(beta - pp)
+        expected[3:] += 0.7 - 2 * td * D * np.cos(beta[3:] - pd)
+        got = [float(row[f"l_{i}_m"]) for i in range(1, 7)]
+        np.testing.assert_allclose(got, expected, atol=2e-9)

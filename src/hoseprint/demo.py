@@ -1,7 +1,11 @@
 """The main job on the embedded prototype (``hoseprint demo`` / ``make demo``).
 
-For now: constant curvature vs the paper's Euler-curve model on the paper's two validation
-experiments (Fig. 6 and Fig. 7), with tables, tip poses and backbone figures in ``out/demo``.
+1. Constant curvature vs the paper's Euler-curve model on the paper's two validation
+   experiments (Fig. 6 and Fig. 7): tables, tip poses and backbone figures.
+2. Two prints planned end to end into timed programs of tendon set-points: the paper's
+   shape-space sweep (its printing experiment) and a cylinder under a vertical axis.
+
+Everything lands in ``out/demo`` (or the folder given).
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +28,34 @@ PAPER_EXPERIMENTS: dict[str, np.ndarray] = {
     "fig6_distal_bend": np.array([[0.0, 0.0], [np.pi / 2, np.pi / 3]]),
     # Fig. 7: both sections at pi/2, proximal in phi = 0, distal in phi = pi (an S-bend)
     "fig7_both_sections": np.array([[np.pi / 2, 0.0], [np.pi / 2, np.pi]]),
+}
+
+
+#: The prints the demo plans (job tables as in a job file; see docs/planning.md).
+DEMO_JOBS: dict[str, dict[str, Any]] = {
+    "print_paper_sweep": {
+        "name": "paper shape-space sweep",
+        "robot": "prototype",
+        "model": "euler",
+        "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.6], "z_range_m": [1.0, 2.5]},
+        "path": {"kind": "shape-sweep", "theta_rad": float(np.pi / 2), "section": 2,
+                 "phi_start_rad": 0.0, "phi_end_rad": float(2 * np.pi), "step_deg": 0.5},
+        "layers": {"count": 5, "height_m": 0.015},
+        "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
+                    "rate_hz": 50},
+        "material": {"preset": "paper", "open_time_s": 1200},
+    },
+    "print_cylinder": {
+        "name": "cylinder, 20 layers",
+        "robot": "prototype",
+        "model": "euler",
+        "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 2.0], "z_range_m": [1.2, 3.5]},
+        "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+        "layers": {"count": 20, "height_m": 0.015},
+        "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
+                    "rate_hz": 50},
+        "material": {"preset": "paper", "open_time_s": 1200},
+    },
 }
 
 
@@ -42,5 +75,13 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
         (out_dir / f"{name}.txt").write_text(report.to_text() + "\n", encoding="utf-8")
         png = backbone_figure(report, out_dir / f"{name}.png", title=name.replace("_", " "))
         yield f"\n== {name} ==\n{report.to_text()}\nfigure: {png}"
+    from hoseprint.plan.job import job_from_dict
+    from hoseprint.plan.program import plan_job
+
+    for name, table in DEMO_JOBS.items():
+        job = job_from_dict(table, source=f"demo job {name!r}")
+        result = plan_job(job, out_dir / name)
+        summary[name] = result.to_dict()
+        yield f"\n== {name} ==\n{result.to_text()}"
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     yield f"\nsummary: {out_dir / 'summary.json'}"
