@@ -16,6 +16,7 @@ from hoseprint.models import (
     model,
 )
 from hoseprint.robot import Drive, Robot, RobotFileError, Section, TendonSpec
+from hoseprint.twin import Twin, TwinResult
 
 __all__ = [
     "Drive",
@@ -26,6 +27,8 @@ __all__ = [
     "Section",
     "ShapeFromLengths",
     "TendonSpec",
+    "Twin",
+    "TwinResult",
     "known_models",
     "model",
 ]

@@ -1,0 +1,714 @@
+"""Compiled kernels of the mechanics twin: a Kirchhoff rod in curvature coordinates.
+
+The rod is cut into ``N`` elements of constant material curvature and twist
+``k_e = (kx, ky, tau)`` (1/m, in the element's own frame, ``z`` along the tangent). Element
+``e`` maps node frame ``(R_e, p_e)`` to ``(R_{e+1}, p_{e+1})`` by the exponential map::
+
+    R_{e+1} = R_e expm([w]x),   p_{e+1} = p_e + (1 + eps_e) h_e R_e J_l(w) z,   w = h_e k_e,
+
+with ``J_l`` the left Jacobian of SO(3). Unshearability is exact; so is inextensibility
+(``eps = 0``) unless an axial stiffness adds the strain ``eps_e`` as a fourth unknown per
+element, with energy ``h_e EA eps_e^2 / 2``.
+
+Loads are point forces at points rigidly attached to nodes: the lumped weight of the hose
+(half of each adjacent element's mass), the collars, the tip mass, and the tendon forces at
+the collar bearings (tension along the straight chords between consecutive bearings). The
+total potential is::
+
+    V(q) = sum_e h_e/2 (EI kx^2 + EI ky^2 + GJ tau^2) - sum_n m_n g . p_n + V_tendon,
+    V_tendon = sum_i T_i P_i                              (tension control)
+             = sum_i EA/(2 L_i) max(P_i - L_i, 0)^2       (length control)
+
+with ``P_i`` the chord path of tendon ``i``. Its gradient is assembled tip to base from the
+resultant force ``F`` and moment ``M`` of all loads distal to each element (an O(N)
+recursion, exact); the Hessian is the forward difference of that gradient. The Newton
+driver (energy line search, step limit, Levenberg shift when the Hessian is indefinite,
+reuse of the factored Hessian while convergence stays fast) runs here too, so a warm
+solve costs a few gradient evaluations and two triangular solves.
+
+Everything here is SI and in the base frame B unless said otherwise. Nothing here
+validates input: :mod:`hoseprint.twin.solver` does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "STATUS_CONVERGED",
+    "STATUS_LINE_SEARCH",
+    "STATUS_MAX_ITERATIONS",
+    "STATUS_NOT_FINITE",
+    "evaluate",
+    "hessian_fd",
+    "solve_batch",
+]
+
+STATUS_CONVERGED = 0
+STATUS_MAX_ITERATIONS = 1
+STATUS_LINE_SEARCH = 2
+STATUS_NOT_FINITE = 3
+
+MODE_TENSION = 0
+MODE_LENGTH = 1
+
+
+def _series(first: int, derivative: bool, terms: int = 11) -> tuple[float, ...]:
+    """Taylor coefficients in ``x = theta^2`` of the Rodrigues-type functions.
+
+    ``f(theta) = sum_n (-1)^n theta^(2n) / (2n + first)!`` and, with ``derivative``,
+    ``f'(theta) / theta = sum_{n>=1} (-1)^n 2n theta^(2n-2) / (2n + first)!``.
+    """
+    if not derivative:
+        return tuple((-1) ** n / math.factorial(2 * n + first) for n in range(terms))
+    return tuple(
+        (-1) ** n * 2 * n / math.factorial(2 * n + first) for n in range(1, terms + 1)
+    )
+
+
+# sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3 and the derivatives of the last two over t
+_CA = _series(1, False)
+_CB = _series(2, False)
+_CC = _series(3, False)
+_CBP = _series(2, True)
+_CCP = _series(3, True)
+_SERIES_BELOW = 1.0  # theta^2 below which the series are used (error < 1e-18)
+
+
+@njit(cache=True, inline="always")
+def _horner(c: tuple, x: float) -> float:
+    out = 0.0
+    for i in range(len(c) - 1, -1, -1):
+        out = out * x + c[i]
+    return out
+
+
+@njit(cache=True)
+def _rodrigues(x: float) -> tuple[float, float, float, float, float]:
+    """``A, B, C, B'/t, C'/t`` at ``x = t^2`` (see :func:`_series`)."""
+    if x < _SERIES_BELOW:
+        return (
+            _horner(_CA, x),
+            _horner(_CB, x),
+            _horner(_CC, x),
+            _horner(_CBP, x),
+            _horner(_CCP, x),
+        )
+    t = math.sqrt(x)
+    s = math.sin(t)
+    c = math.cos(t)
+    a = s / t
+    b = (1.0 - c) / x
+    cc = (t - s) / (x * t)
+    bp = (t * s - 2.0 + 2.0 * c) / (x * x)
+    cp = ((1.0 - c) * t - 3.0 * t + 3.0 * s) / (x * x * t)
+    return a, b, cc, bp, cp
+
+
+@njit(cache=True)
+def _element(
+    w: np.ndarray, rot: np.ndarray, jl: np.ndarray, dt: np.ndarray, tz: np.ndarray
+) -> None:
+    """Rotation ``expm([w]x)``, left Jacobian ``J_l(w)``, ``J_l(w) z`` and its ``d/dw``.
+
+    Writes ``rot (3,3)``, ``jl (3,3)``, ``tz (3,)`` and ``dt (3,3) = d(J_l(w) z)/dw``.
+    """
+    wx, wy, wz = w[0], w[1], w[2]
+    x = wx * wx + wy * wy + wz * wz
+    a, b, c, bp, cp = _rodrigues(x)
+    # [w]x has (0,1) = -wz, (0,2) = wy, (1,2) = -wx; W^2 = w w^T - x I
+    for i in range(3):
+        for j in range(3):
+            w2 = w[i] * w[j] - (x if i == j else 0.0)
+            eye = 1.0 if i == j else 0.0
+            rot[i, j] = eye + b * w2
+            jl[i, j] = eye + c * w2
+    rot[0, 1] -= a * wz
+    rot[1, 0] += a * wz
+    rot[0, 2] += a * wy
+    rot[2, 0] -= a * wy
+    rot[1, 2] -= a * wx
+    rot[2, 1] += a * wx
+    jl[0, 1] -= b * wz
+    jl[1, 0] += b * wz
+    jl[0, 2] += b * wy
+    jl[2, 0] -= b * wy
+    jl[1, 2] -= b * wx
+    jl[2, 1] += b * wx
+    tz[0] = jl[0, 2]
+    tz[1] = jl[1, 2]
+    tz[2] = jl[2, 2]
+    # d/dw [ z + B (w x z) + C (w wz - z x) ]
+    wxz0, wxz1, wxz2 = wy, -wx, 0.0
+    u0, u1, u2 = wx * wz, wy * wz, wz * wz - x
+    for j in range(3):
+        dt[0, j] = bp * wxz0 * w[j] + cp * u0 * w[j]
+        dt[1, j] = bp * wxz1 * w[j] + cp * u1 * w[j]
+        dt[2, j] = bp * wxz2 * w[j] + cp * u2 * w[j]
+    # B * d(w x z)/dw = -B [z]x
+    dt[0, 1] += b
+    dt[1, 0] -= b
+    # C * (wz I + w z^T - 2 z w^T)
+    for i in range(3):
+        dt[i, i] += c * wz
+        dt[i, 2] += c * w[i]
+    for j in range(3):
+        dt[2, j] -= 2.0 * c * w[j]
+
+
+@njit(cache=True)
+def evaluate(
+    q: np.ndarray,
+    h: np.ndarray,
+    stiff: np.ndarray,
+    node_mass: np.ndarray,
+    gravity: np.ndarray,
+    t_count: np.ndarray,
+    t_node: np.ndarray,
+    t_off: np.ndarray,
+    t_base: np.ndarray,
+    mode: int,
+    tension_in: np.ndarray,
+    free_len: np.ndarray,
+    ea: float,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    grad: np.ndarray,
+    tension: np.ndarray,
+    path: np.ndarray,
+    f_int: np.ndarray,
+    m_int: np.ndarray,
+) -> float:
+    """Potential energy, its gradient and the geometry at curvatures ``q (N, 3)``.
+
+    Parameters
+    ----------
+    q
+        Element curvatures ``(kx, ky, tau)``, 1/m, ``(N, 3)``; or ``(N, 4)`` with the axial
+        strain ``eps`` of an extensible hose last (the element is ``(1 + eps) h`` long).
+    h, stiff
+        Element lengths, m, ``(N,)``; stiffnesses ``(EI, EI, GJ)``, N·m², ``(N, 3)``, and
+        ``EA`` (N) as a fourth column when ``q`` has one.
+    node_mass, gravity
+        Lumped mass per node, kg, ``(N + 1,)``; gravity in B, m/s², ``(3,)``.
+    t_count, t_node, t_off, t_base
+        Per tendon: number of collars it runs through, their node indices
+        ``(n_t, J)``, the bearing offsets in the collar frames, m, ``(n_t, J, 3)``, and the
+        base bearing point in B, m, ``(n_t, 3)``.
+    mode, tension_in, free_len, ea
+        ``0``: tensions ``tension_in`` (N) are given; ``1``: free lengths ``free_len`` (m)
+        with cable stiffness ``ea`` (N).
+
+    Outputs (written in place)
+    --------------------------
+    rot, pos
+        Node frames ``(N + 1, 3, 3)`` and points ``(N + 1, 3)`` in B.
+    grad
+        ``dV/dq``, J·m (J for the strain), shaped like ``q``.
+    tension, path
+        Tendon tensions, N, and chord path lengths, m, ``(n_t,)``.
+    f_int, m_int
+        Resultant force (N) and moment about ``p_e`` (N·m), in B, of all loads on nodes
+        ``e + 1 ... N`` (what the distal rod transmits through the start of element ``e``),
+        ``(N, 3)``.
+
+    Returns
+    -------
+    float
+        The potential energy ``V``, J (up to a constant).
+    """
+    n = h.shape[0]
+    n_t = t_count.shape[0]
+    ndof = q.shape[1]
+    jl = np.empty((n, 3, 3))
+    dt = np.empty((n, 3, 3))
+    tzs = np.empty((n, 3))
+    stretch = np.ones(n)
+    erot = np.empty((3, 3))
+    w = np.empty(3)
+    energy = 0.0
+    for i in range(3):
+        for j in range(3):
+            rot[0, i, j] = 1.0 if i == j else 0.0
+        pos[0, i] = 0.0
+    for e in range(n):
+        he = h[e]
+        for i in range(3):
+            w[i] = he * q[e, i]
+        for i in range(ndof):
+            energy += 0.5 * he * stiff[e, i] * q[e, i] * q[e, i]
+        if ndof == 4:
+            stretch[e] = 1.0 + q[e, 3]
+        tz = tzs[e]
+        _element(w, erot, jl[e], dt[e], tz)
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += rot[e, i, j] * tz[j]
+                s = 0.0
+                for k in range(3):
+                    s += rot[e, i, k] * erot[k, j]
+                rot[e + 1, i, j] = s
+            pos[e + 1, i] = pos[e, i] + he * stretch[e] * acc
+    # nodal loads: weight
+    fn = np.zeros((n + 1, 3))
+    mn = np.zeros((n + 1, 3))
+    for nd in range(n + 1):
+        m = node_mass[nd]
+        for i in range(3):
+            fn[nd, i] = m * gravity[i]
+            energy -= m * gravity[i] * pos[nd, i]
+    # tendons
+    jmax = t_node.shape[1]
+    bear = np.empty((jmax, 3))
+    unit = np.empty((jmax, 3))
+    for ti in range(n_t):
+        cnt = t_count[ti]
+        total = 0.0
+        px, py, pz = t_base[ti, 0], t_base[ti, 1], t_base[ti, 2]
+        for j in range(cnt):
+            nd = t_node[ti, j]
+            for i in range(3):
+                bear[j, i] = (
+                    pos[nd, i]
+                    + rot[nd, i, 0] * t_off[ti, j, 0]
+                    + rot[nd, i, 1] * t_off[ti, j, 1]
+                    + rot[nd, i, 2] * t_off[ti, j, 2]
+                )
+            dx = bear[j, 0] - px
+            dy = bear[j, 1] - py
+            dz = bear[j, 2] - pz
+            ln = math.sqrt(dx * dx + dy * dy + dz * dz)
+            total += ln
+            if ln > 0.0:
+                unit[j, 0] = dx / ln
+                unit[j, 1] = dy / ln
+                unit[j, 2] = dz / ln
+            else:
+                unit[j, 0] = 0.0
+                unit[j, 1] = 0.0
+                unit[j, 2] = 0.0
+            px, py, pz = bear[j, 0], bear[j, 1], bear[j, 2]
+        path[ti] = total
+        if mode == MODE_TENSION:
+            tn = tension_in[ti]
+            energy += tn * total
+        else:
+            k = ea / free_len[ti]
+            extra = total - free_len[ti]
+            if extra > 0.0:
+                tn = k * extra
+                energy += 0.5 * k * extra * extra
+            else:
+                tn = 0.0
+        tension[ti] = tn
+        if tn == 0.0:
+            continue
+        for j in range(cnt):
+            nd = t_node[ti, j]
+            fx = -tn * unit[j, 0]
+            fy = -tn * unit[j, 1]
+            fz = -tn * unit[j, 2]
+            if j + 1 < cnt:
+                fx += tn * unit[j + 1, 0]
+                fy += tn * unit[j + 1, 1]
+                fz += tn * unit[j + 1, 2]
+            rx = bear[j, 0] - pos[nd, 0]
+            ry = bear[j, 1] - pos[nd, 1]
+            rz = bear[j, 2] - pos[nd, 2]
+            fn[nd, 0] += fx
+            fn[nd, 1] += fy
+            fn[nd, 2] += fz
+            mn[nd, 0] += ry * fz - rz * fy
+            mn[nd, 1] += rz * fx - rx * fz
+            mn[nd, 2] += rx * fy - ry * fx
+    # tip-to-base recursion of the distal resultant
+    fx = fy = fz = 0.0
+    mx = my = mz = 0.0
+    for e in range(n - 1, -1, -1):
+        nd = e + 1
+        # move the moment from p[nd + 1] to p[nd] (no-op at the tip: F = 0 there)
+        if nd < n:
+            rx = pos[nd + 1, 0] - pos[nd, 0]
+            ry = pos[nd + 1, 1] - pos[nd, 1]
+            rz = pos[nd + 1, 2] - pos[nd, 2]
+            mx += ry * fz - rz * fy
+            my += rz * fx - rx * fz
+            mz += rx * fy - ry * fx
+        fx += fn[nd, 0]
+        fy += fn[nd, 1]
+        fz += fn[nd, 2]
+        mx += mn[nd, 0]
+        my += mn[nd, 1]
+        mz += mn[nd, 2]
+        # body-frame components at the element start frame R_e
+        fb0 = rot[e, 0, 0] * fx + rot[e, 1, 0] * fy + rot[e, 2, 0] * fz
+        fb1 = rot[e, 0, 1] * fx + rot[e, 1, 1] * fy + rot[e, 2, 1] * fz
+        fb2 = rot[e, 0, 2] * fx + rot[e, 1, 2] * fy + rot[e, 2, 2] * fz
+        mb0 = rot[e, 0, 0] * mx + rot[e, 1, 0] * my + rot[e, 2, 0] * mz
+        mb1 = rot[e, 0, 1] * mx + rot[e, 1, 1] * my + rot[e, 2, 1] * mz
+        mb2 = rot[e, 0, 2] * mx + rot[e, 1, 2] * my + rot[e, 2, 2] * mz
+        he = h[e]
+        h2 = he * he * stretch[e]
+        for j in range(3):
+            gen = h2 * (dt[e, 0, j] * fb0 + dt[e, 1, j] * fb1 + dt[e, 2, j] * fb2)
+            gen += he * (jl[e, 0, j] * mb0 + jl[e, 1, j] * mb1 + jl[e, 2, j] * mb2)
+            grad[e, j] = he * stiff[e, j] * q[e, j] - gen
+        if ndof == 4:
+            gen = he * (tzs[e, 0] * fb0 + tzs[e, 1] * fb1 + tzs[e, 2] * fb2)
+            grad[e, 3] = he * stiff[e, 3] * q[e, 3] - gen
+        # resultant about p[e] for the output
+        rx = pos[nd, 0] - pos[e, 0]
+        ry = pos[nd, 1] - pos[e, 1]
+        rz = pos[nd, 2] - pos[e, 2]
+        f_int[e, 0] = fx
+        f_int[e, 1] = fy
+        f_int[e, 2] = fz
+        m_int[e, 0] = mx + ry * fz - rz * fy
+        m_int[e, 1] = my + rz * fx - rx * fz
+        m_int[e, 2] = mz + rx * fy - ry * fx
+    return energy
+
+
+@njit(cache=True)
+def _residual(grad: np.ndarray, h: np.ndarray) -> float:
+    """Largest generalised-force imbalance, N·m (see the comment below)."""
+    worst = 0.0
+    for e in range(h.shape[0]):
+        for j in range(grad.shape[1]):
+            # moment imbalance dV/dk / h (N·m); for the axial strain, dV/deps (J = N·m)
+            r = abs(grad[e, j]) / h[e] if j < 3 else abs(grad[e, j])
+            if not r <= worst:  # also propagates NaN
+                worst = r
+    return worst
+
+
+@njit(cache=True)
+def hessian_fd(
+    q: np.ndarray,
+    step: float,
+    hess: np.ndarray,
+    h: np.ndarray,
+    stiff: np.ndarray,
+    node_mass: np.ndarray,
+    gravity: np.ndarray,
+    t_count: np.ndarray,
+    t_node: np.ndarray,
+    t_off: np.ndarray,
+    t_base: np.ndarray,
+    mode: int,
+    tension_in: np.ndarray,
+    free_len: np.ndarray,
+    ea: float,
+) -> None:
+    """Hessian ``(nN, nN)`` of ``V`` at ``q (N, n)``, symmetrised.
+
+    The part with the tensions held fixed (elastic, gravity and ``T_i`` times the chord
+    paths' curvature) is the forward difference of the analytic gradient, which is smooth
+    there. Under length control the cable stiffness term ``EA/L_i grad P_i grad P_i^T`` of
+    every taut tendon is added analytically, so the slack/taut switch never falls inside a
+    difference step.
+    """
+    n = h.shape[0]
+    n_t = t_count.shape[0]
+    nd = q.shape[1]
+    rot = np.empty((n + 1, 3, 3))
+    pos = np.empty((n + 1, 3))
+    g0 = np.empty((n, nd))
+    g1 = np.empty((n, nd))
+    ten = np.empty(n_t)
+    pth = np.empty(n_t)
+    fi = np.empty((n, 3))
+    mi = np.empty((n, 3))
+    # the tensions at q
+    evaluate(q, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base, mode,
+             tension_in, free_len, ea, rot, pos, g0, ten, pth, fi, mi)
+    fixed = ten.copy()
+    evaluate(q, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base, MODE_TENSION,
+             fixed, free_len, ea, rot, pos, g0, ten, pth, fi, mi)
+    qq = q.copy()
+    for e in range(n):
+        for j in range(nd):
+            col = nd * e + j
+            old = qq[e, j]
+            qq[e, j] = old + step
+            evaluate(qq, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base,
+                     MODE_TENSION, fixed, free_len, ea, rot, pos, g1, ten, pth, fi, mi)
+            qq[e, j] = old
+            for e2 in range(n):
+                for j2 in range(nd):
+                    hess[nd * e2 + j2, col] = (g1[e2, j2] - g0[e2, j2]) / step
+    m = nd * n
+    for i in range(m):
+        for j in range(i):
+            s = 0.5 * (hess[i, j] + hess[j, i])
+            hess[i, j] = s
+            hess[j, i] = s
+    if mode != MODE_LENGTH:
+        return
+    zero_stiff = np.zeros_like(stiff)
+    zero_mass = np.zeros_like(node_mass)
+    unit = np.zeros(n_t)
+    for ti in range(n_t):
+        if fixed[ti] <= 0.0:
+            continue
+        unit[:] = 0.0
+        unit[ti] = 1.0
+        evaluate(q, h, zero_stiff, zero_mass, gravity, t_count, t_node, t_off, t_base,
+                 MODE_TENSION, unit, free_len, ea, rot, pos, g1, ten, pth, fi, mi)
+        k = ea / free_len[ti]
+        for a in range(m):
+            ga = g1[a // nd, a % nd]
+            if ga == 0.0:
+                continue
+            for b in range(m):
+                hess[a, b] += k * ga * g1[b // nd, b % nd]
+
+
+@njit(cache=True)
+def _cholesky(a: np.ndarray, shift: float, out: np.ndarray) -> bool:
+    """Lower Cholesky factor of ``a + shift I`` into ``out``; False if not positive definite."""
+    m = a.shape[0]
+    for j in range(m):
+        s = a[j, j] + shift
+        for k in range(j):
+            s -= out[j, k] * out[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        out[j, j] = d
+        for i in range(j + 1, m):
+            s = a[i, j]
+            for k in range(j):
+                s -= out[i, k] * out[j, k]
+            out[i, j] = s / d
+        for i in range(j):
+            out[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _factor(hess: np.ndarray, out: np.ndarray) -> float:
+    """Factor ``hess``, shifting it by a growing multiple of its mean diagonal until it is
+    positive definite (Levenberg); return the shift used (0 when none was needed)."""
+    m = hess.shape[0]
+    scale = 0.0
+    for i in range(m):
+        scale += abs(hess[i, i])
+    scale = scale / m if scale > 0.0 else 1.0
+    shift = 0.0
+    if _cholesky(hess, 0.0, out):
+        return 0.0
+    shift = 1e-8 * scale
+    for _ in range(40):
+        if _cholesky(hess, shift, out):
+            return shift
+        shift *= 10.0
+    return -1.0
+
+
+@njit(cache=True)
+def _chol_solve(lower: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
+    """Solve ``L L^T x = rhs``."""
+    m = lower.shape[0]
+    for i in range(m):
+        s = rhs[i]
+        for k in range(i):
+            s -= lower[i, k] * out[k]
+        out[i] = s / lower[i, i]
+    for i in range(m - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, m):
+            s -= lower[k, i] * out[k]
+        out[i] = s / lower[i, i]
+
+
+@njit(cache=True)
+def _newton(
+    q: np.ndarray,
+    factor: np.ndarray,
+    have_factor: bool,
+    max_iterations: int,
+    tol: float,
+    max_step: float,
+    reuse_ratio: float,
+    fd_step: float,
+    energy_scale: float,
+    h: np.ndarray,
+    stiff: np.ndarray,
+    node_mass: np.ndarray,
+    gravity: np.ndarray,
+    t_count: np.ndarray,
+    t_node: np.ndarray,
+    t_off: np.ndarray,
+    t_base: np.ndarray,
+    mode: int,
+    tension_in: np.ndarray,
+    free_len: np.ndarray,
+    ea: float,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    grad: np.ndarray,
+    tension: np.ndarray,
+    path: np.ndarray,
+    f_int: np.ndarray,
+    m_int: np.ndarray,
+) -> tuple[int, float, int, int, bool]:
+    """Newton's method on ``V`` from ``q`` (updated in place).
+
+    Returns ``(iterations, residual_nm, status, hessian_evaluations, have_factor)``.
+    """
+    n = h.shape[0]
+    nd = q.shape[1]
+    m = nd * n
+    hess = np.empty((m, m))
+    rhs = np.empty(m)
+    d = np.empty(m)
+    trial = np.empty((n, nd))
+    g_trial = np.empty((n, nd))
+    energy = evaluate(q, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base,
+                      mode, tension_in, free_len, ea, rot, pos, grad, tension, path,
+                      f_int, m_int)
+    res = _residual(grad, h)
+    if not math.isfinite(energy) or not math.isfinite(res):
+        return 0, res, STATUS_NOT_FINITE, 0, have_factor
+    fresh = False
+    n_hess = 0
+    it = 0
+    while res > tol:
+        if it >= max_iterations:
+            return it, res, STATUS_MAX_ITERATIONS, n_hess, have_factor
+        if not have_factor:
+            hessian_fd(q, fd_step, hess, h, stiff, node_mass, gravity, t_count, t_node,
+                       t_off, t_base, mode, tension_in, free_len, ea)
+            n_hess += 1
+            if _factor(hess, factor) < 0.0:
+                return it, res, STATUS_NOT_FINITE, n_hess, False
+            have_factor = True
+            fresh = True
+        for e in range(n):
+            for j in range(nd):
+                rhs[nd * e + j] = -grad[e, j]
+        _chol_solve(factor, rhs, d)
+        # limit the largest element rotation (or strain) change to max_step
+        big = 0.0
+        slope = 0.0
+        for e in range(n):
+            for j in range(nd):
+                big = max(big, abs(d[nd * e + j]) * (h[e] if j < 3 else 1.0))
+                slope -= rhs[nd * e + j] * d[nd * e + j]
+        if slope >= 0.0:  # a stale factor gave no descent direction
+            if fresh:
+                return it, res, STATUS_LINE_SEARCH, n_hess, have_factor
+            have_factor = False
+            continue
+        alpha = 1.0 if big <= max_step else max_step / big
+        accepted = False
+        e_new = energy
+        for _ in range(40):
+            for e in range(n):
+                for j in range(nd):
+                    trial[e, j] = q[e, j] + alpha * d[nd * e + j]
+            e_new = evaluate(trial, h, stiff, node_mass, gravity, t_count, t_node, t_off,
+                             t_base, mode, tension_in, free_len, ea, rot, pos, g_trial,
+                             tension, path, f_int, m_int)
+            if math.isfinite(e_new):
+                decrease = e_new - energy
+                noise = 1e-12 * (abs(energy) + abs(e_new) + energy_scale) + 1e-300
+                if decrease <= 1e-4 * alpha * slope or (
+                    abs(decrease) <= noise and _residual(g_trial, h) < res
+                ):
+                    accepted = True
+                    break
+            alpha *= 0.5
+        if not accepted:
+            if fresh:
+                # leave the geometry of q in the outputs
+                evaluate(q, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base,
+                         mode, tension_in, free_len, ea, rot, pos, grad, tension, path,
+                         f_int, m_int)
+                return it, res, STATUS_LINE_SEARCH, n_hess, have_factor
+            have_factor = False
+            evaluate(q, h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base,
+                     mode, tension_in, free_len, ea, rot, pos, grad, tension, path,
+                     f_int, m_int)
+            continue
+        it += 1
+        for e in range(n):
+            for j in range(nd):
+                q[e, j] = trial[e, j]
+                grad[e, j] = g_trial[e, j]
+        energy = e_new
+        new_res = _residual(grad, h)
+        # keep the factor while it still contracts the residual fast enough
+        if not (new_res <= reuse_ratio * res) or alpha < 1.0:
+            have_factor = False
+        fresh = False
+        res = new_res
+    return it, res, STATUS_CONVERGED, n_hess, have_factor
+
+
+@njit(cache=True)
+def solve_batch(
+    q0: np.ndarray,
+    factor: np.ndarray,
+    have_factor: bool,
+    max_iterations: int,
+    tol: float,
+    max_step: float,
+    reuse_ratio: float,
+    fd_step: float,
+    energy_scale: np.ndarray,
+    h: np.ndarray,
+    stiff: np.ndarray,
+    node_mass: np.ndarray,
+    gravity: np.ndarray,
+    t_count: np.ndarray,
+    t_node: np.ndarray,
+    t_off: np.ndarray,
+    t_base: np.ndarray,
+    mode: int,
+    tension_in: np.ndarray,
+    free_len: np.ndarray,
+    ea: float,
+    q_out: np.ndarray,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    tension: np.ndarray,
+    path: np.ndarray,
+    f_int: np.ndarray,
+    m_int: np.ndarray,
+    iterations: np.ndarray,
+    residual: np.ndarray,
+    status: np.ndarray,
+    n_hess: np.ndarray,
+) -> bool:
+    """Solve ``B`` samples in order, each starting from the last converged one.
+
+    ``tension_in`` / ``free_len`` are ``(B, n_t)``, ``energy_scale (B,)`` (J) sizes the
+    rounding noise of the energy in the line search; the outputs carry a leading ``B`` axis.
+    ``factor`` is updated in place; returns whether it holds a usable factor at the end.
+    """
+    n = h.shape[0]
+    q = q0.copy()
+    grad = np.empty((n, q0.shape[1]))
+    for b in range(tension_in.shape[0]):
+        start = q.copy()
+        it, res, st, nh, have_factor = _newton(
+            q, factor, have_factor, max_iterations, tol, max_step, reuse_ratio, fd_step,
+            energy_scale[b], h, stiff, node_mass, gravity, t_count, t_node, t_off, t_base, mode,
+            tension_in[b], free_len[b], ea, rot[b], pos[b], grad, tension[b], path[b],
+            f_int[b], m_int[b],
+        )
+        q_out[b] = q
+        iterations[b] = it
+        residual[b] = res
+        status[b] = st
+        n_hess[b] = nh
+        if st != STATUS_CONVERGED:
+            q[:, :] = start
+            have_factor = False
+    return have_factor
