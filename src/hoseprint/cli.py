@@ -237,8 +237,42 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- experiment --------------------------------------------------------------------------
+def _add_experiment(sub: Any) -> None:
+    p = sub.add_parser(
+        "experiment", help="the paper's experiments (Figs. 6, 7) in the mechanics twin"
+    )
+    p.add_argument("name", choices=["paper"], help="which experiment (paper: Figs. 6 and 7)")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--pretension-n", type=float, default=100.0, metavar="N",
+                   help="tendon tension in the straight hose, N (default 100)")
+    p.add_argument("--fill-density-kg-m3", "--fill-density", dest="fill_density_kg_m3",
+                   type=float, default=0.0, metavar="KG_M3",
+                   help="mortar in the bore, kg/m³ (default 0: empty hose, as validated)")
+    p.add_argument("--quick", action="store_true", help="fewer sweep values")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    p.add_argument("--json", action="store_true", help="print experiment.json instead of text")
+    _add_robot(p)
+    p.set_defaults(func=_experiment)
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from hoseprint.experiment import run_paper_experiment
+
+    report = run_paper_experiment(
+        _robot(args), pretension_n=args.pretension_n,
+        fill_density_kg_m3=args.fill_density_kg_m3, quick=args.quick, out_dir=Path(args.out),
+        write_figures=not args.no_figures,
+    )
+    _print(args, report.to_dict(), f"{report.to_text()}\nwrote {args.out}")
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
-_COMMANDS = (_add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan)
+_COMMANDS = (
+    _add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan,
+    _add_experiment,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

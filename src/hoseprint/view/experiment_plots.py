@@ -1,0 +1,161 @@
+"""Figures of the paper's experiments in the twin (non-interactive, Agg backend).
+
+:func:`experiment_figure` draws, for one figure of the paper, each model's target backbone
+(dashed) and the backbone the twin reaches from that model's commanded lengths (solid), in
+3D in the base frame B with ``z_B`` drawn downward (the hose hangs as on the rig).
+:func:`sweep_figure` draws the errors of a :class:`hoseprint.experiment.Sweep` against the
+swept parameter, one line per model.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hoseprint.experiment import ExperimentReport, Sweep
+
+__all__ = ["experiment_figure", "sweep_figure"]
+
+_COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green"}
+_LABELS = {
+    "pretension_n": "straight-hose pretension T0 (N)",
+    "tendon_stiffness_N": "cable stiffness EA (N)",
+    "bending_stiffness_Nm2": "hose bending stiffness EI (N·m²)",
+}
+
+
+def _colour(name: str, i: int) -> str:
+    return _COLOURS.get(name, f"C{i}")
+
+
+def _equal_axes(ax: plt.Axes, points: np.ndarray) -> None:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] + half, centre[2] - half)  # z_B points down: draw it downward
+
+
+def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path:
+    """Write a PNG: one 3D panel per model, target (dashed) vs twin-achieved (solid).
+
+    Parameters
+    ----------
+    report
+        From :func:`hoseprint.experiment.run_paper_experiment`.
+    figure
+        A figure name of the report (e.g. ``"fig6_distal_bend"``).
+    path
+        PNG to write (folders are created).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    rows = [report.row(figure, m) for m in report.models]
+    fig = plt.figure(figsize=(5.2 * len(rows), 5.6))
+    everything = np.concatenate(
+        [r.target_backbone_m for r in rows]
+        + [r.achieved_backbone_m for r in rows if r.achieved_backbone_m is not None]
+    )
+    for i, r in enumerate(rows):
+        ax = fig.add_subplot(1, len(rows), i + 1, projection="3d")
+        colour = _colour(r.model, i)
+        t = r.target_backbone_m
+        ax.plot(t[:, 0], t[:, 1], t[:, 2], color=colour, lw=2.0, ls="--",
+                label=f"target ({r.model} FK)")
+        tip = r.target_tip_pose
+        ax.quiver(*tip[:3, 3], *(0.15 * tip[:3, 2]), color=colour, lw=1.5,
+                  arrow_length_ratio=0.25)
+        if r.achieved_backbone_m is not None:
+            a = r.achieved_backbone_m
+            ax.plot(a[:, 0], a[:, 1], a[:, 2], color="black", lw=2.5, label="twin")
+            ach = r.achieved_tip_pose
+            ax.quiver(*ach[:3, 3], *(0.15 * ach[:3, 2]), color="black", lw=1.5,
+                      arrow_length_ratio=0.25)
+            words = (
+                f"nozzle axis error {math.degrees(r.orientation_error_rad):.1f}°, "
+                f"position {1e3 * r.position_error_m:.0f} mm"
+            )
+            if r.outcome != "converged":
+                words += f" ({r.outcome})"
+        else:
+            words = f"twin refused the command: {r.outcome}"
+        ax.set_title(f"{r.model} IK commanded\n{words}", fontsize=9)
+        ax.set_xlabel("x_B (m)")
+        ax.set_ylabel("y_B (m)")
+        ax.set_zlabel("z_B (m, down)")
+        _equal_axes(ax, everything)
+        ax.legend(loc="upper left", fontsize=8)
+    shape = np.rad2deg(rows[0].target_shape)
+    fig.suptitle(
+        f"{figure}: "
+        + "  ".join(f"θ{k + 1}={t:.0f}° φ{k + 1}={p:.0f}°" for k, (t, p) in enumerate(shape))
+        + f"  (pretension {report.pretension_n:g} N)"
+    )
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def sweep_figure(sweep: Sweep, path: Path) -> Path:
+    """Write a PNG of a sweep: errors vs the parameter, one column per figure.
+
+    Top row: nozzle orientation error (solid) and the largest section-end orientation error
+    (dotted), deg. Bottom row: nozzle position error against each model's FK, mm. One colour
+    per commanded model; values the twin did not converge on (or refused) are gaps.
+
+    Parameters
+    ----------
+    sweep
+        From one of the ``hoseprint.experiment.sweep_*`` functions.
+    path
+        PNG to write (folders are created).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    n_f = len(sweep.figures)
+    fig, axes = plt.subplots(2, n_f, figsize=(5.0 * n_f, 6.4), squeeze=False, sharex=True)
+    x = sweep.values
+    worst = np.max(sweep.section_orientation_error_rad, axis=-1)  # NaN propagates
+    for f, name in enumerate(sweep.figures):
+        top, bottom = axes[0, f], axes[1, f]
+        for i, m in enumerate(sweep.models):
+            colour = _colour(m, i)
+            top.plot(x, np.degrees(sweep.orientation_error_rad[f, i]), color=colour,
+                     marker="o", ms=3, label=f"{m} IK: nozzle")
+            top.plot(x, np.degrees(worst[f, i]), color=colour, ls=":",
+                     label=f"{m} IK: worst section end")
+            bottom.plot(x, 1e3 * sweep.position_error_m[f, i], color=colour, marker="o", ms=3,
+                        label=f"{m} IK")
+        top.set_title(name)
+        top.set_ylabel("orientation error (deg)")
+        bottom.set_ylabel("nozzle position error (mm)")
+        bottom.set_xlabel(_LABELS.get(sweep.parameter, sweep.parameter))
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+            ax.set_ylim(bottom=0.0)
+            if sweep.parameter == "tendon_stiffness_N":
+                ax.set_xscale("log")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
+    fig.suptitle(f"the twin's response to {_LABELS.get(sweep.parameter, sweep.parameter)}")
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
