@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python bench/bench_twin.py`` (results go in docs/benchmarks.md, section
 "Mechanics twin"). Threads are pinned to one before numpy loads, so the numbers are
-single-core. ``--no-elastica`` skips the (slow) PyElastica relaxation.
+single-core. ``--no-elastica`` skips the (slow, ~3 min) PyElastica relaxations.
 
 The case: the prototype (2 sections, 6 length-controlled tendons with EA = 7e5 N, gravity
 along the hanging hose, 10 collars, the 1.5 kg tip), commanded with the constant-curvature
@@ -210,11 +210,9 @@ def main(run_elastica: bool = True) -> None:
     case = commands(robot, np.array([[0.6, 0.0], [0.6, 0.0]]))
     near = commands(robot, np.array([[0.6, 0.005], [0.6, 0.005]]))
     ea_rod = solid_rod_ea(robot)
-    for label, twin_case in (
-        (f"extensible twin, hose EA = {ea_rod:.3g} N (PyElastica's solid-rod EA)",
-         hp.Twin(robot, gravity_mps2=GRAVITY, axial_stiffness_N=ea_rod)),
-        ("inextensible twin (the default)", twin),
-    ):
+    stiff = twin.solve(lengths_m=case)
+    for scale in (1.0, 16.0):
+        twin_case = hp.Twin(robot, gravity_mps2=GRAVITY, axial_stiffness_N=scale * ea_rod)
         t0 = time.perf_counter()
         ref = twin_case.solve(lengths_m=case)
         t_cold = time.perf_counter() - t0
@@ -222,29 +220,23 @@ def main(run_elastica: bool = True) -> None:
         t0 = time.perf_counter()
         twin_case.solve(lengths_m=case, warm_start=start)
         t_warm = time.perf_counter() - t0
-        print(f"\n{label}; theta = (0.6, 0.6) rad, phi = 0:")
+        print(f"\nhose EA = {scale:g} x {ea_rod:.3g} N (PyElastica's solid rod x {scale:g}); "
+              "theta = (0.6, 0.6) rad, phi = 0:")
         print(f"  twin cold {t_cold * 1e3:.3f} ms, warm {t_warm * 1e3:.3f} ms, tip "
               f"{np.round(ref.tip_position_m, 4).tolist()} m, tensions "
-              f"{np.round(ref.tensions_n).astype(int).tolist()} N")
-        if twin_case is twin:
-            runs = ((3, 16.0), (3, 64.0))  # stiffen PyElastica's extension and shear
-        else:
-            runs = ((3, 1.0), (6, 1.0))
+              f"{np.round(ref.tensions_n).astype(int).tolist()} N; the inextensible twin's "
+              f"tip is {np.linalg.norm(stiff.tip_position_m - ref.tip_position_m) / 1.4:.2e} "
+              "L away")
         tips = []
-        for per_span, scale in runs:
+        for per_span in (3, 6):
             tip, wall, steps = pyelastica_equilibrium(robot, case, per_span, scale)
             tips.append(tip)
-            print(f"  pyelastica {per_span * 10:3d} elements, EA x {scale:4.0f}: {wall:7.2f} s "
-                  f"({steps} steps), tip {np.round(tip, 4).tolist()} m, |tip - twin| / L = "
+            print(f"  pyelastica {per_span * 10:3d} elements: {wall:7.2f} s ({steps} steps), tip "
+                  f"{np.round(tip, 4).tolist()} m, |tip - twin| / L = "
                   f"{np.linalg.norm(tip - ref.tip_position_m) / robot.total_length_m:.2e}, "
                   f"{wall / t_cold:.0f}x the twin's cold solve, {wall / t_warm:.0f}x warm")
-        if twin_case is twin:  # the error of an extensible rod goes as 1 / EA
-            limit = tips[1] + (tips[1] - tips[0]) / 3.0
-            what = "EA -> infinity (1/EA)"
-        else:  # PyElastica's clamp converges at first order in h
-            limit = 2.0 * tips[1] - tips[0]
-            what = "h -> 0 (first order)"
-        print(f"  pyelastica extrapolated to {what}: |tip - twin| / L = "
+        limit = 2.0 * tips[1] - tips[0]  # PyElastica's clamp converges at first order in h
+        print(f"  pyelastica extrapolated to h -> 0 (first order): |tip - twin| / L = "
               f"{np.linalg.norm(limit - ref.tip_position_m) / robot.total_length_m:.2e}")
 
 if __name__ == "__main__":
