@@ -2,7 +2,10 @@
 
 1. Constant curvature vs the paper's Euler-curve model on the paper's two validation
    experiments (Fig. 6 and Fig. 7): tables, tip poses and backbone figures.
-2. Two prints planned end to end into timed programs of tendon set-points: the paper's
+2. The same two experiments replayed in the mechanics twin (the hose under gravity, the
+   tendons stretching): what each model's tendon lengths really do, with quick sweeps of
+   pretension, cable stiffness and EI (``hoseprint experiment paper`` runs the full ones).
+3. Two prints planned end to end into timed programs of tendon set-points: the paper's
    shape-space sweep (its printing experiment) and a cylinder under a vertical axis.
 
 Everything lands in ``out/demo`` (or the folder given).
@@ -75,6 +78,14 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
         (out_dir / f"{name}.txt").write_text(report.to_text() + "\n", encoding="utf-8")
         png = backbone_figure(report, out_dir / f"{name}.png", title=name.replace("_", " "))
         yield f"\n== {name} ==\n{report.to_text()}\nfigure: {png}"
+    from hoseprint.experiment import run_paper_experiment, write_outputs
+
+    report = run_paper_experiment(robot, quick=True)
+    write_outputs(report, out_dir / "twin_experiment")
+    summary["twin_experiment"] = report.to_dict()
+    yield f"\n== the paper's experiments in the mechanics twin ==\n{report.to_text()}"
+    yield f"written to {out_dir / 'twin_experiment'}"
+
     from hoseprint.plan.job import job_from_dict
     from hoseprint.plan.program import plan_job
 
