@@ -42,6 +42,29 @@ def cylinder_job(layers: int):
     )
 
 
+def _plot(m: np.ndarray, t: np.ndarray, slope: float, intercept: float, path: Path) -> None:
+    """Planning time against set-points with the least-squares line (the 'curve')."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(m, t, "o", label="plan() time, best of 3")
+    grid = np.linspace(0, m.max() * 1.05, 50)
+    ax.plot(grid, slope * grid + intercept, "-",
+            label=f"t = {intercept:.3f} s + {slope * 1e6:.2f} µs × set-points")
+    ax.axhline(2.0, color="tab:red", ls=":", label="target: 2 s at ≥ 10⁵ set-points")
+    ax.set_xlabel("set-points (50 Hz)")
+    ax.set_ylabel("planning time (s)")
+    ax.set_title("planning a cylinder: cost against program size")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main() -> None:
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.processor()}")
     plan(cylinder_job(2))  # warm up (imports, compiled kernels)
@@ -71,6 +94,9 @@ def main() -> None:
     fit = slope * m + intercept
     r2 = 1.0 - np.sum((t - fit) ** 2) / np.sum((t - t.mean()) ** 2)
     print(f"linear fit: t = {intercept:.3f} s + {slope * 1e6:.2f} us x set-points (R^2 = {r2:.4f})")
+    figure = Path(__file__).resolve().parents[1] / "docs" / "figures" / "bench_plan.png"
+    _plot(m, t, slope, intercept, figure)
+    print(f"figure: {figure}")
     at_100 = next(r for r in rows if r[0] == 100)
     verdict = "meets" if at_100[2] <= 2.0 and at_100[1] >= 1e5 else "MISSES"
     print(f"100 layers: {at_100[1]} set-points in {at_100[2]:.3f} s -> {verdict} the "
