@@ -6,6 +6,10 @@ The public entry points::
     robot = Robot.prototype()            # or Robot.from_file("robot.toml")
     euler = model("euler", robot)        # "constant", "euler", ...
     lengths = euler.tendon_lengths(shape)   # (..., n_sections, 2) -> (..., n_tendons)
+    twin = Twin(robot)                   # the mechanics twin: statics under gravity
+    state = twin.solve(lengths_m=lengths)
+
+Planning lives in :mod:`hoseprint.plan`, calibration in :mod:`hoseprint.calibrate`.
 """
 
 from hoseprint.models import (
@@ -17,6 +21,7 @@ from hoseprint.models import (
 )
 from hoseprint.robot import Drive, Robot, RobotFileError, Section, TendonSpec
 from hoseprint.twin import Twin, TwinResult
+from hoseprint.twin_ik import TwinIK, TwinIKResult, TwinIKUnreachableError
 
 __all__ = [
     "Drive",
@@ -28,6 +33,9 @@ __all__ = [
     "ShapeFromLengths",
     "TendonSpec",
     "Twin",
+    "TwinIK",
+    "TwinIKResult",
+    "TwinIKUnreachableError",
     "TwinResult",
     "known_models",
     "model",
