@@ -508,6 +508,16 @@ def test_bad_targets(position, direction, message):
         ik.solve(position, direction)
 
 
+def test_non_unit_direction_in_a_deep_batch_is_named_with_its_index():
+    ik = TaskIK(hp.model("euler"), mounts()["vertical-axis"])
+    direction = np.tile(DOWN_W, (2, 3, 1))
+    direction[1, 2] = [0.0, 0.6, -0.6]  # norm 0.6 sqrt 2 = 0.848528137
+    with pytest.raises(
+        ValueError, match=r"got \[0, 0\.6, -0\.6\] with norm 0\.848528137 at index \(1, 2\)"
+    ):
+        ik.solve(np.tile([0.0, 0.0, 0.5], (2, 3, 1)), direction)
+
+
 def test_bad_initial_shape():
     ik = TaskIK(hp.model("euler"), mounts()["vertical-axis"])
     with pytest.raises(ValueError, match=r"theta of section 1 must be >= 0"):

@@ -525,11 +525,11 @@ class TaskIK:
         norm = np.linalg.norm(dirn, axis=-1)
         off = np.abs(norm - 1.0) > _UNIT_TOL
         if off.any():
-            bad = tuple(int(i) for i in np.argwhere(np.atleast_1d(off))[0])
-            value = np.atleast_2d(dirn)[bad[0]] if dirn.ndim > 1 else dirn
+            # batch index of the first offending vector (``()`` for a single one)
+            bad = tuple(int(i) for i in np.argwhere(off)[0]) if dirn.ndim > 1 else ()
             raise ValueError(
                 f"direction_w must be a unit vector (norm within {_UNIT_TOL:g} of 1), got "
-                f"{_fmt(value)} with norm {float(np.atleast_1d(norm)[bad[0]]):.9g}"
+                f"{_fmt(dirn[bad])} with norm {float(norm[bad]):.9g}"
                 + (f" at index {bad}" if dirn.ndim > 1 else "")
             )
         try:
