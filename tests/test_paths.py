@@ -237,6 +237,14 @@ def test_gcode_square_toolpath_layers_and_flags() -> None:
     # every dense point lies on the reader's polyline (collinear with its segment)
     src = prog.points_m[1:]
     assert tp.n_points >= src.shape[0]
+    a, b = src[:-1], src[1:]
+    ab = b - a
+    f = np.clip(np.einsum("nsk,sk->ns", pts[:, None, :] - a, ab) / np.sum(ab * ab, axis=1),
+                0.0, 1.0)
+    foot = a + f[..., None] * ab  # closest point of each reader segment to each dense point
+    assert np.linalg.norm(pts[:, None, :] - foot, axis=-1).min(axis=1).max() < 1e-15
+    for v in src:  # and every reader vertex is a dense point
+        assert np.linalg.norm(pts - v, axis=1).min() < 1e-15
     printed = np.concatenate([pts[:-1][tp.printing], pts[1:][tp.printing]])
     z_levels = np.unique(np.round(printed[:, 2], 9))
     np.testing.assert_allclose(tp.layer_z_m, z_levels)
@@ -299,3 +307,18 @@ def test_gcode_without_printing_is_refused() -> None:
     with pytest.raises(PathError, match="no printing move"):
         gcode_toolpath(parse_gcode("G1 X10\nG1 Y10\nG1 X0\n"), print_speed_mps=0.05,
                        travel_speed_mps=0.05, step_m=0.01)
+
+
+def test_gcode_layers_are_measured_from_the_last_layer_not_the_last_segment() -> None:
+    # printing heights creep up 0.4 um per move: 1.0004, 1.0008, 1.0012, 1.0016 mm. With the
+    # 1 um tolerance a layer starts at 1.0004 mm and the next at the first move more than
+    # 1 um above it (1.0016 mm), although no single step is 1 um.
+    text = ("G1 X0 Y0 Z1\nG1 X10 Z1.0004 E1\nG1 X0 Z1.0008 E2\nG1 X10 Z1.0012 E3\n"
+            "G1 X0 Z1.0016 E4\n")
+    tp = gcode_toolpath(parse_gcode(text), print_speed_mps=0.05, travel_speed_mps=0.05,
+                        step_m=1.0)
+    np.testing.assert_allclose(tp.layer_z_m, [1.0004e-3, 1.0016e-3], rtol=1e-12)
+    np.testing.assert_array_equal(tp.layer, [0, 0, 0, 1])
+    with pytest.raises(PathError, match=r"layer_tol_m must be >= 0, got -1e-06"):
+        gcode_toolpath(parse_gcode(text), print_speed_mps=0.05, travel_speed_mps=0.05,
+                       step_m=1.0, layer_tol_m=-1e-6)

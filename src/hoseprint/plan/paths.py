@@ -580,11 +580,24 @@ def gcode_toolpath(
     if use_feed:
         speed = np.where(np.isfinite(feed) & (feed > 0), feed, speed)
 
-    # layers: distinct heights of printing segments, in order of first appearance going up
+    # layers: distinct heights of printing segments, in order of first appearance going up. A
+    # layer starts where the running height first exceeds the last layer's start by more than
+    # the tolerance (compared with the layer, not the previous segment, so that heights that
+    # creep up in sub-tolerance steps still start new layers); one search per layer.
+    tol = _finite("layer_tol_m", layer_tol_m)
+    if tol < 0.0:
+        raise PathError(f"layer_tol_m must be >= 0, got {tol!r}")
     z_seg = np.maximum(pts[:-1, 2], pts[1:, 2])
     z_print = z_seg[printing]
     level = np.maximum.accumulate(z_print)
-    new = np.concatenate([[True], level[1:] > level[:-1] + layer_tol_m])
+    starts = [0]
+    while True:
+        j = int(np.searchsorted(level, level[starts[-1]] + tol, side="right"))
+        if j >= level.size:
+            break
+        starts.append(j)
+    new = np.zeros(level.size, dtype=bool)
+    new[starts] = True
     idx_print = np.cumsum(new) - 1
     layer_z = level[new]
     seg_layer = np.full(printing.size, -1, dtype=np.int64)
