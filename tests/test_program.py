@@ -43,9 +43,9 @@ A = 0.25
 W, H = 0.05, 0.015
 
 
-def _job(path: dict, *, layers: dict | None = None, process: dict | None = None,
-         mount: dict | None = None, material: dict | None = None, robot: str = "prototype",
-         base_dir: Path = Path(".")):
+def _job_dict(path: dict, layers: dict | None = None, *, process: dict | None = None,
+              mount: dict | None = None, material: dict | None = None,
+              robot: str = "prototype") -> dict:
     data = {
         "robot": robot,
         "model": "euler",
@@ -58,6 +58,13 @@ def _job(path: dict, *, layers: dict | None = None, process: dict | None = None,
     }
     if layers is not None:
         data["layers"] = layers
+    return data
+
+
+def _job(path: dict, *, layers: dict | None = None, process: dict | None = None,
+         mount: dict | None = None, material: dict | None = None, robot: str = "prototype",
+         base_dir: Path = Path(".")):
+    data = _job_dict(path, layers, process=process, mount=mount, material=material, robot=robot)
     return job_from_dict(data, source="test.toml", base_dir=base_dir)
 
 
@@ -212,6 +219,12 @@ def test_read_program_round_trip(cylinder) -> None:
     broken = out / "broken.csv"
     broken.write_text("# format: 1\nt_s,flow_lpm\n0,1\n", encoding="utf-8")
     with pytest.raises(ProgramFormatError, match="missing column"):
+        read_program(broken)
+    cols_no_phi = "t_s,theta_1_rad,l_1_m,nozzle_x_m,nozzle_y_m,nozzle_z_m,platform_x_m," \
+        "platform_y_m,platform_z_m,flow_lpm,printing,layer,speed_mps"
+    broken.write_text(f"# format: 1\n{cols_no_phi}\n" + ",".join(["0"] * 13) + "\n",
+                      encoding="utf-8")
+    with pytest.raises(ProgramFormatError, match="missing column 'phi_1_rad'"):
         read_program(broken)
 
 
@@ -370,6 +383,23 @@ def test_cable_mount_columns_are_cable_lengths(tmp_path: Path) -> None:
         np.testing.assert_allclose(cols[f"cable_{k + 1}_m"], expected, rtol=0, atol=1e-8)
 
 
+def test_path_deviation_is_measured_after_the_last_bisection_and_warned() -> None:
+    # The tip's stray from the chord midpoint is quadratic in the target spacing: 8 rounds of
+    # bisection divide it by 4^8. A tolerance nothing can meet keeps all 8 rounds, reports
+    # the deviation of the final waypoints and warns.
+    path = {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2, "step_m": 0.05}
+    layers = {"count": 1, "height_m": H}
+    loose = plan(job_from_dict({**_job_dict(path, layers), "ik": {"max_deviation_m": 1.0}}))
+    tight = plan(job_from_dict({**_job_dict(path, layers), "ik": {"max_deviation_m": 1e-12}}))
+    w0, w8 = loose.summary["workspace"], tight.summary["workspace"]
+    assert w8["targets"] == 256 * (w0["targets"] - 1) + 1
+    assert w8["max_path_deviation_m"] == pytest.approx(w0["max_path_deviation_m"] / 4**8,
+                                                       rel=0.01)
+    assert not loose.summary.warnings
+    assert any("strays up to" in w and "max_deviation_m = 1e-12" in w
+               for w in tight.summary.warnings)
+
+
 # -- errors -------------------------------------------------------------------------------
 def test_unreachable_path_raises_workspace_error() -> None:
     job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 1.6},
@@ -377,6 +407,24 @@ def test_unreachable_path_raises_workspace_error() -> None:
     with pytest.raises(WorkspaceError, match="layer 0") as info:
         plan(job)
     assert np.hypot(*info.value.target_position_w[:2]) == pytest.approx(1.6, rel=1e-6)
+
+
+def test_final_check_error_names_a_channel_that_breaks_the_named_limit() -> None:
+    from hoseprint.plan.program import _final_check_error
+    from hoseprint.plan.timing import ChannelLimits, check_limits
+
+    # at 1 Hz: l_1_m moves 1.01 m per row (speed 1.01 > 1 m/s, acceleration within 100);
+    # l_2_m goes 0, 0.5, 0 (speed 0.5 within 1 m/s, acceleration |0 - 1 + 0| = 1 > 0.5)
+    values = np.array([[0.0, 0.0], [1.01, 0.5], [2.02, 0.0]])
+    limits = ChannelLimits(("l_1_m", "l_2_m"), np.array([1.0, 1.0]), np.array([100.0, 0.5]))
+    err = _final_check_error(check_limits(values, 1.0, limits), limits, np.arange(3.0))
+    assert (err.limit, err.channel) == ("tendon speed", "l_1_m")
+    assert err.value == pytest.approx(1.01) and err.allowed == 1.0 and err.setpoint == 1
+    # without a speed violation the worst acceleration is named
+    values[:, 0] = [0.0, 0.5, 1.0]
+    err = _final_check_error(check_limits(values, 1.0, limits), limits, np.arange(3.0))
+    assert (err.limit, err.channel, err.value, err.allowed) == (
+        "tendon acceleration", "l_2_m", 1.0, 0.5)
 
 
 def _slow_robot(tmp_path: Path) -> Path:

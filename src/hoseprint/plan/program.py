@@ -56,6 +56,7 @@ from hoseprint.plan.paths import (
 )
 from hoseprint.plan.timing import (
     ChannelLimits,
+    LimitCheck,
     LimitError,
     Timing,
     TimingOptions,
@@ -298,6 +299,9 @@ def read_program(path: str | Path) -> Program:
         n += 1
     if k == 0 or n == 0:
         raise ProgramFormatError(f"{path}: no theta_1_rad/phi_1_rad or l_1_m columns")
+    no_phi = [f"phi_{s + 1}_rad" for s in range(k) if f"phi_{s + 1}_rad" not in col]
+    if no_phi:
+        raise ProgramFormatError(f"{path}: missing column {no_phi[0]!r}")
     shape = np.stack(
         [np.stack([col[f"theta_{s + 1}_rad"], col[f"phi_{s + 1}_rad"]], axis=-1) for s in range(k)],
         axis=1,
@@ -605,7 +609,7 @@ def _solve_task(
     dir_res = [float(res.direction_residual_rad.max())]
     tol = job.ik.max_deviation_m
     deviation = 0.0
-    for _ in range(_MAX_REFINE):
+    for round_ in range(_MAX_REFINE + 1):  # the last pass only measures the final deviation
         uv = bending_from_shape(shapes)
         mid_shape = shape_from_bending(0.5 * (uv[:-1] + uv[1:]))
         mid_plat = 0.5 * (plats[:-1] + plats[1:])
@@ -614,7 +618,7 @@ def _solve_task(
         dev = np.linalg.norm(mid_w - target, axis=1)
         deviation = float(dev.max()) if dev.size else 0.0
         bad = dev > tol
-        if not bad.any():
+        if not bad.any() or round_ == _MAX_REFINE:
             break
         tp, is_new = _split(tp, np.asarray(tp.points_w), bad)
         try:
@@ -698,6 +702,26 @@ def _check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath) -
         f"is outside the workspace: {reason}",
         target_position_w=pos[i], target_direction_w=None, index=(i,),
         closest_position_w=pos[i], closest_direction_w=dirn[i], reason=reason, result=result,
+    )
+
+
+def _final_check_error(final: LimitCheck, limits: ChannelLimits, t_s: F64) -> LimitError:
+    """The :class:`LimitError` of a failed final check: the worst speed violation, if any,
+    else the worst acceleration violation (the channel always one that breaks that limit)."""
+    bad_s = final.speed_ratio > 1 + 1e-9
+    if bad_s.any():
+        ch = int(np.argmax(np.where(bad_s, final.speed_ratio, -np.inf)))
+        what, at = "speed", int(final.speed_at[ch])
+        value, allowed = float(final.max_speed[ch]), float(limits.max_speed[ch])
+    else:
+        ch = int(np.argmax(final.accel_ratio))
+        what, at = "acceleration", int(final.accel_at[ch])
+        value, allowed = float(final.max_accel[ch]), float(limits.max_accel[ch])
+    return LimitError(
+        f"final check: tendon {what} {value:.6g} on {limits.names[ch]} at set-point {at} "
+        f"exceeds the limit {allowed:.6g} of {limits.source}; no program written",
+        limit=f"tendon {what}", channel=limits.names[ch], value=value, allowed=allowed,
+        setpoint=at, t_s=float(t_s[at]),
     )
 
 
@@ -811,18 +835,7 @@ def plan(job: Job | str | Path) -> Plan:
     lengths = kin.tendon_lengths(shape)
     final = check_limits(lengths, proc.rate_hz, limits)
     if not final.ok:
-        bad_s = final.speed_ratio > 1 + 1e-9
-        ch = int(np.argmax(np.where(bad_s, final.speed_ratio, final.accel_ratio)))
-        what = "speed" if bad_s.any() else "acceleration"
-        at = int(final.speed_at[ch] if bad_s.any() else final.accel_at[ch])
-        value = float(final.max_speed[ch] if bad_s.any() else final.max_accel[ch])
-        allowed = float(limits.max_speed[ch] if bad_s.any() else limits.max_accel[ch])
-        raise LimitError(
-            f"final check: tendon {what} {value:.6g} on {limits.names[ch]} at set-point {at} "
-            f"exceeds the limit {allowed:.6g} of {limits.source}; no program written",
-            limit=f"tendon {what}", channel=limits.names[ch], value=value, allowed=allowed,
-            setpoint=at, t_s=float(timing.t_s[at]),
-        )
+        raise _final_check_error(final, limits, timing.t_s)
     nozzle, _ = ik.forward(shape, platform)
     printing = tp.printing[seg]
     flow = np.where(printing, timing.speed_mps * proc.bead.area_m2 * LPM_PER_M3S, 0.0)
@@ -854,6 +867,12 @@ def plan(job: Job | str | Path) -> Plan:
 
     # -- summary ------------------------------------------------------------------------
     warn = list(job.warnings)
+    if ik_info and ik_info["max_path_deviation_m"] > ik_info["path_deviation_tolerance_m"]:
+        warn.append(
+            f"the interpolated tip path strays up to {ik_info['max_path_deviation_m']:.3g} m "
+            f"from the target path after {_MAX_REFINE} rounds of bisection, more than [ik] "
+            f"max_deviation_m = {ik_info['path_deviation_tolerance_m']:g} m"
+        )
     reports = layer_reports(program.t_s, program.layer, printing, nozzle, tp.layer_z_m,
                             job.material.open_time_s)
     late = [r for r in reports if not r.within_open_time]
