@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 
 from hoseprint.cli import main
 
@@ -33,9 +34,14 @@ def test_ik_degrees_equals_paper_equations(capsys) -> None:
 def test_fk_straight_and_shape_round_trip(capsys) -> None:
     out = run_json(capsys, "fk", "0", "0", "0", "0")
     assert out["position_m"] == pytest.approx([0.0, 0.0, 1.4], abs=1e-15)
-    lengths = [0.6136062, 0.7431969, 0.7431969, 1.4, 1.4, 1.4]  # CC, Fig. 7, to 1e-7 m
-    out = run_json(capsys, "shape", *map(str, lengths), "--model", "constant")
-    np.testing.assert_allclose(out["shape_rad"][0], [np.pi / 2, 0.0], atol=3e-6)
+    # CC at Fig. 7 (theta = pi/2 in phi = 0, then pi/2 in phi = pi): proximal tendons
+    # 0.7 - (pi/2) d cos(beta); the distal ones' two sections cancel (cos(b) = -cos(b - pi))
+    beta = np.deg2rad([0.0, 120.0, 240.0])
+    lengths = [*(0.7 - np.pi / 2 * D * np.cos(beta)), 1.4, 1.4, 1.4]
+    out = run_json(capsys, "shape", *(f"{v:.7f}" for v in lengths), "--model", "constant")
+    got = np.array(out["shape_rad"])  # as bending vectors: phi = pi and -pi are one plane
+    vectors = got[:, :1] * np.stack([np.cos(got[:, 1]), np.sin(got[:, 1])], axis=-1)
+    np.testing.assert_allclose(vectors, [[np.pi / 2, 0.0], [-np.pi / 2, 0.0]], atol=3e-6)
     assert out["residual_m"] < 1e-6
 
 
@@ -48,7 +54,19 @@ def test_compare_writes_png_and_reports_difference(capsys, tmp_path: Path) -> No
     r = 0.7 / (np.pi / 2)
     np.testing.assert_allclose(cc, [2 * r, 0.0, 2 * r], atol=1e-12)
     eu = np.array(out["models"]["euler"]["nozzle_position_m"])
+    # Euler, the same S-bend: each section ends at L (int sin, int cos)(pi/2 u^2) du in its
+    # plane; the second, turned by the first's pi/2 and bending back, adds (z, 0, x)
+    x = 0.7 * quad(lambda u: np.sin(np.pi / 2 * u * u), 0.0, 1.0, epsabs=1e-15)[0]
+    z = 0.7 * quad(lambda u: np.cos(np.pi / 2 * u * u), 0.0, 1.0, epsabs=1e-15)[0]
+    np.testing.assert_allclose(eu, [x + z, 0.0, z + x], atol=1e-12)
     assert out["nozzle_position_difference_m"] == pytest.approx(np.linalg.norm(cc - eu))
+
+
+def test_compare_needs_two_models(prototype) -> None:
+    from hoseprint.compare import compare_models
+
+    with pytest.raises(ValueError, match=r"at least 2 model names, got \('euler',\)"):
+        compare_models(prototype, np.zeros((2, 2)), names=("euler",))
 
 
 def test_user_errors_exit_2_with_message(capsys, tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 from scipy.spatial.transform import Rotation
 
 import hoseprint as hp
@@ -246,17 +246,70 @@ def test_more_than_three_tendons_least_squares() -> None:
         np.testing.assert_allclose(bending_vectors(back.shape), bending_vectors(shape), atol=1e-12)
 
 
+# d/dtheta of the end point (x, z) / L written as integrals over u = s / L of the tangent
+# angle a(u, theta): x = int sin a du, z = int cos a du, so dx = int a_theta cos a du and
+# dz = -int a_theta sin a du. CC: a = theta u; Euler: a = theta u^2.
+TANGENT = {"constant": (lambda u, t: t * u, lambda u: u),
+           "euler": (lambda u, t: t * u * u, lambda u: u * u)}
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_planar_tip_derivative_equals_quadrature(name: str) -> None:
+    """Both sides of the series/closed-form switches (1e-2 for CC, 1e-2 and 0.1 for Euler)."""
+    angle, d_angle = TANGENT[name]
+    m = hp.model(name)
+    thetas = np.array([0.0, 1e-9, 3e-3, 0.0099, 0.0101, 0.05, 0.099, 0.101, 0.7, 2.5, 3.1])
+    dx, dz = m.planar_tip_derivative(thetas)
+    x, z = m.planar_tip(thetas)
+    for i, t in enumerate(thetas):
+        ref_x = quad(lambda u, t=t: np.sin(angle(u, t)), 0.0, 1.0, epsabs=1e-15)[0]
+        ref_z = quad(lambda u, t=t: np.cos(angle(u, t)), 0.0, 1.0, epsabs=1e-15)[0]
+        ref_dx = quad(lambda u, t=t: d_angle(u) * np.cos(angle(u, t)), 0.0, 1.0,
+                      epsabs=1e-15)[0]
+        ref_dz = -quad(lambda u, t=t: d_angle(u) * np.sin(angle(u, t)), 0.0, 1.0,
+                       epsabs=1e-15)[0]
+        np.testing.assert_allclose([x[i], z[i], dx[i], dz[i]], [ref_x, ref_z, ref_dx, ref_dz],
+                                   atol=1e-13, rtol=0)
+
+
+def test_frames_helpers_match_scipy() -> None:
+    from hoseprint import frames
+
+    rng = np.random.default_rng(11)
+    a, b = rng.uniform(-4, 4, (2, 5, 3))
+    np.testing.assert_allclose(frames.rot_z(a), Rotation.from_rotvec(
+        np.stack([0 * a.ravel(), 0 * a.ravel(), a.ravel()], -1)).as_matrix().reshape(5, 3, 3, 3),
+        atol=1e-15)
+    np.testing.assert_allclose(frames.rot_y(b[0, 0]), ry(b[0, 0]), atol=1e-15)
+    theta, phi = np.abs(a), b
+    got = frames.section_rotation(np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi))
+    want = np.array([rz(p) @ ry(t) @ rz(-p) for t, p in zip(theta.ravel(), phi.ravel(),
+                                                             strict=True)]).reshape(got.shape)
+    np.testing.assert_allclose(got, want, atol=1e-15)
+    r1, r2 = Rotation.random(2, random_state=3).as_matrix()
+    p1, p2 = rng.normal(size=(2, 3))
+    t = frames.transform(np.stack([r1, r2]), np.stack([p1, p2]))
+    assert t.shape == (2, 4, 4)
+    r, p = frames.compose(r1, p1, r2, p2)
+    np.testing.assert_allclose(np.block([[r, p[:, None]], [np.zeros((1, 3)), 1.0]]),
+                               t[0] @ t[1], atol=1e-14)
+
+
 def test_inconsistent_lengths_are_reported(prototype) -> None:
     m = hp.model("euler", prototype)
     lengths = m.tendon_lengths(PAPER_SHAPES["fig7"])
     bad = lengths + np.array([0.01, 0.01, 0.01, 0.0, 0.0, 0.0])  # all proximal tendons slack
     with pytest.raises(InconsistentLengthsError, match=r"0\.017.* m from any shape") as info:
         m.shape_from_tendon_lengths(bad)
+    assert "batch index" not in str(info.value)  # one sample: no index to name
     # an equal pay-out of tendons 1-3 is orthogonal to every shape change (sum of cos and of
     # sin over 0/120/240 and over 60/180/300 vanish), so all of it is residual: 0.01 sqrt(3)
     assert float(info.value.result.residual_m) == pytest.approx(0.01 * np.sqrt(3), rel=1e-12)
     res = m.shape_from_tendon_lengths(bad, tol_m=np.inf)
     assert res.residual_m > 0.005 and not res.consistent
+    batch = np.stack([lengths, lengths, bad])
+    with pytest.raises(InconsistentLengthsError, match=r"at batch index \(2,\)"):
+        m.shape_from_tendon_lengths(batch)
 
 
 @pytest.mark.parametrize(

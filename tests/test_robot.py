@@ -129,3 +129,11 @@ def test_file_errors(tmp_path: Path) -> None:
 def test_constructor_validates_too() -> None:
     with pytest.raises(RobotFileError, match=r"section: length_m must be > 0, got -1\.0"):
         Section(-1.0, 0.05, (0.0, 120.0, 240.0), 250.0, 190.0, 2.6, 5, 0.15)
+
+
+def test_robot_constructor_checks_component_types(prototype: Robot) -> None:
+    sections = prototype.sections
+    with pytest.raises(RobotFileError, match=r"tendon must be a TendonSpec, got 700000\.0"):
+        Robot("r", sections, 1.5, 700000.0, prototype.drive)  # type: ignore[arg-type]
+    with pytest.raises(RobotFileError, match=r"drive must be a Drive, got None"):
+        Robot("r", sections, 1.5, prototype.tendon, None)  # type: ignore[arg-type]

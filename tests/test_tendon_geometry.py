@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
@@ -54,10 +56,17 @@ def test_tendon_length_is_the_cc_formula_for_any_profile(profile: str, beta_deg:
     sol = solve_ivp(rhs, (0.0, L), np.concatenate([np.eye(3).ravel(), np.zeros(4)]),
                     rtol=1e-12, atol=1e-14, method="DOP853")
     length = sol.y[-1, -1]
-    cc = L - theta * D * np.cos(beta - phi)
-    assert length == pytest.approx(cc, abs=1e-9)
-    # and the paper's published model differs from geometry by exactly theta d cos(beta - phi)
-    euler = L - 2 * theta * D * np.cos(beta - phi)
+    # one section whose first tendon sits at beta: the code's CC length is the integral, and
+    # the paper's published model differs from it by exactly -theta d cos(beta - phi)
+    base = hp.Robot.prototype()
+    section = base.sections[0]
+    robot = hp.Robot("one section", (replace(
+        section, tendon_angles_deg=(beta_deg, beta_deg + 120.0, beta_deg + 240.0)),),
+        base.tip_mass_kg, base.tendon, base.drive)
+    shape = np.array([[theta, phi]])
+    cc = hp.model("constant", robot).tendon_lengths(shape)[0]
+    euler = hp.model("euler", robot).tendon_lengths(shape)[0]
+    assert cc == pytest.approx(length, abs=1e-9)
     assert euler - length == pytest.approx(-theta * D * np.cos(beta - phi), abs=1e-9)
 
 

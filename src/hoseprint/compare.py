@@ -105,7 +105,14 @@ def compare_models(
     names: tuple[str, ...] = ("constant", "euler"),
     points_per_section: int = 40,
 ) -> ModelComparison:
-    """Evaluate several kinematic models on one shape ``(n_sections, 2)``."""
+    """Evaluate two or more kinematic models on one shape ``(n_sections, 2)``.
+
+    The differences reported (tendon lengths, nozzle position and axis) are those of the
+    second model against the first.
+    """
+    names = tuple(names)
+    if len(names) < 2:
+        raise ValueError(f"compare_models needs at least 2 model names, got {names!r}")
     s = check_shape(shape, robot.n_sections)
     if s.ndim != 2:
         raise ValueError(f"compare_models takes one shape (n_sections, 2), got {s.shape}")
@@ -113,7 +120,7 @@ def compare_models(
     return ModelComparison(
         robot=robot,
         shape=s,
-        models=tuple(names),
+        models=names,
         tendon_lengths_m=np.stack([m.tendon_lengths(s) for m in ms]),
         tip_poses=np.stack([m.tip_pose(s) for m in ms]),
         backbones_m=np.stack([m.backbone(s, points_per_section) for m in ms]),

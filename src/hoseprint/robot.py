@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -308,7 +308,6 @@ class Robot:
     tip_mass_kg: float
     tendon: TendonSpec
     drive: Drive
-    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -321,6 +320,10 @@ class Robot:
             if not isinstance(sec, Section):
                 raise RobotFileError(f"section {k + 1} must be a Section, got {sec!r}")
         _nonnegative("", "tip_mass_kg", self.tip_mass_kg)
+        if not isinstance(self.tendon, TendonSpec):
+            raise RobotFileError(f"tendon must be a TendonSpec, got {self.tendon!r}")
+        if not isinstance(self.drive, Drive):
+            raise RobotFileError(f"drive must be a Drive, got {self.drive!r}")
 
     # -- derived quantities -------------------------------------------------------------
     @property

@@ -308,7 +308,7 @@ class KinematicModel(ABC):
             bad = residual > tol_m
             raise InconsistentLengthsError(
                 f"tendon lengths are {worst:.3g} m from any shape of the {self.name!r} model "
-                f"(tolerance tol_m={tol_m:g} m){_batch_index(np.atleast_1d(bad))}; "
+                f"(tolerance tol_m={tol_m:g} m){_batch_index(bad)}; "
                 "per-tendon residuals are in the exception's result",
                 result,
             )

@@ -54,7 +54,8 @@ class ConstantCurvature(KinematicModel):
         small = theta < _SMALL
         t = np.where(small, 1.0, theta)
         ct, st = np.cos(t), np.sin(t)
-        dx = (t * st - (1.0 - ct)) / (t * t)
+        sh = np.sin(0.5 * t)
+        dx = (t * st - 2.0 * sh * sh) / (t * t)  # 1 - cos t without its cancellation
         dz = (t * ct - st) / (t * t)
         return (
             np.where(small, horner(theta, _DX), dx),

@@ -1,14 +1,16 @@
-"""Matplotlib figures of backbones and model comparisons (non-interactive, Agg backend)."""
+"""Matplotlib figures of backbones and model comparisons (files only, no GUI).
+
+Figures are built on :class:`matplotlib.figure.Figure` directly, not through ``pyplot``, so
+importing this module neither selects a backend nor touches the caller's pyplot state.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from hoseprint.compare import ModelComparison
 
@@ -17,7 +19,7 @@ __all__ = ["backbone_figure"]
 _COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green"}
 
 
-def _equal_axes(ax: plt.Axes, points: np.ndarray) -> None:
+def _equal_axes(ax: Any, points: np.ndarray) -> None:
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
     ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -31,7 +33,7 @@ def backbone_figure(report: ModelComparison, path: Path, title: str | None = Non
     The base frame's ``z`` points away from the drive (down for a vertical mount), so the
     figure draws ``z`` growing downward: the hose hangs as it does on the rig.
     """
-    fig = plt.figure(figsize=(6.4, 6.4))
+    fig = Figure(figsize=(6.4, 6.4))
     ax = fig.add_subplot(projection="3d")
     for i, name in enumerate(report.models):
         pts = report.backbones_m[i]
@@ -56,5 +58,4 @@ def backbone_figure(report: ModelComparison, path: Path, title: str | None = Non
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
