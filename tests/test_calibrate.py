@@ -87,6 +87,21 @@ def test_write_read_round_trip(tmp_path, prototype):
         assert back.ids == m.ids
 
 
+def test_ids_with_csv_syntax_round_trip_and_comments_are_raw_lines(tmp_path):
+    lengths = np.array([[0.7, 0.7, 0.7, 1.4, 1.4, 1.4]] * 3)
+    m = Measurements(lengths, np.zeros((3, 3)), ids=["a,b", '5" hose', "#3"])
+    path = tmp_path / "ids.csv"
+    write_measurements(path, m, comment='a quote in a comment: x,"y')
+    back = read_measurements(path, n_tendons=6)
+    assert back.ids == ("a,b", '5" hose', "#3")
+    np.testing.assert_array_equal(back.lengths_m, lengths)
+    with pytest.raises(ValueError, match=r"ids\[1\] must not contain a line break"):
+        write_measurements(path, Measurements(lengths[:2], np.zeros((2, 3)), ids=["a", "b\nc"]))
+    # an unbalanced quote in a comment line must not swallow the lines after it
+    path.write_text('# note: x,"y\n' + HEAD + "\n" + ROW + "\n" + ROW + "\n")
+    assert len(read_measurements(path, n_tendons=6)) == 2
+
+
 HEAD = "l_1_m,l_2_m,l_3_m,l_4_m,l_5_m,l_6_m,tip_x_m,tip_y_m,tip_z_m"
 ROW = "0.7,0.7,0.7,1.4,1.4,1.4,0,0,1.4"
 
@@ -322,6 +337,19 @@ def test_twin_calibration_improves_held_out_error():
         assert fitted.measured.rms_position_m < 0.75 * other.measured.rms_position_m
         assert fitted.measured.rms_axis_rad < 0.75 * other.measured.rms_axis_rad
         assert fitted.exact.rms_position_m < 0.75 * other.exact.rms_position_m
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"n_train": 0}, r"n_train must be an integer >= 1, got 0"),
+     ({"n_test": 0}, r"n_test must be an integer >= 1, got 0"),
+     ({"n_train": 2.5}, r"n_train must be an integer >= 1, got 2.5")],
+)
+def test_twin_demo_rejects_bad_counts(kwargs, message):
+    from hoseprint.calibrate import twin_calibration_demo
+
+    with pytest.raises(ValueError, match=message):
+        twin_calibration_demo(**kwargs)
 
 
 def test_twin_small_taut_bends_fit_near_the_noise_floor():

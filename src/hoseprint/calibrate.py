@@ -21,6 +21,7 @@ The measurement file format is CSV, described in :func:`read_measurements`.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -172,8 +173,9 @@ def _length_columns(n: int) -> tuple[str, ...]:
 def read_measurements(path: str | Path, *, n_tendons: int | None = None) -> Measurements:
     """Read a measurement CSV file.
 
-    Format (UTF-8, comma-separated): lines starting with ``#`` and blank lines are ignored;
-    the first other line is the header; every later line is one pose. Columns, in any order:
+    Format (UTF-8, comma-separated, CSV quoting within a line): lines starting with ``#``
+    and blank lines are ignored; the first other line is the header; every later line is
+    one pose. Columns, in any order:
 
     - ``l_1_m`` … ``l_N_m`` (required): commanded tendon lengths, m, paper order;
     - ``tip_x_m, tip_y_m, tip_z_m`` (all three or none): nozzle position in B, m;
@@ -205,11 +207,14 @@ def read_measurements(path: str | Path, *, n_tendons: int | None = None) -> Meas
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MeasurementFileError(f"measurement file {str(path)!r} does not exist") from None
+    # comments and blank lines are dropped before CSV parsing, so a quote in a comment cannot
+    # open a field that swallows later lines; each remaining line is one record
     rows = [
-        (lineno, row)
-        for lineno, row in enumerate(csv.reader(text.splitlines()), start=1)
-        if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#")
+        (lineno, next(csv.reader([line])))
+        for lineno, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
     ]
+    rows = [(lineno, row) for lineno, row in rows if any(c.strip() for c in row)]
     if not rows:
         raise MeasurementFileError(f"{path}: no header line (the file is empty)")
     head_line, header = rows[0]
@@ -303,7 +308,16 @@ def read_measurements(path: str | Path, *, n_tendons: int | None = None) -> Meas
 
 
 def write_measurements(path: str | Path, measurements: Measurements, *, comment: str = "") -> None:
-    """Write measurements in the CSV format of :func:`read_measurements` (``repr`` floats)."""
+    """Write measurements in the CSV format of :func:`read_measurements` (``repr`` floats).
+
+    The ``id`` column, if any, comes last (so no line starts with a label that reads as a
+    comment) and is quoted where it needs to be (commas, quotes).
+
+    Raises
+    ------
+    ValueError
+        An id with a line break (one line per pose is the format).
+    """
     m = measurements
     header = list(_length_columns(m.n_tendons))
     blocks = [m.lengths_m]
@@ -314,16 +328,22 @@ def write_measurements(path: str | Path, measurements: Measurements, *, comment:
         header += AXIS_COLUMNS
         blocks.append(m.tip_axis)
     data = np.concatenate(blocks, axis=1)
-    lines = [f"# {c}" for c in comment.splitlines()]
     if m.ids is not None:
-        header = [ID_COLUMN, *header]
-    lines.append(",".join(header))
+        for i, label in enumerate(m.ids):
+            if "\n" in label or "\r" in label:
+                raise ValueError(f"ids[{i}] must not contain a line break, got {label!r}")
+        header.append(ID_COLUMN)
+    out = io.StringIO()
+    for c in comment.splitlines():
+        out.write(f"# {c}\n")
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
     for i, row in enumerate(data):
         cells = [repr(float(v)) for v in row]
         if m.ids is not None:
-            cells = [m.ids[i], *cells]
-        lines.append(",".join(cells))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+            cells.append(m.ids[i])
+        writer.writerow(cells)
+    Path(path).write_text(out.getvalue(), encoding="utf-8")
 
 
 # -- prediction errors -------------------------------------------------------------------------
@@ -765,7 +785,8 @@ class TwinSamples:
     shapes
         The shapes the lengths were commanded for, ``(N, n_sections, 2)``, rad.
     failed
-        Sampled poses dropped because the twin did not converge.
+        Sampled poses dropped because the twin did not converge or the command left its
+        validity domain (:class:`hoseprint.twin.UnreachableError`).
     """
 
     measured: Measurements
@@ -793,8 +814,8 @@ def generate_twin_measurements(
     robot
         The robot (the twin's mechanics come from it).
     n_poses
-        Number of shapes sampled; poses where the twin does not converge are dropped and
-        counted in :attr:`TwinSamples.failed`.
+        Number of shapes sampled; poses where the twin does not converge, or that leave its
+        validity domain, are dropped and counted in :attr:`TwinSamples.failed`.
     rng
         Random generator or seed.
     position_noise_m
@@ -913,7 +934,7 @@ class TwinCalibrationReport:
         """A Markdown table of held-out errors (mm, deg) and the fitted parameters."""
         lines = [
             f"{self.n_train} training and {self.n_test} held-out poses "
-            f"({self.failed} sampled poses dropped: twin not converged); noise floor "
+            f"({self.failed} sampled poses dropped by the twin); noise floor "
             f"{1e3 * self.position_floor_m:.3f} mm, {math.degrees(self.axis_floor_rad):.3f} deg",
             "",
             "| model | rms position vs measured (mm) | rms axis vs measured (deg) "
@@ -948,7 +969,9 @@ def twin_calibration_demo(
     robot
         The robot; default :meth:`Robot.prototype` (uncalibrated, so "before" is CC).
     n_train, n_test
-        Poses sampled for fitting and for the held-out test.
+        Poses sampled for fitting and for the held-out test, integers >= 1; poses the twin
+        drops shorten the held-out set (the training set keeps ``n_train`` rows while at
+        least one row is left to test).
     seed
         Seed of the random generator (shapes and noise).
     fit_offset
@@ -958,6 +981,9 @@ def twin_calibration_demo(
     """
     from hoseprint.models import model as get_model
 
+    for name, value in (("n_train", n_train), ("n_test", n_test)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     robot = Robot.prototype() if robot is None else robot
     sigma_p = float(sample_options.get("position_noise_m", 1e-3))
     sigma_a = float(sample_options.get("axis_noise_rad", math.radians(0.5)))
@@ -965,7 +991,12 @@ def twin_calibration_demo(
         robot, n_train + n_test, rng=np.random.default_rng(seed), **sample_options
     )
     n = len(samples.measured)
-    n_fit = min(n_train, n - 1)
+    if n < 2:
+        raise RuntimeError(
+            f"the twin kept {n} of the {n_train + n_test} sampled poses; a fit and a held-out "
+            "test need at least 2"
+        )
+    n_fit = min(n_train, n - 1)  # dropped poses shorten the held-out set first
     train = samples.measured.subset(np.arange(n_fit))
     test_idx = np.arange(n_fit, n)
     result = fit(
