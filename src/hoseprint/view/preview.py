@@ -8,6 +8,10 @@ Three figures, written next to ``program.csv`` by ``hoseprint plan``:
     Tendon lengths ``l_i`` against time.
 ``flow_speed.png``
     Planned nozzle speed and pump flow against time, with the pump's range.
+
+The figures are drawn on :class:`matplotlib.figure.Figure` objects and saved directly (Agg),
+without pyplot: importing this module leaves matplotlib's backend and pyplot's figure list
+alone.
 """
 
 from __future__ import annotations
@@ -15,11 +19,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
 
 __all__ = ["preview_figures"]
 
@@ -39,10 +41,10 @@ def _path_figure(program: Any, path: Path, idx: np.ndarray) -> Path:
     layer = program.layer[idx][1:]
     segments = np.stack([p[:-1], p[1:]], axis=1)
     n_layers = int(program.layer.max()) + 1 if program.layer.size else 1
-    cmap = plt.get_cmap("viridis")
+    cmap = colormaps["viridis"]
     colours = cmap(layer / max(n_layers - 1, 1))
     colours[~printing] = (0.7, 0.7, 0.7, 1.0)
-    fig = plt.figure(figsize=(6.4, 6.0))
+    fig = Figure(figsize=(6.4, 6.0))
     ax = fig.add_subplot(projection="3d")
     ax.add_collection3d(Line3DCollection(segments, colors=colours, linewidths=0.8))
     ax.set_xlabel("x_W (m)")
@@ -56,13 +58,13 @@ def _path_figure(program: Any, path: Path, idx: np.ndarray) -> Path:
     ax.set_title(f"nozzle path in W, {n_layers} layer(s): colour = layer, grey = travel")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def _tendon_figure(program: Any, path: Path, idx: np.ndarray) -> Path:
     t = program.t_s[idx]
-    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    fig = Figure(figsize=(7.0, 4.0))
+    ax = fig.subplots()
     for i in range(program.lengths_m.shape[1]):
         ax.plot(t, program.lengths_m[idx, i], lw=1.0, label=f"l_{i + 1}")
     ax.set_xlabel("t (s)")
@@ -72,13 +74,13 @@ def _tendon_figure(program: Any, path: Path, idx: np.ndarray) -> Path:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def _flow_figure(program: Any, path: Path, idx: np.ndarray, pump_range: Any) -> Path:
     t = program.t_s[idx]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.0), sharex=True)
+    fig = Figure(figsize=(7.0, 5.0))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(t, program.speed_mps[idx], lw=0.8, color="tab:blue")
     a1.set_ylabel("nozzle speed (m/s)")
     a1.grid(alpha=0.3)
@@ -92,7 +94,6 @@ def _flow_figure(program: Any, path: Path, idx: np.ndarray, pump_range: Any) -> 
     a1.set_title("planned speed and pump flow (dashed: pump range)")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
