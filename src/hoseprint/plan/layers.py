@@ -79,8 +79,9 @@ class LayerSpec:
         Horizontal distance up to which a travel move goes straight (no lift), m (>= 0).
     alternate
         Open paths: reverse every other layer (default True).
-    strict
-        Raise instead of warning when a layer takes longer than the mortar's open time.
+
+    The open-time rule (warn, or raise with ``[material] strict_open_time``) belongs to the
+    material, not to the layers (:mod:`hoseprint.plan.program`).
     """
 
     count: int
@@ -90,7 +91,6 @@ class LayerSpec:
     travel_lift_m: float = 0.02
     direct_travel_m: float = 1e-3
     alternate: bool = True
-    strict: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)):
