@@ -391,3 +391,31 @@ def test_huge_phi_takes_the_checked_path() -> None:
         cos_diff = np.cos(beta) * np.cos(phi) + np.sin(beta) * np.sin(phi)
         expected -= through * 2 * theta * D * cos_diff
     np.testing.assert_allclose(hp.model("euler").tendon_lengths(shape), expected, atol=1e-15)
+
+
+def test_register_adds_a_model_and_refuses_to_replace_one() -> None:
+    from hoseprint.models import _REGISTRY, ConstantCurvature, register
+
+    class Doubled(ConstantCurvature):
+        name = "test-doubled-gain"
+
+        def section_gains(self) -> np.ndarray:
+            return np.full(self.robot.n_sections, 2.0)
+
+    try:
+        register(Doubled)
+        shape = np.array([[0.5, 0.3], [0.2, -1.0]])
+        # the doubled-gain CC law is eqs. (14)-(19) with the published factor 2
+        np.testing.assert_allclose(hp.model("test-doubled-gain").tendon_lengths(shape),
+                                   paper_lengths(shape, 2.0), atol=1e-15)
+        assert "test-doubled-gain" in hp.known_models()
+
+        class Impostor(ConstantCurvature):
+            name = "euler"
+
+        with pytest.raises(ValueError, match=r"'euler' is already registered \(EulerCurve\)"):
+            register(Impostor)
+        assert hp.model("euler").name == "euler" and type(hp.model("euler")).__name__ == (
+            "EulerCurve")
+    finally:
+        _REGISTRY.pop("test-doubled-gain", None)

@@ -44,7 +44,15 @@ def register(cls: type[KinematicModel]) -> type[KinematicModel]:
     """Add a model class to the registry under ``cls.name`` (usable as a decorator)."""
     if not (isinstance(cls, type) and issubclass(cls, KinematicModel)):
         raise TypeError(f"register expects a KinematicModel subclass, got {cls!r}")
-    _REGISTRY[cls.name] = cls
+    name = getattr(cls, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{cls.__name__}.name must be a non-empty string, got {name!r}")
+    if name in _REGISTRY and _REGISTRY[name] is not cls:
+        raise ValueError(
+            f"a kinematic model named {name!r} is already registered "
+            f"({_REGISTRY[name].__name__}); known models: {', '.join(known_models())}"
+        )
+    _REGISTRY[name] = cls
     return cls
 
 
