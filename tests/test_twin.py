@@ -213,6 +213,45 @@ def test_energy_matches_a_rebuilt_energy_and_its_gradient(robot: hp.Robot) -> No
             assert grad[e, j] == pytest.approx(fd, rel=1e-6, abs=1e-6)
 
 
+def test_energy_and_gradient_at_large_element_rotations(robot: hp.Robot) -> None:
+    """One element per span (h = 0.14 m) and curvatures of order 10/m: element rotations of
+    0.9-5.6 rad, past the series branch of the kernel's Rodrigues functions (|w| >= 1)."""
+    rng = np.random.default_rng(11)
+    twin = Twin(robot, gravity_mps2=(3.0, -2.0, G), elements_per_span=1)
+    k = rng.normal(scale=12.0, size=(twin.n_elements, 3))
+    assert np.linalg.norm(0.14 * k, axis=1).min() > 0.5
+    assert (np.linalg.norm(0.14 * k, axis=1) > 1.0).sum() >= 5
+    command = {"tensions_n": np.array([300.0, 0.0, 50.0, 800.0, 0.0, 10.0])}
+    energy, grad = twin.energy_and_gradient(k, **command)
+    ref = reference_energy(robot, 1, twin.gravity_mps2, k, **command)
+    assert energy == pytest.approx(ref, rel=1e-11)
+    step = 1e-6
+    big = np.flatnonzero(np.linalg.norm(0.14 * k, axis=1) > 1.0)
+    for e in big[:5]:
+        for j in range(3):
+            kp, km = k.copy(), k.copy()
+            kp[e, j] += step
+            km[e, j] -= step
+            fd = (
+                reference_energy(robot, 1, twin.gravity_mps2, kp, **command)
+                - reference_energy(robot, 1, twin.gravity_mps2, km, **command)
+            ) / (2 * step)
+            assert grad[e, j] == pytest.approx(fd, rel=1e-5, abs=1e-4)
+
+
+def test_energy_and_gradient_take_one_command_only(robot: hp.Robot) -> None:
+    twin = Twin(robot)
+    with pytest.raises(ValueError, match=r"tensions_n must be one command of shape \(6,\)"):
+        twin.energy_and_gradient(np.zeros((twin.n_elements, 3)), tensions_n=np.ones((2, 6)))
+
+
+def test_empty_batches_keep_their_shape(robot: hp.Robot) -> None:
+    res = Twin(robot).solve(lengths_m=np.zeros((0, 6)))
+    assert res.points_m.shape == (0, 21, 3) and res.shape.shape == (0, 2, 2)
+    s, pts = res.backbone(3)
+    assert s.shape == (61,) and pts.shape == (0, 61, 3)
+
+
 def test_result_geometry_matches_the_rebuilt_chain(robot: hp.Robot) -> None:
     twin = Twin(robot, gravity_mps2=(2.0, 1.0, G))
     res = twin.solve(tensions_n=[400.0, 0.0, 0.0, 0.0, 900.0, 0.0])
@@ -265,7 +304,7 @@ def test_one_tendon_bends_at_td_over_ei_allowing_for_chords(robot, tension) -> N
     k = res.curvature_per_m
     section1 = slice(0, twin.n_elements // 2)
     per_span = k[section1, 1].reshape(5, -1).mean(axis=1)
-    np.testing.assert_allclose(per_span, k_ref, rtol=5e-3)
+    np.testing.assert_allclose(per_span, k_ref, rtol=1e-9)  # the span average is exact
     np.testing.assert_allclose(k[section1, 0], 0.0, atol=1e-9)
     np.testing.assert_allclose(k[section1, 2], 0.0, atol=1e-9)
     np.testing.assert_allclose(k[twin.n_elements // 2 :], 0.0, atol=1e-9)  # section 2 free
@@ -631,7 +670,8 @@ def test_an_unreachable_tension_is_reported_with_the_closest_equilibrium(robot) 
     assert closest.converged
     assert 0.3 < closest.tensions_n[0] / 2e5 < 1.0
     k = closest.curvature_per_m
-    assert k[:, 1].max() < 1.0 / 0.055
+    # on the rim of the domain: curled to just short of the collar-arm radius d
+    assert 0.99 / 0.055 < k[:, 1].max() < 1.0 / 0.055
     section = average_section_moment(robot, 2, VERTICAL, closest)
     np.testing.assert_allclose(stiffness(robot, 2) * k, section,
                                atol=1e-8 * np.abs(section).max())

@@ -195,7 +195,7 @@ class TwinResult:
         start_r = self.rotations[..., :-1, :, :]
         start_p = self.points_m[..., :-1, :]
         pts = start_p[..., :, None, :] + np.einsum("...eij,...enj->...eni", start_r, local)
-        pts = pts.reshape(*pts.shape[:-3], -1, 3)
+        pts = pts.reshape(*pts.shape[:-3], pts.shape[-3] * pts.shape[-2], 3)  # empty batch ok
         points = np.concatenate([self.points_m[..., :1, :], pts], axis=-2)
         s = np.concatenate([[0.0], (self.s_m[:-1, None] + h[:, None] * frac).ravel()])
         return s, points
@@ -228,8 +228,9 @@ class TendonThroughHoseError(UnreachableError):
 
     No admissible bend of the hose makes the chord path that short: the tendon would have
     to pass through the hose. ``tendon`` is 1-based (paper numbering); ``result`` is the
-    equilibrium with the too-short lengths raised to their bounds (``None`` when the bound
-    is 0).
+    closest reachable equilibrium: the one at the largest fraction of the way from the
+    straight-hose lengths to the commanded ones (``None`` if not even the straight-hose
+    lengths are accepted), with ``tendon_free_m`` the lengths it was solved at.
     """
 
     def __init__(

@@ -317,7 +317,8 @@ class Twin:
         """Potential energy (J) and its gradient at element curvatures ``(N, 3)``.
 
         The gradient is ``(N, 3)`` (J·m), or ``(N, 4)`` with ``dV/d eps`` (J) last for an
-        extensible twin, which then needs ``axial_strain (N,)``. Exposed for tests and for
+        extensible twin, which then needs ``axial_strain (N,)``. One command only:
+        ``tensions_n`` or ``lengths_m`` of shape ``(n_tendons,)``. Exposed for tests and for
         users who embed the twin in their own optimiser.
         """
         q = np.ascontiguousarray(curvature_per_m, dtype=np.float64)
@@ -337,12 +338,18 @@ class Twin:
             q = np.ascontiguousarray(np.column_stack([q, eps]))
         mode, tension, free = self._command(tensions_n, lengths_m)
         n, n_t = self.n_elements, self.robot.n_tendons
+        if tension.shape != (n_t,):
+            name = "tensions_n" if mode == rod.MODE_TENSION else "lengths_m"
+            raise ValueError(
+                f"{name} must be one command of shape ({n_t},) here (no batches), "
+                f"got shape {tension.shape}"
+            )
         grad = np.empty((n, self._ndof))
         energy = rod.evaluate(
             q, self._h, self._stiff, self.node_mass_kg, self.gravity_mps2, self._t_count,
-            self._t_node, self._t_off, self._t_base, mode, tension.reshape(-1, n_t)[0],
-            free.reshape(-1, n_t)[0], self._ea, np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)),
-            grad, np.empty(n_t), np.empty(n_t), np.empty((n, 3)), np.empty((n, 3)),
+            self._t_node, self._t_off, self._t_base, mode, tension, free, self._ea,
+            np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), grad, np.empty(n_t), np.empty(n_t),
+            np.empty((n, 3)), np.empty((n, 3)),
         )
         return float(energy), grad
 

@@ -1,10 +1,13 @@
-"""Figures of the paper's experiments in the twin (non-interactive, Agg backend).
+"""Figures of the paper's experiments in the twin (non-interactive PNGs).
 
 :func:`experiment_figure` draws, for one figure of the paper, each model's target backbone
 (dashed) and the backbone the twin reaches from that model's commanded lengths (solid), in
 3D in the base frame B with ``z_B`` drawn downward (the hose hangs as on the rig).
 :func:`sweep_figure` draws the errors of a :class:`hoseprint.experiment.Sweep` against the
 swept parameter, one line per model.
+
+Figures are built as :class:`matplotlib.figure.Figure` objects and saved directly, without
+pyplot: importing this module neither selects a backend nor touches pyplot's state.
 """
 
 from __future__ import annotations
@@ -12,11 +15,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from hoseprint.experiment import ExperimentReport, Sweep
 
@@ -34,7 +35,7 @@ def _colour(name: str, i: int) -> str:
     return _COLOURS.get(name, f"C{i}")
 
 
-def _equal_axes(ax: plt.Axes, points: np.ndarray) -> None:
+def _equal_axes(ax: Axes, points: np.ndarray) -> None:
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
     ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -60,7 +61,7 @@ def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path
         ``path``.
     """
     rows = [report.row(figure, m) for m in report.models]
-    fig = plt.figure(figsize=(5.2 * len(rows), 5.6))
+    fig = Figure(figsize=(5.2 * len(rows), 5.6))
     everything = np.concatenate(
         [r.target_backbone_m for r in rows]
         + [r.achieved_backbone_m for r in rows if r.achieved_backbone_m is not None]
@@ -104,7 +105,6 @@ def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -128,7 +128,8 @@ def sweep_figure(sweep: Sweep, path: Path) -> Path:
         ``path``.
     """
     n_f = len(sweep.figures)
-    fig, axes = plt.subplots(2, n_f, figsize=(5.0 * n_f, 6.4), squeeze=False, sharex=True)
+    fig = Figure(figsize=(5.0 * n_f, 6.4))
+    axes = fig.subplots(2, n_f, squeeze=False, sharex=True)
     x = sweep.values
     worst = np.max(sweep.section_orientation_error_rad, axis=-1)  # NaN propagates
     for f, name in enumerate(sweep.figures):
@@ -157,5 +158,4 @@ def sweep_figure(sweep: Sweep, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
