@@ -115,6 +115,9 @@ def test_unknown_keys_are_errors_naming_the_key(tables: dict, message: str) -> N
         ({"path": {"kind": "shape-sweep", "theta_rad": 1.0, "section": 3}}, "section must be"),
         ({"path": {"kind": "polyline", "points_m": [[0, 0], [1, 0]], "file": "x.csv"}},
          "exactly one of file and points_m"),
+        ({"path": {"direction_w": "down"}},
+         r"\[path\]: direction_w must be a list of 3 finite numbers or \"free\", got 'down'"),
+        ({"path": {"direction_w": [0, 0, 0]}}, r"direction_w must be a non-zero vector"),
     ],
 )
 def test_bad_values_are_errors_naming_the_key(tables: dict, message: str) -> None:

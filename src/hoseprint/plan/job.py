@@ -313,6 +313,9 @@ def _path(data: Any, source: str, base_dir: Path, n_sections: int) -> PathSpec:
     if t.has("direction_w"):
         if data["direction_w"] == "free":
             direction = None
+        elif isinstance(data["direction_w"], str):
+            raise t.err("direction_w", "a list of 3 finite numbers or \"free\"",
+                        data["direction_w"])
         else:
             direction = t.vector("direction_w", 3)
             norm = math.sqrt(sum(x * x for x in direction))
