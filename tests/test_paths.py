@@ -227,6 +227,17 @@ def test_bad_layer_spec_is_named() -> None:
         LayerSpec(count=0, height_m=0.01)
     with pytest.raises(PathError, match="height_m"):
         LayerSpec(count=2, height_m=-0.01)
+    spec = LayerSpec(count=2, height_m=0.01)
+    wall = line([0, 0], [1, 0])
+    with pytest.raises(PathError, match=r"layers: print_speed_mps must be > 0, got -0\.05"):
+        stack_contour(wall, spec, step_m=0.01, print_speed_mps=-0.05, travel_speed_mps=0.05)
+    with pytest.raises(PathError, match=r"layers: travel_speed_mps must be finite, got nan"):
+        stack_contour(wall, spec, step_m=0.01, print_speed_mps=0.05,
+                      travel_speed_mps=float("nan"))
+    sweep = shape_sweep(2, 0.5, (2,))
+    with pytest.raises(PathError, match=r"layers: step_rad must be > 0, got 0"):
+        stack_shape_sweep(sweep, spec, np.zeros((2, 3)), lift_w=np.zeros(3), step_m=0.01,
+                          step_rad=0, print_speed_mps=0.05, travel_speed_mps=0.05)
 
 
 # -- G-code ------------------------------------------------------------------------------

@@ -148,6 +148,9 @@ def stack_contour(
     Toolpath
         Task-space waypoints in W (``points_w``), dense.
     """
+    step_m = _check("step_m", step_m, positive=True)
+    print_speed_mps = _check("print_speed_mps", print_speed_mps, positive=True)
+    travel_speed_mps = _check("travel_speed_mps", travel_speed_mps, positive=True)
     z = spec.z_m
     pieces: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
@@ -277,6 +280,10 @@ def stack_shape_sweep(
     Toolpath
         Shape-space waypoints (``shapes`` and ``platform_w``).
     """
+    for name, value in (("step_m", step_m), ("step_rad", step_rad),
+                        ("print_speed_mps", print_speed_mps),
+                        ("travel_speed_mps", travel_speed_mps)):
+        _check(name, value, positive=True)
     plat = np.asarray(platform_w, dtype=np.float64).reshape(spec.count, 3)
     lift = np.asarray(lift_w, dtype=np.float64).reshape(3)
     shapes_l: list[F64] = []
