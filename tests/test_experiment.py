@@ -333,6 +333,10 @@ def test_sweep_points_equal_direct_solves(prototype: Robot) -> None:
         ({"figures": {"x": [[0.1, 0.0]]}}, "figures['x']"),
         ({"figures": {"x": [[-0.1, 0.0], [0.0, 0.0]]}}, "theta of section 1 must be >= 0"),
         ({"figures": {}}, "figures must be a non-empty mapping"),
+        ({"twin_options": {"gravity_mps2": (0.0, 0.0, 0.0)}},
+         "twin_options: unknown key 'gravity_mps2'"),
+        ({"twin_options": {"elements": 3}}, "twin_options: unknown key 'elements'"),
+        ({"twin_options": [("tol_nm", 1e-6)]}, "twin_options must be a mapping"),
     ],
 )
 def test_bad_input_names_the_field(kwargs: dict, words: str) -> None:

@@ -442,6 +442,20 @@ def test_axis_guess_points_every_model_at_the_axis(n_sections: int) -> None:
             np.testing.assert_allclose(theta, alpha / n_sections, atol=1e-15)
 
 
+@pytest.mark.parametrize(
+    "axis,n,match",
+    [
+        ([0.0, 0.0, 1.0], 0, "n_sections must be an integer >= 1, got 0"),
+        ([0.0, 0.0, 1.0], 2.0, "n_sections must be an integer >= 1"),
+        ([0.0, 0.0, 0.0], 2, "target_axis_b must be a non-zero direction"),
+        ([0.0, 1.0], 2, "target_axis_b must be a 3-vector"),
+    ],
+)
+def test_axis_guess_names_bad_input(axis: list, n: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        axis_guess(axis, n)  # type: ignore[arg-type]
+
+
 def test_lengths_follow_the_model_law_and_keep_rank(robot: Robot, twin: Twin) -> None:
     ik = TwinIK(twin, model="euler", pretension_m=[1e-3, 0, 0, 2e-3, 0, 0])
     euler = model("euler", robot)

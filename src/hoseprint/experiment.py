@@ -141,6 +141,28 @@ def _figures(figures: Mapping[str, ArrayLike] | None, robot: Robot) -> dict[str,
     return out
 
 
+_TWIN_KEYWORDS = (
+    "fill_diameter_m", "elements_per_span", "min_bend_radius_m", "axial_stiffness_N",
+    "max_iterations", "tol_nm",
+)
+
+
+def _twin_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Extra :class:`Twin` keywords, checked by name (gravity and fill have their own
+    arguments here)."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"twin_options must be a mapping of Twin keywords, got {options!r}")
+    for key in options:
+        if key not in _TWIN_KEYWORDS:
+            raise ValueError(
+                f"twin_options: unknown key {key!r}; allowed: {', '.join(_TWIN_KEYWORDS)} "
+                "(gravity_mps2 and fill_density_kg_m3 are arguments of their own)"
+            )
+    return dict(options)
+
+
 def _models(models: Sequence[str]) -> tuple[str, ...]:
     if isinstance(models, str) or not models:
         raise ValueError(f"models must be a non-empty sequence of model names, got {models!r}")
@@ -963,8 +985,8 @@ def run_paper_experiment(
     quick
         Fewer sweep values (the demo).
     twin_options
-        Extra keyword arguments of :class:`hoseprint.Twin` (e.g. ``min_bend_radius_m``) for
-        the rows (not the sweeps).
+        Extra keyword arguments of :class:`hoseprint.Twin` (e.g. ``min_bend_radius_m``;
+        not gravity or fill, which are arguments here) for the rows (not the sweeps).
     out_dir
         If given, :func:`write_outputs` writes the table, JSON and (``write_figures``) PNGs.
 
@@ -975,7 +997,7 @@ def run_paper_experiment(
     """
     robot, figs, names, fill = _setup(robot, figures, models, fill_density_kg_m3)
     t0 = _nonnegative("pretension_n", pretension_n)
-    opts = dict(twin_options or {})
+    opts = _twin_options(twin_options)
     twin = Twin(robot, gravity_mps2=gravity_mps2, fill_density_kg_m3=fill, **opts)
     delta = pretension_shortening_m(robot, t0)
     straight = _single(twin, robot.straight_tendon_lengths_m - delta, None)

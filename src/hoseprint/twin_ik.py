@@ -229,7 +229,15 @@ def axis_guess(target_axis_b: ArrayLike, n_sections: int) -> F64:
     bending
         ``(K, 2)`` bending vectors ``(u, v)``, rad.
     """
-    t = np.asarray(target_axis_b, dtype=np.float64)
+    if (
+        isinstance(n_sections, bool)
+        or not isinstance(n_sections, (int, np.integer))
+        or n_sections < 1
+    ):
+        raise ValueError(f"n_sections must be an integer >= 1, got {n_sections!r}")
+    t = _vector3("target_axis_b", target_axis_b)
+    if not np.linalg.norm(t) > 0.0:
+        raise ValueError(f"target_axis_b must be a non-zero direction, got {t.tolist()!r}")
     alpha = math.atan2(math.hypot(t[0], t[1]), t[2])
     phi = math.atan2(t[1], t[0])
     row = (alpha / n_sections) * np.array([math.cos(phi), math.sin(phi)])
