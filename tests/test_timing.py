@@ -164,6 +164,12 @@ def test_bad_options_are_named() -> None:
         TimingOptions(on_limit="ignore")
     with pytest.raises(ValueError, match="rate_hz"):
         TimingOptions(rate_hz=0.0)
+    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got '0\.9'"):
+        TimingOptions(margin="0.9")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got 1\.5"):
+        TimingOptions(margin=1.5)
+    with pytest.raises(ValueError, match=r"max_iterations must be an integer >= 1, got True"):
+        TimingOptions(max_iterations=True)
     with pytest.raises(ValueError, match="requested_mps"):
         plan_timing(_line(1, 3), np.zeros((3, 1)), np.array([0.1, np.nan]),
                     np.zeros(3, dtype=bool), _free_limits())

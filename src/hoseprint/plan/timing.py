@@ -199,9 +199,15 @@ class TimingOptions:
                 f"on_limit must be one of {', '.join(repr(x) for x in ON_LIMIT)}, "
                 f"got {self.on_limit!r}"
             )
-        if not (0.0 < self.margin <= 1.0):
-            raise ValueError(f"margin must be in (0, 1], got {self.margin!r}")
-        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+        if (
+            isinstance(self.margin, bool)
+            or not isinstance(self.margin, (int, float))
+            or not (0.0 < self.margin <= 1.0)
+        ):
+            raise ValueError(f"margin must be a number in (0, 1], got {self.margin!r}")
+        if isinstance(self.max_iterations, bool) or not (
+            isinstance(self.max_iterations, int) and self.max_iterations >= 1
+        ):
             raise ValueError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
 
 
