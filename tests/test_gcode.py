@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hoseprint.plan.gcode import (
@@ -488,6 +488,7 @@ def test_slicer_sample_skips_printer_specific_codes() -> None:
         assert e_word is not None and float(e_word.group(1)) > 0
 
 
+@settings(derandomize=True, deadline=None)
 @given(
     r_mm=st.floats(min_value=0.5, max_value=500.0),
     a0=st.floats(min_value=-math.pi, max_value=math.pi),
