@@ -101,8 +101,9 @@ def test_horizontal_cantilever_under_self_weight_collars_and_tip_mass() -> None:
     coarse, fine = relax(robot, gravity, 3), relax(robot, gravity, 6)
     length = robot.total_length_m
     assert twin[0] > 0.1  # a real sag
-    assert np.linalg.norm(fine - twin) < 0.01 * length
-    assert np.linalg.norm(2 * fine - coarse - twin) < 1e-3 * length
+    # measured 0.24 % L (60 elements) and 0.013 % L extrapolated; PyElastica is deterministic
+    assert np.linalg.norm(fine - twin) < 0.005 * length
+    assert np.linalg.norm(2 * fine - coarse - twin) < 5e-4 * length
 
 
 def test_length_controlled_tendons_and_gravity_with_the_same_hose_extension() -> None:
@@ -117,4 +118,4 @@ def test_length_controlled_tendons_and_gravity_with_the_same_hose_extension() ->
     assert res.tensions_n.max() > 1000.0
     assert res.axial_strain.min() < -1e-3  # compressed by the tendons
     tip = relax(robot, gravity, 3, lengths)
-    assert np.linalg.norm(tip - res.tip_position_m) < 0.005 * robot.total_length_m
+    assert np.linalg.norm(tip - res.tip_position_m) < 0.003 * robot.total_length_m  # 0.145 %
