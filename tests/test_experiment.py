@@ -167,8 +167,10 @@ def test_stiff_cables_cc_reaches_the_target_up_to_chords_euler_doubles(
         bends[name] = bend
     cc = report.row("fig6", "constant")
     assert 0.5 < math.degrees(cc.orientation_error_rad) < 3.0  # chord undershoot 2.5 deg
-    assert 1.9 < bends["euler"] / (np.pi / 2) < 2.0
-    assert 1.9 < bends["euler"] / bends["constant"] < 2.1
+    ratio_target = bends["euler"] / (np.pi / 2)
+    ratio_models = bends["euler"] / bends["constant"]
+    assert ratio_target > 1.9 and ratio_target < 2.0
+    assert ratio_models > 1.9 and ratio_models < 2.1
 
 
 def test_without_gravity_only_ea_over_ei_matters(prototype: Robot) -> None:

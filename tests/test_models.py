@@ -224,7 +224,7 @@ def test_frames_are_orthonormal_and_tangent() -> None:
     np.testing.assert_allclose(tangent, mid, atol=1e-5)
     # inextensible: the polyline length approaches 2 L from below
     length = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
-    assert 1.4 - 1e-4 < length <= 1.4
+    assert length <= 1.4 and length > 1.4 - 1e-4
 
 
 def test_more_than_three_tendons_least_squares() -> None:

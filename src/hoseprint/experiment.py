@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import nonnegative as _nonnegative
 from hoseprint.models import model as get_model
 from hoseprint.models.base import check_shape
 from hoseprint.robot import Robot, TendonSpec
@@ -87,22 +88,6 @@ _POINTS_PER_ELEMENT = 4  # twin backbones in the report
 
 
 # -- small helpers ------------------------------------------------------------------------
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return v
-
-
-def _nonnegative(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {v!r}")
-    return v
-
-
 def _grid(name: str, values: ArrayLike, *, positive: bool) -> F64:
     try:
         arr = np.array(values, dtype=np.float64)

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import integer as _integer
+from hoseprint._checks import nonnegative as _nonnegative
+from hoseprint._checks import number as _number
+from hoseprint._checks import positive as _positive
 from hoseprint.robot import Robot
 from hoseprint.twin import rod
 from hoseprint.twin.result import (
@@ -29,35 +32,6 @@ F64 = NDArray[np.float64]
 
 FILL_DIAMETER_M = 0.0508
 """Inner diameter of the paper's hose (2"), m: the mortar column's diameter."""
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _positive(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {v!r}")
-    return v
-
-
-def _nonnegative(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {v!r}")
-    return v
-
-
-def _integer(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _where(batch: tuple[int, ...]) -> str:
