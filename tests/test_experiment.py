@@ -398,3 +398,15 @@ def test_cli_json_no_figures_and_errors(tmp_path, capsys) -> None:
     assert not list(out.glob("*.png"))
     assert main(["experiment", "paper", "-o", str(out), "--pretension-n", "-3"]) == 2
     assert "pretension_n must be >= 0" in capsys.readouterr().err
+
+
+def test_curvature_ratio_of_a_straight_hose_is_undefined_not_infinite() -> None:
+    """A straight hanging hose has zero curvature everywhere: end/start is 0/0 (NaN)."""
+    from hoseprint.experiment import run_paper_experiment
+
+    report = run_paper_experiment(figures={"straight": np.zeros((2, 2))}, models=("constant",),
+                                  sweeps=False, write_figures=False)
+    row = report.row("straight", "constant")
+    assert np.abs(row.curvature_per_m).max() < 1e-9
+    ratio = row.curvature_ratio(np.cumsum(report.robot.lengths_m))
+    assert ratio.shape == (2,) and np.isnan(ratio).all()

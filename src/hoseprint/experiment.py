@@ -383,7 +383,8 @@ class ExperimentRow:
         """Curvature at each section's last element over that at its first, ``(n_sections,)``.
 
         ``section_end_s_m`` is the arc length of each section's end, m (1 for a CC arc,
-        unbounded for the Euler curve, whose curvature starts at 0). NaN where not solved.
+        unbounded for the Euler curve, whose curvature starts at 0). ``inf`` where the
+        curvature grows from zero, NaN where the section is straight (0/0) or not solved.
         """
         ends = np.asarray(section_end_s_m, dtype=np.float64)
         if self.curvature_per_m is None or self.element_s_m is None:
@@ -392,7 +393,8 @@ class ExperimentRow:
         first = np.array([self.curvature_per_m[sec == k][0] for k in range(ends.size)])
         last = np.array([self.curvature_per_m[sec == k][-1] for k in range(ends.size)])
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(first > 0.0, last / np.where(first > 0.0, first, 1.0), np.inf)
+            ratio = last / np.where(first > 0.0, first, 1.0)
+            return np.where(first > 0.0, ratio, np.where(last > 0.0, np.inf, np.nan))
 
     @property
     def slack_tendons(self) -> tuple[int, ...]:
