@@ -354,6 +354,8 @@ def test_bad_targets_are_named(ik: TwinIK, args: tuple, kwargs: dict, match: str
         ({"pretension_m": -1e-3}, "pretension_m must be finite and >= 0"),
         ({"pretension_m": math.nan}, "pretension_m must be finite and >= 0"),
         ({"pretension_m": [1e-3, 1e-3]}, r"pretension_m must be a number or \(6,\) array"),
+        ({"pretension_m": [0.0, 0.0, 0.7, 0.0, 0.0, 0.0]},
+         r"pretension_m of tendon 3 must be shorter than its straight length 0\.7 m"),
         ({"max_iterations": 0}, "max_iterations must be an integer >= 1"),
         ({"tol_rad": 0.0}, "tol_rad must be finite and > 0"),
         ({"tol_m": math.inf}, "tol_m must be finite and > 0"),

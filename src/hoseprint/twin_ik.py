@@ -347,6 +347,13 @@ class TwinIK:
         self.twin = twin
         self.model = kin
         self.pretension_m = np.broadcast_to(pre, (n_t,)).copy()
+        straight = robot.straight_tendon_lengths_m
+        if (self.pretension_m >= straight).any():
+            i = int(np.argmax(self.pretension_m >= straight))
+            raise ValueError(
+                f"pretension_m of tendon {i + 1} must be shorter than its straight length "
+                f"{straight[i]!r} m, got {float(self.pretension_m[i])!r} m"
+            )
         self.max_iterations = int(max_iterations)
         self.tol_rad = _positive("tol_rad", tol_rad)
         self.tol_m = _positive("tol_m", tol_m)
