@@ -352,7 +352,7 @@ class TwinIK:
             i = int(np.argmax(self.pretension_m >= straight))
             raise ValueError(
                 f"pretension_m of tendon {i + 1} must be shorter than its straight length "
-                f"{straight[i]!r} m, got {float(self.pretension_m[i])!r} m"
+                f"{float(straight[i])!r} m, got {float(self.pretension_m[i])!r} m"
             )
         self.max_iterations = int(max_iterations)
         self.tol_rad = _positive("tol_rad", tol_rad)
