@@ -675,3 +675,16 @@ def test_an_unreachable_tension_is_reported_with_the_closest_equilibrium(robot) 
     section = average_section_moment(robot, 2, VERTICAL, closest)
     np.testing.assert_allclose(stiffness(robot, 2) * k, section,
                                atol=1e-8 * np.abs(section).max())
+
+
+def test_closest_false_refuses_without_searching(robot: hp.Robot) -> None:
+    """The same refusals as above, told apart from the searched ones only by the result."""
+    twin = Twin(robot, VERTICAL, min_bend_radius_m=0.2)
+    with pytest.raises(UnreachableError, match=r"toward taut tendon 1.*closest=False") as e:
+        twin.solve(tensions_n=[2e5, 0, 0, 0, 0, 0], closest=False)
+    assert e.value.result is None
+    lengths = robot.straight_tendon_lengths_m.copy()
+    lengths[1] = 0.45  # below the chord bound 0.497 m of the previous test
+    with pytest.raises(TendonThroughHoseError, match=r"tendon 2 .*closest=False") as e:
+        twin.solve(lengths_m=lengths, closest=False)
+    assert e.value.result is None and e.value.tendon == 2

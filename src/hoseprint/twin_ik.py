@@ -566,7 +566,9 @@ class TwinIK:
         if (lengths <= self._lower).any():
             return None
         try:
-            res = self.twin.solve(lengths_m=lengths, warm_start=warm, raise_on_failure=False)
+            res = self.twin.solve(
+                lengths_m=lengths, warm_start=warm, raise_on_failure=False, closest=False
+            )
         except UnreachableError:
             return None
         return res if bool(res.converged) else None
@@ -583,7 +585,9 @@ class TwinIK:
                 continue
             solves += basis.shape[1]
             try:
-                res = self.twin.solve(lengths_m=lengths, warm_start=tw, raise_on_failure=False)
+                res = self.twin.solve(
+                    lengths_m=lengths, warm_start=tw, raise_on_failure=False, closest=False
+                )
             except UnreachableError:
                 continue
             if not bool(res.converged.all()):

@@ -379,6 +379,7 @@ class Twin:
         fd_step_per_m: float = 1e-6,
         raise_on_failure: bool = True,
         check_limits: bool = True,
+        closest: bool = True,
     ) -> TwinResult:
         """Static equilibrium under gravity for tendon tensions or commanded lengths.
 
@@ -412,6 +413,10 @@ class Twin:
             Check the validity domain: raise :class:`UnreachableError` when a taut tendon
             would cross the backbone, or the hose bends tighter than its rated
             ``min_bend_radius_m``.
+        closest
+            On a refused command, search for the closest reachable equilibrium (up to 13
+            extra solves) and attach it to the error; False refuses at once with
+            ``result=None`` (for callers that only need to know, e.g. an optimiser).
 
         Returns
         -------
@@ -447,13 +452,15 @@ class Twin:
         if mode == rod.MODE_LENGTH:
             short = free <= self.chord_lower_bound_m
             if short.any():
-                self._raise_too_short(free, short, opts)
+                self._raise_too_short(free, short, opts, closest)
         q0, factor = self._start(warm_start)
         result = self._run(mode, tension, free, q0, factor, opts)
         if check_limits:
             violation = self._violation(result)
             if violation is not None:
-                self._raise_unreachable(result, *violation, mode, tension, free, opts)
+                self._raise_unreachable(
+                    result, *violation, mode, tension, free, opts, closest
+                )
         if raise_on_failure and not result.converged.all():
             failed = np.argwhere(~result.converged)[0] if result.batch_shape else ()
             idx = tuple(int(i) for i in failed)
@@ -636,10 +643,17 @@ class Twin:
         tension: F64,
         free: F64,
         opts: _Options,
+        search: bool = True,
     ) -> None:
+        state = "equilibrium" if bool(result.converged[where]) else "last iterate"
+        if not search:
+            raise UnreachableError(
+                f"the command is out of reach{_where(where)}: the {state} {words} "
+                "(closest equilibrium not searched: closest=False)",
+                None,
+            )
         command = tension[where] if mode == rod.MODE_TENSION else free[where]
         closest, frac = self._closest(mode, command, opts)
-        state = "equilibrium" if bool(result.converged[where]) else "last iterate"
         raise UnreachableError(
             f"the command is out of reach{_where(where)}: the {state} {words}. The closest "
             f"reachable equilibrium, {100.0 * frac:.3g} % of the way from the neutral command "
@@ -647,18 +661,26 @@ class Twin:
             closest,
         )
 
-    def _raise_too_short(self, free: F64, short: NDArray[np.bool_], opts: _Options) -> None:
+    def _raise_too_short(
+        self, free: F64, short: NDArray[np.bool_], opts: _Options, search: bool = True
+    ) -> None:
         pos = tuple(int(i) for i in np.argwhere(short)[0])
         i = pos[-1]
         bound = float(self.chord_lower_bound_m[i])
         radius = float(self.limit_bend_radius_m[self._tendon_end_section[i]])
-        closest, frac = self._closest(rod.MODE_LENGTH, free[pos[:-1]], opts)
+        if search:
+            closest, frac = self._closest(rod.MODE_LENGTH, free[pos[:-1]], opts)
+            tail = (
+                f"The closest reachable equilibrium, {100.0 * frac:.3g} % of the way from the "
+                "straight-hose lengths to these, is the error's result"
+            )
+        else:
+            closest, tail = None, "(closest equilibrium not searched: closest=False)"
         raise TendonThroughHoseError(
             f"lengths_m: tendon {i + 1} commanded {float(free[pos])!r} m is at or below its chord "
             f"lower bound {bound:.6g} m{_where(pos[:-1])}: no bend of radius >= "
             f"{radius:.4g} m makes its path that short, the tendon would have to pass "
-            f"through the hose. The closest reachable equilibrium, {100.0 * frac:.3g} % of "
-            "the way from the straight-hose lengths to these, is the error's result",
+            f"through the hose. {tail}",
             closest,
             i + 1,
             float(free[pos]),
