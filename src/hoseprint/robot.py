@@ -72,24 +72,17 @@ def _count(context: str, key: str, value: Any, minimum: int) -> int:
     return int(value)
 
 
-class _Values:
-    def __init__(self, values: dict[str, Any]) -> None:
-        self.__dict__.update(values)
-        for name in _SECTION_OPTIONAL:
-            self.__dict__.setdefault(name, None)
-
-
 def _validate_section(values: dict[str, Any], context: str) -> None:
     """Check every section field; raise :class:`RobotFileError` naming ``context`` and the key."""
-    v = _Values(values)
-    length = _positive(context, "length_m", v.length_m)
-    offset = _positive(context, "tendon_offset_m", v.tendon_offset_m)
+    get = values.get  # optional keys read as None
+    length = _positive(context, "length_m", get("length_m"))
+    offset = _positive(context, "tendon_offset_m", get("tendon_offset_m"))
     if offset >= length:
         raise RobotFileError(
             f"{_where(context, 'tendon_offset_m')} must be smaller than length_m "
             f"({length!r}), got {offset!r}"
         )
-    angles = v.tendon_angles_deg
+    angles = get("tendon_angles_deg")
     if not isinstance(angles, (tuple, list)) or len(angles) < 3:
         raise RobotFileError(
             f"{_where(context, 'tendon_angles_deg')} must list at least 3 azimuths, "
@@ -104,21 +97,21 @@ def _validate_section(values: dict[str, Any], context: str) -> None:
                     f"{_where(context, 'tendon_angles_deg')} must be distinct modulo "
                     f"360°, got {angles[j]!r} and {angles[i]!r} in {list(angles)!r}"
                 )
-    _positive(context, "bending_stiffness_Nm2", v.bending_stiffness_Nm2)
-    _positive(context, "torsional_stiffness_Nm2", v.torsional_stiffness_Nm2)
-    _nonnegative(context, "mass_per_length_kg_m", v.mass_per_length_kg_m)
-    _count(context, "collars", v.collars, 1)
-    _nonnegative(context, "collar_mass_kg", v.collar_mass_kg)
-    if v.curvature_exponent is not None:
-        n = _finite(context, "curvature_exponent", v.curvature_exponent)
+    _positive(context, "bending_stiffness_Nm2", get("bending_stiffness_Nm2"))
+    _positive(context, "torsional_stiffness_Nm2", get("torsional_stiffness_Nm2"))
+    _nonnegative(context, "mass_per_length_kg_m", get("mass_per_length_kg_m"))
+    _count(context, "collars", get("collars"), 1)
+    _nonnegative(context, "collar_mass_kg", get("collar_mass_kg"))
+    if get("curvature_exponent") is not None:
+        n = _finite(context, "curvature_exponent", get("curvature_exponent"))
         if n < 0.0:
             raise RobotFileError(
                 f"{_where(context, 'curvature_exponent')} must be >= 0, got {n!r}"
             )
-    if v.actuator_gain is not None:
-        _positive(context, "actuator_gain", v.actuator_gain)
-    if v.effective_offset_m is not None:
-        eff = _positive(context, "effective_offset_m", v.effective_offset_m)
+    if get("actuator_gain") is not None:
+        _positive(context, "actuator_gain", get("actuator_gain"))
+    if get("effective_offset_m") is not None:
+        eff = _positive(context, "effective_offset_m", get("effective_offset_m"))
         if eff >= length:
             raise RobotFileError(
                 f"{_where(context, 'effective_offset_m')} must be smaller than length_m "
