@@ -80,10 +80,10 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
         yield f"\n== {name} ==\n{report.to_text()}\nfigure: {png}"
     from hoseprint.experiment import run_paper_experiment, write_outputs
 
-    report = run_paper_experiment(robot, quick=True)
-    write_outputs(report, out_dir / "twin_experiment")
-    summary["twin_experiment"] = report.to_dict()
-    yield f"\n== the paper's experiments in the mechanics twin ==\n{report.to_text()}"
+    experiment = run_paper_experiment(robot, quick=True)
+    write_outputs(experiment, out_dir / "twin_experiment")
+    summary["twin_experiment"] = experiment.to_dict()
+    yield f"\n== the paper's experiments in the mechanics twin ==\n{experiment.to_text()}"
     yield f"written to {out_dir / 'twin_experiment'}"
 
     from hoseprint.plan.job import job_from_dict
