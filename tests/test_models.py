@@ -419,3 +419,17 @@ def test_register_adds_a_model_and_refuses_to_replace_one() -> None:
             "EulerCurve")
     finally:
         _REGISTRY.pop("test-doubled-gain", None)
+
+
+def test_backbone_points_per_section_may_differ_by_section() -> None:
+    """[2, 3] points are the sigma = 1/2, 1 and 1/3, 2/3, 1 points of a 6-per-section
+    backbone (validated against the frame ODE above)."""
+    m = hp.model("euler")
+    shape = PAPER_SHAPES["oblique"]
+    fine, fine_r = m.backbone(shape, 6, frames=True)
+    pts, rots = m.backbone(shape, [2, 3], frames=True)
+    pick = [0, 3, 6, 6 + 2, 6 + 4, 6 + 6]
+    np.testing.assert_allclose(pts, fine[pick], atol=1e-15)
+    np.testing.assert_allclose(rots, fine_r[pick], atol=1e-15)
+    with pytest.raises(ValueError, match=r"one such integer per section: 2 of them"):
+        m.backbone(shape, [2, 3, 4])

@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hoseprint.frames import section_rotation
-from hoseprint.models.base import KinematicModel, check_shape
+from hoseprint.models.base import KinematicModel
 
 __all__ = ["bearing_points", "chord_tendon_lengths"]
 
@@ -34,31 +33,9 @@ def bearing_points(m: KinematicModel, shape: ArrayLike) -> NDArray[np.float64]:
         where the tendon *would* pass; :func:`chord_tendon_lengths` ignores them.
     """
     robot = m.robot
-    s = check_shape(shape, robot.n_sections)
-    batch = s.shape[:-2]
-    # collar positions: backbone frames at collar arc lengths, section by section
-    pos = [np.zeros(batch + (1, 3))]
-    rot = [np.broadcast_to(np.eye(3), batch + (1, 3, 3))]
-    r_base = np.broadcast_to(np.eye(3), batch + (3, 3))
-    p_base = np.zeros(batch + (3,))
-    rot_end, pos_end = m.section_transforms(s)
-    for k, sec in enumerate(robot.sections):
-        sigma = np.arange(1, sec.collars + 1) / sec.collars
-        theta = s[..., k, 0][..., None]
-        phi = s[..., k, 1][..., None]
-        x, z, ang = m.section_planar(k, theta, sigma)
-        cp, sp = np.cos(phi), np.sin(phi)
-        local = np.stack(
-            np.broadcast_arrays(sec.length_m * x * cp, sec.length_m * x * sp, sec.length_m * z),
-            axis=-1,
-        )
-        pos.append(p_base[..., None, :] + np.einsum("...ij,...nj->...ni", r_base, local))
-        r_loc = section_rotation(np.cos(ang), np.sin(ang), cp, sp)
-        rot.append(np.matmul(r_base[..., None, :, :], r_loc))
-        p_base = p_base + np.einsum("...ij,...j->...i", r_base, pos_end[..., k, :])
-        r_base = r_base @ rot_end[..., k, :, :]
-    centres = np.concatenate(pos, axis=-2)  # (..., C, 3)
-    frames = np.concatenate(rot, axis=-3)  # (..., C, 3, 3)
+    centres, frames = m.backbone(
+        shape, [sec.collars for sec in robot.sections], frames=True
+    )  # (..., C, 3), (..., C, 3, 3): the drive exit, then every collar
     # offset of each tendon in the collar frame; the section offset of the collar's section
     offsets = np.concatenate(
         [[robot.sections[0].tendon_offset_m]]

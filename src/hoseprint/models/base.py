@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import threading
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar, Literal, overload
 
@@ -360,16 +361,28 @@ class KinematicModel(ABC):
 
     @overload
     def backbone(
-        self, shape: ArrayLike, points_per_section: int = ..., *, frames: Literal[False] = ...
+        self,
+        shape: ArrayLike,
+        points_per_section: int | Sequence[int] = ...,
+        *,
+        frames: Literal[False] = ...,
     ) -> F64: ...
 
     @overload
     def backbone(
-        self, shape: ArrayLike, points_per_section: int = ..., *, frames: Literal[True]
+        self,
+        shape: ArrayLike,
+        points_per_section: int | Sequence[int] = ...,
+        *,
+        frames: Literal[True],
     ) -> tuple[F64, F64]: ...
 
     def backbone(
-        self, shape: ArrayLike, points_per_section: int = 20, *, frames: bool = False
+        self,
+        shape: ArrayLike,
+        points_per_section: int | Sequence[int] = 20,
+        *,
+        frames: bool = False,
     ) -> F64 | tuple[F64, F64]:
         """Points (and optionally frames) along the backbone, base to tip, in frame B.
 
@@ -378,34 +391,41 @@ class KinematicModel(ABC):
         shape
             ``(..., n_sections, 2)``, rad.
         points_per_section
-            Points per section, evenly spaced in arc length, the section end included.
+            Points per section, evenly spaced in arc length, the section end included: one
+            integer for every section, or one per section (e.g. the collar counts).
         frames
             Also return the backbone frames (no-torsion, ``z`` along the tangent).
 
         Returns
         -------
         points
-            ``(..., P, 3)``, m, with ``P = 1 + n_sections * points_per_section``; point 0 is
-            the base origin, point ``k * points_per_section`` the end of section ``k``.
+            ``(..., P, 3)``, m, with ``P = 1 + sum of the points per section``; point 0 is
+            the base origin, then each section's points base to tip, its end last.
         rotations
             ``(..., P, 3, 3)``, only when ``frames`` is True.
         """
-        if isinstance(points_per_section, bool) or not isinstance(
-            points_per_section, (int, np.integer)
-        ) or points_per_section < 1:
+        k_sections = self.robot.n_sections
+        counts = (
+            [points_per_section] * k_sections
+            if isinstance(points_per_section, (int, np.integer, bool))
+            else list(points_per_section)
+        )
+        if len(counts) != k_sections or any(
+            isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in counts
+        ):
             raise ValueError(
-                f"points_per_section must be an integer >= 1, got {points_per_section!r}"
+                f"points_per_section must be an integer >= 1, got {points_per_section!r} "
+                f"(or give one such integer per section: {k_sections} of them)"
             )
-        s = check_shape(shape, self.robot.n_sections)
+        s = check_shape(shape, k_sections)
         batch = s.shape[:-2]
-        n = int(points_per_section)
-        sigma = np.arange(1, n + 1) / n  # (n,)
         rot_end, pos_end = self._section_transforms(s)
         pts = [np.zeros(batch + (1, 3))]
         rots = [np.broadcast_to(np.eye(3), batch + (1, 3, 3))]
         r_base = np.broadcast_to(np.eye(3), batch + (3, 3))
         p_base = np.zeros(batch + (3,))
-        for k in range(self.robot.n_sections):
+        for k in range(k_sections):
+            sigma = np.arange(1, counts[k] + 1) / counts[k]  # (n_k,)
             theta = s[..., k, 0][..., None]  # (..., 1)
             phi = s[..., k, 1][..., None]
             x, z, ang = self.section_planar(k, theta, sigma)
