@@ -15,13 +15,14 @@ azimuth in every section frame (the no-torsion convention of DESIGN.md §2).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from hoseprint._toml import read_toml
 
 __all__ = ["Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
 
@@ -457,13 +458,7 @@ class Robot:
     def from_file(cls, path: str | Path) -> Robot:
         """Load a robot TOML file (DESIGN.md §6). Unknown or missing keys are errors."""
         path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise RobotFileError(f"robot file {str(path)!r} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise RobotFileError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, RobotFileError, "robot file")
         return cls.from_dict(data, source=str(path))
 
     def to_dict(self) -> dict[str, Any]:

@@ -12,11 +12,11 @@ given as ``*_rad`` or ``*_deg`` (one of the two). Inside, everything is SI.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hoseprint._toml import read_toml
 from hoseprint.models import known_models
 from hoseprint.plan.layers import LayerSpec
 from hoseprint.plan.mount import Mount, mount_from_table
@@ -582,11 +582,5 @@ def load_job(path: str | Path) -> Job:
         Missing file, invalid TOML, or any invalid key (the message names it).
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise JobError(f"job file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise JobError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, JobError, "job file")
     return job_from_dict(data, source=str(path), base_dir=path.parent)
