@@ -9,7 +9,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+R_WB: NDArray[np.float64] = np.diag([1.0, -1.0, -1.0])
+"""Orientation of the hose base frame B in the world frame W: the hose hangs down, so
+``x_B = x_W``, ``y_B = -y_W``, ``z_B = -z_W`` (a rotation by pi about ``x_W``; see
+``docs/conventions.md``). Being diagonal and its own inverse, it is also ``R_BW``."""
+R_WB.flags.writeable = False
+
 __all__ = [
+    "R_WB",
     "compose",
     "rot_y",
     "rot_z",

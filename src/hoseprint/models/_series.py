@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 from math import factorial
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import Any
 
 
-def horner(t: NDArray[np.float64], coeffs: tuple[float, ...]) -> NDArray[np.float64]:
-    """``sum_k coeffs[k] * t**k`` by Horner's rule (``coeffs`` lowest order first)."""
-    out = np.full_like(t, coeffs[-1])
-    for c in coeffs[-2::-1]:
-        out = out * t + c
+def horner(t: Any, coeffs: tuple[float, ...]) -> Any:
+    """``sum_k coeffs[k] * t**k`` by Horner's rule (``coeffs`` lowest order first).
+
+    ``t`` is a float64 array or a float; the same code runs under numba (the twin compiles
+    it into its kernels), so it uses only indexing and arithmetic.
+    """
+    out = t * 0.0 + coeffs[len(coeffs) - 1]
+    for i in range(len(coeffs) - 2, -1, -1):
+        out = out * t + coeffs[i]
     return out
 
 

@@ -37,6 +37,8 @@ import math
 import numpy as np
 from numba import njit
 
+from hoseprint.models._series import horner
+
 __all__ = [
     "STATUS_CONVERGED",
     "STATUS_LINE_SEARCH",
@@ -78,12 +80,7 @@ _CCP = _series(3, True)
 _SERIES_BELOW = 1.0  # theta^2 below which the series are used (error < 1e-18)
 
 
-@njit(cache=True, inline="always")
-def _horner(c: tuple, x: float) -> float:
-    out = 0.0
-    for i in range(len(c) - 1, -1, -1):
-        out = out * x + c[i]
-    return out
+_horner = njit(cache=True, inline="always")(horner)
 
 
 @njit(cache=True)
@@ -91,11 +88,11 @@ def _rodrigues(x: float) -> tuple[float, float, float, float, float]:
     """``A, B, C, B'/t, C'/t`` at ``x = t^2`` (see :func:`_series`)."""
     if x < _SERIES_BELOW:
         return (
-            _horner(_CA, x),
-            _horner(_CB, x),
-            _horner(_CC, x),
-            _horner(_CBP, x),
-            _horner(_CCP, x),
+            _horner(x, _CA),
+            _horner(x, _CB),
+            _horner(x, _CC),
+            _horner(x, _CBP),
+            _horner(x, _CCP),
         )
     t = math.sqrt(x)
     s = math.sin(t)
