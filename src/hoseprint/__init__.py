@@ -12,6 +12,8 @@ The public entry points::
 Planning lives in :mod:`hoseprint.plan`, calibration in :mod:`hoseprint.calibrate`.
 """
 
+from importlib import metadata as _metadata
+
 from hoseprint.models import (
     InconsistentLengthsError,
     KinematicModel,
@@ -41,4 +43,7 @@ __all__ = [
     "model",
 ]
 
-__version__ = "0.1.0"
+try:
+    __version__ = _metadata.version("hoseprint")
+except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
+    __version__ = "0+unknown"

@@ -8,13 +8,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core import event as numba_event
 
+from hoseprint import __version__
+from hoseprint._numba_cache import announce_compilation
 from hoseprint.models import known_models, model
 from hoseprint.robot import Robot
 
@@ -281,20 +285,45 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hoseprint",
         description="Model, simulate and plan 3D concrete printing with a continuum robot hose.",
     )
+    parser.add_argument("--version", action="version", version=f"hoseprint {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _COMMANDS:
         add(sub)
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    return " ".join(text.split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 user error)."""
+    """Run the command line; returns the exit status (0 ok, 1 a fit that did not converge,
+    2 an error the user can fix, 130 interrupted).
+
+    Every error the user can cause (a bad value, file or line; a target the hose cannot reach;
+    a twin that cannot find an equilibrium for the given input) is printed as one line naming
+    what is wrong; set ``HOSEPRINT_TRACEBACK=1`` to see the traceback instead.
+    """
+    from hoseprint.twin import TwinConvergenceError
+
     args = build_parser().parse_args(argv)
+    listener = announce_compilation()
     try:
-        return int(args.func(args))
-    except (CliError, ValueError, OSError) as exc:
-        print(f"hoseprint {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        if os.environ.get("HOSEPRINT_TRACEBACK"):
+            return int(args.func(args))
+        try:
+            return int(args.func(args))
+        except (CliError, ValueError, OSError, TwinConvergenceError, MemoryError) as exc:
+            print(f"hoseprint {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print(f"hoseprint {args.command}: interrupted", file=sys.stderr)
+            return 130
+    finally:
+        numba_event.unregister("numba:compile", listener)
 
 
 if __name__ == "__main__":  # pragma: no cover
