@@ -95,19 +95,30 @@ def mutate(path_keys: tuple, value) -> dict:
         (("section", 1, "tendon_angles_deg"), [60.0, 180.0, 420.0],
          r"section 2: tendon_angles_deg must be distinct modulo 360°, got 60\.0 and 420\.0"),
         (("section", 1, "tendon_angles_deg"), [0.0, 180.0],
-         r"section 2: tendon_angles_deg must list at least 3 azimuths"),
-        (("section", 0, "collars"), 0, r"section 1: collars must be >= 1, got 0"),
+         r"section 2: tendon_angles_deg must list at least 3 azimuths, got \[0\.0, 180\.0\]"),
+        (("section", 0, "tendon_angles_deg"), [0.0, "x", 240.0],
+         r"section 1: tendon_angles_deg\[1\] must be a number, got 'x' \(str\)"),
+        (("section", 1, "effective_offset_m"), 0.8,
+         r"section 2: effective_offset_m must be smaller than length_m \(0\.7\), got 0\.8"),
+        (("section", 0, "curvature_exponent"), -0.5,
+         r"section 1: curvature_exponent must be >= 0, got -0\.5"),
+        (("drive", "encoder_counts_per_rev"), 4096.0,
+         r"drive: encoder_counts_per_rev must be an integer >= 1, got 4096\.0"),
+        (("section", 0, "collars"), 0, r"section 1: collars must be an integer >= 1, got 0"),
         (("section", 0, "collars"), 2.5, r"section 1: collars must be an integer >= 1, got 2\.5"),
         (("section", 0, "mass_per_length_kg_m"), -2.6,
          r"section 1: mass_per_length_kg_m must be >= 0, got -2\.6"),
         (("section", 0, "collar_mass_kg"), KeyError, r"section 1: missing key 'collar_mass_kg'"),
-        (("section", 0, "colour"), "red", r"section 1: unknown key 'colour'; allowed keys are"),
+        (("section", 0, "colour"), "red",
+         r"section 1: unknown key 'colour'; allowed keys are length_m, tendon_offset_m"),
         (("tip_mass_kg",), -1.5, r"tip_mass_kg must be >= 0, got -1\.5"),
         (("tendon", "stiffness_N"), 0.0, r"tendon: stiffness_N must be > 0, got 0\.0"),
         (("drive", "gear_ratio"), "100", r"drive: gear_ratio must be a number, got '100'"),
-        (("drive", "travel_min_m"), 0.1, r"travel_min_m < 0 < travel_max_m is required"),
+        (("drive", "travel_min_m"), 0.1,
+         r"drive: travel_min_m < 0 < travel_max_m is required, got travel_min_m=0\.1, "
+         r"travel_max_m=0\.3"),
         (("drive",), KeyError, r"missing key 'drive'"),
-        (("pump",), {"x": 1}, r"unknown key 'pump'"),
+        (("pump",), {"x": 1}, r"unknown key 'pump'; allowed keys are name, tip_mass_kg"),
     ],
 )
 def test_bad_files_are_rejected_with_named_errors(tmp_path, keys, value, match) -> None:
@@ -117,12 +128,34 @@ def test_bad_files_are_rejected_with_named_errors(tmp_path, keys, value, match) 
     assert str(path) in str(info.value)
 
 
+@pytest.mark.parametrize("sections", [KeyError, []])
+def test_a_robot_file_with_zero_sections_is_an_error(tmp_path: Path, sections) -> None:
+    # no [[section]] table at all, or an explicit empty "section = []"
+    path = write(tmp_path, mutate(("section",), sections))
+    got = "none" if sections is KeyError else r"\[\]"
+    assert ("[[section]]" in path.read_text(encoding="utf-8")) is False
+    with pytest.raises(
+        RobotFileError,
+        match=rf"robot\.toml: section must be one or more \[\[section\]\] tables \(a robot has "
+        rf"at least 1 section\), got {got}$",
+    ):
+        Robot.from_file(path)
+
+
+def test_zero_sections_in_the_constructor() -> None:
+    p = Robot.prototype()
+    with pytest.raises(RobotFileError, match=r"section: at least one \[\[section\]\] is required, "
+                                             r"got 0"):
+        Robot("r", (), 1.5, p.tendon, p.drive)
+
+
 def test_file_errors(tmp_path: Path) -> None:
-    with pytest.raises(RobotFileError, match="does not exist"):
-        Robot.from_file(tmp_path / "missing.toml")
+    missing = tmp_path / "missing.toml"
+    with pytest.raises(RobotFileError, match=r"robot file .*missing\.toml.* does not exist"):
+        Robot.from_file(missing)
     bad = tmp_path / "bad.toml"
     bad.write_text("name = [", encoding="utf-8")
-    with pytest.raises(RobotFileError, match="not valid TOML"):
+    with pytest.raises(RobotFileError, match=r"bad\.toml: not valid TOML: "):
         Robot.from_file(bad)
 
 

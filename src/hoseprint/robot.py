@@ -1,7 +1,7 @@
 """Robot description: sections, tendons, collars, masses and drive.
 
 The description is a set of frozen dataclasses loaded from (and written back to) the TOML
-format of ``docs/conventions.md`` (DESIGN.md §6). Every value is SI; degrees appear only in
+format of ``docs/robot.md``. Every value is SI; degrees appear only in
 the file key ``tendon_angles_deg``. :meth:`Robot.prototype` is the paper's two-section,
 six-tendon hose; values the paper does not publish are marked *assumed* below and in
 ``docs/robot.md``.
@@ -9,7 +9,7 @@ six-tendon hose; values the paper does not publish are marked *assumed* below an
 Tendons are numbered in section order: the tendons listed in section 1's
 ``tendon_angles_deg`` come first (ending at section 1's end), then section 2's, and so on.
 A tendon runs from the drive through every section up to the one where it ends, at the same
-azimuth in every section frame (the no-torsion convention of DESIGN.md §2).
+azimuth in every section frame (the no-torsion convention of ``docs/conventions.md``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hoseprint import _checks
 from hoseprint._toml import read_toml
+from hoseprint._types import F64
 
 __all__ = ["Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
 
@@ -34,62 +36,40 @@ class RobotFileError(ValueError):
     """
 
 
+_E = RobotFileError
+
+#: The check of each section number (the angles and the offsets' bound are checked apart).
+_SECTION_NUMBERS: tuple[tuple[str, Any], ...] = (
+    ("length_m", _checks.positive),
+    ("tendon_offset_m", _checks.positive),
+    ("bending_stiffness_Nm2", _checks.positive),
+    ("torsional_stiffness_Nm2", _checks.positive),
+    ("mass_per_length_kg_m", _checks.nonnegative),
+    ("collar_mass_kg", _checks.nonnegative),
+    ("curvature_exponent", _checks.nonnegative),
+    ("actuator_gain", _checks.positive),
+    ("effective_offset_m", _checks.positive),
+)
+
+
 def _where(context: str, key: str) -> str:
     return f"{context}: {key}" if context else key
-
-
-def _finite(context: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RobotFileError(
-            f"{_where(context, key)} must be a number, got {value!r} ({type(value).__name__})"
-        )
-    value = float(value)
-    if not math.isfinite(value):
-        raise RobotFileError(f"{_where(context, key)} must be finite, got {value!r}")
-    return value
-
-
-def _positive(context: str, key: str, value: Any) -> float:
-    value = _finite(context, key, value)
-    if value <= 0.0:
-        raise RobotFileError(f"{_where(context, key)} must be > 0, got {value!r}")
-    return value
-
-
-def _nonnegative(context: str, key: str, value: Any) -> float:
-    value = _finite(context, key, value)
-    if value < 0.0:
-        raise RobotFileError(f"{_where(context, key)} must be >= 0, got {value!r}")
-    return value
-
-
-def _count(context: str, key: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise RobotFileError(
-            f"{_where(context, key)} must be an integer >= {minimum}, got {value!r}"
-        )
-    if value < minimum:
-        raise RobotFileError(f"{_where(context, key)} must be >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _validate_section(values: dict[str, Any], context: str) -> None:
     """Check every section field; raise :class:`RobotFileError` naming ``context`` and the key."""
     get = values.get  # optional keys read as None
-    length = _positive(context, "length_m", get("length_m"))
-    offset = _positive(context, "tendon_offset_m", get("tendon_offset_m"))
-    if offset >= length:
-        raise RobotFileError(
-            f"{_where(context, 'tendon_offset_m')} must be smaller than length_m "
-            f"({length!r}), got {offset!r}"
-        )
     angles = get("tendon_angles_deg")
     if not isinstance(angles, (tuple, list)) or len(angles) < 3:
+        shown = list(angles) if isinstance(angles, tuple) else angles
         raise RobotFileError(
             f"{_where(context, 'tendon_angles_deg')} must list at least 3 azimuths, "
-            f"got {angles!r}"
+            f"got {shown!r}"
         )
-    wrapped = [_finite(context, "tendon_angles_deg", a) % 360.0 for a in angles]
+    wrapped = [
+        _checks.number(_where(context, f"tendon_angles_deg[{i}]"), a, error=_E) % 360.0
+        for i, a in enumerate(angles)
+    ]
     for i in range(len(wrapped)):
         for j in range(i):
             gap = abs(wrapped[i] - wrapped[j])
@@ -98,25 +78,17 @@ def _validate_section(values: dict[str, Any], context: str) -> None:
                     f"{_where(context, 'tendon_angles_deg')} must be distinct modulo "
                     f"360°, got {angles[j]!r} and {angles[i]!r} in {list(angles)!r}"
                 )
-    _positive(context, "bending_stiffness_Nm2", get("bending_stiffness_Nm2"))
-    _positive(context, "torsional_stiffness_Nm2", get("torsional_stiffness_Nm2"))
-    _nonnegative(context, "mass_per_length_kg_m", get("mass_per_length_kg_m"))
-    _count(context, "collars", get("collars"), 1)
-    _nonnegative(context, "collar_mass_kg", get("collar_mass_kg"))
-    if get("curvature_exponent") is not None:
-        n = _finite(context, "curvature_exponent", get("curvature_exponent"))
-        if n < 0.0:
+    num = {}
+    for key, check in _SECTION_NUMBERS:
+        if key in _SECTION_OPTIONAL and get(key) is None:
+            continue
+        num[key] = check(_where(context, key), get(key), error=_E)
+    _checks.integer(_where(context, "collars"), get("collars"), 1, error=_E)
+    for key in ("tendon_offset_m", "effective_offset_m"):
+        if key in num and num[key] >= num["length_m"]:
             raise RobotFileError(
-                f"{_where(context, 'curvature_exponent')} must be >= 0, got {n!r}"
-            )
-    if get("actuator_gain") is not None:
-        _positive(context, "actuator_gain", get("actuator_gain"))
-    if get("effective_offset_m") is not None:
-        eff = _positive(context, "effective_offset_m", get("effective_offset_m"))
-        if eff >= length:
-            raise RobotFileError(
-                f"{_where(context, 'effective_offset_m')} must be smaller than length_m "
-                f"({length!r}), got {eff!r}"
+                f"{_where(context, key)} must be smaller than length_m "
+                f"({num['length_m']!r}), got {num[key]!r}"
             )
 
 
@@ -171,12 +143,12 @@ class Section:
         )
 
     @property
-    def tendon_angles_rad(self) -> NDArray[np.float64]:
+    def tendon_angles_rad(self) -> F64:
         """Azimuths of the tendons ending at this section, rad, shape ``(n,)``."""
         return np.deg2rad(np.asarray(self.tendon_angles_deg, dtype=np.float64))
 
     @property
-    def collar_positions_m(self) -> NDArray[np.float64]:
+    def collar_positions_m(self) -> F64:
         """Arc length of each collar from the section base, m, shape ``(collars,)``."""
         return self.length_m * np.arange(1, self.collars + 1) / self.collars
 
@@ -194,7 +166,7 @@ class TendonSpec:
     stiffness_N: float
 
     def __post_init__(self) -> None:
-        _positive("tendon", "stiffness_N", self.stiffness_N)
+        _checks.positive(_where("tendon", "stiffness_N"), self.stiffness_N, error=_E)
 
 
 @dataclass(frozen=True)
@@ -226,18 +198,20 @@ class Drive:
     max_accel_mps2: float
 
     def __post_init__(self) -> None:
-        _positive("drive", "capstan_radius_m", self.capstan_radius_m)
-        _positive("drive", "gear_ratio", self.gear_ratio)
-        _count("drive", "encoder_counts_per_rev", self.encoder_counts_per_rev, 1)
-        _positive("drive", "motor_speed_rpm", self.motor_speed_rpm)
-        lo = _finite("drive", "travel_min_m", self.travel_min_m)
-        hi = _finite("drive", "travel_max_m", self.travel_max_m)
+        _checks.positive(_where("drive", "capstan_radius_m"), self.capstan_radius_m, error=_E)
+        _checks.positive(_where("drive", "gear_ratio"), self.gear_ratio, error=_E)
+        _checks.integer(
+            "drive: encoder_counts_per_rev", self.encoder_counts_per_rev, 1, error=RobotFileError
+        )
+        _checks.positive(_where("drive", "motor_speed_rpm"), self.motor_speed_rpm, error=_E)
+        lo = _checks.number(_where("drive", "travel_min_m"), self.travel_min_m, error=_E)
+        hi = _checks.number(_where("drive", "travel_max_m"), self.travel_max_m, error=_E)
         if not lo < 0.0 < hi:
             raise RobotFileError(
                 f"drive: travel_min_m < 0 < travel_max_m is required, got "
                 f"travel_min_m={lo!r}, travel_max_m={hi!r}"
             )
-        _positive("drive", "max_accel_mps2", self.max_accel_mps2)
+        _checks.positive(_where("drive", "max_accel_mps2"), self.max_accel_mps2, error=_E)
 
     @property
     def max_tendon_speed_mps(self) -> float:
@@ -313,7 +287,7 @@ class Robot:
         for k, sec in enumerate(self.sections):
             if not isinstance(sec, Section):
                 raise RobotFileError(f"section {k + 1} must be a Section, got {sec!r}")
-        _nonnegative("", "tip_mass_kg", self.tip_mass_kg)
+        _checks.nonnegative(_where("", "tip_mass_kg"), self.tip_mass_kg, error=_E)
         if not isinstance(self.tendon, TendonSpec):
             raise RobotFileError(f"tendon must be a TendonSpec, got {self.tendon!r}")
         if not isinstance(self.drive, Drive):
@@ -336,7 +310,7 @@ class Robot:
         return tuple(float(a) for s in self.sections for a in s.tendon_angles_deg)
 
     @property
-    def tendon_angles_rad(self) -> NDArray[np.float64]:
+    def tendon_angles_rad(self) -> F64:
         """Azimuth of every tendon in paper order, rad, shape ``(n_tendons,)``."""
         return np.deg2rad(np.asarray(self.tendon_angles_deg, dtype=np.float64))
 
@@ -353,12 +327,12 @@ class Robot:
         return self.tendon_end_section[:, None] >= np.arange(self.n_sections)[None, :]
 
     @property
-    def lengths_m(self) -> NDArray[np.float64]:
+    def lengths_m(self) -> F64:
         """Section lengths, m, shape ``(n_sections,)``."""
         return np.array([s.length_m for s in self.sections], dtype=np.float64)
 
     @property
-    def offsets_m(self) -> NDArray[np.float64]:
+    def offsets_m(self) -> F64:
         """Tendon offsets ``d`` per section, m, shape ``(n_sections,)``."""
         return np.array([s.tendon_offset_m for s in self.sections], dtype=np.float64)
 
@@ -368,7 +342,7 @@ class Robot:
         return float(sum(s.length_m for s in self.sections))
 
     @property
-    def straight_tendon_lengths_m(self) -> NDArray[np.float64]:
+    def straight_tendon_lengths_m(self) -> F64:
         """Length of each tendon along the straight hose, m, shape ``(n_tendons,)``."""
         return self.routing.astype(np.float64) @ self.lengths_m
 
@@ -420,9 +394,16 @@ class Robot:
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, source: str = "robot") -> Robot:
         """Build a robot from the parsed TOML tables; errors name ``source``."""
+        if isinstance(data, dict) and not data.get("section", None):
+            # no [[section]] at all, or "section = []": a hose needs at least one section
+            got = "none" if "section" not in data else repr(data["section"])
+            raise RobotFileError(
+                f"{source}: section must be one or more [[section]] tables (a robot has at "
+                f"least 1 section), got {got}"
+            )
         _check_keys(source, data, _TOP_KEYS, ())
         sections_data = data["section"]
-        if not isinstance(sections_data, list) or not sections_data:
+        if not isinstance(sections_data, list):
             raise RobotFileError(
                 f"{source}: section must be one or more [[section]] tables, got {sections_data!r}"
             )
@@ -456,7 +437,7 @@ class Robot:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Robot:
-        """Load a robot TOML file (DESIGN.md §6). Unknown or missing keys are errors."""
+        """Load a robot TOML file (``docs/robot.md``). Unknown or missing keys are errors."""
         path = Path(path)
         data = read_toml(path, RobotFileError, "robot file")
         return cls.from_dict(data, source=str(path))
