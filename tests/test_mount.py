@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
+from hoseprint.frames import R_WB
 from hoseprint.plan.mount import (
     MOUNT_KINDS,
-    R_WORLD_BASE,
     CableMount,
     FixedMount,
     GantryMount,
@@ -45,12 +45,12 @@ def test_table_round_trip(kind):
 
 
 def test_world_base_rotation_is_a_half_turn_about_x():
-    r = np.asarray(R_WORLD_BASE)
+    r = np.asarray(R_WB)
     np.testing.assert_array_equal(r, np.diag([1.0, -1.0, -1.0]))
     np.testing.assert_allclose(r @ r.T, np.eye(3))
     assert np.linalg.det(r) == pytest.approx(1.0)
-    with pytest.raises(ValueError):
-        R_WORLD_BASE[0, 0] = 2.0  # read-only
+    with pytest.raises(ValueError, match="read-only"):
+        R_WB[0, 0] = 2.0
 
 
 def test_coordinates_and_platform_positions():
@@ -159,19 +159,21 @@ def test_cable_hull_check_is_static_equilibrium_of_a_hanging_platform():
          r"base_m z \(the home height\) must lie in z_range_m \[2\.0, 3\.0\], got 1"),
         ({"kind": "vertical-axis", "base_m": [0, 0, 2], "z_range_m": [3, 1]},
          r"z_range_m must be \[min, max\] with min < max, got \[3, 1\]"),
-        ({**TABLES["gantry"], "y_range_m": [0.0, float("inf")]}, r"y_range_m\[1\] must be finite"),
+        ({**TABLES["gantry"], "y_range_m": [0.0, float("inf")]},
+         r"y_range_m\[1\] must be finite, got inf"),
         ({**TABLES["cable"], "anchors_m": TABLES["cable"]["anchors_m"][:3]},
          r"attachments_m must list one point per anchor \(3 anchors\), got 4 points"),
         ({**TABLES["cable"], "anchors_m": [[0, 0, 4], [1, 0, 4]],
           "attachments_m": [[0, 0, 0]] * 2},
-         r"anchors_m must be a list of at least 3 \[x, y, z\] points"),
+         r"anchors_m must be a list of at least 3 \[x, y, z\] points, got \[\[0, 0, 4\], "
+         r"\[1, 0, 4\]\]"),
         ({**TABLES["cable"], "anchors_m": [[0, 0, 4], [1, 0, 4], [2, 0, 4], [3, 0, 5]],
           "attachments_m": [[0, 0, 0]] * 4},
          r"effective anchors .* must not all lie on one vertical plane"),
         ({**TABLES["cable"], "anchors_m": [[0, 0, 4], [1, 0], [2, 1, 4], [3, 0, 5]]},
-         r"anchors_m\[1\] must be a list of 3 numbers"),
+         r"anchors_m\[1\] must be a list of 3 numbers, got \[1, 0\]"),
         ({**TABLES["cable"], "cable_length_range_m": [-1.0, 5.0]},
-         r"cable_length_range_m must have min >= 0"),
+         r"cable_length_range_m must have min >= 0, got \[-1\.0, 5\.0\]"),
         ({**TABLES["cable"], "attachments_m": [[0, 0, float("nan")]] * 4},
          r"attachments_m\[0\]\[2\] must be finite, got nan"),
     ],
@@ -183,15 +185,27 @@ def test_bad_tables_are_rejected_with_named_errors(table, message):
     assert isinstance(info.value, ValueError)
 
 
+def test_platform_positions_are_checked():
+    gantry = mount_from_table(TABLES["gantry"])
+    with pytest.raises(ValueError, match=r"platform_m\[1, 2\] must be finite, got nan"):
+        gantry.outside([[0.0, 0.0, 2.0], [0.0, 0.0, float("nan")]])
+    with pytest.raises(ValueError, match=r"platform_m must have shape \(3\), got \(2,\)"):
+        gantry.why_outside([0.0, 0.0])
+    with pytest.raises(ValueError, match=r"gantry mount coordinates\[0\] must be finite, got inf"):
+        gantry.platform_m([float("inf"), 0.0, 0.0])
+
+
 def test_not_a_table():
     with pytest.raises(MountError, match=r"\[mount\] must be a table, got 'gantry'"):
         mount_from_table("gantry")  # type: ignore[arg-type]
 
 
 def test_constructors_validate_too():
-    with pytest.raises(MountError, match=r"gantry mount: x_range_m must be \[min, max\]"):
+    with pytest.raises(MountError, match=r"gantry mount: x_range_m must be \[min, max\] with "
+                                         r"min < max, got \(1\.0, 1\.0\)"):
         GantryMount((1.0, 1.0), (0.0, 1.0), (0.0, 1.0))
-    with pytest.raises(MountError, match=r"fixed mount: base_m\[2\] must be finite"):
+    with pytest.raises(MountError, match=r"fixed mount: base_m\[2\] must be finite, got nan"):
         FixedMount((0.0, 0.0, float("nan")))
-    with pytest.raises(MountError, match=r"vertical-axis mount: base_m must be a list of 3"):
+    with pytest.raises(MountError, match=r"vertical-axis mount: base_m must be a list of 3 "
+                                         r"numbers, got \(0\.0, 0\.0\)"):
         VerticalAxisMount((0.0, 0.0), (0.0, 1.0))  # type: ignore[arg-type]

@@ -1,9 +1,9 @@
 """The platform the hose hangs from: the ``[mount]`` table of a job file.
 
 World frame W: ``z`` up, origin on the print bed, layer 0 at ``z = 0``. The hose base frame
-B (DESIGN.md §2) hangs from the platform with ``z_B`` pointing down::
+B (``docs/conventions.md``) hangs from the platform with ``z_B`` pointing down::
 
-    R_WB = diag(1, -1, -1)      (a rotation by pi about x_W: x_B = x_W, y_B = -y_W)
+    R_WB = diag(1, -1, -1)      (hoseprint.frames.R_WB: a half turn about x_W)
     p_W  = platform_m + R_WB @ p_B
 
 The platform pose is the position ``platform_m`` ``(..., 3)`` of the origin of B in W; its
@@ -37,7 +37,6 @@ necessary, not sufficient. Cable tensions, payload and collisions are not checke
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -46,9 +45,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint import _checks
+from hoseprint._types import F64
+
 __all__ = [
     "MOUNT_KINDS",
-    "R_WORLD_BASE",
     "CableMount",
     "FixedMount",
     "GantryMount",
@@ -57,12 +58,6 @@ __all__ = [
     "VerticalAxisMount",
     "mount_from_table",
 ]
-
-F64 = NDArray[np.float64]
-
-#: Rotation of the hose base frame B in the world frame W (z_B down): ``diag(1, -1, -1)``.
-R_WORLD_BASE: F64 = np.diag([1.0, -1.0, -1.0])
-R_WORLD_BASE.setflags(write=False)
 
 #: The mount kinds, as written in ``[mount] kind``.
 MOUNT_KINDS: tuple[str, ...] = ("fixed", "vertical-axis", "gantry", "cable")
@@ -80,21 +75,13 @@ def _fmt(values: ArrayLike) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in arr) + "]"
 
 
-def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise MountError(f"{where} must be a number, got {value!r} ({type(value).__name__})")
-    out = float(value)
-    if not math.isfinite(out):
-        raise MountError(f"{where} must be finite, got {value!r}")
-    return out
-
-
 def _vector(where: str, value: Any, n: int) -> tuple[float, ...]:
+    """A list of ``n`` numbers from a table, each checked (a string is not a number)."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise MountError(f"{where} must be a list of {n} numbers, got {value!r}")
-    return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
+    return tuple(_checks.number(f"{where}[{i}]", v, error=MountError) for i, v in enumerate(value))
 
 
 def _range(where: str, value: Any, *, minimum: float | None = None) -> tuple[float, float]:
@@ -117,12 +104,7 @@ def _points(where: str, value: Any, *, at_least: int) -> tuple[tuple[float, floa
 
 
 def _platform(platform_m: ArrayLike) -> F64:
-    p = np.asarray(platform_m, dtype=np.float64)
-    if p.ndim < 1 or p.shape[-1] != 3:
-        raise ValueError(f"platform_m must have shape (..., 3), got shape {p.shape}")
-    if not np.isfinite(p).all():
-        raise ValueError(f"platform_m must be finite, got {p[~np.isfinite(p)].flat[0]!r}")
-    return p
+    return _checks.finite_array("platform_m", platform_m, shape=(3,))
 
 
 class Mount(ABC):
@@ -180,7 +162,7 @@ class Mount(ABC):
 
     def platform_m(self, coordinates: ArrayLike) -> F64:
         """Platform position in W, m, ``(..., 3)``, for coordinates ``(..., n_dof)``."""
-        q = np.asarray(coordinates, dtype=np.float64)
+        q = _checks.finite_array(f"{self.kind} mount coordinates", coordinates)
         if q.ndim < 1 or q.shape[-1] != self.n_dof:
             raise ValueError(
                 f"{self.kind} mount coordinates must have shape (..., {self.n_dof}), got "
