@@ -8,6 +8,8 @@ fixtures read by helper A's reader with their coordinates worked out by hand.
 from __future__ import annotations
 
 import math
+import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,7 @@ from hoseprint.plan.layers import LayerSpec, layer_reports, stack_contour, stack
 from hoseprint.plan.paths import (
     Contour,
     PathError,
+    PathWarning,
     circle,
     densify,
     gcode_toolpath,
@@ -62,7 +65,7 @@ def test_seam_moves_by_the_share_of_the_perimeter() -> None:
     assert moved.length_m == pytest.approx(c.length_m, rel=1e-6)
     sq = polygon([[0, 0], [1, 0], [1, 1], [0, 1]])
     np.testing.assert_allclose(sq.start_at(0.375).points_xy_m[0], [1.0, 0.5])  # 1.5 m along
-    with pytest.raises(PathError, match="closed"):
+    with pytest.raises(PathError, match="line: only a closed path can move its seam"):
         line([0, 0], [1, 0]).start_at(0.5)
 
 
@@ -98,24 +101,32 @@ def test_polyline_file(tmp_path: Path) -> None:
     assert not c.closed and c.length_m == pytest.approx(0.5)
     bad = tmp_path / "bad.csv"
     bad.write_text("x_m,y_m\n0,0\n0.1,abc\n", encoding="utf-8")
-    with pytest.raises(PathError, match="line 3"):
+    with pytest.raises(PathError, match=r"bad\.csv, line 3: x_m and y_m must be numbers: "
+                                        r"'0\.1,abc'"):
         read_polyline(bad)
     nohdr = tmp_path / "nohdr.csv"
     nohdr.write_text("x,y\n0,0\n1,1\n", encoding="utf-8")
-    with pytest.raises(PathError, match="x_m and y_m"):
+    with pytest.raises(PathError, match=r"nohdr\.csv, line 1: the header must name the columns "
+                                        r"x_m and y_m \(metres\), got \['x', 'y'\]"):
         read_polyline(nohdr)
 
 
 def test_bad_contours_are_named() -> None:
-    with pytest.raises(PathError, match="radius_m"):
+    with pytest.raises(PathError, match=r"radius_m must be > 0, got -1\.0"):
         circle([0, 0], -1.0)
+    with pytest.raises(PathError, match=r"center_m must be a 2-vector in W's xy plane, got shape "
+                                        r"\(3,\)"):
+        circle([0, 0, 1], 0.2)
+    with pytest.raises(PathError, match=r"step_m must be finite, got inf"):
+        circle([0, 0], 0.2, step_m=float("inf"))
     with pytest.raises(PathError, match="end_m must differ"):
         line([0.1, 0.1], [0.1, 0.1])
-    with pytest.raises(PathError, match="vertices_m"):
+    with pytest.raises(PathError, match=r"vertices_m must be 3 or more points of 2 coordinates "
+                                        r"\(m\), got an array of shape \(2, 2\)"):
         polygon([[0, 0], [1, 0]])
-    with pytest.raises(PathError, match="point 2 must be finite"):
+    with pytest.raises(PathError, match=r"points_m\[1, 0\] must be finite, got nan"):
         polyline([[0, 0], [np.nan, 1]])
-    with pytest.raises(PathError, match="distinct points"):
+    with pytest.raises(PathError, match="polyline: needs 2 or more distinct points, got 1"):
         Contour(np.array([[0.0, 0.0], [0.0, 0.0]]), False)
 
 
@@ -131,10 +142,13 @@ def test_shape_sweep_is_the_papers_experiment() -> None:
     both = shape_sweep(2, 0.3, (1, 2), phi_start_rad=0.0, phi_end_rad=math.pi)
     assert not both.closed
     np.testing.assert_allclose(both.shapes[:, :, 0], 0.3)
-    with pytest.raises(PathError, match="section"):
+    with pytest.raises(PathError, match=r"section must name distinct sections 1\.\.2 .*, "
+                                        r"got \[3\]"):
         shape_sweep(2, 0.3, (3,))
-    with pytest.raises(PathError, match="theta_rad"):
+    with pytest.raises(PathError, match=r"theta_rad must be >= 0 .*, got -0\.1"):
         shape_sweep(2, -0.1, (2,))
+    with pytest.raises(PathError, match=r"step_rad must be > 0, got 0\.0"):
+        shape_sweep(2, 0.3, (2,), step_rad=0.0)
 
 
 # -- layers ------------------------------------------------------------------------------
@@ -223,10 +237,14 @@ def test_layer_report_by_hand() -> None:
 
 
 def test_bad_layer_spec_is_named() -> None:
-    with pytest.raises(PathError, match="count"):
+    with pytest.raises(PathError, match=r"layers: count must be an integer >= 1, got 0"):
         LayerSpec(count=0, height_m=0.01)
-    with pytest.raises(PathError, match="height_m"):
+    with pytest.raises(PathError, match=r"layers: count must be an integer >= 1, got 2\.0"):
+        LayerSpec(count=2.0, height_m=0.01)  # type: ignore[arg-type]
+    with pytest.raises(PathError, match=r"layers: height_m must be > 0, got -0\.01"):
         LayerSpec(count=2, height_m=-0.01)
+    with pytest.raises(PathError, match=r"layers: travel_lift_m must be >= 0, got -0\.02"):
+        LayerSpec(count=2, height_m=0.01, travel_lift_m=-0.02)
     spec = LayerSpec(count=2, height_m=0.01)
     wall = line([0, 0], [1, 0])
     with pytest.raises(PathError, match=r"layers: print_speed_mps must be > 0, got -0\.05"):
@@ -333,3 +351,62 @@ def test_gcode_layers_are_measured_from_the_last_layer_not_the_last_segment() ->
     with pytest.raises(PathError, match=r"layer_tol_m must be >= 0, got -1e-06"):
         gcode_toolpath(parse_gcode(text), print_speed_mps=0.05, travel_speed_mps=0.05,
                        step_m=1.0, layer_tol_m=-1e-6)
+
+
+# -- physically meaningless paths ----------------------------------------------------------
+def test_a_circle_narrower_than_its_bead_is_refused_or_warned() -> None:
+    w = 0.05
+    # radius below half the bead width: the bead overlaps itself across the centre
+    with pytest.raises(PathError, match=r"circle: radius_m must be >= half the bead width "
+                                        r"\(0\.025 m for bead_width_m = 0\.05 m\), got 0\.02"):
+        circle([0, 0], 0.02, bead_width_m=w)
+    # below the width: printable, but the hole (2 r - w = 0.01 m) is narrower than one bead
+    with pytest.warns(PathWarning, match=r"circle: radius_m 0\.03 m is below the bead width "
+                                         r"0\.05 m: the hole inside the wall is 0\.01 m across"):
+        c = circle([0, 0], 0.03, bead_width_m=w)
+    assert c.points_xy_m.shape[0] >= 16
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        circle([0, 0], w, bead_width_m=w)  # a radius of one bead width is fine
+    with pytest.raises(PathError, match=r"bead_width_m must be > 0, got -0\.05"):
+        circle([0, 0], 0.2, bead_width_m=-w)
+
+
+def test_a_layer_taller_than_its_bead_is_wide_is_refused() -> None:
+    tall = LayerSpec(count=2, height_m=0.06)
+    msg = (r"layers: height_m must be <= the bead width 0\.05 m \(bead_width_m\), got 0\.06: "
+           r"a layer taller than its bead is wide cannot stand")
+    with pytest.raises(PathError, match=msg):
+        tall.check_bead(0.05)
+    LayerSpec(count=2, height_m=0.05).check_bead(0.05)  # as tall as wide: allowed
+    wall = line([0, 0], [1, 0])
+    with pytest.raises(PathError, match=msg):
+        stack_contour(wall, tall, step_m=0.01, print_speed_mps=0.05, travel_speed_mps=0.05,
+                      bead_width_m=0.05)
+    sweep = shape_sweep(2, 0.5, (2,))
+    with pytest.raises(PathError, match=msg):
+        stack_shape_sweep(sweep, tall, np.zeros((2, 3)), lift_w=np.zeros(3), step_m=0.01,
+                          step_rad=0.01, print_speed_mps=0.05, travel_speed_mps=0.05,
+                          bead_width_m=0.05)
+    # without a bead width the layers cannot know: planned as before
+    tp = stack_contour(wall, tall, step_m=0.01, print_speed_mps=0.05, travel_speed_mps=0.05)
+    np.testing.assert_allclose(tp.layer_z_m, [0.06, 0.12])
+
+
+def test_toolpath_arrays_are_checked() -> None:
+    sweep = shape_sweep(2, 0.5, (2,))
+    spec = LayerSpec(count=2, height_m=0.01)
+    with pytest.raises(PathError, match=r"layers: platform_w must have shape \(2, 3\) \(one "
+                                        r"platform position per layer\), got \(3, 3\)"):
+        stack_shape_sweep(sweep, spec, np.zeros((3, 3)), lift_w=np.zeros(3), step_m=0.01,
+                          step_rad=0.01, print_speed_mps=0.05, travel_speed_mps=0.05)
+    with pytest.raises(PathError, match=r"layers: lift_w must be finite, got \[0\.0, 0\.0, nan\]"):
+        stack_shape_sweep(sweep, spec, np.zeros((2, 3)), lift_w=[0, 0, np.nan], step_m=0.01,
+                          step_rad=0.01, print_speed_mps=0.05, travel_speed_mps=0.05)
+    tp = stack_contour(line([0, 0], [1, 0]), spec, step_m=0.5, print_speed_mps=0.05,
+                       travel_speed_mps=0.05)
+    speed = tp.speed_mps.copy()
+    speed[2] = -0.05
+    with pytest.raises(PathError, match=r"toolpath speed_mps\[2\] must be finite and > 0, "
+                                        r"got -0\.05"):
+        replace(tp, speed_mps=speed)

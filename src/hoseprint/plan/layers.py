@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint import _checks
+from hoseprint._types import F64
 from hoseprint.plan.paths import (
     Contour,
     PathError,
@@ -42,20 +44,8 @@ __all__ = [
     "stack_shape_sweep",
 ]
 
-F64 = NDArray[np.float64]
-
-
-def _check(name: str, value: object, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise PathError(f"layers: {name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise PathError(f"layers: {name} must be finite, got {value!r}")
-    if positive and v <= 0.0:
-        raise PathError(f"layers: {name} must be > 0, got {value!r}")
-    if nonneg and v < 0.0:
-        raise PathError(f"layers: {name} must be >= 0, got {value!r}")
-    return v
+def _positive(name: str, value: object) -> float:
+    return _checks.positive(f"layers: {name}", value, error=PathError)
 
 
 @dataclass(frozen=True)
@@ -93,16 +83,34 @@ class LayerSpec:
     alternate: bool = True
 
     def __post_init__(self) -> None:
-        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)):
-            raise PathError(f"layers: count must be an integer >= 1, got {self.count!r}")
-        if self.count < 1:
-            raise PathError(f"layers: count must be >= 1, got {self.count!r}")
-        _check("height_m", self.height_m, positive=True)
+        _checks.integer("layers: count", self.count, 1, error=PathError)
+        _positive("height_m", self.height_m)
         if self.first_z_m is not None:
-            _check("first_z_m", self.first_z_m)
-        _check("seam_rotation_rad", self.seam_rotation_rad)
-        _check("travel_lift_m", self.travel_lift_m, nonneg=True)
-        _check("direct_travel_m", self.direct_travel_m, nonneg=True)
+            _checks.number("layers: first_z_m", self.first_z_m, error=PathError)
+        _checks.number("layers: seam_rotation_rad", self.seam_rotation_rad, error=PathError)
+        _checks.nonnegative("layers: travel_lift_m", self.travel_lift_m, error=PathError)
+        _checks.nonnegative("layers: direct_travel_m", self.direct_travel_m, error=PathError)
+
+    def check_bead(self, bead_width_m: float) -> None:
+        """Refuse a layer taller than the bead laid in it is wide.
+
+        Parameters
+        ----------
+        bead_width_m
+            Bead width across the path, m (> 0).
+
+        Raises
+        ------
+        PathError
+            When ``height_m > bead_width_m``: such a bead (taller than wide) cannot carry the
+            layers above it; the message names both values.
+        """
+        w = _checks.positive("bead_width_m", bead_width_m, error=PathError)
+        if self.height_m > w:
+            raise PathError(
+                f"layers: height_m must be <= the bead width {w:g} m (bead_width_m), got "
+                f"{self.height_m!r}: a layer taller than its bead is wide cannot stand"
+            )
 
     @property
     def z_m(self) -> F64:
@@ -127,6 +135,7 @@ def stack_contour(
     print_speed_mps: float,
     travel_speed_mps: float,
     corner_stop_rad: float = math.radians(30.0),
+    bead_width_m: float | None = None,
 ) -> Toolpath:
     """Lay a planar contour at every layer's height, with seams and travel moves.
 
@@ -142,15 +151,20 @@ def stack_contour(
         Requested nozzle speed on printing and travel segments, m/s.
     corner_stop_rad
         Vertices where the path turns by more than this are stops (the nozzle comes to rest).
+    bead_width_m
+        Bead width, m, when known: a layer taller than it is refused
+        (:meth:`LayerSpec.check_bead`).
 
     Returns
     -------
     Toolpath
         Task-space waypoints in W (``points_w``), dense.
     """
-    step_m = _check("step_m", step_m, positive=True)
-    print_speed_mps = _check("print_speed_mps", print_speed_mps, positive=True)
-    travel_speed_mps = _check("travel_speed_mps", travel_speed_mps, positive=True)
+    step_m = _positive("step_m", step_m)
+    print_speed_mps = _positive("print_speed_mps", print_speed_mps)
+    travel_speed_mps = _positive("travel_speed_mps", travel_speed_mps)
+    if bead_width_m is not None:
+        spec.check_bead(bead_width_m)
     z = spec.z_m
     pieces: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
@@ -254,6 +268,7 @@ def stack_shape_sweep(
     step_rad: float,
     print_speed_mps: float,
     travel_speed_mps: float,
+    bead_width_m: float | None = None,
 ) -> Toolpath:
     """Repeat a shape-space sweep for every layer, the platform set per layer.
 
@@ -274,6 +289,9 @@ def stack_shape_sweep(
         rad).
     print_speed_mps, travel_speed_mps
         Requested nozzle speeds, m/s.
+    bead_width_m
+        Bead width, m, when known: a layer taller than it is refused
+        (:meth:`LayerSpec.check_bead`).
 
     Returns
     -------
@@ -283,9 +301,16 @@ def stack_shape_sweep(
     for name, value in (("step_m", step_m), ("step_rad", step_rad),
                         ("print_speed_mps", print_speed_mps),
                         ("travel_speed_mps", travel_speed_mps)):
-        _check(name, value, positive=True)
-    plat = np.asarray(platform_w, dtype=np.float64).reshape(spec.count, 3)
-    lift = np.asarray(lift_w, dtype=np.float64).reshape(3)
+        _positive(name, value)
+    if bead_width_m is not None:
+        spec.check_bead(bead_width_m)
+    plat = _checks.finite_array("layers: platform_w", platform_w, shape=(3,), error=PathError)
+    if plat.shape != (spec.count, 3):
+        raise PathError(
+            f"layers: platform_w must have shape ({spec.count}, 3) (one platform position per "
+            f"layer), got {plat.shape}"
+        )
+    lift = _checks.vector("layers: lift_w", lift_w, 3, frame="W", error=PathError)
     shapes_l: list[F64] = []
     plat_l: list[F64] = []
     printing: list[NDArray[np.bool_]] = []

@@ -20,16 +20,21 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint import _checks
+from hoseprint._types import F64
+
 __all__ = [
     "PATH_KINDS",
     "Contour",
     "PathError",
+    "PathWarning",
     "ShapeSweep",
     "Toolpath",
     "circle",
@@ -44,8 +49,6 @@ __all__ = [
     "vertex_index",
 ]
 
-F64 = NDArray[np.float64]
-
 #: The ``[path] kind`` values a job may use.
 PATH_KINDS: tuple[str, ...] = ("shape-sweep", "circle", "line", "polygon", "polyline", "gcode")
 
@@ -57,38 +60,19 @@ class PathError(ValueError):
     """A path that cannot be built; the message names the field, the value and what is allowed."""
 
 
+class PathWarning(UserWarning):
+    """A path that can be built but is probably not what was meant; the message says why."""
+
+
 def _points(name: str, values: ArrayLike, dim: int, minimum: int) -> F64:
-    try:
-        arr = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PathError(f"{name} must be a list of [x, y] points in m, got {values!r}") from None
-    if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] < minimum:
+    """``(N, dim)`` finite points in m, ``N >= minimum``."""
+    arr = _checks.finite_array(name, values, shape=(None, dim), error=PathError)
+    if arr.ndim != 2 or arr.shape[0] < minimum:
         raise PathError(
             f"{name} must be {minimum} or more points of {dim} coordinates (m), "
             f"got an array of shape {arr.shape}"
         )
-    if not np.isfinite(arr).all():
-        row = int(np.argwhere(~np.isfinite(arr))[0][0])
-        raise PathError(f"{name}: point {row + 1} must be finite, got {arr[row].tolist()}")
     return arr
-
-
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise PathError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise PathError(f"{name} must be a finite number > 0, got {value!r}")
-    return value
-
-
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise PathError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise PathError(f"{name} must be finite, got {value!r}")
-    return value
 
 
 # --------------------------------------------------------------------------------------------
@@ -160,7 +144,7 @@ class Contour:
         """
         if not self.closed:
             raise PathError(f"{self.kind}: only a closed path can move its seam")
-        fraction = _finite("fraction", fraction) % 1.0
+        fraction = _checks.number("fraction", fraction, error=PathError) % 1.0
         loop = self.polyline_xy()
         seg = np.linalg.norm(np.diff(loop, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -181,6 +165,7 @@ def circle(
     step_m: float = 1e-3,
     start_angle_rad: float = 0.0,
     clockwise: bool = False,
+    bead_width_m: float | None = None,
 ) -> Contour:
     """A circle in W's ``xy`` plane (the wall of a cylinder), closed.
 
@@ -196,14 +181,41 @@ def circle(
         Polar angle of the start (seam) about the centre, from W's ``x`` axis, rad.
     clockwise
         Direction of travel seen from above (+z); default counter-clockwise.
+    bead_width_m
+        Width of the bead that will be laid along it, m, when known: a radius below half of
+        it is refused (the bead would overlap itself across the centre), a radius below the
+        width gives a :class:`PathWarning` (the hole is narrower than one bead).
+
+    Raises
+    ------
+    PathError
+        Bad numbers, or a radius below half the bead width.
     """
-    c = _points("center_m", [center_m], 2, 1)[0]
-    r = _positive("radius_m", radius_m)
-    step = _positive("step_m", step_m)
-    a0 = _finite("start_angle_rad", start_angle_rad)
+    c = _checks.vector("center_m", center_m, 2, frame="W's xy plane", error=PathError)
+    r = _checks.positive("radius_m", radius_m, error=PathError)
+    step = _checks.positive("step_m", step_m, error=PathError)
+    a0 = _checks.number("start_angle_rad", start_angle_rad, error=PathError)
+    if bead_width_m is not None:
+        _check_radius_for_bead("circle: radius_m", r, bead_width_m)
     n = max(16, math.ceil(2.0 * math.pi * r / step))
     a = a0 + (-1.0 if clockwise else 1.0) * 2.0 * math.pi * np.arange(n) / n
     return Contour(c + r * np.stack([np.cos(a), np.sin(a)], axis=-1), True, "circle")
+
+
+def _check_radius_for_bead(name: str, radius_m: float, bead_width_m: float) -> None:
+    w = _checks.positive("bead_width_m", bead_width_m, error=PathError)
+    if radius_m < 0.5 * w:
+        raise PathError(
+            f"{name} must be >= half the bead width ({0.5 * w:g} m for bead_width_m = {w:g} m), "
+            f"got {radius_m!r}: the bead would overlap itself across the centre"
+        )
+    if radius_m < w:
+        warnings.warn(
+            f"{name} {radius_m:g} m is below the bead width {w:g} m: the hole inside the wall "
+            f"is {2.0 * radius_m - w:.3g} m across, narrower than one bead",
+            PathWarning,
+            stacklevel=3,
+        )
 
 
 def line(start_m: ArrayLike, end_m: ArrayLike) -> Contour:
@@ -325,7 +337,7 @@ def densify(points: ArrayLike, max_step_m: float) -> tuple[F64, NDArray[np.intp]
     ([0.0, 0.25, 0.5, 0.75, 1.0], [0, 0, 0, 0])
     """
     p = np.asarray(points, dtype=np.float64)
-    step = _positive("max_step_m", max_step_m)
+    step = _checks.positive("max_step_m", max_step_m, error=PathError)
     if p.shape[0] < 2:
         return p.copy(), np.zeros(0, dtype=np.intp)
     lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
@@ -387,7 +399,8 @@ def shape_sweep(
         Bending angle of each swept section, rad (>= 0); the paper used pi/2.
     sections
         1-based sections that bend (the others stay straight), e.g. ``(2,)`` or ``(1, 2)``.
-        All swept sections share the (global, DESIGN.md §2) bending-plane angle ``phi``.
+        All swept sections share the (global, ``docs/conventions.md``) bending-plane angle
+        ``phi``.
     phi_start_rad, phi_end_rad
         Sweep of ``phi``, rad; the paper's ``[0, 2 pi)``. A span of 2 pi is a closed loop.
     step_rad
@@ -399,7 +412,7 @@ def shape_sweep(
     >>> sweep.shapes.shape, sweep.closed
     ((5, 2, 2), True)
     """
-    theta = _finite("theta_rad", theta_rad)
+    theta = _checks.number("theta_rad", theta_rad, error=PathError)
     if theta < 0.0:
         raise PathError(f"theta_rad must be >= 0 (the bending direction is phi), got {theta!r}")
     secs = tuple(int(k) for k in sections)
@@ -408,14 +421,14 @@ def shape_sweep(
             f"section must name distinct sections 1..{n_sections} (or \"both\"/\"all\"), "
             f"got {list(sections)}"
         )
-    p0 = _finite("phi_start_rad", phi_start_rad)
-    p1 = _finite("phi_end_rad", phi_end_rad)
+    p0 = _checks.number("phi_start_rad", phi_start_rad, error=PathError)
+    p1 = _checks.number("phi_end_rad", phi_end_rad, error=PathError)
     span = p1 - p0
     if span == 0.0:
         raise PathError(f"phi_end_rad must differ from phi_start_rad ({p0!r}), got {p1!r}")
     if abs(span) > 2.0 * math.pi + 1e-9:
         raise PathError(f"|phi_end_rad - phi_start_rad| must be <= 2 pi, got {abs(span)!r}")
-    step = _positive("step_rad", step_rad)
+    step = _checks.positive("step_rad", step_rad, error=PathError)
     n = max(2, math.ceil(abs(span) / step))
     phi = p0 + span * np.arange(n + 1) / n
     shapes = np.zeros((n + 1, n_sections, 2))
@@ -489,12 +502,7 @@ class Toolpath:
         ):
             if np.shape(arr) != (size,):
                 raise PathError(f"toolpath {name} must have shape ({size},), got {np.shape(arr)}")
-        if not (np.isfinite(self.speed_mps).all() and (self.speed_mps > 0).all()):
-            bad = int(np.argwhere(~(np.isfinite(self.speed_mps) & (self.speed_mps > 0)))[0][0])
-            raise PathError(
-                f"toolpath speed_mps must be finite and > 0, got {self.speed_mps[bad]!r} "
-                f"at segment {bad}"
-            )
+        _checks.finite_array("toolpath speed_mps", self.speed_mps, positive=True, error=PathError)
 
     @property
     def n_points(self) -> int:
@@ -566,16 +574,16 @@ def gcode_toolpath(
     if not keep.all():
         pts = np.concatenate([pts[:1], pts[1:][keep]])
         printing, feed, lines = printing[keep], feed[keep], lines[keep]
-    k = _positive("scale", scale)
-    off = _points("offset_m", [offset_m], 3, 1)[0]
+    k = _checks.positive("scale", scale, error=PathError)
+    off = _checks.vector("offset_m", offset_m, 3, frame="W", error=PathError)
     pts = k * pts + off
     if center_xy_m is not None:
-        c = _points("center_xy_m", [center_xy_m], 2, 1)[0]
+        c = _checks.vector("center_xy_m", center_xy_m, 2, frame="W's xy plane", error=PathError)
         seg_pts = np.concatenate([pts[:-1][printing], pts[1:][printing]])
         mid = 0.5 * (seg_pts[:, :2].min(axis=0) + seg_pts[:, :2].max(axis=0))
         pts = pts + np.array([*(c - mid), 0.0])
-    v_print = _positive("print_speed_mps", print_speed_mps)
-    v_travel = _positive("travel_speed_mps", travel_speed_mps)
+    v_print = _checks.positive("print_speed_mps", print_speed_mps, error=PathError)
+    v_travel = _checks.positive("travel_speed_mps", travel_speed_mps, error=PathError)
     speed = np.where(printing, v_print, v_travel)
     if use_feed:
         speed = np.where(np.isfinite(feed) & (feed > 0), feed, speed)
@@ -584,9 +592,7 @@ def gcode_toolpath(
     # layer starts where the running height first exceeds the last layer's start by more than
     # the tolerance (compared with the layer, not the previous segment, so that heights that
     # creep up in sub-tolerance steps still start new layers); one search per layer.
-    tol = _finite("layer_tol_m", layer_tol_m)
-    if tol < 0.0:
-        raise PathError(f"layer_tol_m must be >= 0, got {tol!r}")
+    tol = _checks.nonnegative("layer_tol_m", layer_tol_m, error=PathError)
     z_seg = np.maximum(pts[:-1, 2], pts[1:, 2])
     z_print = z_seg[printing]
     level = np.maximum.accumulate(z_print)
