@@ -51,9 +51,16 @@ def test_stadium_with_equal_sides_is_a_circle() -> None:
         ({"width_m": 0.02, "height_m": 0.01, "shape": "oval"}, r"shape must be one of .*'oval'"),
         (
             {"width_m": 0.01, "height_m": 0.02, "shape": "stadium"},
-            r"width_m must be >= height_m for a stadium bead",
+            r"width_m must be >= height_m for a stadium bead \(its semicircular sides have "
+            r"diameter height_m\), got width_m=0\.01 < height_m=0\.02",
         ),
-        ({"width_m": "2 cm", "height_m": 0.01}, r"width_m must be a real number, got '2 cm'"),
+        ({"width_m": "2 cm", "height_m": 0.01}, r"width_m must be a number, got '2 cm' \(str\)"),
+        ({"width_m": 0.02, "height_m": True}, r"height_m must be a number, got True \(bool\)"),
+        (
+            {"width_m": 0.05, "height_m": 0.06},
+            r"width_m must be >= height_m for a rectangle bead \(a bead taller than it is wide "
+            r"cannot carry the layers above it\), got width_m=0\.05 < height_m=0\.06",
+        ),
     ],
 )
 def test_bead_rejects_bad_input(kwargs: dict[str, object], match: str) -> None:
@@ -101,7 +108,7 @@ def test_flow_speed_round_trip(v: float, w: float, h_ratio: float, shape: str) -
 @pytest.mark.parametrize(("func", "name"), [(flow_lpm, "speed_mps"), (speed_mps, "flow_lpm")])
 def test_flow_speed_reject_negative_and_nan(func, name: str) -> None:
     bead = Bead(width_m=0.04, height_m=0.02)
-    with pytest.raises(ValueError, match=rf"{name} must be >= 0, got -0\.5"):
+    with pytest.raises(ValueError, match=rf"{name}\[1\] must be >= 0, got -0\.5"):
         func(np.array([0.1, -0.5]), bead)
     with pytest.raises(ValueError, match=rf"{name} must be finite, got nan"):
         func(float("nan"), bead)
@@ -139,8 +146,10 @@ def test_pump_rejects_first_bad_flow_in_array() -> None:
 
 
 def test_pump_rejects_nan_flow() -> None:
-    with pytest.raises(ValueError, match=r"flow_lpm must be finite, got nan"):
+    with pytest.raises(ValueError, match=r"flow_lpm\[1\] must be finite, got nan"):
         Pump().check_flow([3.0, float("nan")])
+    with pytest.raises(ValueError, match=r"flow_lpm must be numbers, got 'fast'"):
+        Pump().check_flow("fast")
 
 
 def test_pump_range_for_a_bead_matches_hand_arithmetic() -> None:

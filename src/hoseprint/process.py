@@ -1,8 +1,8 @@
 """Process relations for printing mortar through the hose: bead, flow, pump and mix.
 
-Pure math (numpy and the standard library only). SI units inside: m, s, kg, m^3.
-Litres per minute (``*_lpm``), litres (``*_l``) and bar (``*_bar``) appear only in names
-that say so.
+Pure math (numpy, the standard library and the shared checks of ``hoseprint._checks``); how
+the planner uses it: ``docs/planning.md``, "Process". SI units inside: m, s, kg, m^3. Litres
+per minute (``*_lpm``), litres (``*_l``) and bar (``*_bar``) appear only in names that say so.
 
 Contents
 --------
@@ -23,6 +23,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from hoseprint import _checks
+from hoseprint._types import F64
 
 __all__ = [
     "BEAD_SHAPES",
@@ -50,51 +53,7 @@ def _fmt(value: object) -> str:
     return repr(value)
 
 
-def _check_finite_positive(name: str, value: float) -> None:
-    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
-    if value <= 0:
-        raise ValueError(f"{name} must be > 0, got {_fmt(value)}")
-
-
-def _check_fraction(name: str, value: float, *, upper_open: bool) -> None:
-    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
-    if upper_open:
-        if not 0.0 <= value < 1.0:
-            raise ValueError(f"{name} must be in [0, 1), got {_fmt(value)}")
-    elif not 0.0 <= value <= 1.0:
-        raise ValueError(f"{name} must be in [0, 1], got {_fmt(value)}")
-
-
-def _check_non_negative(name: str, value: float) -> None:
-    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {_fmt(value)}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {_fmt(value)}")
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {_fmt(value)}")
-
-
-def _as_non_negative_array(name: str, values: ArrayLike) -> NDArray[np.float64]:
-    try:
-        arr = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number or array of them, got {values!r}") from exc
-    bad = ~np.isfinite(arr)
-    if np.any(bad):
-        raise ValueError(f"{name} must be finite, got {_fmt(arr[bad].flat[0])}")
-    neg = arr < 0
-    if np.any(neg):
-        raise ValueError(f"{name} must be >= 0, got {_fmt(arr[neg].flat[0])}")
-    return arr
-
-
-def _scalar_or_array(arr: NDArray[np.float64]) -> float | NDArray[np.float64]:
+def _scalar_or_array(arr: F64) -> float | F64:
     return float(arr) if arr.ndim == 0 else arr
 
 
@@ -116,14 +75,17 @@ class Bead:
     shape : {"rectangle", "stadium"}
         ``"rectangle"`` (default): a ``width_m`` x ``height_m`` rectangle.
         ``"stadium"``: a rectangle with semicircular sides of diameter ``height_m``, the
-        usual idealisation of a squashed extruded bead; requires ``width_m >= height_m``
-        (with equality it is a circle).
+        usual idealisation of a squashed extruded bead (with ``width_m == height_m`` it is a
+        circle).
+
+        Either shape requires ``width_m >= height_m``: a bead (layer) taller than it is wide
+        is not a printable bead.
 
     Raises
     ------
     ValueError
-        If a dimension is not a finite positive number, the shape is unknown, or a stadium
-        is narrower than it is tall.
+        If a dimension is not a finite positive number, the shape is unknown, or the bead is
+        narrower than it is tall.
     """
 
     width_m: float
@@ -131,14 +93,19 @@ class Bead:
     shape: str = "rectangle"
 
     def __post_init__(self) -> None:
-        _check_finite_positive("width_m", self.width_m)
-        _check_finite_positive("height_m", self.height_m)
+        _checks.positive("width_m", self.width_m)
+        _checks.positive("height_m", self.height_m)
         if self.shape not in BEAD_SHAPES:
             raise ValueError(f"shape must be one of {BEAD_SHAPES}, got {self.shape!r}")
-        if self.shape == "stadium" and self.width_m < self.height_m:
+        if self.width_m < self.height_m:
+            why = (
+                "(its semicircular sides have diameter height_m)"
+                if self.shape == "stadium"
+                else "(a bead taller than it is wide cannot carry the layers above it)"
+            )
             raise ValueError(
-                f"width_m must be >= height_m for a stadium bead, got width_m={_fmt(self.width_m)} "
-                f"< height_m={_fmt(self.height_m)}"
+                f"width_m must be >= height_m for a {self.shape} bead {why}, got "
+                f"width_m={_fmt(self.width_m)} < height_m={_fmt(self.height_m)}"
             )
 
     @property
@@ -160,7 +127,7 @@ def _check_bead(bead: object) -> Bead:
     return bead
 
 
-def flow_lpm(speed_mps: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
+def flow_lpm(speed_mps: ArrayLike, bead: Bead) -> float | F64:
     """Volumetric flow that lays ``bead`` at nozzle speed ``speed_mps``.
 
     ``Q = v * A``, converted to litres per minute (1 m^3/s = 60000 L/min).
@@ -183,11 +150,11 @@ def flow_lpm(speed_mps: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
         If a speed is negative or not finite, or ``bead`` is not a :class:`Bead`.
     """
     area = _check_bead(bead).area_m2
-    v = _as_non_negative_array("speed_mps", speed_mps)
+    v = _checks.nonnegative_array("speed_mps", speed_mps)
     return _scalar_or_array(v * area * LPM_PER_M3S)
 
 
-def speed_mps(flow_lpm: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
+def speed_mps(flow_lpm: ArrayLike, bead: Bead) -> float | F64:
     """Nozzle speed at which flow ``flow_lpm`` lays ``bead``: ``v = Q / A``.
 
     Parameters
@@ -208,7 +175,7 @@ def speed_mps(flow_lpm: ArrayLike, bead: Bead) -> float | NDArray[np.float64]:
         If a flow is negative or not finite, or ``bead`` is not a :class:`Bead`.
     """
     area = _check_bead(bead).area_m2
-    q = _as_non_negative_array("flow_lpm", flow_lpm)
+    q = _checks.nonnegative_array("flow_lpm", flow_lpm)
     return _scalar_or_array(q / LPM_PER_M3S / area)
 
 
@@ -239,9 +206,9 @@ class Pump:
     max_pressure_bar: float = 15.0
 
     def __post_init__(self) -> None:
-        _check_non_negative("min_flow_lpm", self.min_flow_lpm)
-        _check_finite_positive("max_flow_lpm", self.max_flow_lpm)
-        _check_finite_positive("max_pressure_bar", self.max_pressure_bar)
+        _checks.nonnegative("min_flow_lpm", self.min_flow_lpm)
+        _checks.positive("max_flow_lpm", self.max_flow_lpm)
+        _checks.positive("max_pressure_bar", self.max_pressure_bar)
         if self.max_flow_lpm <= self.min_flow_lpm:
             raise ValueError(
                 f"max_flow_lpm must be > min_flow_lpm ({_fmt(self.min_flow_lpm)}), "
@@ -286,20 +253,9 @@ class Pump:
         ValueError
             Naming the first offending value and the range, e.g.
             ``"flow_lpm 17.3 is outside the pump's range 2–15 L/min"``; NaN or infinite
-            flows are reported as not finite.
+            flows are reported as not finite, with their index.
         """
-        try:
-            q = np.asarray(flow_lpm, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"flow_lpm must be a real number or array of them, got {flow_lpm!r}"
-            ) from exc
-        nonfinite = ~np.isfinite(q)
-        if np.any(nonfinite):
-            raise ValueError(
-                f"flow_lpm must be finite, got {_fmt(q[nonfinite].flat[0])} "
-                f"(the pump's range is {self._range_text()})"
-            )
+        q = _checks.finite_array("flow_lpm", flow_lpm)
         bad = (q < self.min_flow_lpm) | (q > self.max_flow_lpm)
         if np.any(bad):
             value = float(q[bad].flat[0])
@@ -462,17 +418,15 @@ class MixDesign:
     vma_density_kg_m3: float = 1010.0  # typical value, assumed
 
     def __post_init__(self) -> None:
-        _check_fraction(
-            "metakaolin_fraction_of_binder", self.metakaolin_fraction_of_binder, upper_open=False
-        )
-        _check_finite_positive("water_binder_ratio", self.water_binder_ratio)
-        _check_non_negative("sand_binder_ratio", self.sand_binder_ratio)
-        _check_non_negative("hrwr_ml_per_kg_binder", self.hrwr_ml_per_kg_binder)
-        _check_non_negative("vma_ml_per_kg_binder", self.vma_ml_per_kg_binder)
-        _check_fraction("air_content", self.air_content, upper_open=True)
+        _checks.fraction("metakaolin_fraction_of_binder", self.metakaolin_fraction_of_binder)
+        _checks.positive("water_binder_ratio", self.water_binder_ratio)
+        _checks.nonnegative("sand_binder_ratio", self.sand_binder_ratio)
+        _checks.nonnegative("hrwr_ml_per_kg_binder", self.hrwr_ml_per_kg_binder)
+        _checks.nonnegative("vma_ml_per_kg_binder", self.vma_ml_per_kg_binder)
+        _checks.fraction("air_content", self.air_content, upper_open=True)
         for f in fields(self):
             if f.name.endswith("_density_kg_m3"):
-                _check_finite_positive(f.name, getattr(self, f.name))
+                _checks.positive(f.name, getattr(self, f.name))
 
     @property
     def cement_fraction_of_binder(self) -> float:
@@ -540,8 +494,8 @@ class MixDesign:
             Quantities for ``volume_m3 * (1 + waste_fraction)`` of mortar (its
             ``volume_m3``); volume fractions as per cubic metre.
         """
-        _check_finite_positive("volume_m3", volume_m3)
-        _check_non_negative("waste_fraction", waste_fraction)
+        _checks.positive("volume_m3", volume_m3)
+        _checks.nonnegative("waste_fraction", waste_fraction)
         total = float(volume_m3) * (1.0 + float(waste_fraction))
         per_m3 = self.per_cubic_metre()
         scaled = {name: getattr(per_m3, name) * total for name in _QUANTITY_FIELDS}
