@@ -339,3 +339,38 @@ def test_printed_length_and_volume_to_1e4(planned: Planned) -> None:
     from_flow = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(planned.cols["t_s"])))
     assert from_flow == pytest.approx(volume, rel=LENGTH_REL)
     assert s["n_setpoints"] == planned.cols["t_s"].size
+
+
+# -- refused before planning: one line naming the file, the field and the value ----------
+def _plan_error(tmp_path: Path, job: dict, capsys: pytest.CaptureFixture[str]) -> str:
+    job_file = tmp_path / "job.toml"
+    job_file.write_text(tomli_w.dumps(job), encoding="utf-8")
+    assert main(["plan", str(job_file), "-o", str(tmp_path / "plan"), "--no-preview"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    assert not (tmp_path / "plan" / "program.csv").exists()
+    return err
+
+
+def test_a_layer_taller_than_the_bead_is_wide_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    job = _example("cylinder.toml", 2)
+    job["layers"]["height_m"] = job["process"]["bead_height_m"] = 0.06  # bead 0.05 m wide
+    err = _plan_error(tmp_path, job, capsys)
+    assert "job.toml: [process]: bead: width_m must be >= height_m for a rectangle bead" in err
+    assert "got width_m=0.05 < height_m=0.06" in err
+
+
+def test_a_robot_file_with_zero_sections_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    robot = tomllib.loads(ROBOT_TOML)
+    del robot["section"]
+    (tmp_path / "robot.toml").write_text(tomli_w.dumps(robot), encoding="utf-8")
+    job = {**_example("cylinder.toml", 2), "robot": str(tmp_path / "robot.toml")}
+    err = _plan_error(tmp_path, job, capsys)
+    assert err.endswith(
+        "robot.toml: section must be one or more [[section]] tables (a robot has at least "
+        "1 section), got none"
+    )
