@@ -148,11 +148,11 @@ def circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float]:
 class Planned:
     """A job planned by ``hoseprint plan`` and its program read back with ``csv``."""
 
-    def __init__(self, job: dict, out: Path) -> None:
+    def __init__(self, job: dict, out: Path, robot_toml: str = ROBOT_TOML) -> None:
         out.mkdir(parents=True, exist_ok=True)
         robot_file = out / "robot.toml"
-        robot_file.write_text(ROBOT_TOML, encoding="utf-8")
-        self.robot = tomllib.loads(ROBOT_TOML)
+        robot_file.write_text(robot_toml, encoding="utf-8")
+        self.robot = tomllib.loads(robot_toml)
         self.job = {**job, "robot": str(robot_file)}
         job_file = out / "job.toml"
         job_file.write_text(tomli_w.dumps(self.job), encoding="utf-8")
@@ -244,11 +244,27 @@ def off_centre(tmp_path_factory: pytest.TempPathFactory) -> Planned:
     return Planned(CIRCLE_JOB, tmp_path_factory.mktemp("circle"))
 
 
-JOBS = ("cylinder", "sweep", "off_centre")
+@pytest.fixture(scope="module")
+def drive_bound(tmp_path_factory: pytest.TempPathFactory) -> Planned:
+    """The cylinder on 200 rpm motors and a 0.012 m/s^2 drive: the tendon speed binds (the
+    requested 0.05 m/s needs 0.0079 m/s of tendon, the drive gives 0.0063 m/s)."""
+    slow = ROBOT_TOML.replace("motor_speed_rpm = 5300.0", "motor_speed_rpm = 200.0")
+    slow = slow.replace("max_accel_mps2 = 0.5", "max_accel_mps2 = 0.012")
+    return Planned(_example("cylinder.toml", 2), tmp_path_factory.mktemp("bound"), slow)
 
 
-@pytest.fixture(params=JOBS)
+#: Jobs planned at the requested speed, and all jobs (the drive-bound one is slowed).
+AT_SPEED = ("cylinder", "sweep", "off_centre")
+ALL_JOBS = (*AT_SPEED, "drive_bound")
+
+
+@pytest.fixture(params=ALL_JOBS)
 def planned(request: pytest.FixtureRequest) -> Planned:
+    return request.getfixturevalue(request.param)
+
+
+@pytest.fixture(params=AT_SPEED)
+def at_speed(request: pytest.FixtureRequest) -> Planned:
     return request.getfixturevalue(request.param)
 
 
@@ -278,6 +294,14 @@ def test_drive_limits_by_finite_differences(planned: Planned) -> None:
     assert speed.max() <= v_max + 2 * CELL_ROUND_M * rate
     assert accel.max() <= d["max_accel_mps2"] + 4 * CELL_ROUND_M * rate**2
     assert speed.max() > 0.01 * v_max and accel.max() > 0.01 * d["max_accel_mps2"]  # moves
+    if planned.summary["slowdowns"]:
+        # a binding limit: the planner aims at 95 % of it
+        assert speed.max() >= 0.9 * v_max and accel.max() >= 0.5 * d["max_accel_mps2"]
+    # the summary reports what the rows use
+    lim = planned.summary["limits"]
+    assert lim["tendon_speed"]["limit_mps"] == pytest.approx(v_max, rel=1e-12)
+    assert lim["tendon_speed"]["max_used_mps"] == pytest.approx(speed.max(), abs=1e-7)
+    assert lim["tendon_accel"]["max_used_mps2"] == pytest.approx(accel.max(), abs=1e-5)
     straight = tendon_lengths(np.zeros_like(planned.shape[:1]), planned.robot, 1.0)
     travel = planned.lengths - straight
     assert travel.min() >= d["travel_min_m"] and travel.max() <= d["travel_max_m"]
@@ -308,7 +332,8 @@ def test_circles_are_round_and_in_place(planned: Planned) -> None:
         assert abs(ang[-1] - ang[0]) == pytest.approx(2 * math.pi, abs=1e-3)
 
 
-def test_speed_and_flow_within_half_a_percent_while_cruising(planned: Planned) -> None:
+def test_speed_and_flow_within_half_a_percent_while_cruising(at_speed: Planned) -> None:
+    planned = at_speed
     i = planned.cruise()
     assert i.size > 500
     v = planned.job["process"]["speed_mps"]
@@ -374,3 +399,27 @@ def test_a_robot_file_with_zero_sections_is_refused(
         "robot.toml: section must be one or more [[section]] tables (a robot has at least "
         "1 section), got none"
     )
+
+
+def test_a_drive_bound_job_is_slowed_never_sped_up(drive_bound: Planned) -> None:
+    p = drive_bound
+    v = p.job["process"]["speed_mps"]
+    d = p.robot["drive"]
+    v_max = d["motor_speed_rpm"] / 60.0 / d["gear_ratio"] * 2.0 * math.pi * d["capstan_radius_m"]
+    i = np.flatnonzero(p.printing[1:-1] & p.printing[:-2] & p.printing[2:]) + 1
+    step = np.linalg.norm(p.nozzle[i + 1] - p.nozzle[i - 1], axis=1)
+    measured = step * p.rate / 2
+    assert measured.max() <= v * (1 + SPEED_REL)
+    # the tendon that needs the most, |dl/ds| from this file's kinematics and length law,
+    # caps the nozzle at v_max / |dl/ds|: the slowest cruise is at most that, and at least
+    # the 95 % the planner aims at, less 0.5 %
+    slope = np.abs(p.lengths[i + 1] - p.lengths[i - 1]).max(axis=1) / step
+    cap = v_max / slope.max()
+    assert cap < v  # the requested speed is out of reach
+    for k in range(p.job["layers"]["count"]):
+        rows = np.flatnonzero(p.printing[i] & (p.cols["layer"][i] == k))
+        middle = rows[rows.size // 4: 3 * rows.size // 4]  # far from the layer's ramps
+        assert measured[middle].min() <= cap
+        assert measured[middle].min() >= 0.95 * cap * (1 - SPEED_REL)
+    assert all(sd["drive_limit"] and sd["limit"] == "tendon speed"
+               for sd in p.summary["slowdowns"])
