@@ -1,18 +1,9 @@
-"""Layers: heights, seams, travel moves between layers, and the per-layer time report.
+"""Layers: stack a one-layer path into a print (heights, seams, travel between layers) and
+report each layer's time against the open time.
 
-Conventions (``docs/planning.md``, "Layers"):
-
-- Layer ``n`` (0-based) is printed with the nozzle tip at the *top* of its bead:
-  ``z_n = first_z_m + n * height_m`` in W, with ``first_z_m = height_m`` by default (the bed
-  is ``z = 0``).
-- A closed path's seam (its start) moves along the path by ``seam_rotation_rad / (2 pi)`` of
-  the perimeter per layer (for a circle: a rotation by that angle); default 0.
-- An open path (a wall) runs back and forth (``alternate = True``, default), so each layer
-  starts above where the last one ended.
-- Between layers the nozzle travels (no flow): straight to the next start when that is within
-  ``direct_travel_m`` horizontally (default 1 mm: above the previous end), otherwise up by
-  ``travel_lift_m`` above the higher of the two layers, across, and down.
-- A travel move belongs to the layer it leads to.
+The rules (bead-top heights ``z_n = first_z_m + n height_m``, seam advance, alternating
+walls, lifted travel) are in ``docs/planning.md``, "Layers"; frames in
+``docs/conventions.md``.
 """
 
 from __future__ import annotations

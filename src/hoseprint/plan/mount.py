@@ -1,38 +1,11 @@
 """The platform the hose hangs from: the ``[mount]`` table of a job file.
 
-World frame W: ``z`` up, origin on the print bed, layer 0 at ``z = 0``. The hose base frame
-B (``docs/conventions.md``) hangs from the platform with ``z_B`` pointing down::
-
-    R_WB = diag(1, -1, -1)      (hoseprint.frames.R_WB: a half turn about x_W)
-    p_W  = platform_m + R_WB @ p_B
-
-The platform pose is the position ``platform_m`` ``(..., 3)`` of the origin of B in W; its
-orientation never changes (every mount here only translates it). Four kinds:
-
-``fixed``
-    ``base_m = [x, y, z]``: the platform does not move (0 DoF; the paper's experiments).
-``vertical-axis``
-    ``base_m = [x, y, z]`` and ``z_range_m = [min, max]``: one axis, z, with x and y fixed at
-    ``base_m``; the ``z`` of ``base_m`` is the axis' home (park) height (1 DoF; the paper's
-    "platform restricted to vertical axis control").
-``gantry``
-    ``x_range_m``, ``y_range_m``, ``z_range_m``: three Cartesian axes (3 DoF).
-``cable``
-    A cable-driven parallel robot (the macro base of the paper's Fig. 1): ``anchors_m``, a
-    list of ``[x, y, z]`` fixed anchor points in W, ``attachments_m``, the same number of
-    ``[x, y, z]`` attachment points in the platform frame, and ``cable_length_range_m =
-    [min, max]``. The platform translates only: its orientation is assumed held constant (by
-    the cable layout, as in a 3-2-1 or 8-cable CDPR), so the platform frame is W translated by
-    ``platform_m`` and cable ``k`` has length ``|anchors_m[k] - (platform_m +
-    attachments_m[k])|`` (3 DoF).
-
-Workspace of the cable mount (checked by :meth:`Mount.outside`): every cable length inside
-``cable_length_range_m``, and the platform's ``(x, y)`` inside the convex hull of the
-``(x, y)`` of the *effective anchors* ``anchors_m[k] - attachments_m[k]``. For a platform
-hanging below its anchors under gravity the second condition is exactly the static
-equilibrium of a point-mass platform with non-negative cable tensions (the vertical through
-the platform meets the cone of the cable directions); for a fully constrained layout it is
-necessary, not sufficient. Cable tensions, payload and collisions are not checked.
+Four kinds, all translating the hose base without rotating it: ``fixed`` (0 DoF),
+``vertical-axis`` (z), ``gantry`` (x, y, z) and ``cable`` (a cable-driven parallel robot,
+x, y, z, with a cable-length and hull workspace). The base frame B hangs from the platform with
+``z_B`` down, ``p_W = platform_m + R_WB @ p_B`` (``hoseprint.frames.R_WB``,
+``docs/conventions.md``). The table keys, the workspace rules and the choices made are in
+``docs/planning.md``, "Task-space IK and platforms".
 """
 
 from __future__ import annotations

@@ -1,19 +1,12 @@
 """Path kinds: planar contours in the world frame W, shape-space sweeps and G-code toolpaths.
 
-A job's ``[path]`` becomes one of three things:
-
-- a :class:`Contour` — an ordered polyline in W's ``xy`` plane (``circle``, ``line``,
-  ``polygon``, ``polyline``), open or closed, that :mod:`hoseprint.plan.layers` lays at every
-  layer's height;
-- a :class:`ShapeSweep` — the paper's experiment: section-wise ``(theta, phi)`` set-points
-  interpolated in shape space (``shape-sweep``), where the nozzle goes wherever the model's
-  forward kinematics puts it;
-- a :class:`Toolpath` directly, from a G-code program (``gcode``), which carries its own layers.
-
-Every path ends as a :class:`Toolpath`: dense waypoints (task-space targets in W, or shapes),
-one printing flag, requested speed and layer per segment, and the points where the nozzle must
-come to rest. Frames: W is the world frame, ``z`` up, origin on the bed (see
-``docs/planning.md``). All lengths in m, angles in rad.
+A job's ``[path]`` becomes a :class:`Contour` (``circle``, ``line``, ``polygon``,
+``polyline``: one layer in W's ``xy`` plane, stacked by :mod:`hoseprint.plan.layers`), a
+:class:`ShapeSweep` (the paper's ``(theta, phi)`` sweep) or, from G-code, a
+:class:`Toolpath` directly. Every path ends as a :class:`Toolpath`: dense waypoints with
+per-segment printing flag, speed and layer, and the points where the nozzle stops. The kinds
+and their keys: ``docs/planning.md``, "Paths"; frames: ``docs/conventions.md``. Lengths in
+m, angles in rad.
 """
 
 from __future__ import annotations
