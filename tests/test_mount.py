@@ -49,7 +49,7 @@ def test_world_base_rotation_is_a_half_turn_about_x():
     np.testing.assert_array_equal(r, np.diag([1.0, -1.0, -1.0]))
     np.testing.assert_allclose(r @ r.T, np.eye(3))
     assert np.linalg.det(r) == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(ValueError, match="assignment destination is read-only"):
         R_WB[0, 0] = 2.0
 
 

@@ -119,7 +119,8 @@ def test_bad_contours_are_named() -> None:
         circle([0, 0, 1], 0.2)
     with pytest.raises(PathError, match=r"step_m must be finite, got inf"):
         circle([0, 0], 0.2, step_m=float("inf"))
-    with pytest.raises(PathError, match="end_m must differ"):
+    with pytest.raises(PathError, match=r"line: end_m must differ from start_m, got \[0\.1, 0\.1\] "
+                                        r"twice"):
         line([0.1, 0.1], [0.1, 0.1])
     with pytest.raises(PathError, match=r"vertices_m must be 3 or more points of 2 coordinates "
                                         r"\(m\), got an array of shape \(2, 2\)"):
@@ -333,7 +334,8 @@ def test_gcode_arcs_toolpath_length_by_hand() -> None:
 
 
 def test_gcode_without_printing_is_refused() -> None:
-    with pytest.raises(PathError, match="no printing move"):
+    with pytest.raises(PathError, match=r"<string>: the G-code has no printing move \(no move that "
+                                        r"extrudes\)"):
         gcode_toolpath(parse_gcode("G1 X10\nG1 Y10\nG1 X0\n"), print_speed_mps=0.05,
                        travel_speed_mps=0.05, step_m=0.01)
 
@@ -370,6 +372,21 @@ def test_a_circle_narrower_than_its_bead_is_refused_or_warned() -> None:
         circle([0, 0], w, bead_width_m=w)  # a radius of one bead width is fine
     with pytest.raises(PathError, match=r"bead_width_m must be > 0, got -0\.05"):
         circle([0, 0], 0.2, bead_width_m=-w)
+    # the same check when the layers are stacked with the bead known
+    spec = LayerSpec(count=2, height_m=0.015)
+    small = circle([0.3, 0.1], 0.02)
+    with pytest.raises(PathError, match=r"circle: radius_m must be >= half the bead width "
+                                        r"\(0\.025 m for bead_width_m = 0\.05 m\), "
+                                        r"got 0\.0(2|1999+\d*): the bead would overlap itself"):
+        stack_contour(small, spec, step_m=0.01, print_speed_mps=0.05, travel_speed_mps=0.05,
+                      bead_width_m=w)
+    with pytest.warns(PathWarning, match=r"radius_m 0\.03 m is below the bead width 0\.05 m"):
+        stack_contour(circle([0.3, 0.1], 0.03), spec, step_m=0.01, print_speed_mps=0.05,
+                      travel_speed_mps=0.05, bead_width_m=w)
+    # a polygon is not a circle: no radius to check
+    tri = polygon([[0, 0], [0.01, 0], [0, 0.01]])
+    assert stack_contour(tri, spec, step_m=0.01, print_speed_mps=0.05, travel_speed_mps=0.05,
+                         bead_width_m=w).n_layers == 2
 
 
 def test_a_layer_taller_than_its_bead_is_wide_is_refused() -> None:

@@ -144,7 +144,8 @@ def stack_contour(
         Vertices where the path turns by more than this are stops (the nozzle comes to rest).
     bead_width_m
         Bead width, m, when known: a layer taller than it is refused
-        (:meth:`LayerSpec.check_bead`).
+        (:meth:`LayerSpec.check_bead`), and so is a circle of radius below half of it (below
+        the width: a :class:`~hoseprint.plan.paths.PathWarning`; :meth:`Contour.check_bead`).
 
     Returns
     -------
@@ -156,6 +157,7 @@ def stack_contour(
     travel_speed_mps = _positive("travel_speed_mps", travel_speed_mps)
     if bead_width_m is not None:
         spec.check_bead(bead_width_m)
+        contour.check_bead(bead_width_m)
     z = spec.z_m
     pieces: list[F64] = []
     printing: list[NDArray[np.bool_]] = []

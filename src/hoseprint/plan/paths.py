@@ -117,6 +117,19 @@ class Contour:
         """Length of the path (the perimeter when closed), m."""
         return float(np.linalg.norm(np.diff(self.polyline_xy(), axis=0), axis=1).sum())
 
+    def check_bead(self, bead_width_m: float) -> None:
+        """Refuse (or warn about) a circle too small for the bead laid along it.
+
+        For ``kind == "circle"`` the radius (the vertices' distance from their centroid) is
+        checked as in :func:`circle`: below half the bead width a :class:`PathError`, below
+        the width a :class:`PathWarning`. Other kinds are not checked.
+        """
+        if self.kind != "circle":
+            return
+        pts = self.points_xy_m
+        radius = float(np.linalg.norm(pts - pts.mean(axis=0), axis=1).mean())
+        _check_radius_for_bead("circle: radius_m", radius, bead_width_m)
+
     def reversed(self) -> Contour:
         """The same path travelled the other way (a closed contour keeps its start vertex)."""
         pts = self.points_xy_m[::-1]
