@@ -21,6 +21,11 @@ checked against
   positions: centre, radius, roundness, height), the nozzle speed and the pump flow within
   0.5 % of the requested speed and of speed x bead area while cruising, and the printed length
   and volume to 1e-4.
+
+Jobs: ``examples/cylinder.toml`` (3 layers), ``examples/triangle.toml`` (the paper's sweep,
+2 layers), ``examples/gcode_tower.toml`` (G-code arcs; its rounded square written out here),
+an off-centre clockwise circle on the constant-curvature model written here, and the cylinder
+on a slow drive where the tendon-speed limit binds.
 """
 
 from __future__ import annotations
@@ -189,7 +194,8 @@ class Planned:
     @property
     def bead_area_m2(self) -> float:
         p = self.job["process"]
-        return p["bead_width_m"] * p.get("bead_height_m", self.job["layers"]["height_m"])
+        height = p["bead_height_m"] if "bead_height_m" in p else self.job["layers"]["height_m"]
+        return p["bead_width_m"] * height  # a rectangular bead (every job here)
 
     def printed_length_m(self) -> float:
         """Nozzle displacement over row pairs whose second row prints (docs/planning.md)."""
@@ -253,9 +259,18 @@ def drive_bound(tmp_path_factory: pytest.TempPathFactory) -> Planned:
     return Planned(_example("cylinder.toml", 2), tmp_path_factory.mktemp("bound"), slow)
 
 
-#: Jobs planned at the requested speed, and all jobs (the drive-bound one is slowed).
-AT_SPEED = ("cylinder", "sweep", "off_centre")
-ALL_JOBS = (*AT_SPEED, "drive_bound")
+@pytest.fixture(scope="module")
+def tower(tmp_path_factory: pytest.TempPathFactory) -> Planned:
+    """The G-code example: a 300 mm rounded square (corner radius 50 mm, G3 arcs), 6 layers."""
+    job = tomllib.loads((EXAMPLES / "gcode_tower.toml").read_text(encoding="utf-8"))
+    job["path"]["file"] = str(EXAMPLES / job["path"]["file"])
+    return Planned(job, tmp_path_factory.mktemp("tower"))
+
+
+#: Circle-shaped prints, those planned at the requested speed, and every job.
+CIRCLES = ("cylinder", "sweep", "off_centre", "drive_bound")
+AT_SPEED = ("cylinder", "sweep", "off_centre", "tower")
+ALL_JOBS = (*CIRCLES, "tower")
 
 
 @pytest.fixture(params=ALL_JOBS)
@@ -266,6 +281,22 @@ def planned(request: pytest.FixtureRequest) -> Planned:
 @pytest.fixture(params=AT_SPEED)
 def at_speed(request: pytest.FixtureRequest) -> Planned:
     return request.getfixturevalue(request.param)
+
+
+@pytest.fixture(params=CIRCLES)
+def round_print(request: pytest.FixtureRequest) -> Planned:
+    return request.getfixturevalue(request.param)
+
+
+def _target_circle(planned: Planned) -> tuple[np.ndarray, float]:
+    """Centre (W, m) and radius (m) the job's printing rows should lie on."""
+    job = planned.job
+    if job["path"]["kind"] == "circle":
+        return np.array(job["path"]["center_m"], dtype=float), float(job["path"]["radius_m"])
+    # the Euler sweep's tip circle about the hose axis: L int_0^1 sin(theta s^2) ds
+    theta = np.array([job["path"]["theta_rad"]])
+    radius = float(planar_tip(theta, planned.robot["section"][1]["length_m"], 1)[0][0])
+    return np.array(job["mount"]["base_m"][:2], dtype=float), radius
 
 
 # -- every row ---------------------------------------------------------------------------
@@ -308,15 +339,10 @@ def test_drive_limits_by_finite_differences(planned: Planned) -> None:
 
 
 # -- the promised tolerances -------------------------------------------------------------
-def test_circles_are_round_and_in_place(planned: Planned) -> None:
+def test_circles_are_round_and_in_place(round_print: Planned) -> None:
+    planned = round_print
     job = planned.job
-    if job["path"]["kind"] == "circle":
-        centre = np.array(job["path"]["center_m"], dtype=float)
-        radius = job["path"]["radius_m"]
-    else:  # the Euler sweep's tip circle about the hose axis: L int_0^1 sin(theta s^2) ds
-        centre = np.array(job["mount"]["base_m"][:2], dtype=float)
-        theta = np.array([job["path"]["theta_rad"]])
-        radius = float(planar_tip(theta, planned.robot["section"][1]["length_m"], 1)[0][0])
+    centre, radius = _target_circle(planned)
     h = job["layers"]["height_m"]
     for k in range(job["layers"]["count"]):
         sel = planned.printing & (planned.cols["layer"] == k)
@@ -347,16 +373,15 @@ def test_speed_and_flow_within_half_a_percent_while_cruising(at_speed: Planned) 
     np.testing.assert_array_equal(planned.cols["flow_lpm"][~planned.printing], 0.0)
 
 
-def test_printed_length_and_volume_to_1e4(planned: Planned) -> None:
-    job, s = planned.job, planned.summary
+def test_printed_length_of_the_circles_to_1e4(round_print: Planned) -> None:
+    _, radius = _target_circle(round_print)
+    expected = round_print.job["layers"]["count"] * 2 * math.pi * radius
+    assert round_print.printed_length_m() == pytest.approx(expected, rel=LENGTH_REL)
+
+
+def test_summary_length_and_volume_to_1e4(planned: Planned) -> None:
+    s = planned.summary
     length = planned.printed_length_m()
-    if job["path"]["kind"] == "circle":
-        expected = job["layers"]["count"] * 2 * math.pi * job["path"]["radius_m"]
-    else:
-        theta = np.array([job["path"]["theta_rad"]])
-        r = float(planar_tip(theta, planned.robot["section"][1]["length_m"], 1)[0][0])
-        expected = job["layers"]["count"] * 2 * math.pi * r
-    assert length == pytest.approx(expected, rel=LENGTH_REL)
     assert s["printed_length_m"] == pytest.approx(length, rel=LENGTH_REL)
     volume = planned.bead_area_m2 * length
     assert s["volume_m3"] == pytest.approx(volume, rel=LENGTH_REL)
@@ -364,6 +389,28 @@ def test_printed_length_and_volume_to_1e4(planned: Planned) -> None:
     from_flow = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(planned.cols["t_s"])))
     assert from_flow == pytest.approx(volume, rel=LENGTH_REL)
     assert s["n_setpoints"] == planned.cols["t_s"].size
+
+
+def test_gcode_tower_on_its_rounded_square(tower: Planned) -> None:
+    half, r = 0.15, 0.05  # tower.gcode: 300 mm square, corner radius 50 mm
+    chord_tol = tower.job["path"].get("chord_tolerance_m", 1e-4)  # arcs become chords
+    layers = tower.cols["layer"]
+    assert np.unique(layers[tower.printing]).tolist() == list(range(6))
+    for k in range(6):
+        sel = tower.printing & (layers == k)
+        xy = tower.nozzle[sel, :2]
+        # signed distance to the rounded square (< 0 inside): chords lie inside the arcs
+        q = np.abs(xy) - (half - r)
+        d = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0) - r
+        assert d.min() >= -(chord_tol + DEVIATION_M) and d.max() <= DEVIATION_M
+        assert np.abs(tower.nozzle[sel, 2] - 0.015 * (k + 1)).max() <= DEVIATION_M
+    # a chord within t of an arc of radius r spans at most x = 2 acos(1 - t / r): the four
+    # corners lose at most 2 pi r (1 - sin(x/2) / (x/2)) of the perimeter per layer
+    perimeter = 4 * 2 * (half - r) + 2 * math.pi * r
+    x = 2 * math.acos(1 - chord_tol / r)
+    shortest = perimeter - 2 * math.pi * r * (1 - math.sin(x / 2) / (x / 2))
+    length = tower.printed_length_m()
+    assert 6 * shortest * (1 - LENGTH_REL) <= length <= 6 * perimeter * (1 + LENGTH_REL)
 
 
 # -- refused before planning: one line naming the file, the field and the value ----------
