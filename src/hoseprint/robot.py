@@ -1,8 +1,8 @@
 """Robot description: sections, tendons, collars, masses and drive.
 
 The description is a set of frozen dataclasses loaded from (and written back to) the TOML
-format of ``docs/robot.md``. Every value is SI; degrees appear only in
-the file key ``tendon_angles_deg``. :meth:`Robot.prototype` is the paper's two-section,
+format of ``docs/robot.md``. Every value is SI; degrees appear only in the file key
+``tendon_angles_deg``. :meth:`Robot.prototype` is the paper's two-section,
 six-tendon hose; values the paper does not publish are marked *assumed* below and in
 ``docs/robot.md``.
 
@@ -15,6 +15,7 @@ azimuth in every section frame (the no-torsion convention of ``docs/conventions.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -39,7 +40,7 @@ class RobotFileError(ValueError):
 _E = RobotFileError
 
 #: The check of each section number (the angles and the offsets' bound are checked apart).
-_SECTION_NUMBERS: tuple[tuple[str, Any], ...] = (
+_SECTION_NUMBERS: tuple[tuple[str, Callable[..., float]], ...] = (
     ("length_m", _checks.positive),
     ("tendon_offset_m", _checks.positive),
     ("bending_stiffness_Nm2", _checks.positive),
