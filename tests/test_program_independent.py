@@ -23,9 +23,10 @@ checked against
   and volume to 1e-4.
 
 Jobs: ``examples/cylinder.toml`` (3 layers), ``examples/triangle.toml`` (the paper's sweep,
-2 layers), ``examples/gcode_tower.toml`` (G-code arcs; its rounded square written out here),
-an off-centre clockwise circle on the constant-curvature model written here, and the cylinder
-on a slow drive where the tendon-speed limit binds.
+2 layers), ``examples/wall.toml`` (3 layers), ``examples/gcode_tower.toml`` (G-code arcs;
+its rounded square written out here), an off-centre clockwise circle on the
+constant-curvature model written here, and the cylinder on a slow drive where the
+tendon-speed limit binds.
 """
 
 from __future__ import annotations
@@ -267,10 +268,16 @@ def tower(tmp_path_factory: pytest.TempPathFactory) -> Planned:
     return Planned(job, tmp_path_factory.mktemp("tower"))
 
 
+@pytest.fixture(scope="module")
+def wall(tmp_path_factory: pytest.TempPathFactory) -> Planned:
+    """The wall example: a 0.5 m line along x, back and forth, 3 layers."""
+    return Planned(_example("wall.toml", 3), tmp_path_factory.mktemp("wall"))
+
+
 #: Circle-shaped prints, those planned at the requested speed, and every job.
 CIRCLES = ("cylinder", "sweep", "off_centre", "drive_bound")
-AT_SPEED = ("cylinder", "sweep", "off_centre", "tower")
-ALL_JOBS = (*CIRCLES, "tower")
+AT_SPEED = ("cylinder", "sweep", "off_centre", "tower", "wall")
+ALL_JOBS = (*CIRCLES, "tower", "wall")
 
 
 @pytest.fixture(params=ALL_JOBS)
@@ -389,6 +396,23 @@ def test_summary_length_and_volume_to_1e4(planned: Planned) -> None:
     from_flow = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(planned.cols["t_s"])))
     assert from_flow == pytest.approx(volume, rel=LENGTH_REL)
     assert s["n_setpoints"] == planned.cols["t_s"].size
+
+
+def test_wall_is_straight_and_runs_back_and_forth(wall: Planned) -> None:
+    (x0, y0), (x1, y1) = wall.job["path"]["start_m"], wall.job["path"]["end_m"]
+    assert y0 == y1 == 0.0  # the example's wall lies on W's x axis
+    h = wall.job["layers"]["height_m"]
+    for k in range(wall.job["layers"]["count"]):
+        sel = wall.printing & (wall.cols["layer"] == k)
+        p = wall.nozzle[sel]
+        assert np.abs(p[:, 1]).max() <= DEVIATION_M
+        assert np.abs(p[:, 2] - (k + 1) * h).max() <= DEVIATION_M
+        assert abs(p[:, 0].min() - min(x0, x1)) <= DEVIATION_M
+        assert abs(p[:, 0].max() - max(x0, x1)) <= DEVIATION_M
+        forward = np.diff(p[:, 0]) >= -1e-9 if k % 2 == 0 else np.diff(p[:, 0]) <= 1e-9
+        assert forward.all()  # even layers run start -> end, odd ones back
+    expected = wall.job["layers"]["count"] * math.hypot(x1 - x0, y1 - y0)
+    assert wall.printed_length_m() == pytest.approx(expected, rel=LENGTH_REL)
 
 
 def test_gcode_tower_on_its_rounded_square(tower: Planned) -> None:
