@@ -105,13 +105,14 @@ def integer(name: str, value: Any, minimum: int, *, error: Error = ValueError) -
 
 
 def _as_float_array(name: str, value: Any, error: Error) -> F64:
-    if isinstance(value, (str, bytes)):
-        raise error(f"{name} must be numbers, got {value!r}")
+    # numbers only: numpy would turn "1" into 1.0 and True into 1.0 if asked for floats
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting
         raise error(f"{name} must be numbers, got {value!r}") from exc
-    return arr
+    if raw.dtype.kind not in "iuf":
+        raise error(f"{name} must be numbers, got {value!r}")
+    return raw.astype(np.float64, copy=False)
 
 
 def finite_array(
