@@ -10,6 +10,8 @@ noise the test adds itself.
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -42,14 +44,32 @@ def synthetic(
     position: bool = True, axis: bool = True,
 ) -> Measurements:
     """Commanded lengths from ``model``'s IK, observed poses from its FK, plus noise."""
+    return synthetic_with_truth(model, rng, count, noise=noise, position=position, axis=axis)[0]
+
+
+def synthetic_with_truth(
+    model, rng: np.random.Generator, count: int, *, noise: bool = True,
+    position: bool = True, axis: bool = True,
+) -> tuple[Measurements, np.ndarray]:
+    """:func:`synthetic` and the noise-free poses ``(count, 4, 4)`` it was made from."""
     shapes = sample_shapes(rng, count)
     pose = model.tip_pose(shapes)
     pos = pose[:, :3, 3] + (rng.normal(0.0, SIGMA_P, (count, 3)) if noise else 0.0)
     ax = pose[:, :3, 2] + (rng.normal(0.0, SIGMA_A, (count, 3)) if noise else 0.0)
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
-    return Measurements(
+    data = Measurements(
         model.tendon_lengths(shapes), pos if position else None, ax if axis else None
     )
+    return data, pose
+
+
+def injected_floor(measured: np.ndarray, exact_pos: np.ndarray, exact_axis: np.ndarray,
+                   axis: np.ndarray) -> tuple[float, float]:
+    """RMS distance and angle between the noisy and the exact poses: the error a perfect
+    model shows, computed from the noise actually injected (not from sigma)."""
+    p = math.sqrt(float(np.mean(np.sum((measured - exact_pos) ** 2, axis=1))))
+    cos = np.clip(np.sum(axis * exact_axis, axis=1), -1.0, 1.0)
+    return p, math.sqrt(float(np.mean(np.arccos(cos) ** 2)))
 
 
 # -- the file format ---------------------------------------------------------------------------
@@ -113,8 +133,9 @@ ROW = "0.7,0.7,0.7,1.4,1.4,1.4,0,0,1.4"
         (HEAD + "\n", r"no measurement lines"),
         (HEAD + ",flow_lpm\n" + ROW + ",3\n", r"line 1: unknown column 'flow_lpm'"),
         (HEAD.replace("l_2_m,", "") + "\n" + ROW[4:] + "\n",
-         r"expected 6 tendon-length columns"),
-        (HEAD.replace(",tip_z_m", "") + "\n" + ROW[:-4] + "\n", r"missing 'tip_z_m'"),
+         r"expected 6 tendon-length columns l_1_m ... l_6_m for this robot, got 5"),
+        (HEAD.replace(",tip_z_m", "") + "\n" + ROW[:-4] + "\n",
+         r"column 'tip_x_m' needs tip_x_m, tip_y_m, tip_z_m; missing 'tip_z_m'"),
         ("l_1_m,l_2_m,l_3_m,l_4_m,l_5_m,l_6_m\n0.7,0.7,0.7,1.4,1.4,1.4\n",
          r"need the nozzle position"),
         (HEAD + "\n" + ROW + "\n" + ROW.replace("1.4,0,0", "1.4,x,0") + "\n",
@@ -123,9 +144,10 @@ ROW = "0.7,0.7,0.7,1.4,1.4,1.4,0,0,1.4"
          r"line 2, column l_1_m: a tendon length must be > 0 m, got -0.7"),
         (HEAD + "\n" + ROW + ",nan\n",
          r"expected 9 cells, got 10"),
-        (HEAD + "\n" + ROW[:-3] + "inf\n", r"line 2, column tip_z_m: must be finite"),
+        (HEAD + "\n" + ROW[:-3] + "inf\n", r"line 2, column tip_z_m: must be finite, got 'inf'"),
         ("# c\n" + HEAD + ",tip_zx,tip_zy,tip_zz\n" + ROW + ",0,0,1.2\n",
-         r"line 3, columns tip_zx, tip_zy, tip_zz: the nozzle axis must be a unit vector"),
+         r"line 3, columns tip_zx, tip_zy, tip_zz: the nozzle axis must be a unit vector "
+         r"\(norm within 0.01 of 1\), got norm 1.2"),
         (HEAD + ",l_1_m\n", r"column 'l_1_m' appears twice"),
     ],
 )
@@ -137,14 +159,38 @@ def test_bad_files_rejected(tmp_path, text, message):
 
 
 def test_missing_file_and_bad_arrays(tmp_path):
-    with pytest.raises(MeasurementFileError, match=r"does not exist"):
-        read_measurements(tmp_path / "nope.csv")
-    with pytest.raises(MeasurementFileError, match=r"tip_position_m must have shape \(2, 3\)"):
+    missing = tmp_path / "nope.csv"
+    with pytest.raises(MeasurementFileError,
+                       match=rf"measurement file '{re.escape(str(missing))}' does not exist"):
+        read_measurements(missing)
+    with pytest.raises(MeasurementFileError,
+                       match=r"tip_position_m must have shape \(2, 3\), got \(3, 3\)"):
         Measurements(np.ones((2, 6)), np.zeros((3, 3)))
-    with pytest.raises(MeasurementFileError, match=r"got neither"):
+    with pytest.raises(MeasurementFileError, match=r"tip_axis \(tip_zx, tip_zy, tip_zz\); got "
+                       "neither"):
         Measurements(np.ones((2, 6)))
-    with pytest.raises(MeasurementFileError, match=r"lengths_m row 2, column 3 must be finite"):
+    with pytest.raises(MeasurementFileError, match=r"lengths_m\[1, 2\] must be finite and > 0, "
+                       "got nan"):
         Measurements(np.array([[1.0] * 6, [1, 1, np.nan, 1, 1, 1]]), np.zeros((2, 3)))
+    with pytest.raises(MeasurementFileError, match=r"lengths_m must be numbers, got 'abc'"):
+        Measurements("abc", np.zeros((1, 3)))
+    with pytest.raises(MeasurementFileError, match=r"tip_axis\[1\] must be a unit vector .* "
+                       "got norm 2.0"):
+        Measurements(np.ones((2, 6)), None, np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]]))
+
+
+def test_unreadable_files_are_named_errors(tmp_path):
+    """Not UTF-8, or a folder: MeasurementFileError (a ValueError) naming the file, never
+    UnicodeDecodeError or a bare OSError."""
+    latin = tmp_path / "latin1.csv"
+    latin.write_bytes((HEAD + "\n" + ROW + "\n# d\xe9j\xe0\n").encode("latin-1"))
+    with pytest.raises(MeasurementFileError,
+                       match=rf"{re.escape(str(latin))}, line 3: not UTF-8 text \(byte 0xe9"):
+        read_measurements(latin, n_tendons=6)
+    with pytest.raises(MeasurementFileError,
+                       match=rf"measurement file '{re.escape(str(tmp_path))}' is a folder"):
+        read_measurements(tmp_path)
+    assert issubclass(MeasurementFileError, ValueError)
 
 
 # -- prediction errors -------------------------------------------------------------------------
@@ -178,23 +224,34 @@ def test_exact_data_recovers_the_published_models(prototype, source, n, g):
 
 
 def test_noisy_fit_within_stated_tolerance_and_near_noise_floor(prototype):
+    """docs/calibration.md: with 1 mm + 0.5 deg noise on 40 rows the fit recovers n and g
+    within 3 standard errors (and n to 0.05, g to 0.01), and the held-out RMS reaches the
+    noise floor: within 1.2x the floor of the noise injected into the held-out rows."""
     true_n, true_g = (0.6, 2.4), (1.4, 1.8)
     truth = CalibratedModel(prototype, exponents=true_n, gains=true_g)
     rng = np.random.default_rng(5)
-    train, test = synthetic(truth, rng, 40), synthetic(truth, rng, 40)
+    train = synthetic(truth, rng, 40)
+    test, exact = synthetic_with_truth(truth, rng, 40)
     result = fit(prototype, train)
     assert result.converged and result.iterations >= 1
-    # stated tolerance (docs/calibration.md): within 4 standard errors, and n to 0.05, g to 0.01
     err_n = np.abs(result.exponents - true_n)
     err_g = np.abs(result.gains - true_g)
-    assert np.all(err_n < 4 * result.std_errors["curvature_exponent"]) and np.all(err_n < 0.05)
-    assert np.all(err_g < 4 * result.std_errors["actuator_gain"]) and np.all(err_g < 0.01)
+    se_n, se_g = result.std_errors["curvature_exponent"], result.std_errors["actuator_gain"]
+    assert np.all(err_n < 3 * se_n) and np.all(err_n < 0.05)
+    assert np.all(err_g < 3 * se_g) and np.all(err_g < 0.01)
+    # the standard errors are those docs/calibration.md states (+-0.003/0.007, +-0.0004/0.002)
+    np.testing.assert_allclose(se_n, [0.003, 0.007], rtol=0.5)
+    np.testing.assert_allclose(se_g, [0.0004, 0.002], rtol=0.5)
     before = prediction_errors(hp.model("calibrated", prototype), test)  # robot as given = CC
     after = prediction_errors(result.model, test)
-    floor_p, floor_a = math.sqrt(3) * SIGMA_P, math.sqrt(2) * SIGMA_A
+    floor_p, floor_a = injected_floor(test.tip_position_m, exact[:, :3, 3], exact[:, :3, 2],
+                                      test.tip_axis)
+    # the injected floor is the documented one (sqrt(3) sigma_p, sqrt(2) sigma_a) up to sampling
+    assert floor_p == pytest.approx(math.sqrt(3) * SIGMA_P, rel=0.15)
+    assert floor_a == pytest.approx(math.sqrt(2) * SIGMA_A, rel=0.15)
     assert before.rms_position_m > 50 * floor_p
-    assert 0.8 * floor_p < after.rms_position_m < 1.2 * floor_p
-    assert 0.8 * floor_a < after.rms_axis_rad < 1.2 * floor_a
+    assert 0.8 * floor_p < after.rms_position_m <= 1.2 * floor_p
+    assert 0.8 * floor_a < after.rms_axis_rad <= 1.2 * floor_a
     assert result.before.rms_position_m == pytest.approx(
         prediction_errors(hp.model("constant", prototype), train).rms_position_m, rel=1e-12
     )
@@ -251,13 +308,18 @@ def test_calibrated_robot_is_the_next_start(prototype):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"position_sigma_m": 0.0}, r"position_sigma_m must be finite and > 0, got 0.0"),
-        ({"axis_sigma_rad": np.nan}, r"axis_sigma_rad must be finite and > 0"),
-        ({"gain_bounds": (3.0, 1.0)}, r"gain_bounds must be finite with low < high"),
-        ({"exponent_bounds": (-1.0, 2.0)}, r"exponent_bounds must be >= 0"),
-        ({"gain_bounds": (1.5, 3.0)}, r"starting values .* lie outside the bounds"),
+        ({"position_sigma_m": 0.0}, r"position_sigma_m must be > 0, got 0.0"),
+        ({"axis_sigma_rad": np.nan}, r"axis_sigma_rad must be finite, got nan"),
+        ({"gain_bounds": (3.0, 1.0)}, r"gain_bounds must have low < high, got \(3.0, 1.0\)"),
+        ({"gain_bounds": (1.0, np.inf)}, r"gain_bounds\[1\] must be finite, got inf"),
+        ({"gain_bounds": 2.0}, r"gain_bounds must be a pair \(low, high\), got 2.0"),
+        ({"exponent_bounds": (-1.0, 2.0)}, r"exponent_bounds must be >= 0, got \(-1.0, 2.0\)"),
+        ({"gain_bounds": (1.5, 3.0)}, r"starting values \[0.0, 0.0, 1.0, 1.0\] lie outside "
+         r"the bounds"),
         ({"max_nfev": 0}, r"max_nfev must be an integer >= 1, got 0"),
-        ({"fit_offset": True, "offset_bounds_m": (0.01, 0.8)}, r"offset_bounds_m must be"),
+        ({"fit_offset": True, "offset_bounds_m": (0.01, 0.8)},
+         r"offset_bounds_m must be > 0 and below every section length \(\[0.7, 0.7\]\), "
+         r"got \(0.01, 0.8\)"),
     ],
 )
 def test_bad_options_rejected(prototype, kwargs, message):
@@ -296,7 +358,14 @@ def test_cli_calibrate(tmp_path, capsys, prototype):
     assert main(["calibrate", str(tmp_path / "bad.csv"), "-o", str(out)]) == 2
     assert "expected 6 tendon-length columns" in capsys.readouterr().err
     assert main(["calibrate", str(meas), "-o", str(out), "--position-sigma-m", "0"]) == 2
-    assert "position_sigma_m must be finite and > 0, got 0.0" in capsys.readouterr().err
+    assert "position_sigma_m must be > 0, got 0.0" in capsys.readouterr().err
+    latin = tmp_path / "latin1.csv"
+    latin.write_bytes(b"# \xe9\n" + meas.read_bytes())
+    assert main(["calibrate", str(latin), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{latin}, line 1: not UTF-8 text" in err and len(err.strip().splitlines()) == 1
+    assert main(["calibrate", str(tmp_path), "-o", str(out)]) == 2
+    assert f"measurement file '{tmp_path}' is a folder" in capsys.readouterr().err
 
 
 # -- with the mechanics twin -------------------------------------------------------------------
@@ -362,15 +431,114 @@ def test_twin_small_taut_bends_fit_near_the_noise_floor():
     assert fitted.measured.rms_axis_rad < given.measured.rms_axis_rad
 
 
-def test_twin_with_stiff_cables_fits_to_the_noise_floor(prototype):
-    from dataclasses import replace
-
-    from hoseprint.calibrate import twin_calibration_demo
-
+def _twin_setups(prototype):
+    """docs/calibration.md's three set-ups (examples/twin_calibration.py, seed 0)."""
     stiff = replace(prototype, tendon=replace(prototype.tendon, stiffness_N=7e6))
-    rep = twin_calibration_demo(stiff, seed=2, theta_max_rad=0.15, pretension_m=2e-3)
+    small = {"theta_max_rad": 0.15, "pretension_m": 2e-3}
+    return {"A": (prototype, {}), "B": (prototype, small), "C": (stiff, small)}
+
+
+def test_twin_with_stiff_cables_fits_to_the_noise_floor(prototype):
+    """Set-up C reaches the noise floor (docs/calibration.md): held-out RMS within 1.2x the
+    floor of the noise injected into the held-out rows, recomputed here from the same seeded
+    samples, in position and axis; and < 0.8 mm from the exact twin."""
+    from hoseprint.calibrate import generate_twin_measurements, twin_calibration_demo
+
+    robot, options = _twin_setups(prototype)["C"]
+    rep = twin_calibration_demo(robot, n_train=40, n_test=20, seed=0, **options)
+    samples = generate_twin_measurements(robot, 60, rng=np.random.default_rng(0), **options)
+    held = np.arange(rep.n_train, len(samples.measured))
+    m, e = samples.measured.subset(held), samples.exact.subset(held)
+    floor_p, floor_a = injected_floor(m.tip_position_m, e.tip_position_m, e.tip_axis, m.tip_axis)
     fitted, given = rep.row("calibrated (fitted)"), rep.row("robot as given")
-    assert fitted.measured.rms_position_m < 1.2 * rep.position_floor_m
-    assert fitted.measured.rms_axis_rad < 1.2 * rep.axis_floor_rad
+    assert rep.n_test == 20
+    assert fitted.measured.rms_position_m <= 1.2 * floor_p
+    assert fitted.measured.rms_axis_rad <= 1.2 * floor_a
+    assert fitted.measured.rms_position_m <= 1.2 * rep.position_floor_m  # sqrt(3) sigma
+    assert fitted.measured.rms_axis_rad <= 1.2 * rep.axis_floor_rad
     assert fitted.exact.rms_position_m < 0.8e-3
     assert fitted.measured.rms_position_m < given.measured.rms_position_m
+
+
+# The tables of docs/calibration.md ("Demonstration with the mechanics twin"), as printed
+# (strings: the precision is the printed one): held-out RMS position vs measured (mm), axis vs
+# measured (deg), position vs twin (mm), axis vs twin (deg) per model; the fitted n and g.
+DOC_TABLES = {
+    "A": ({"robot as given": ("115.8", "18.48", "115.9", "18.45"),
+           "euler": ("516.9", "32.29", "516.9", "32.34"),
+           "calibrated (fitted)": ("69.8", "11.66", "70.0", "11.65")},
+          ("0", "0"), ("1.133", "1.153")),
+    "B": ({"robot as given": ("10.93", "1.63", "10.99", "1.55"),
+           "euler": ("117.2", "7.57", "117.0", "7.40"),
+           "calibrated (fitted)": ("2.39", "1.33", "1.66", "1.17")},
+          ("0.16", "0"), ("1.031", "1.031")),
+    "C": ({"robot as given": ("2.40", "0.71", "2.07", "0.14"),
+           "euler": ("125.6", "8.66", "125.3", "8.50"),
+           "calibrated (fitted)": ("1.51", "0.71", "0.20", "0.09")},
+          ("0.05", "0"), ("1.003", "1.005")),
+}
+
+
+def _as_printed(value: float, doc: str) -> None:
+    """``value`` rounds to the printed ``doc`` (half a unit of its last digit, plus slack)."""
+    digits = len(doc.partition(".")[2])
+    assert abs(value - float(doc)) <= 0.5 * 10.0**-digits + 1e-9, (value, doc)
+
+
+@pytest.mark.parametrize("setup", ["A", "B", "C"])
+def test_documented_twin_calibration_tables(prototype, setup):
+    from hoseprint.calibrate import twin_calibration_demo
+
+    robot, options = _twin_setups(prototype)[setup]
+    rep = twin_calibration_demo(robot, n_train=40, n_test=20, seed=0, **options)
+    rows, n_doc, g_doc = DOC_TABLES[setup]
+    assert rep.n_train == 40 and rep.n_test == 20 and rep.failed == 0
+    for name, doc in rows.items():
+        r = rep.row(name)
+        got = (1e3 * r.measured.rms_position_m, math.degrees(r.measured.rms_axis_rad),
+               1e3 * r.exact.rms_position_m, math.degrees(r.exact.rms_axis_rad))
+        for value, d in zip(got, doc, strict=True):
+            _as_printed(value, d)
+    for value, d in zip(rep.result.exponents, n_doc, strict=True):
+        if d == "0":  # the lower bound, where the fit stops
+            np.testing.assert_allclose(value, 0.0, atol=1e-9)
+        else:
+            _as_printed(value, d)
+    for value, d in zip(rep.result.gains, g_doc, strict=True):
+        _as_printed(value, d)
+    # the noise floor the docs state: 1.73 mm, 0.71 deg
+    _as_printed(1e3 * rep.position_floor_m, "1.73")
+    _as_printed(math.degrees(rep.axis_floor_rad), "0.71")
+
+
+def test_documented_calibrate_example_file(tmp_path, prototype):
+    """``hoseprint calibrate examples/measurements_twin.csv`` as docs/calibration.md prints it:
+    n = (0.0000, 0.0000), g = (1.1213, 1.1351), rms position 117.4 -> 58.8 mm, axis 16.1 ->
+    10.7 deg on the fitting rows (60 rows)."""
+    from pathlib import Path
+
+    csv_path = Path(__file__).parent.parent / "examples" / "measurements_twin.csv"
+    result = calibrate_file(csv_path, tmp_path / "cal.toml")
+    assert len(read_measurements(csv_path)) == 60
+    for value, d in zip(result.exponents, ("0.0000", "0.0000"), strict=True):
+        _as_printed(value, d)
+    for value, d in zip(result.gains, ("1.1213", "1.1351"), strict=True):
+        _as_printed(value, d)
+    _as_printed(1e3 * result.before.rms_position_m, "117.4")
+    _as_printed(1e3 * result.after.rms_position_m, "58.8")
+    _as_printed(math.degrees(result.before.rms_axis_rad), "16.1")
+    _as_printed(math.degrees(result.after.rms_axis_rad), "10.7")
+
+
+def test_every_command_refused_is_a_named_error(prototype):
+    """A pretension longer than the tendons makes every command negative: the twin refuses
+    all of them, and the sampler says so (a ValueError the CLI prints) instead of fitting
+    nothing or raising RuntimeError."""
+    from hoseprint.calibrate import TwinMeasurementError, generate_twin_measurements
+
+    with pytest.raises(TwinMeasurementError,
+                       match=r"the twin kept none of the 1 sampled poses \(theta_max_rad = "
+                       r"0.7853981633974483, pretension_m = 2.0, command_model = 'euler'\); "
+                       r"the first refusal: lengths_m: tendon 1 commanded -"):
+        generate_twin_measurements(prototype, 1, pretension_m=2.0)
+    assert issubclass(TwinMeasurementError, ValueError)

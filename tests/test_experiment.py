@@ -25,7 +25,6 @@ from scipy.optimize import brentq
 
 from hoseprint import Robot, Twin, model
 from hoseprint.cli import main
-from hoseprint.demo import PAPER_EXPERIMENTS
 from hoseprint.experiment import (
     axis_angle_rad,
     pretension_shortening_m,
@@ -35,6 +34,7 @@ from hoseprint.experiment import (
     sweep_pretension,
     sweep_tendon_stiffness,
 )
+from hoseprint.paper import PAPER_EXPERIMENTS
 from hoseprint.robot import TendonSpec
 from hoseprint.twin import UnreachableError
 
@@ -256,7 +256,9 @@ def test_refused_command_is_a_row_not_a_crash(prototype: Robot) -> None:
     assert row.to_dict()["orientation_error_deg"] is None
     assert report.row("fig6_distal_bend", "constant").outcome == "converged"
     assert "unreachable" in report.to_text() or "tendon through hose" in report.to_text()
-    json.dumps(report.to_dict())  # NaN became null: valid JSON
+    # NaN became null: strict JSON (allow_nan=False raises on any NaN or inf left)
+    text = json.dumps(report.to_dict(), allow_nan=False)
+    assert json.loads(text)["rows"][1]["orientation_error_deg"] is None
 
 
 # -- sweeps: the sign of the response -----------------------------------------------------
@@ -327,33 +329,42 @@ def test_sweep_points_equal_direct_solves(prototype: Robot) -> None:
     ("kwargs", "words"),
     [
         ({"pretension_n": -1.0}, "pretension_n must be >= 0, got -1.0"),
-        ({"pretension_n": float("nan")}, "pretension_n must be finite"),
-        ({"pretension_n": True}, "pretension_n must be a number"),
-        ({"fill_density_kg_m3": -5.0}, "fill_density_kg_m3 must be >= 0"),
-        ({"models": ("constant", "nope")}, "nope"),
-        ({"models": "euler"}, "models must be a non-empty sequence"),
-        ({"figures": {"x": [[0.1, 0.0]]}}, "figures['x']"),
-        ({"figures": {"x": [[-0.1, 0.0], [0.0, 0.0]]}}, "theta of section 1 must be >= 0"),
-        ({"figures": {}}, "figures must be a non-empty mapping"),
+        ({"pretension_n": float("nan")}, "pretension_n must be finite, got nan"),
+        ({"pretension_n": True}, "pretension_n must be a number, got True (bool)"),
+        ({"fill_density_kg_m3": -5.0}, "fill_density_kg_m3 must be >= 0, got -5.0"),
+        ({"models": ("constant", "nope")},
+         "unknown kinematic model 'nope'; known models: calibrated, constant, euler"),
+        ({"models": "euler"}, "models must be a non-empty sequence of model names, got 'euler'"),
+        ({"figures": {"x": [[0.1, 0.0]]}}, ("figures['x']: ", "(..., 2, 2)", "got shape (1, 2)")),
+        ({"figures": {"x": [[-0.1, 0.0], [0.0, 0.0]]}},
+         ("figures['x']: ", "theta of section 1 must be >= 0", "got -0.1")),
+        ({"figures": {}}, "figures must be a non-empty mapping name -> shape, got {}"),
         ({"twin_options": {"gravity_mps2": (0.0, 0.0, 0.0)}},
          "twin_options: unknown key 'gravity_mps2'"),
         ({"twin_options": {"elements": 3}}, "twin_options: unknown key 'elements'"),
-        ({"twin_options": [("tol_nm", 1e-6)]}, "twin_options must be a mapping"),
+        ({"twin_options": [("tol_nm", 1e-6)]},
+         "twin_options must be a mapping of Twin keywords, got [('tol_nm', 1e-06)]"),
     ],
 )
-def test_bad_input_names_the_field(kwargs: dict, words: str) -> None:
+def test_bad_input_names_the_field(kwargs: dict, words: str | tuple[str, ...]) -> None:
     with pytest.raises(ValueError) as info:
         run_paper_experiment(sweeps=False, **kwargs)
-    assert words in str(info.value)
+    for part in (words,) if isinstance(words, str) else words:
+        assert part in str(info.value)
 
 
 @pytest.mark.parametrize(
     ("func", "values", "words"),
     [
-        (sweep_pretension, [0.0, -1.0], "pretensions_n[1] must be finite and >= 0"),
-        (sweep_tendon_stiffness, [1e5, 0.0], "stiffnesses_n[1] must be finite and > 0"),
-        (sweep_bending_stiffness, [np.nan], "stiffnesses_nm2[0] must be finite and > 0"),
-        (sweep_bending_stiffness, [[100.0]], "non-empty 1-D array"),
+        (sweep_pretension, [0.0, -1.0], "pretensions_n[1] must be >= 0, got -1.0"),
+        (sweep_tendon_stiffness, [1e5, 0.0], "stiffnesses_n[1] must be finite and > 0, got 0.0"),
+        (sweep_bending_stiffness, [np.nan], "stiffnesses_nm2[0] must be finite and > 0, got nan"),
+        (sweep_bending_stiffness, [[100.0]],
+         "stiffnesses_nm2 must be a 1-D grid of >= 1 numbers, got shape (1, 1)"),
+        (sweep_pretension, [500.0, 0.0],
+         "pretensions_n must be strictly increasing, got 500.0 then 0.0 at index 1"),
+        (sweep_tendon_stiffness, [], "stiffnesses_n must be a 1-D grid of >= 1 numbers, got "
+         "shape (0,)"),
     ],
 )
 def test_bad_sweep_grid(func, values, words: str) -> None:
@@ -402,10 +413,8 @@ def test_cli_json_no_figures_and_errors(tmp_path, capsys) -> None:
 
 def test_curvature_ratio_of_a_straight_hose_is_undefined_not_infinite() -> None:
     """A straight hanging hose has zero curvature everywhere: end/start is 0/0 (NaN)."""
-    from hoseprint.experiment import run_paper_experiment
-
     report = run_paper_experiment(figures={"straight": np.zeros((2, 2))}, models=("constant",),
-                                  sweeps=False, write_figures=False)
+                                  sweeps=False)
     row = report.row("straight", "constant")
     assert np.abs(row.curvature_per_m).max() < 1e-9
     ratio = row.curvature_ratio(np.cumsum(report.robot.lengths_m))

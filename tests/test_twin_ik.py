@@ -311,6 +311,7 @@ def test_axis_back_up_past_a_rated_bend_radius_is_unreachable(
         except ValueError:
             continue  # out of the rated domain
         best = min(best, angle(eq.tip_pose[:3, 2], up))
+    assert np.isfinite(best), "the twin refused every command of the grid: nothing compared"
     assert res.axis_error_rad <= best + 1e-6
 
 

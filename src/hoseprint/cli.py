@@ -258,12 +258,13 @@ def _add_experiment(sub: Any) -> None:
 
 def _experiment(args: argparse.Namespace) -> int:
     from hoseprint.experiment import run_paper_experiment
+    from hoseprint.view.experiment_report import write_report
 
     report = run_paper_experiment(
         _robot(args), pretension_n=args.pretension_n,
-        fill_density_kg_m3=args.fill_density_kg_m3, quick=args.quick, out_dir=Path(args.out),
-        write_figures=not args.no_figures,
+        fill_density_kg_m3=args.fill_density_kg_m3, quick=args.quick,
     )
+    write_report(report, Path(args.out), figures=not args.no_figures)
     _print(args, report.to_dict(), f"{report.to_text()}\nwrote {args.out}")
     return 0
 

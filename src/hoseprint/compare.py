@@ -1,7 +1,7 @@
 """Side-by-side comparison of kinematic models for one shape (what ``hoseprint compare`` shows).
 
-Pure math: it computes tendon lengths, tip poses and backbones; figures live in
-:mod:`hoseprint.view.plots`.
+Computation only, on top of :mod:`hoseprint.models` (it imports nothing above them): tendon
+lengths, tip poses and backbones. The views draw it; see ``docs/models.md``.
 """
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from hoseprint._types import F64
 from hoseprint.models import model
 from hoseprint.models.base import check_shape
 from hoseprint.robot import Robot
@@ -40,11 +41,11 @@ class ModelComparison:
     """
 
     robot: Robot
-    shape: NDArray[np.float64]
+    shape: F64
     models: tuple[str, ...]
-    tendon_lengths_m: NDArray[np.float64]
-    tip_poses: NDArray[np.float64]
-    backbones_m: NDArray[np.float64]
+    tendon_lengths_m: F64
+    tip_poses: F64
+    backbones_m: F64
 
     @property
     def nozzle_distance_m(self) -> float:

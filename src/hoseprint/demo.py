@@ -8,7 +8,8 @@
 3. Two prints planned end to end into timed programs of tendon set-points: the paper's
    shape-space sweep (its printing experiment) and a cylinder under a vertical axis.
 
-Everything lands in ``out/demo`` (or the folder given).
+Everything lands in ``out/demo`` (or the folder given). The paper's definitions come from
+:mod:`hoseprint.paper`; see ``docs/twin.md`` and ``docs/planning.md``.
 """
 
 from __future__ import annotations
@@ -18,20 +19,21 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hoseprint.compare import compare_models
+from hoseprint.experiment import run_paper_experiment
+from hoseprint.paper import (
+    PAPER_EXPERIMENTS,
+    PAPER_SWEEP_PHI_RAD,
+    PAPER_SWEEP_SECTION,
+    PAPER_SWEEP_THETA_RAD,
+)
+from hoseprint.plan.job import job_from_dict
+from hoseprint.plan.program import plan_job
 from hoseprint.robot import Robot
+from hoseprint.view.experiment_report import write_report
+from hoseprint.view.plots import backbone_figure
 
-__all__ = ["PAPER_EXPERIMENTS", "run_demo"]
-
-#: The paper's validation shapes, (n_sections, 2) of (theta, phi) in rad.
-PAPER_EXPERIMENTS: dict[str, np.ndarray] = {
-    # Fig. 6: distal section bent to pi/2 in the phi = pi/3 plane (tendon 4), proximal straight
-    "fig6_distal_bend": np.array([[0.0, 0.0], [np.pi / 2, np.pi / 3]]),
-    # Fig. 7: both sections at pi/2, proximal in phi = 0, distal in phi = pi (an S-bend)
-    "fig7_both_sections": np.array([[np.pi / 2, 0.0], [np.pi / 2, np.pi]]),
-}
+__all__ = ["DEMO_JOBS", "run_demo"]
 
 
 #: The prints the demo plans (job tables as in a job file; see docs/planning.md).
@@ -41,8 +43,9 @@ DEMO_JOBS: dict[str, dict[str, Any]] = {
         "robot": "prototype",
         "model": "euler",
         "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.6], "z_range_m": [1.0, 2.5]},
-        "path": {"kind": "shape-sweep", "theta_rad": float(np.pi / 2), "section": 2,
-                 "phi_start_rad": 0.0, "phi_end_rad": float(2 * np.pi), "step_deg": 0.5},
+        "path": {"kind": "shape-sweep", "theta_rad": PAPER_SWEEP_THETA_RAD,
+                 "section": PAPER_SWEEP_SECTION, "phi_start_rad": PAPER_SWEEP_PHI_RAD[0],
+                 "phi_end_rad": PAPER_SWEEP_PHI_RAD[1], "step_deg": 0.5},
         "layers": {"count": 5, "height_m": 0.015},
         "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
                     "rate_hz": 50},
@@ -64,8 +67,6 @@ DEMO_JOBS: dict[str, dict[str, Any]] = {
 
 def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
     """Write the demo outputs into ``out_dir``; yields the lines it reports."""
-    from hoseprint.view.plots import backbone_figure
-
     robot = Robot.prototype() if robot is None else robot
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -78,16 +79,11 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
         (out_dir / f"{name}.txt").write_text(report.to_text() + "\n", encoding="utf-8")
         png = backbone_figure(report, out_dir / f"{name}.png", title=name.replace("_", " "))
         yield f"\n== {name} ==\n{report.to_text()}\nfigure: {png}"
-    from hoseprint.experiment import run_paper_experiment, write_outputs
-
     experiment = run_paper_experiment(robot, quick=True)
-    write_outputs(experiment, out_dir / "twin_experiment")
+    write_report(experiment, out_dir / "twin_experiment")
     summary["twin_experiment"] = experiment.to_dict()
     yield f"\n== the paper's experiments in the mechanics twin ==\n{experiment.to_text()}"
     yield f"written to {out_dir / 'twin_experiment'}"
-
-    from hoseprint.plan.job import job_from_dict
-    from hoseprint.plan.program import plan_job
 
     for name, table in DEMO_JOBS.items():
         job = job_from_dict(table, source=f"demo job {name!r}")

@@ -1,13 +1,9 @@
-"""Figures of the paper's experiments in the twin (non-interactive PNGs).
+"""Figures of the paper's experiments in the twin (non-interactive PNGs, no pyplot).
 
-:func:`experiment_figure` draws, for one figure of the paper, each model's target backbone
-(dashed) and the backbone the twin reaches from that model's commanded lengths (solid), in
-3D in the base frame B with ``z_B`` drawn downward (the hose hangs as on the rig).
-:func:`sweep_figure` draws the errors of a :class:`hoseprint.experiment.Sweep` against the
-swept parameter, one line per model.
-
-Figures are built as :class:`matplotlib.figure.Figure` objects and saved directly, without
-pyplot: importing this module neither selects a backend nor touches pyplot's state.
+:func:`experiment_figure`: each model's target backbone (dashed) and the twin's hose from that
+model's command (solid), in the base frame B with ``z_B`` drawn down. :func:`sweep_figure`: a
+:class:`hoseprint.experiment.Sweep`'s errors against the swept parameter. Depends only on the
+result types; see ``docs/twin.md``.
 """
 
 from __future__ import annotations
@@ -16,31 +12,18 @@ import math
 from pathlib import Path
 
 import numpy as np
-from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from hoseprint.experiment import ExperimentReport, Sweep
+from hoseprint.view.plots import equal_axes, model_colour
 
 __all__ = ["experiment_figure", "sweep_figure"]
 
-_COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green"}
 _LABELS = {
     "pretension_n": "straight-hose pretension T0 (N)",
     "tendon_stiffness_N": "cable stiffness EA (N)",
     "bending_stiffness_Nm2": "hose bending stiffness EI (N·m²)",
 }
-
-
-def _colour(name: str, i: int) -> str:
-    return _COLOURS.get(name, f"C{i}")
-
-
-def _equal_axes(ax: Axes, points: np.ndarray) -> None:
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(centre[2] + half, centre[2] - half)  # z_B points down: draw it downward
 
 
 def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path:
@@ -68,7 +51,7 @@ def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path
     )
     for i, r in enumerate(rows):
         ax = fig.add_subplot(1, len(rows), i + 1, projection="3d")
-        colour = _colour(r.model, i)
+        colour = model_colour(r.model, i)
         t = r.target_backbone_m
         ax.plot(t[:, 0], t[:, 1], t[:, 2], color=colour, lw=2.0, ls="--",
                 label=f"target ({r.model} FK)")
@@ -93,7 +76,7 @@ def experiment_figure(report: ExperimentReport, figure: str, path: Path) -> Path
         ax.set_xlabel("x_B (m)")
         ax.set_ylabel("y_B (m)")
         ax.set_zlabel("z_B (m, down)")
-        _equal_axes(ax, everything)
+        equal_axes(ax, everything)
         ax.legend(loc="upper left", fontsize=8)
     shape = np.rad2deg(rows[0].target_shape)
     fig.suptitle(
@@ -135,7 +118,7 @@ def sweep_figure(sweep: Sweep, path: Path) -> Path:
     for f, name in enumerate(sweep.figures):
         top, bottom = axes[0, f], axes[1, f]
         for i, m in enumerate(sweep.models):
-            colour = _colour(m, i)
+            colour = model_colour(m, i)
             top.plot(x, np.degrees(sweep.orientation_error_rad[f, i]), color=colour,
                      marker="o", ms=3, label=f"{m} IK: nozzle")
             top.plot(x, np.degrees(worst[f, i]), color=colour, ls=":",

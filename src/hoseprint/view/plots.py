@@ -1,7 +1,8 @@
 """Matplotlib figures of backbones and model comparisons (files only, no GUI).
 
 Figures are built on :class:`matplotlib.figure.Figure` directly, not through ``pyplot``, so
-importing this module neither selects a backend nor touches the caller's pyplot state.
+importing this module neither selects a backend nor touches the caller's pyplot state. Frames
+and the drawing of ``z_B`` downward: ``docs/conventions.md``.
 """
 
 from __future__ import annotations
@@ -14,12 +15,19 @@ from matplotlib.figure import Figure
 
 from hoseprint.compare import ModelComparison
 
-__all__ = ["backbone_figure"]
+__all__ = ["backbone_figure", "equal_axes", "model_colour"]
 
 _COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green"}
 
 
-def _equal_axes(ax: Any, points: np.ndarray) -> None:
+def model_colour(name: str, i: int) -> str:
+    """The colour every figure uses for model ``name`` (the ``i``-th drawn: ``C<i>`` if the
+    model has no colour of its own)."""
+    return _COLOURS.get(name, f"C{i}")
+
+
+def equal_axes(ax: Any, points: np.ndarray) -> None:
+    """Equal scales on a 3D axes around ``points`` ``(P, 3)`` (in B, m), ``z_B`` drawn down."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
     ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -37,7 +45,7 @@ def backbone_figure(report: ModelComparison, path: Path, title: str | None = Non
     ax = fig.add_subplot(projection="3d")
     for i, name in enumerate(report.models):
         pts = report.backbones_m[i]
-        colour = _COLOURS.get(name, f"C{i}")
+        colour = model_colour(name, i)
         ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=colour, lw=2.5, label=name)
         n = (pts.shape[0] - 1) // report.robot.n_sections
         ends = pts[::n]
@@ -48,7 +56,7 @@ def backbone_figure(report: ModelComparison, path: Path, title: str | None = Non
     ax.set_xlabel("x_B (m)")
     ax.set_ylabel("y_B (m)")
     ax.set_zlabel("z_B (m, down)")
-    _equal_axes(ax, report.backbones_m.reshape(-1, 3))
+    equal_axes(ax, report.backbones_m.reshape(-1, 3))
     shape = np.rad2deg(report.shape)
     ax.set_title(
         title or "  ".join(f"θ{k + 1}={t:.0f}° φ{k + 1}={p:.0f}°" for k, (t, p) in enumerate(shape))
