@@ -19,6 +19,7 @@ from hoseprint.experiment import (
     run_paper_experiment,
     write_outputs,
 )
+from hoseprint.view.experiment_report import write_report
 
 
 def best(f: Callable[[], object], repeat: int) -> float:
@@ -45,9 +46,9 @@ def main() -> None:
         rows.append((f"rows + 3 sweeps{' (quick)' if quick else ''}, no files", n, t))
     report = run_paper_experiment(robot)
     with tempfile.TemporaryDirectory() as tmp:
-        t = best(lambda: write_outputs(report, Path(tmp), figures=False), 3)
+        t = best(lambda: write_outputs(report, Path(tmp)), 3)
         rows.append(("write txt + json + toml", 0, t))
-        t = best(lambda: write_outputs(report, Path(tmp), figures=True), 2)
+        t = best(lambda: write_report(report, Path(tmp), figures=True), 2)
         rows.append(("write files + 5 PNG figures", 0, t))
     print(f"{'stage':<48}{'twin solves':>12}{'time (s)':>10}")
     for name, n, secs in rows:

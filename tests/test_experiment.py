@@ -373,6 +373,242 @@ def test_bad_sweep_grid(func, values, words: str) -> None:
     assert words in str(info.value)
 
 
+# -- the numbers docs/twin.md and docs/models.md publish, at the printed precision -------
+def as_printed(value: float, doc: str) -> None:
+    """``value`` rounds to the printed ``doc``: within half a unit of its last digit."""
+    digits = len(doc.partition(".")[2])
+    assert abs(value - float(doc)) <= 0.5 * 10.0**-digits + 1e-9, (value, doc)
+
+
+@pytest.fixture(scope="module")
+def paper_report():
+    """``hoseprint experiment paper`` with the defaults (full sweeps)."""
+    return run_paper_experiment()
+
+
+def deg(rad: float) -> float:
+    return math.degrees(float(rad))
+
+
+# docs/twin.md, "What the twin says": nozzle axis error, section-end axis errors, nozzle
+# position error (mm), twin theta per section, tensions of the taut tendons, slack tendons
+TWIN_TABLE = {
+    ("fig6_distal_bend", "constant"): ("15.9", ("6.7", "15.9"), "61", ("6.7", "67.4"),
+                                       {3: "6522", 4: "7431"}, (1, 2, 5, 6)),
+    ("fig6_distal_bend", "euler"): ("58.4", ("13.3", "58.4"), "560", ("13.3", "135.0"),
+                                    {3: "12841", 4: "14397"}, (1, 2, 5, 6)),
+    ("fig7_both_sections", "constant"): ("16.5", ("14.8", "16.5"), "97", ("75.2", "58.8"),
+                                         {1: "14256", 5: "6325"}, (2, 3, 4, 6)),
+    ("fig7_both_sections", "euler"): ("39.2", ("62.8", "39.2"), "820", ("152.8", "113.6"),
+                                      {1: "26067", 5: "11977"}, (2, 3, 4, 6)),
+}
+
+
+@pytest.mark.parametrize("key", list(TWIN_TABLE))
+def test_documented_rows(paper_report, key) -> None:
+    axis, sections, pos_mm, theta, tensions, slack = TWIN_TABLE[key]
+    row = paper_report.row(*key)
+    assert row.outcome == "converged"
+    as_printed(deg(row.orientation_error_rad), axis)
+    for value, doc in zip(row.section_orientation_error_rad, sections, strict=True):
+        as_printed(deg(value), doc)
+    as_printed(1e3 * row.position_error_m, pos_mm)
+    for value, doc in zip(row.achieved_shape[:, 0], theta, strict=True):
+        as_printed(deg(value), doc)
+    for tendon, doc in tensions.items():
+        as_printed(row.tensions_n[tendon - 1], doc)
+    assert row.slack_tendons == slack
+    # the curvature is nearly constant along each section: last/first 0.96-1.05 everywhere
+    ratio = row.curvature_ratio(np.cumsum(paper_report.robot.lengths_m))
+    assert np.all(ratio >= 0.955) and np.all(ratio < 1.055)
+
+
+def test_documented_headline_of_models_md(paper_report) -> None:
+    """docs/models.md: the CC lengths leave the nozzle axis 16 deg short of the target, the
+    Euler lengths overshoot by 58 deg (Fig. 6) and 39 deg (Fig. 7); the twin bends the Fig. 6
+    distal section to 67 deg for a 90 deg target."""
+    fig6, fig7 = "fig6_distal_bend", "fig7_both_sections"
+    for fig in (fig6, fig7):
+        cc = paper_report.row(fig, "constant")
+        as_printed(deg(cc.orientation_error_rad), "16")
+        # short: the bent sections stay below their 90 deg targets
+        bent = cc.target_shape[:, 0] > 0.0
+        assert np.all(cc.achieved_shape[bent, 0] < cc.target_shape[bent, 0])
+    as_printed(deg(paper_report.row(fig6, "euler").orientation_error_rad), "58")
+    as_printed(deg(paper_report.row(fig7, "euler").orientation_error_rad), "39")
+    # overshoot: Fig. 6's distal section and Fig. 7's proximal one bend past 90 deg
+    assert paper_report.row(fig6, "euler").achieved_shape[1, 0] > np.pi / 2
+    assert paper_report.row(fig7, "euler").achieved_shape[0, 0] > np.pi / 2
+    as_printed(deg(paper_report.row(fig6, "constant").achieved_shape[1, 0]), "67")
+
+
+def test_documented_set_up_numbers(paper_report) -> None:
+    """docs/twin.md set-up: 100 N = 0.1 mm / 0.2 mm of shortening, 100.0 N found in all six
+    straight tendons, Pi = 0.118, CC and Euler targets 171 mm and 55 mm apart."""
+    for value, doc in zip(1e3 * paper_report.pretension_shortening_m,
+                          ("0.1",) * 3 + ("0.2",) * 3, strict=True):
+        as_printed(value, doc)
+    for value in paper_report.straight_tensions_n:
+        as_printed(value, "100.0")
+    for value in paper_report.stretch_numbers:
+        as_printed(value, "0.118")
+    for fig, doc in (("fig6_distal_bend", "171"), ("fig7_both_sections", "55")):
+        a, b = paper_report.row(fig, "constant"), paper_report.row(fig, "euler")
+        as_printed(1e3 * np.linalg.norm(a.target_tip_pose[:3, 3] - b.target_tip_pose[:3, 3]),
+                   doc)
+
+
+def test_documented_sweeps(paper_report) -> None:
+    """docs/twin.md items 3-5: the cable-stiffness, bending-stiffness and pretension sweeps."""
+    f6, f7, cc, eu = 0, 1, 0, 1
+    ea = paper_report.sweeps["tendon_stiffness"]
+    assert ea.figures == ("fig6_distal_bend", "fig7_both_sections")
+    assert ea.models == ("constant", "euler")
+    better = ea.better_model()
+    soft = ea.values <= 1.8e5
+    # Fig. 6: Euler better for EA <= 1.8e5 N (Pi >= 0.46), CC from 3.2e5 N (Pi <= 0.26)
+    assert list(better[f6]) == ["euler" if s else "constant" for s in soft]
+    as_printed(ea.stretch_numbers[soft][-1, 0], "0.46")
+    as_printed(ea.stretch_numbers[~soft][0, 0], "0.26")
+    as_printed(ea.values[~soft][0] / 1e5, "3.2")
+    j = int(np.flatnonzero(ea.values == 1e5)[0])
+    as_printed(ea.stretch_numbers[j, 0], "0.83")
+    as_printed(deg(ea.orientation_error_rad[f6, eu, j]), "0.32")
+    assert deg(ea.orientation_error_rad[f6, eu, j]) == deg(np.nanmin(
+        ea.orientation_error_rad[f6, eu]))
+    as_printed(1e3 * ea.position_error_m[f6, eu, j], "477")
+    as_printed(deg(ea.achieved_shape[f6, eu, j, 0, 0]), "27")
+    as_printed(deg(ea.orientation_error_rad[f6, cc, -1]), "3.7")  # 1e7 N
+    # Fig. 7: CC better at the nozzle for every EA; Euler's proximal end closer when soft
+    assert list(better[f7]) == ["constant"] * ea.values.size
+    prox = ea.section_orientation_error_rad[f7, :, :, 0]
+    assert np.all((prox[eu] < prox[cc]) == soft)
+    as_printed(deg(prox[eu, j]), "8.1")
+    as_printed(deg(prox[cc, j]), "45")
+    as_printed(deg(ea.achieved_shape[f7, eu, j, 1, 0]), "37")
+    as_printed(deg(ea.orientation_error_rad[f7, cc, 0]), "9.4")  # 1e4 N
+    as_printed(deg(prox[cc, 0]), "80")
+
+    ei = paper_report.sweeps["bending_stiffness"]
+    np.testing.assert_array_equal(ei.values[[0, -1]], [80.0, 600.0])
+    as_printed(ei.stretch_numbers[0, 0], "0.038")
+    as_printed(ei.stretch_numbers[-1, 0], "0.28")
+    assert np.all(ei.better_model() == "constant")
+    for (f, m), (lo, hi) in {(f6, cc): ("7.5", "27.4"), (f7, cc): ("9.5", "24.0"),
+                             (f6, eu): ("73.1", "37.2"), (f7, eu): ("27.2", "53.2")}.items():
+        as_printed(deg(ei.orientation_error_rad[f, m, 0]), lo)
+        as_printed(deg(ei.orientation_error_rad[f, m, -1]), hi)
+
+    pre = paper_report.sweeps["pretension"]
+    np.testing.assert_array_equal(pre.values[[0, -1]], [0.0, 2000.0])
+    distal = {(f6, cc): ("67.2", "71.7"), (f6, eu): ("134.8", "139.4"),
+              (f7, cc): ("58.5", "63.0"), (f7, eu): ("113.4", "117.8")}
+    nozzle = {(f6, cc): ("16.0", "12.9"), (f7, cc): ("16.6", "13.7"),
+              (f6, eu): ("58.2", "61.3"), (f7, eu): ("39.3", "36.6")}
+    for (f, m), (lo, hi) in distal.items():
+        as_printed(deg(pre.achieved_shape[f, m, 0, 1, 0]), lo)
+        as_printed(deg(pre.achieved_shape[f, m, -1, 1, 0]), hi)
+    for (f, m), (lo, hi) in nozzle.items():
+        as_printed(deg(pre.orientation_error_rad[f, m, 0]), lo)
+        as_printed(deg(pre.orientation_error_rad[f, m, -1]), hi)
+    as_printed(deg(pre.achieved_shape[f6, cc, 0, 0, 0]), "6.8")
+    as_printed(deg(pre.achieved_shape[f6, cc, -1, 0, 0]), "5.3")
+
+
+def test_documented_fill_gravity_and_stiffness_spread(paper_report) -> None:
+    """docs/twin.md items 2 and 6: fill 2100 kg/m^3 gives 15.9, 58.3, 16.3, 39.0 deg (<= 0.15
+    deg change), gravity off changes the rows by <= 0.3 deg; with EA matched to Pi, EI = 80,
+    250, 600 move the nozzle errors by at most 0.5, 2.1, 4.5, 7.0 deg, and <= 1.0 deg at
+    Pi = 0.1."""
+    base = [deg(r.orientation_error_rad) for r in paper_report.rows]
+    fill = run_paper_experiment(fill_density_kg_m3=2100.0, sweeps=False)
+    got = [deg(r.orientation_error_rad) for r in fill.rows]
+    for value, doc in zip(got, ("15.9", "58.3", "16.3", "39.0"), strict=True):
+        as_printed(value, doc)
+    assert max(abs(a - b) for a, b in zip(got, base, strict=True)) <= 0.15
+    off = run_paper_experiment(gravity_mps2=(0.0, 0.0, 0.0), sweeps=False)
+    assert max(abs(deg(r.orientation_error_rad) - b)
+               for r, b in zip(off.rows, base, strict=True)) <= 0.3
+    spread = []
+    for pi in (0.1, 0.3, 0.5, 0.83, 1.2):
+        errs = []
+        for ei in (80.0, 250.0, 600.0):
+            robot = replace(Robot.prototype().with_sections(bending_stiffness_Nm2=ei),
+                            tendon=TendonSpec(stiffness_N=ei / (D**2 * pi)))
+            rows = run_paper_experiment(robot, sweeps=False).rows
+            errs.append([deg(r.orientation_error_rad) for r in rows])
+        spread.append(np.ptp(np.array(errs), axis=0))
+    spread = np.array(spread)  # (Pi, row)
+    for value, doc in zip(spread.max(axis=0), ("0.5", "2.1", "4.5", "7.0"), strict=True):
+        as_printed(value, doc)
+    assert spread[0].max() <= 1.0
+
+
+def test_documented_closest_equilibrium_tension_ratio(prototype: Robot) -> None:
+    """docs/twin.md: 2e5 N on tendon 1 is out of reach; the closest reachable equilibrium is
+    55 % of the way (1.1e5 N), section 1 curled to a radius just above d. The tension is read
+    from the result and the fraction recomputed from it (the search is along the straight
+    line from zero tensions, so the fraction is the tension ratio)."""
+    twin = Twin(prototype, gravity_mps2=(0.0, 0.0, 9.81))
+    with pytest.raises(UnreachableError, match=r"toward taut tendon 1.* 55 % of the way") as e:
+        twin.solve(tensions_n=[2e5, 0, 0, 0, 0, 0])
+    closest = e.value.result
+    ratio = float(closest.tensions_n[0]) / 2e5
+    as_printed(100.0 * ratio, "55")
+    as_printed(float(closest.tensions_n[0]) / 1e5, "1.1")
+    np.testing.assert_array_equal(closest.tensions_n[1:], 0.0)
+    radius = 1.0 / float(np.max(closest.bending_curvature_per_m))
+    assert D < radius < 1.01 * D
+
+
+def test_documented_stiff_cable_chord_undershoot(prototype: Robot) -> None:
+    """docs/twin.md item 3: 2.5 deg at 1e9 N without gravity (the chord path)."""
+    robot = replace(prototype, tendon=TendonSpec(stiffness_N=1.0e9))
+    report = run_paper_experiment(robot, figures={"fig6": PAPER_EXPERIMENTS["fig6_distal_bend"]},
+                                  gravity_mps2=(0.0, 0.0, 0.0), pretension_n=0.0, sweeps=False,
+                                  models=("constant",))
+    as_printed(deg(report.row("fig6", "constant").orientation_error_rad), "2.5")
+
+
+# -- layering ---------------------------------------------------------------------------
+def _imports(path) -> set[str]:
+    """Every ``hoseprint`` module a source file imports, at any depth (lazy ones included)."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+    return {m for m in found if m.split(".")[0] == "hoseprint"}
+
+
+@pytest.mark.parametrize(
+    ("package", "forbidden"),
+    [
+        ("paper", ("twin", "experiment", "calibrate", "plan", "drive", "view", "demo", "cli")),
+        ("compare", ("twin", "experiment", "calibrate", "plan", "drive", "view", "demo", "cli")),
+        ("experiment", ("calibrate", "plan", "drive", "view", "demo", "cli")),
+        ("calibrate", ("experiment", "plan", "drive", "view", "demo", "cli")),
+    ],
+)
+def test_lower_layers_never_import_higher_ones(package: str, forbidden: tuple[str, ...]) -> None:
+    """docs/architecture.md's direction, read from the source with ``ast`` (not by importing,
+    so a lazy import inside a function counts too)."""
+    from pathlib import Path
+
+    import hoseprint
+
+    root = Path(hoseprint.__file__).parent
+    files = [root / f"{package}.py"] if (root / f"{package}.py").exists() else sorted(
+        (root / package).rglob("*.py"))
+    assert files
+    for f in files:
+        bad = {m for m in _imports(f) if m.count(".") and m.split(".")[1] in forbidden}
+        assert not bad, f"{f.relative_to(root)} imports {sorted(bad)}"
+
+
 # -- the command line ---------------------------------------------------------------------
 def test_cli_writes_table_json_and_figures(tmp_path, capsys, prototype: Robot) -> None:
     out = tmp_path / "exp"
@@ -408,7 +644,13 @@ def test_cli_json_no_figures_and_errors(tmp_path, capsys) -> None:
     assert data["fill_density_kg_m3"] == 2100.0 and data["pretension_n"] == 50.0
     assert not list(out.glob("*.png"))
     assert main(["experiment", "paper", "-o", str(out), "--pretension-n", "-3"]) == 2
-    assert "pretension_n must be >= 0" in capsys.readouterr().err
+    assert "pretension_n must be >= 0, got -3.0" in capsys.readouterr().err
+    a_file = tmp_path / "not_a_folder"
+    a_file.write_text("x")
+    assert main(["experiment", "paper", "-o", str(a_file), "--quick", "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert f"output folder '{a_file}' exists and is not a folder" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_curvature_ratio_of_a_straight_hose_is_undefined_not_infinite() -> None:
