@@ -261,6 +261,17 @@ def test_refused_command_is_a_row_not_a_crash(prototype: Robot) -> None:
     assert json.loads(text)["rows"][1]["orientation_error_deg"] is None
 
 
+def test_a_solve_that_does_not_converge_is_a_row_not_an_error(prototype: Robot) -> None:
+    """With one Newton iteration allowed nothing converges: no TwinConvergenceError (a
+    RuntimeError the CLI would not print) escapes; each row says so and keeps the iterate."""
+    report = run_paper_experiment(prototype, sweeps=False, twin_options={"max_iterations": 1})
+    for row in report.rows:
+        assert row.outcome == "not converged" and row.solved
+        assert row.message == f"iteration limit reached, residual {row.residual_nm:.3g} N·m"
+        assert row.residual_nm > 1e-6
+    json.loads(json.dumps(report.to_dict(), allow_nan=False))
+
+
 # -- sweeps: the sign of the response -----------------------------------------------------
 def _single_taut(sweep) -> None:
     ten = sweep.tensions_n[0, 0]  # (V, 3)
