@@ -96,6 +96,13 @@ def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
     np.testing.assert_allclose(fig6["constant"]["nozzle_position_m"], expected, atol=1e-12)
     for name in ("fig6_distal_bend", "fig7_both_sections"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    # the twin replay: data and figures (view.experiment_report), the rows of docs/twin.md
+    twin_dir = tmp_path / "twin_experiment"
+    for name in ("experiment.txt", "experiment.json", "robot.toml", "fig6_distal_bend.png",
+                 "fig7_both_sections.png", "sweep_pretension.png"):
+        assert (twin_dir / name).stat().st_size > 0
+    errors = [row["orientation_error_deg"] for row in summary["twin_experiment"]["rows"]]
+    np.testing.assert_allclose(errors, [15.9, 58.4, 16.5, 39.2], atol=0.05)
     # the planned print: every row's tendon lengths are eqs. (14)-(19) of its shape columns
     import csv
 

@@ -232,7 +232,8 @@ def sweep_pretension(
     robot
         Default :meth:`Robot.prototype`.
     pretensions_n
-        ``(n_values,)``, N, ``>= 0``; default ``PRETENSION_GRID_N`` (0 to 2000 N).
+        ``(n_values,)``, N, ``>= 0``, strictly increasing (the sweep continues along it);
+        default ``PRETENSION_GRID_N`` (0 to 2000 N).
     gravity_mps2
         In B, m/s²; ``(0, 0, 9.81)`` is the paper's vertical mount.
     fill_density_kg_m3
@@ -309,8 +310,8 @@ def sweep_tendon_stiffness(
 
     The pretension is a tension, so its shortening ``L T0 / (EA + T0)`` changes with EA.
     Each (figure, model) is continued along the sweep (warm start from the previous value).
-    ``stiffnesses_n`` defaults to ``TENDON_STIFFNESS_GRID_N`` (1e4 to 1e7 N, log-spaced);
-    the other arguments as in :func:`sweep_pretension`.
+    ``stiffnesses_n`` (``> 0``, strictly increasing) defaults to ``TENDON_STIFFNESS_GRID_N``
+    (1e4 to 1e7 N, log-spaced); the other arguments as in :func:`sweep_pretension`.
     """
     robot, figs, names, fill = setup(robot, figures, models, fill_density_kg_m3)
     t0 = nonnegative("pretension_n", pretension_n)
@@ -338,9 +339,9 @@ def sweep_bending_stiffness(
 ) -> Sweep:
     """Sweep the bending stiffness ``EI`` of every section (N·m²), the robot's EA.
 
-    The torsional stiffness keeps the robot's value. ``stiffnesses_nm2`` defaults to
-    ``BENDING_STIFFNESS_GRID_NM2`` (80 to 600 N·m², docs/robot.md); the other arguments as in
-    :func:`sweep_tendon_stiffness`.
+    The torsional stiffness keeps the robot's value. ``stiffnesses_nm2`` (``> 0``, strictly
+    increasing) defaults to ``BENDING_STIFFNESS_GRID_NM2`` (80 to 600 N·m², docs/robot.md);
+    the other arguments as in :func:`sweep_tendon_stiffness`.
     """
     robot, figs, names, fill = setup(robot, figures, models, fill_density_kg_m3)
     t0 = nonnegative("pretension_n", pretension_n)
