@@ -366,6 +366,11 @@ def test_cli_calibrate(tmp_path, capsys, prototype):
     assert f"{latin}, line 1: not UTF-8 text" in err and len(err.strip().splitlines()) == 1
     assert main(["calibrate", str(tmp_path), "-o", str(out)]) == 2
     assert f"measurement file '{tmp_path}' is a folder" in capsys.readouterr().err
+    assert main(["calibrate", str(meas), "-o", str(tmp_path)]) == 2
+    assert f"out_path '{tmp_path}' is a folder; give the robot TOML file" in capsys.readouterr().err
+    nowhere = tmp_path / "no" / "cal.toml"
+    assert main(["calibrate", str(meas), "-o", str(nowhere)]) == 2
+    assert f"the folder '{nowhere.parent}' does not exist" in capsys.readouterr().err
 
 
 # -- with the mechanics twin -------------------------------------------------------------------

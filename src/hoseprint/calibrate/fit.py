@@ -361,9 +361,22 @@ def calibrate_file(
         Robot TOML file; default :meth:`Robot.prototype`.
     fit_offset, **options
         Passed to :func:`fit`.
+
+    Raises
+    ------
+    ValueError
+        ``out_path`` is a folder or its folder does not exist (checked first), and every
+        error of :func:`read_measurements` (:class:`MeasurementFileError`) and :func:`fit`.
     """
+    out = Path(out_path)
+    if out.is_dir():  # refused before any work
+        raise ValueError(f"out_path {str(out)!r} is a folder; give the robot TOML file to write")
+    if not out.parent.is_dir():
+        raise ValueError(
+            f"out_path {str(out)!r}: the folder {str(out.parent)!r} does not exist"
+        )
     robot = Robot.prototype() if robot_path is None else Robot.from_file(robot_path)
     data = read_measurements(measurements_path, n_tendons=robot.n_tendons)
     result = fit(robot, data, fit_offset=fit_offset, **options)
-    result.robot.to_file(out_path)
+    result.robot.to_file(out)
     return result
