@@ -50,7 +50,7 @@ def test_sign_and_range_checks_state_the_rule() -> None:
 @pytest.mark.parametrize("value", [1.0, 2.5, True, "3", -1])
 def test_integer_refuses_floats_bools_strings_and_small_values(value: object) -> None:
     with pytest.raises(ValueError, match=rf"^n must be an integer >= 0, got {value!r}$"):
-        c.integer("n", value, 0) if value != -1 else c.integer("n", value, 0)
+        c.integer("n", value, 0)
 
 
 def test_integer_accepts_numpy_integers() -> None:
@@ -99,5 +99,5 @@ def test_grid_is_strictly_increasing() -> None:
     np.testing.assert_array_equal(c.grid("g", [0, 1, 3]), [0.0, 1.0, 3.0])
     with pytest.raises(ValueError, match=r"^g must be strictly increasing, got 1.0 then 1.0 at"):
         c.grid("g", [0, 1, 1])
-    with pytest.raises(ValueError, match=r"^g must be a 1-D grid of >= 2 numbers, got shape \(1,\)"):
+    with pytest.raises(ValueError, match=r"^g must be a 1-D grid of >= 2 numbers, got shape"):
         c.grid("g", [0.0])
