@@ -223,9 +223,9 @@ def main(run_elastica: bool = True) -> None:
         print(f"\nhose EA = {scale:g} x {ea_rod:.3g} N (PyElastica's solid rod x {scale:g}); "
               "theta = (0.6, 0.6) rad, phi = 0:")
         print(f"  twin cold {t_cold * 1e3:.3f} ms, warm {t_warm * 1e3:.3f} ms, tip "
-              f"{np.round(ref.tip_position_m, 4).tolist()} m, tensions "
+              f"{np.round(ref.position_b, 4).tolist()} m, tensions "
               f"{np.round(ref.tensions_n).astype(int).tolist()} N; the inextensible twin's "
-              f"tip is {np.linalg.norm(stiff.tip_position_m - ref.tip_position_m) / 1.4:.2e} "
+              f"tip is {np.linalg.norm(stiff.position_b - ref.position_b) / 1.4:.2e} "
               "L away")
         tips = []
         for per_span in (3, 6):
@@ -233,11 +233,11 @@ def main(run_elastica: bool = True) -> None:
             tips.append(tip)
             print(f"  pyelastica {per_span * 10:3d} elements: {wall:7.2f} s ({steps} steps), tip "
                   f"{np.round(tip, 4).tolist()} m, |tip - twin| / L = "
-                  f"{np.linalg.norm(tip - ref.tip_position_m) / robot.total_length_m:.2e}, "
+                  f"{np.linalg.norm(tip - ref.position_b) / robot.total_length_m:.2e}, "
                   f"{wall / t_cold:.0f}x the twin's cold solve, {wall / t_warm:.0f}x warm")
         limit = 2.0 * tips[1] - tips[0]  # PyElastica's clamp converges at first order in h
         print(f"  pyelastica extrapolated to h -> 0 (first order): |tip - twin| / L = "
-              f"{np.linalg.norm(limit - ref.tip_position_m) / robot.total_length_m:.2e}")
+              f"{np.linalg.norm(limit - ref.position_b) / robot.total_length_m:.2e}")
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

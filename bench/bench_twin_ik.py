@@ -35,10 +35,10 @@ import platform  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from hoseprint.twin_ik import TwinIK  # noqa: E402
 
 import hoseprint as hp  # noqa: E402
 from hoseprint.twin import Twin  # noqa: E402
-from hoseprint.twin_ik import TwinIK  # noqa: E402
 
 
 def unit(alpha: np.ndarray, phi: np.ndarray) -> np.ndarray:

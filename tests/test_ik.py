@@ -19,15 +19,8 @@ from hypothesis import strategies as st
 from scipy.optimize import fsolve, minimize
 
 import hoseprint as hp
-from hoseprint.plan.ik import (
-    DOWN_W,
-    IKResult,
-    TaskIK,
-    WorkspaceError,
-    bending_from_shape,
-    nozzle_jacobian,
-    shape_from_bending,
-)
+from hoseprint.models.jacobian import bending_from_shape, nozzle_jacobian, shape_from_bending
+from hoseprint.plan.ik import DOWN_W, IKResult, TaskIK, TaskIKOptions, WorkspaceError
 from hoseprint.plan.mount import CableMount, FixedMount, GantryMount, VerticalAxisMount
 
 R_WB = np.diag([1.0, -1.0, -1.0])  # hose base frame B in the world W (z_B down)
@@ -178,7 +171,7 @@ def test_solution_reaches_the_target(name, kind, with_direction):
     np.testing.assert_allclose(res.position_w, p, atol=1e-13)
     if with_direction:
         np.testing.assert_array_less(angle(n, n_t), 1e-9)
-    assert (res.position_residual_m <= 1e-9).all() and (res.direction_residual_rad <= 1e-9).all()
+    assert (res.position_error_m <= 1e-9).all() and (res.axis_error_rad <= 1e-9).all()
     # the platform moves only along the mount's axes
     if kind in ("fixed", "vertical-axis"):
         np.testing.assert_array_equal(res.platform_m[:, :2], 0.0)
@@ -325,15 +318,15 @@ def test_fixed_mount_cannot_put_a_vertical_nozzle_anywhere():
     with pytest.raises(WorkspaceError) as info:
         ik.solve([0.2, 0.0, 0.7], DOWN_W)
     exc = info.value
-    assert "position_w [0.2, 0, 0.7] m, direction_w [0, 0, -1]" in str(exc)
+    assert "position_w [0.2, 0, 0.7] m, axis_w [0, 0, -1]" in str(exc)
     assert "'fixed' mount" in str(exc) and "'euler' model" in str(exc)
     np.testing.assert_array_equal(exc.target_position_w, [0.2, 0.0, 0.7])
-    np.testing.assert_array_equal(exc.target_direction_w, DOWN_W)
+    np.testing.assert_array_equal(exc.target_axis_w, DOWN_W)
     assert exc.index == () and not bool(exc.result.converged)
     # the closest pose it reports is a real pose of the hose: the reference map agrees
     p, n = ref_forward(ik.model, exc.result.shape, exc.result.platform_m)
     np.testing.assert_allclose(exc.closest_position_w, p, atol=1e-12)
-    np.testing.assert_allclose(exc.closest_direction_w, n, atol=1e-12)
+    np.testing.assert_allclose(exc.closest_axis_w, n, atol=1e-12)
     assert np.linalg.norm(p - [0.2, 0.0, 0.7]) + angle(n, DOWN_W) > 1e-6
 
 
@@ -433,11 +426,11 @@ def test_warm_start_from_a_result_takes_no_iterations():
     ik = TaskIK(hp.model("euler"), mounts()["vertical-axis"])
     pos = np.array([[0.2, 0.1, 0.2], [0.3, -0.1, 0.1]])
     res = ik.solve(pos, DOWN_W)
-    again = ik.solve(pos, DOWN_W, initial=res)
+    again = ik.solve(pos, DOWN_W, warm_start=res)
     np.testing.assert_array_equal(again.iterations, 0)
     np.testing.assert_allclose(again.shape, res.shape, atol=0)
     # a shape as the start: the platform starts where that shape meets the target
-    from_shape = ik.solve(pos, DOWN_W, initial=res.shape)
+    from_shape = ik.solve(pos, DOWN_W, warm_start=res.shape)
     assert (from_shape.iterations <= 1).all()
     np.testing.assert_allclose(from_shape.shape, res.shape, atol=1e-12)
 
@@ -483,8 +476,8 @@ def test_round_trip_property_vertical_axis(t1, p1, t2, p2, z, name):
     [
         ({"secondary": "stiffest"}, r"secondary must be one of least-bending, travel-margin, vert"),
         ({"max_iterations": 0}, r"max_iterations must be an integer >= 1, got 0"),
-        ({"tol_m": float("nan")}, r"tol_m must be a finite number > 0, got nan"),
-        ({"tol_rad": -1.0}, r"tol_rad must be a finite number > 0, got -1.0"),
+        ({"tol_m": float("nan")}, r"tol_m must be finite, got nan"),
+        ({"tol_rad": -1.0}, r"tol_rad must be > 0, got -1.0"),
     ],
 )
 def test_bad_solver_settings(kwargs, message):
@@ -493,12 +486,75 @@ def test_bad_solver_settings(kwargs, message):
 
 
 @pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"max_step_rad": -1.0}, r"TaskIKOptions\.max_step_rad must be > 0, got -1\.0"),
+        ({"kick_rad": float("inf")}, r"TaskIKOptions\.kick_rad must be finite, got inf"),
+        ({"step_shrink": 1.5}, r"TaskIKOptions\.step_shrink must be < 1, got 1\.5"),
+        ({"trust_grow": 0.5}, r"TaskIKOptions\.trust_grow must be > 1, got 0\.5"),
+    ],
+)
+def test_bad_options_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        TaskIKOptions(**kwargs)
+    with pytest.raises(TypeError, match=r"options must be a TaskIKOptions, got dict"):
+        TaskIK(hp.model("euler"), mounts()["fixed"], options=kwargs)  # type: ignore[arg-type]
+
+
+def test_options_are_the_iterations_constants():
+    # the defaults reproduce the default solver bit for bit; a smaller step cap is obeyed
+    # (more iterations from the straight start, same solution to the tolerance)
+    kin = hp.model("euler")
+    pos = np.array([[0.3, 0.1, 1.0], [-0.2, 0.25, 1.1]])
+    base = TaskIK(kin, mounts()["vertical-axis"]).solve(pos, DOWN_W)
+    same = TaskIK(kin, mounts()["vertical-axis"], options=TaskIKOptions()).solve(pos, DOWN_W)
+    np.testing.assert_array_equal(same.shape, base.shape)
+    np.testing.assert_array_equal(same.iterations, base.iterations)
+    slow = TaskIK(
+        kin, mounts()["vertical-axis"], options=TaskIKOptions(max_step_rad=0.05)
+    ).solve(pos, DOWN_W)
+    theta_max = float(np.max(base.shape[..., 0]))
+    assert (slow.iterations >= np.ceil(theta_max / 0.05)).all()
+    np.testing.assert_allclose(slow.shape, base.shape, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", [*MODELS, "calibrated-fit"])
+def test_forward_is_the_models_tip_pose_in_the_world(name):
+    # one FK chain: TaskIK.forward and KinematicModel.tip_pose agree to 1e-12
+    kin = hp.model("calibrated", calibrated_robot()) if name == "calibrated-fit" else (
+        hp.model(name)
+    )
+    rng = np.random.default_rng(7)
+    shapes = random_shapes(rng, 64, theta_max=2.0).reshape(4, 16, 2, 2)
+    plat = rng.uniform(-1.0, 1.0, (4, 16, 3))
+    ik = TaskIK(kin, mounts()["gantry"])
+    p, n = ik.forward(shapes, plat)
+    p_ref, n_ref = ref_forward(kin, shapes, plat)
+    np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(n, n_ref, rtol=0, atol=1e-12)
+
+
+def test_raise_on_unreachable_false_returns_the_flagged_result():
+    ik = TaskIK(hp.model("euler"), mounts()["fixed"])
+    reach = ref_forward(ik.model, np.array([[0.3, 0.5], [0.2, -1.0]]), [0.0, 0.0, 2.0])[0]
+    targets = np.stack([reach, [2.5, 0.0, 0.2]])  # the first reachable, the second not
+    with pytest.raises(WorkspaceError) as info:
+        ik.solve(targets)
+    res = ik.solve(targets, raise_on_unreachable=False)
+    np.testing.assert_array_equal(res.reachable, [True, False])
+    np.testing.assert_array_equal(info.value.result.reachable, [True, False])
+    np.testing.assert_array_equal(res.shape, info.value.result.shape)
+    assert res.position_error_m[0] <= 1e-9 and res.position_error_m[1] > 0.1
+    assert isinstance(info.value, hp.UnreachableError) and isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize(
     "position, direction, message",
     [
-        ([0.0, 0.0], None, r"position_w must have shape \(\.\.\., 3\), got shape \(2,\)"),
-        ([0.0, np.nan, 0.0], None, r"position_w must be finite, got nan"),
-        ([0.0, 0.0, 0.5], [0.0, 0.0, -2.0], r"direction_w must be a unit vector .* norm 2"),
-        ([0.0, 0.0, 0.5], [0.0, np.inf, -1.0], r"direction_w must be finite"),
+        ([0.0, 0.0], None, r"position_w must have shape \(3\), got \(2,\)"),
+        ([0.0, np.nan, 0.0], None, r"position_w\[1\] must be finite, got nan"),
+        ([0.0, 0.0, 0.5], [0.0, 0.0, -2.0], r"axis_w must be a unit vector .* norm 2"),
+        ([0.0, 0.0, 0.5], [0.0, np.inf, -1.0], r"axis_w\[1\] must be finite, got inf"),
         ([[0.0, 0.0, 0.5]] * 2, [[0, 0, -1.0]] * 3, r"do not broadcast"),
     ],
 )
@@ -521,9 +577,9 @@ def test_non_unit_direction_in_a_deep_batch_is_named_with_its_index():
 def test_bad_initial_shape():
     ik = TaskIK(hp.model("euler"), mounts()["vertical-axis"])
     with pytest.raises(ValueError, match=r"theta of section 1 must be >= 0"):
-        ik.solve([0.0, 0.0, 0.5], DOWN_W, initial=[[-0.1, 0.0], [0.0, 0.0]])
+        ik.solve([0.0, 0.0, 0.5], DOWN_W, warm_start=[[-0.1, 0.0], [0.0, 0.0]])
     with pytest.raises(ValueError, match=r"does not broadcast"):
-        ik.solve([[0.0, 0.0, 0.5]] * 2, DOWN_W, initial=np.zeros((3, 2, 2)))
+        ik.solve([[0.0, 0.0, 0.5]] * 2, DOWN_W, warm_start=np.zeros((3, 2, 2)))
 
 
 def test_result_is_a_dataclass_of_arrays():

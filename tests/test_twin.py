@@ -28,7 +28,7 @@ from hoseprint.twin import (
     Twin,
     TwinConvergenceError,
     TwinResult,
-    UnreachableError,
+    TwinUnreachableError,
 )
 
 G = 9.81
@@ -278,7 +278,7 @@ def test_gravity_only_vertical_mount_hangs_straight(robot: hp.Robot) -> None:
     twin = Twin(robot, gravity_mps2=VERTICAL)
     res = twin.solve(lengths_m=robot.straight_tendon_lengths_m)
     assert res.converged
-    np.testing.assert_allclose(res.tip_position_m, [0.0, 0.0, 1.4], atol=1e-12)
+    np.testing.assert_allclose(res.position_b, [0.0, 0.0, 1.4], atol=1e-12)
     np.testing.assert_allclose(res.curvature_per_m, 0.0, atol=1e-12)
     np.testing.assert_allclose(res.tensions_n, 0.0, atol=0.0)
     # the mount carries the whole weight: 2.6 kg/m x 1.4 m + 10 collars x 0.15 kg + 1.5 kg
@@ -357,7 +357,7 @@ def test_large_deflection_cantilever_matches_the_elastica(robot: hp.Robot) -> No
     errors = []
     for per_span in (2, 4):
         twin = Twin(tip_load_robot(robot, 30.0), HORIZONTAL, elements_per_span=per_span)
-        tip = twin.solve(tensions_n=np.zeros(6)).tip_position_m
+        tip = twin.solve(tensions_n=np.zeros(6)).position_b
         assert tip[1] == pytest.approx(0.0, abs=1e-12)
         errors.append(math.hypot(tip[0] - x_ref, tip[2] - z_ref))
     assert errors[0] < 5e-4 * 1.4
@@ -367,7 +367,7 @@ def test_large_deflection_cantilever_matches_the_elastica(robot: hp.Robot) -> No
 def test_self_weight_and_tip_mass_cantilever_matches_the_elastica(robot: hp.Robot) -> None:
     x_ref, z_ref = elastica(1.5 * G, 2.6, 1.4, 250.0)
     twin = Twin(tip_load_robot(robot, 1.5, mu=2.6), HORIZONTAL)
-    tip = twin.solve(tensions_n=np.zeros(6)).tip_position_m
+    tip = twin.solve(tensions_n=np.zeros(6)).position_b
     assert math.hypot(tip[0] - x_ref, tip[2] - z_ref) < 1e-4 * 1.4
 
 
@@ -380,7 +380,7 @@ def test_tilted_mount_is_the_same_sag_turned(robot: hp.Robot) -> None:
     r2 = Twin(robot, g2).solve(tensions_n=np.zeros(6))
     turn = Rotation.from_rotvec([0.0, 0.0, math.pi / 2]).as_matrix()
     np.testing.assert_allclose(r2.points_m, r1.points_m @ turn.T, atol=1e-10)
-    assert r1.tip_position_m[0] > 0.02  # it does sag
+    assert r1.position_b[0] > 0.02  # it does sag
 
 
 def test_stiff_tendons_reproduce_the_commanded_lengths(robot: hp.Robot) -> None:
@@ -403,7 +403,7 @@ def test_stiff_tendons_reproduce_the_commanded_lengths(robot: hp.Robot) -> None:
     assert np.abs(stretch).max() < 3e-4
     # six lengths do not pin how the curvature is spread along a section: gravity moves it
     # toward the section ends, so the tip is only near the constant-curvature target
-    assert np.linalg.norm(res.tip_position_m - target_pts[-1]) < 1e-2
+    assert np.linalg.norm(res.position_b - target_pts[-1]) < 1e-2
     # ... and the tensions balance the loads at every cross-section
     moment = average_section_moment(stiff, 4, VERTICAL, res)
     c = stiffness(stiff, 4) * res.curvature_per_m
@@ -422,7 +422,7 @@ def test_whole_hose_wrench_balance(robot: hp.Robot) -> None:
     h, _ = element_lengths(robot, 2)
     rots, pts = chain(h, res.curvature_per_m)
     bl = bearings(robot, rots, pts, 2)
-    free = res.tendon_free_m
+    free = res.tendon_lengths_m
     tension = robot.tendon.stiffness_N * np.maximum(paths(bl) - free, 0.0) / free
     np.testing.assert_allclose(res.tensions_n, tension, rtol=1e-9)
     # weight of hose, collars and tip, with moments about the base: the hose weight by the
@@ -480,12 +480,12 @@ def test_mortar_fill_adds_the_column_weight(robot: hp.Robot) -> None:
     weight = ((2.6 + fill) * 1.4 + 1.5 + 1.5) * G
     assert res.internal_force_n[0, 2] == pytest.approx(weight, rel=1e-12)
     # full of mortar, the horizontal cantilever sags more
-    empty = Twin(robot, HORIZONTAL).solve(tensions_n=np.zeros(6)).tip_position_m[0]
+    empty = Twin(robot, HORIZONTAL).solve(tensions_n=np.zeros(6)).position_b[0]
     full = Twin(robot, HORIZONTAL, fill_density_kg_m3=2100.0).solve(tensions_n=np.zeros(6))
     section = average_section_moment(robot, 2, HORIZONTAL, full, fill=fill)
     c = stiffness(robot, 2) * full.curvature_per_m
     np.testing.assert_allclose(c, section, atol=1e-8 * np.abs(section).max())
-    assert full.tip_position_m[0] > 1.5 * empty
+    assert full.position_b[0] > 1.5 * empty
 
 
 def test_extensible_hose_stretches_as_its_axial_force_says(robot: hp.Robot) -> None:
@@ -494,7 +494,7 @@ def test_extensible_hose_stretches_as_its_axial_force_says(robot: hp.Robot) -> N
     hang = Twin(robot, VERTICAL, axial_stiffness_N=ea_hose)
     res = hang.solve(lengths_m=robot.straight_tendon_lengths_m + 0.01)  # tendons slack
     below = 2.6 * G * 1.4**2 / 2 + sum(0.15 * G * 0.14 * j for j in range(1, 11)) + 1.5 * G * 1.4
-    assert res.tip_position_m[2] == pytest.approx(1.4 + below / ea_hose, rel=1e-13)
+    assert res.position_b[2] == pytest.approx(1.4 + below / ea_hose, rel=1e-13)
     # bent by tendons: energy rebuilt, then every element's moment and axial balance
     twin = Twin(robot, (3.0, 1.0, G), axial_stiffness_N=ea_hose)
     rng = np.random.default_rng(3)
@@ -512,7 +512,7 @@ def test_extensible_hose_stretches_as_its_axial_force_says(robot: hp.Robot) -> N
                                atol=1e-8 * np.abs(moment).max())
     np.testing.assert_allclose(ea_hose * res.axial_strain, along, atol=1e-7 * np.abs(along).max())
     inextensible = Twin(robot, (3.0, 1.0, G)).solve(**command)
-    assert np.linalg.norm(res.tip_position_m - inextensible.tip_position_m) > 1e-3
+    assert np.linalg.norm(res.position_b - inextensible.position_b) > 1e-3
 
 
 # ----------------------------------------------------------------- solver behaviour
@@ -648,7 +648,7 @@ def test_lengths_below_the_chord_bound_would_pass_through_the_hose(robot: hp.Rob
     closest = e.value.result
     assert closest.converged
     assert closest.bending_curvature_per_m.max() < 1.0 / radius
-    assert closest.tendon_free_m[1] > bound  # a length the twin accepts
+    assert closest.tendon_lengths_m[1] > bound  # a length the twin accepts
 
 
 def test_non_positive_lengths_are_refused_with_the_default_limit(robot: hp.Robot) -> None:
@@ -664,7 +664,7 @@ def test_non_positive_lengths_are_refused_with_the_default_limit(robot: hp.Robot
 def test_an_unreachable_tension_is_reported_with_the_closest_equilibrium(robot) -> None:
     """2e5 N would curl section 1 until its collar arms reach the centre of curvature."""
     twin = Twin(robot, VERTICAL)
-    with pytest.raises(UnreachableError, match="toward taut tendon 1") as e:
+    with pytest.raises(TwinUnreachableError, match="toward taut tendon 1") as e:
         twin.solve(tensions_n=[2e5, 0, 0, 0, 0, 0])
     closest = e.value.result
     assert closest.converged
@@ -680,7 +680,7 @@ def test_an_unreachable_tension_is_reported_with_the_closest_equilibrium(robot) 
 def test_closest_false_refuses_without_searching(robot: hp.Robot) -> None:
     """The same refusals as above, told apart from the searched ones only by the result."""
     twin = Twin(robot, VERTICAL, min_bend_radius_m=0.2)
-    with pytest.raises(UnreachableError, match=r"toward taut tendon 1.*closest=False") as e:
+    with pytest.raises(TwinUnreachableError, match=r"toward taut tendon 1.*closest=False") as e:
         twin.solve(tensions_n=[2e5, 0, 0, 0, 0, 0], closest=False)
     assert e.value.result is None
     lengths = robot.straight_tendon_lengths_m.copy()
@@ -688,3 +688,21 @@ def test_closest_false_refuses_without_searching(robot: hp.Robot) -> None:
     with pytest.raises(TendonThroughHoseError, match=r"tendon 2 .*closest=False") as e:
         twin.solve(lengths_m=lengths, closest=False)
     assert e.value.result is None and e.value.tendon == 2
+
+
+def test_raise_on_unreachable_false_flags_the_states_outside_the_domain(robot) -> None:
+    """A batch with one bend past a rated 20 m radius: returned, that sample flagged."""
+    twin = Twin(robot, VERTICAL, min_bend_radius_m=20.0)
+    tensions = np.array([[50.0, 0, 0, 0, 0, 0], [400.0, 0, 0, 0, 0, 0], [0, 80.0, 0, 0, 0, 0]])
+    with pytest.raises(TwinUnreachableError, match=r"at batch index \(1,\).*min_bend_radius_m"):
+        twin.solve(tensions_n=tensions)
+    res = twin.solve(tensions_n=tensions, raise_on_unreachable=False)
+    np.testing.assert_array_equal(res.reachable, [True, False, True])
+    assert res.converged.all()
+    # the flag is the rating, read off the curvature independently
+    bend = np.hypot(res.curvature_per_m[..., 0], res.curvature_per_m[..., 1]).max(axis=-1)
+    np.testing.assert_array_equal(bend * 20.0 < 1.0 - 1e-6, res.reachable)
+    single = twin.solve(tensions_n=tensions[0])
+    assert single.reachable.shape == () and bool(single.reachable)
+    np.testing.assert_allclose(res.position_b[0], single.position_b, atol=1e-9)
+    np.testing.assert_allclose(res.axis_b, res.tip_pose[:, :3, 2], rtol=0, atol=0)

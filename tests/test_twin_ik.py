@@ -1,4 +1,4 @@
-"""Mechanics-based IK (hoseprint.twin_ik.TwinIK).
+"""Mechanics-based IK (hoseprint.twin.ik.TwinIK).
 
 Every check is against something the IK does not compute itself: a fresh, cold twin solve at
 the returned lengths (the forward check), the chord lengths of ``hoseprint.tendons`` and
@@ -17,15 +17,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hoseprint import Robot, model
+from hoseprint.models.jacobian import axis_guess
 from hoseprint.robot import TendonSpec
 from hoseprint.tendons import chord_tendon_lengths
 from hoseprint.twin import Twin
-from hoseprint.twin_ik import (
+from hoseprint.twin.ik import (
     REDUNDANCY,
     TwinIK,
+    TwinIKOptions,
     TwinIKResult,
     TwinIKUnreachableError,
-    axis_guess,
 )
 
 VERTICAL = (0.0, 0.0, 9.81)
@@ -78,12 +79,12 @@ def test_returned_lengths_point_a_fresh_twin_at_the_target(
         target = unit(alpha, phi)
         res = ik.solve(target)
         assert res.reachable and res.converged and res.reason == ""
-        pose = fresh_pose(robot, VERTICAL, res.lengths_m)
+        pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m)
         assert angle(pose[:3, 2], target) <= ik.tol_rad + 1e-9
         assert res.axis_error_rad <= ik.tol_rad
         # the command is the model's tendon law at the returned bending vectors
         expected = cmd.tendon_lengths(res.command_shape) - pretension
-        np.testing.assert_allclose(res.lengths_m, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.tendon_lengths_m, expected, rtol=0, atol=1e-12)
         if redundancy == "equal-split":
             np.testing.assert_allclose(res.bending_rad[0], res.bending_rad[1], atol=1e-15)
 
@@ -125,7 +126,7 @@ def test_least_bending_bends_less_than_other_commands_on_target(
 @given(alpha=st.floats(0.0, 1.6), phi=st.floats(-math.pi, math.pi))
 def test_forward_check_property(robot: Robot, ik: TwinIK, alpha: float, phi: float) -> None:
     res = ik.solve(unit(alpha, phi))
-    pose = fresh_pose(robot, VERTICAL, res.lengths_m)
+    pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m)
     assert angle(pose[:3, 2], unit(alpha, phi)) <= ik.tol_rad + 1e-9
 
 
@@ -134,7 +135,7 @@ def test_straight_down_is_the_straight_command_minus_the_pretension(twin: Twin) 
     ik = TwinIK(twin, pretension_m=2e-3)
     res = ik.solve([0.0, 0.0, 1.0])
     np.testing.assert_allclose(
-        res.lengths_m, [0.698, 0.698, 0.698, 1.398, 1.398, 1.398], rtol=0, atol=1e-12
+        res.tendon_lengths_m, [0.698, 0.698, 0.698, 1.398, 1.398, 1.398], rtol=0, atol=1e-12
     )
     assert res.axis_error_rad <= 1e-12
 
@@ -151,7 +152,7 @@ def test_axis_and_position_of_a_twin_equilibrium_are_recovered(
     pose = fresh_pose(robot, VERTICAL, lengths)
     res = ik.solve(pose[:3, 2], pose[:3, 3])
     assert res.reachable
-    got = fresh_pose(robot, VERTICAL, res.lengths_m)
+    got = fresh_pose(robot, VERTICAL, res.tendon_lengths_m)
     assert angle(got[:3, 2], pose[:3, 2]) <= ik.tol_rad + 1e-9
     assert np.linalg.norm(got[:3, 3] - pose[:3, 3]) <= ik.tol_m + 1e-9
 
@@ -185,17 +186,17 @@ def test_one_section_without_gravity_agrees_with_cc_within_the_chord_bound(
         chord = chord_tendon_lengths(cc, shape)
         correction = chord - l_cc
         tension = res.twin.tensions_n
-        stretch = tension * res.lengths_m / ea
+        stretch = tension * res.tendon_lengths_m / ea
         taut = tension > 0.0
         assert taut.any()
         np.testing.assert_allclose(
-            res.lengths_m[taut], (chord - stretch)[taut], rtol=0,
+            res.tendon_lengths_m[taut], (chord - stretch)[taut], rtol=0,
             atol=1e-3 * np.abs(correction).max() + 1e-9,
         )
         bound = 2.0 * (np.abs(correction).max() + stretch.max())
-        assert np.abs(res.lengths_m - l_cc).max() <= bound
+        assert np.abs(res.tendon_lengths_m - l_cc).max() <= bound
         # and the correction is real: the IK does not just return the CC lengths
-        assert np.abs(res.lengths_m - l_cc).max() >= 0.5 * np.abs(correction).max()
+        assert np.abs(res.tendon_lengths_m - l_cc).max() >= 0.5 * np.abs(correction).max()
 
 
 def test_prototype_without_gravity_commands_the_chord_paths_of_its_shape(
@@ -211,11 +212,11 @@ def test_prototype_without_gravity_commands_the_chord_paths_of_its_shape(
         res = ik.solve(unit(alpha, phi))
         shape = res.twin.shape
         correction = chord_tendon_lengths(cc, shape) - cc.tendon_lengths(shape)
-        stretch = res.twin.tensions_n * res.lengths_m / rb.tendon.stiffness_N
+        stretch = res.twin.tensions_n * res.tendon_lengths_m / rb.tendon.stiffness_N
         taut = res.twin.tensions_n > 0.0
         assert taut.sum() >= 2
         np.testing.assert_allclose(
-            res.lengths_m[taut],
+            res.tendon_lengths_m[taut],
             (chord_tendon_lengths(cc, shape) - stretch)[taut],
             rtol=0,
             atol=1e-3 * np.abs(correction).max() + 1e-9,
@@ -239,9 +240,9 @@ def test_horizontal_mount_commands_a_bend_against_gravity(robot: Robot) -> None:
         rg, r0 = with_g.solve(target), without.solve(target)
         dw = rg.bending_rad.sum(axis=0) - r0.bending_rad.sum(axis=0)
         assert dw[0] < -1e-3 and abs(dw[1]) < abs(dw[0])
-        assert angle(fresh_pose(robot, HORIZONTAL, rg.lengths_m)[:3, 2], target) <= 1e-6
+        assert angle(fresh_pose(robot, HORIZONTAL, rg.tendon_lengths_m)[:3, 2], target) <= 1e-6
     straight = with_g.solve([0.0, 0.0, 1.0])
-    diff = straight.lengths_m - cc.tendon_lengths(np.zeros((2, 2)))
+    diff = straight.tendon_lengths_m - cc.tendon_lengths(np.zeros((2, 2)))
     cos_beta = np.cos(robot.tendon_angles_rad)
     assert (diff[cos_beta < 0] < -1e-5).all() and (diff[cos_beta > 0] > 1e-5).all()
 
@@ -258,7 +259,7 @@ def test_a_position_3_m_away_is_unreachable_with_the_closest_equilibrium(
     # no point of a 1.4 m hose is nearer than |target| - 1.4 m
     assert res.position_error_m >= np.linalg.norm(position) - robot.total_length_m
     # the closest equilibrium is a real one: a fresh twin at its lengths lands there
-    pose = fresh_pose(robot, VERTICAL, res.lengths_m)
+    pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m)
     np.testing.assert_allclose(pose[:3, 3], res.position_b, atol=1e-8)
 
     # ... and at least as close, in the fit's own metric, as a grid of in-plane commands
@@ -323,7 +324,7 @@ def test_a_target_past_the_drive_travel_is_unreachable(robot: Robot) -> None:
     # the twin meets the axis, but a tendon moves by about d * 0.8 = 44 mm > 10 mm
     assert res.axis_error_rad <= ik.tol_rad and not res.reachable
     assert "travel" in res.reason
-    disp = res.lengths_m - short.straight_tendon_lengths_m
+    disp = res.tendon_lengths_m - short.straight_tendon_lengths_m
     assert np.abs(disp).max() > 0.01
     with pytest.raises(TwinIKUnreachableError, match="outside the drive travel"):
         ik.solve(unit(0.8, 0.3))
@@ -332,12 +333,19 @@ def test_a_target_past_the_drive_travel_is_unreachable(robot: Robot) -> None:
 @pytest.mark.parametrize(
     "args,kwargs,match",
     [
-        (([0.0, 0.0, 1.1],), {}, r"target_axis_b must be a unit vector.*1\.1"),
-        (([0.0, math.nan, 1.0],), {}, "target_axis_b must be finite"),
-        (([0.0, 1.0],), {}, r"target_axis_b must be a 3-vector.*\(2,\)"),
-        (("up",), {}, "target_axis_b must be a 3-vector"),
-        (([0.0, 0.0, 1.0], [0.0, math.inf, 1.0]), {}, "target_position_b must be finite"),
-        (([0.0, 0.0, 1.0], [[0.0, 0.0, 1.0]]), {}, "target_position_b must be a 3-vector"),
+        (([0.0, 0.0, 1.1],), {},
+         r"axis_b must be a unit 3-vector in the base frame B .*got \[0\.0, 0\.0, 1\.1\]"),
+        (([0.0, math.nan, 1.0],), {}, r"axis_b must be finite, got \[0\.0, nan, 1\.0\]"),
+        (([0.0, 1.0],), {}, r"axis_b must be a 3-vector in the base frame B, got shape \(2,\)"),
+        (("up",), {}, "axis_b must be numbers, got 'up'"),
+        (([[0.0, 0.0, 1.0], [0.0, 0.6, 0.6]],), {},
+         r"axis_b\[1\] must be a unit 3-vector .*got \[0\.0, 0\.6, 0\.6\] \(\|v\| = 0\.848528\)"),
+        (([0.0, 0.0, 1.0], [0.0, math.inf, 1.0]), {},
+         r"position_b must be finite, got \[0\.0, inf"),
+        (([0.0, 0.0, 1.0], [[0.0, 0.0]]), {},
+         r"position_b must have shape \(3\), got \(1, 2\)"),
+        (([[0.0, 0.0, 1.0]] * 2, [[0.0, 0.0, 1.0]] * 3), {},
+         r"axis_b \(2, 3\) and position_b \(3, 3\) do not broadcast"),
         (([0.0, 0.0, 1.0],), {"warm_start": "previous"}, "warm_start must be a TwinIKResult"),
     ],
 )
@@ -351,15 +359,16 @@ def test_bad_targets_are_named(ik: TwinIK, args: tuple, kwargs: dict, match: str
     [
         ({"model": "cubic"}, "unknown kinematic model 'cubic'"),
         ({"model": 3}, "model must be a model name or a KinematicModel"),
-        ({"pretension_m": -1e-3}, "pretension_m must be finite and >= 0"),
-        ({"pretension_m": math.nan}, "pretension_m must be finite and >= 0"),
+        ({"pretension_m": -1e-3}, r"pretension_m must be >= 0 m, got -0\.001"),
+        ({"pretension_m": math.nan}, r"pretension_m must be finite, got nan"),
         ({"pretension_m": [1e-3, 1e-3]}, r"pretension_m must be a number or \(6,\) array"),
         ({"pretension_m": [0.0, 0.0, 0.7, 0.0, 0.0, 0.0]},
          r"pretension_m of tendon 3 must be shorter than its straight length 0\.7 m"),
-        ({"max_iterations": 0}, "max_iterations must be an integer >= 1"),
-        ({"tol_rad": 0.0}, "tol_rad must be finite and > 0"),
-        ({"tol_m": math.inf}, "tol_m must be finite and > 0"),
-        ({"position_scale_m": -1.0}, "position_scale_m must be finite and > 0"),
+        ({"max_iterations": 0}, "max_iterations must be an integer >= 1, got 0"),
+        ({"tol_rad": 0.0}, r"tol_rad must be > 0, got 0\.0"),
+        ({"tol_m": math.inf}, "tol_m must be finite, got inf"),
+        ({"position_scale_m": -1.0}, r"position_scale_m must be > 0, got -1\.0"),
+        ({"options": {"fd_step_rad": 1e-6}}, "options must be a TwinIKOptions, got"),
         ({"redundancy": "minimal"}, "redundancy must be one of equal-split, least-bending"),
     ],
 )
@@ -396,7 +405,7 @@ def test_warm_start_from_a_nearby_solution_costs_less(
     assert warm.iterations < cold.iterations
     assert warm.twin_solves < cold.twin_solves
     assert warm.jacobian_evaluations == 0  # the Jacobian travels with the result
-    pose = fresh_pose(robot, VERTICAL, warm.lengths_m)
+    pose = fresh_pose(robot, VERTICAL, warm.tendon_lengths_m)
     assert angle(pose[:3, 2], target) <= ik.tol_rad + 1e-9
 
 
@@ -405,7 +414,7 @@ def test_warm_start_from_another_ik_of_the_same_twin(robot: Robot, twin: Twin) -
     other = TwinIK(twin, pretension_m=1e-3).solve(unit(0.5, 1.0))
     ik = TwinIK(twin)
     res = ik.solve(unit(0.52, 1.0), warm_start=other)
-    pose = fresh_pose(robot, VERTICAL, res.lengths_m)
+    pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m)
     assert angle(pose[:3, 2], unit(0.52, 1.0)) <= ik.tol_rad + 1e-9
     # and a pose result may warm-start an axis-only solve (projected on the equal split)
     pose_res = ik.solve(pose[:3, 2], pose[:3, 3])
@@ -421,7 +430,7 @@ def test_tracking_a_slow_path_stays_on_target(robot: Robot, twin: Twin) -> None:
     for phi in np.linspace(0.0, 1.0, 11):
         target = unit(0.7, phi)
         prev = ik.solve(target, warm_start=prev)
-        pose = fresh.solve(lengths_m=prev.lengths_m).tip_pose
+        pose = fresh.solve(lengths_m=prev.tendon_lengths_m).tip_pose
         assert angle(pose[:3, 2], target) <= ik.tol_rad + 1e-9
         assert prev.twin_solves <= 10
 
@@ -470,3 +479,104 @@ def test_lengths_follow_the_model_law_and_keep_rank(robot: Robot, twin: Twin) ->
     with pytest.raises(ValueError, match=r"bending_rad must be a finite \(\.\.\., 2, 2\)"):
         ik.lengths(np.zeros((3, 2)))
 
+
+
+# -- (6) batches and the shared vocabulary -------------------------------------------------
+def test_a_batch_is_the_per_target_solves_in_order(robot: Robot, ik: TwinIK) -> None:
+    """Batch axes first, rank kept; each target warm-started from the previous result, so
+    the batch equals that chain of single solves exactly, and each meets a fresh twin."""
+    targets = np.stack([unit(0.3 + 0.05 * i, 0.4 * i) for i in range(6)]).reshape(2, 3, 3)
+    res = ik.solve(targets)
+    assert res.batch_shape == (2, 3)
+    assert res.tendon_lengths_m.shape == (2, 3, 6) and res.bending_rad.shape == (2, 3, 2, 2)
+    assert res.twin.tip_pose.shape == (2, 3, 4, 4) and res.axis_error_rad.shape == (2, 3)
+    assert res.reachable.all() and res.reason == ""
+    prev = None
+    for idx in np.ndindex(2, 3):
+        one = ik.solve(targets[idx], warm_start=prev)
+        np.testing.assert_array_equal(res.tendon_lengths_m[idx], one.tendon_lengths_m)
+        np.testing.assert_array_equal(res.bending_rad[idx], one.bending_rad)
+        np.testing.assert_array_equal(res.twin.tip_pose[idx], one.twin.tip_pose)
+        assert res.twin_solves[idx] == one.twin_solves
+        assert res.axis_error_rad[idx] == one.axis_error_rad
+        pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m[idx])
+        assert angle(pose[:3, 2], targets[idx]) <= 1e-6
+        prev = one
+    # cold single solves reach the same targets (to the tolerance, not bit for bit)
+    cold = ik.solve(targets[1, 2])
+    assert angle(cold.axis_b, res.axis_b[1, 2]) <= 2e-6
+    # a batch result warm-starts the next solve from its last target
+    nxt = ik.solve(unit(0.56, 2.0), warm_start=res)
+    assert nxt.reachable and nxt.twin_solves <= 4
+
+
+def test_a_batch_of_poses_broadcasts_one_axis_against_positions(robot: Robot) -> None:
+    twin = Twin(robot, gravity_mps2=VERTICAL)
+    ik = TwinIK(twin, pretension_m=1e-3)
+    cc = model("constant", robot)
+    shapes = np.array([[[0.3, 0.0], [0.3, 0.0]], [[0.31, 0.0], [0.29, 0.0]]])
+    poses = twin.solve(lengths_m=cc.tendon_lengths(shapes) - 1e-3).tip_pose
+    res = ik.solve(poses[:, :3, 2], poses[:, :3, 3])
+    assert res.target_position_b.shape == (2, 3) and res.position_error_m.shape == (2,)
+    assert res.reachable.all()
+    for i in range(2):
+        got = fresh_pose(robot, VERTICAL, res.tendon_lengths_m[i])
+        assert np.linalg.norm(got[:3, 3] - poses[i, :3, 3]) <= 1e-5
+    with pytest.raises(ValueError, match=r"axis_b \(2, 3\) and position_b \(3, 3\)"):
+        ik.solve(poses[:, :3, 2], np.zeros((3, 3)))
+
+
+def test_an_unreachable_target_in_a_batch_is_named_and_the_rest_solved(robot: Robot) -> None:
+    twin = Twin(robot, gravity_mps2=VERTICAL, min_bend_radius_m=0.6)
+    ik = TwinIK(twin)
+    targets = np.stack([unit(0.4, 0.0), [0.0, 0.0, -1.0], unit(0.5, 0.3)])
+    with pytest.raises(TwinIKUnreachableError, match=r"at batch index \(1,\): nozzle axis") as e:
+        ik.solve(targets)
+    assert e.value.index == (1,)
+    res = ik.solve(targets, raise_on_unreachable=False)
+    np.testing.assert_array_equal(res.reachable, [True, False, True])
+    np.testing.assert_array_equal(e.value.result.reachable, res.reachable)
+    assert res.reason.startswith("at batch index (1,): nozzle axis error")
+    for i in (0, 2):
+        pose = fresh_pose(robot, VERTICAL, res.tendon_lengths_m[i])
+        assert angle(pose[:3, 2], targets[i]) <= 1e-6
+
+
+def test_every_solvers_refusal_is_one_unreachable_error(robot: Robot) -> None:
+    """Twin.solve, TaskIK.solve and TwinIK.solve refuse with subclasses of one base, and
+    all three take the same option names."""
+    import hoseprint as hp
+    from hoseprint.plan import DOWN_W, TaskIK
+    from hoseprint.plan.mount import FixedMount
+
+    twin = Twin(robot, gravity_mps2=VERTICAL, min_bend_radius_m=20.0)
+    task = TaskIK(model("euler", robot), FixedMount((0.0, 0.0, 2.0)))
+    mech = TwinIK(Twin(robot, gravity_mps2=VERTICAL, min_bend_radius_m=0.6))
+    calls = [
+        lambda **kw: twin.solve(tensions_n=[400.0, 0, 0, 0, 0, 0], **kw),
+        lambda **kw: task.solve([2.5, 0.0, 0.2], DOWN_W, **kw),
+        lambda **kw: mech.solve([0.0, 0.0, -1.0], **kw),
+    ]
+    for call in calls:
+        with pytest.raises(hp.UnreachableError) as info:
+            call(warm_start=None, raise_on_unreachable=True)
+        assert isinstance(info.value, ValueError)
+        res = call(warm_start=None, raise_on_unreachable=False)
+        assert not bool(np.all(res.reachable))
+    assert hp.UnreachableError is hp.twin.UnreachableError
+
+
+def test_options_are_the_iterations_constants(twin: Twin, ik: TwinIK) -> None:
+    target = unit(0.7, 0.5)
+    default = ik.solve(target)
+    same = TwinIK(twin, options=TwinIKOptions()).solve(target)
+    np.testing.assert_array_equal(same.tendon_lengths_m, default.tendon_lengths_m)
+    # a step cap of 0.02 rad per section: at least 0.7 / 2 / 0.02 iterations from the
+    # straight hose are not needed (the cold start is the kinematic IK), but the answer
+    # must be the same target met
+    capped = TwinIK(twin, options=TwinIKOptions(max_step_rad=0.02)).solve(target)
+    assert capped.reachable and angle(capped.axis_b, target) <= 1e-6
+    with pytest.raises(ValueError, match=r"TwinIKOptions\.fd_step_rad must be > 0, got -1\.0"):
+        TwinIKOptions(fd_step_rad=-1.0)
+    with pytest.raises(ValueError, match=r"TwinIKOptions\.start_halvings must be an integer"):
+        TwinIKOptions(start_halvings=2.5)  # type: ignore[arg-type]

@@ -97,7 +97,7 @@ def relax(robot: hp.Robot, gravity: np.ndarray, per_span: int, lengths_m=None):
 def test_horizontal_cantilever_under_self_weight_collars_and_tip_mass() -> None:
     robot = hp.Robot.prototype()
     gravity = np.array([9.81, 0.0, 0.0])
-    twin = hp.Twin(robot, gravity_mps2=gravity).solve(tensions_n=np.zeros(6)).tip_position_m
+    twin = hp.Twin(robot, gravity_mps2=gravity).solve(tensions_n=np.zeros(6)).position_b
     coarse, fine = relax(robot, gravity, 3), relax(robot, gravity, 6)
     length = robot.total_length_m
     assert twin[0] > 0.1  # a real sag
@@ -118,4 +118,4 @@ def test_length_controlled_tendons_and_gravity_with_the_same_hose_extension() ->
     assert res.tensions_n.max() > 1000.0
     assert res.axial_strain.min() < -1e-3  # compressed by the tendons
     tip = relax(robot, gravity, 3, lengths)
-    assert np.linalg.norm(tip - res.tip_position_m) < 0.003 * robot.total_length_m  # 0.145 %
+    assert np.linalg.norm(tip - res.position_b) < 0.003 * robot.total_length_m  # 0.145 %

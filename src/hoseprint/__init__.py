@@ -8,10 +8,16 @@ The public entry points::
     lengths = euler.tendon_lengths(shape)   # (..., n_sections, 2) -> (..., n_tendons)
     twin = Twin(robot)                   # the mechanics twin: statics under gravity
     state = twin.solve(lengths_m=lengths)
+    ik = TwinIK(twin)                    # lengths whose equilibrium points the nozzle
+    command = ik.solve(axis_b)           # (..., 3) unit axes in the base frame B
 
-Planning lives in :mod:`hoseprint.plan`, calibration in :mod:`hoseprint.calibrate`.
+Every solver's refusal (``plan.WorkspaceError``, ``twin.TwinUnreachableError``,
+``TwinIKUnreachableError``) is an :class:`UnreachableError`. Planning lives in
+:mod:`hoseprint.plan`, calibration in :mod:`hoseprint.calibrate`; the layers are in
+``docs/architecture.md``.
 """
 
+from hoseprint.errors import UnreachableError
 from hoseprint.models import (
     InconsistentLengthsError,
     KinematicModel,
@@ -20,8 +26,15 @@ from hoseprint.models import (
     model,
 )
 from hoseprint.robot import Drive, Robot, RobotFileError, Section, TendonSpec
-from hoseprint.twin import Twin, TwinResult
-from hoseprint.twin_ik import TwinIK, TwinIKResult, TwinIKUnreachableError
+from hoseprint.twin import (
+    Twin,
+    TwinIK,
+    TwinIKOptions,
+    TwinIKResult,
+    TwinIKUnreachableError,
+    TwinResult,
+    TwinUnreachableError,
+)
 
 __all__ = [
     "Drive",
@@ -34,9 +47,12 @@ __all__ = [
     "TendonSpec",
     "Twin",
     "TwinIK",
+    "TwinIKOptions",
     "TwinIKResult",
     "TwinIKUnreachableError",
     "TwinResult",
+    "TwinUnreachableError",
+    "UnreachableError",
     "known_models",
     "model",
 ]

@@ -1,22 +1,11 @@
 """The contract every kinematic model keeps, and the machinery they share.
 
-A model maps a *shape* ``(..., n_sections, 2)`` of ``(theta, phi)`` per section (DESIGN.md §2)
-to tendon lengths, a tip pose and a backbone, and maps tendon lengths back to a shape.
-
-Every model in hoseprint has tendon lengths that are *linear* in the section "bending vectors"
-``(theta_k cos phi_k, theta_k sin phi_k)``::
-
-    l_i = sum_k  r_ik [ L_k - g_k d_k theta_k cos(beta_i - phi_k) ]
-
-with ``r_ik`` the routing (tendon ``i`` runs through section ``k``), ``beta_i`` the tendon's
-azimuth, ``d_k`` the offset and ``g_k`` a per-section gain (1 for constant curvature, 2 for
-the paper's Euler-curve model). So the forward map is one small matrix product and the
-inverse is a fixed pseudo-inverse: closed form for any number of tendons, least squares when
-there are more tendons than the 2 per section a shape determines, with the residual reported.
-
-What differs between models is the backbone curve in the bending plane: a subclass supplies
-:meth:`KinematicModel.planar` (curve at fractions of the section length) and
-:meth:`KinematicModel.planar_tip` / :meth:`KinematicModel.planar_tip_derivative` (end point).
+A model maps a *shape* ``(..., n_sections, 2)`` of ``(theta, phi)`` per section
+(``docs/conventions.md``) to tendon lengths, a tip pose and a backbone, and maps tendon
+lengths back to a shape. Tendon lengths are linear in the bending vectors of every model, so
+the inverse is a fixed pseudo-inverse; a subclass supplies only the backbone curve in the
+bending plane (:meth:`KinematicModel.planar`, :meth:`KinematicModel.planar_tip`,
+:meth:`KinematicModel.planar_tip_derivative`). See ``docs/models.md``.
 """
 
 from __future__ import annotations
@@ -30,8 +19,10 @@ from typing import ClassVar, Literal, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hoseprint.frames import section_rotation
+from hoseprint._types import F64
+from hoseprint.frames import section_rotation, transform
 from hoseprint.models._kernels import fill_bending_vectors
+from hoseprint.models.jacobian import bending_from_shape, nozzle_chain
 from hoseprint.robot import Robot
 
 __all__ = [
@@ -42,7 +33,6 @@ __all__ = [
     "check_shape",
 ]
 
-F64 = NDArray[np.float64]
 _SCRATCH_MAX = 1 << 21  # largest batch whose scratch buffer a model keeps between calls
 
 
@@ -346,18 +336,16 @@ class KinematicModel(ABC):
         base2tip
             ``(..., 4, 4)`` homogeneous transform; its ``[:3, 2]`` column is the nozzle axis
             and ``[:3, 3]`` the nozzle position, m, both in B.
+
+        Notes
+        -----
+        Computed by the package's one FK chain (:func:`hoseprint.models.jacobian.nozzle_chain`),
+        the one the planner's IK iterates on.
         """
         s = check_shape(shape, self.robot.n_sections)
-        rot, pos = self._section_transforms(s)
-        r, p = rot[..., 0, :, :], pos[..., 0, :]
-        for k in range(1, self.robot.n_sections):
-            p = p + np.einsum("...ij,...j->...i", r, pos[..., k, :])
-            r = r @ rot[..., k, :, :]
-        out = np.zeros(s.shape[:-2] + (4, 4))
-        out[..., :3, :3] = r
-        out[..., :3, 3] = p
-        out[..., 3, 3] = 1.0
-        return out
+        batch = s.shape[:-2]
+        p, r, _, _ = nozzle_chain(self, bending_from_shape(s), jacobian=False, world=False)
+        return transform(r.reshape(batch + (3, 3)), p.reshape(batch + (3,)))
 
     @overload
     def backbone(

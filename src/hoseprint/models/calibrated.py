@@ -42,7 +42,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import roots_jacobi
 
-from hoseprint.models.base import F64, KinematicModel
+from hoseprint._types import F64
+from hoseprint.models.base import KinematicModel
 from hoseprint.robot import Robot
 
 __all__ = ["QUADRATURE_NODES", "CalibratedModel"]

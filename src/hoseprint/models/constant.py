@@ -12,8 +12,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from hoseprint._types import F64
 from hoseprint.models._series import horner
-from hoseprint.models.base import F64, KinematicModel
+from hoseprint.models.base import KinematicModel
 
 __all__ = ["ConstantCurvature"]
 

@@ -21,8 +21,9 @@ from typing import ClassVar
 import numpy as np
 from scipy.special import fresnel
 
+from hoseprint._types import F64
 from hoseprint.models._series import fresnel_cos_coeffs, fresnel_sin_coeffs, horner
-from hoseprint.models.base import F64, KinematicModel
+from hoseprint.models.base import KinematicModel
 
 __all__ = ["EulerCurve"]
 

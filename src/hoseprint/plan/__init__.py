@@ -1,6 +1,6 @@
 """Planning: paths, G-code import, layers, timing, task-space IK and programs."""
 
-from hoseprint.plan.ik import DOWN_W, IKResult, TaskIK, WorkspaceError
+from hoseprint.plan.ik import DOWN_W, IKResult, TaskIK, TaskIKOptions, WorkspaceError
 from hoseprint.plan.mount import Mount, MountError, mount_from_table
 
 __all__ = [
@@ -9,6 +9,7 @@ __all__ = [
     "Mount",
     "MountError",
     "TaskIK",
+    "TaskIKOptions",
     "WorkspaceError",
     "mount_from_table",
 ]

@@ -1,63 +1,29 @@
-"""Task-space inverse kinematics: nozzle pose in the world → hose shape and platform axes.
+"""Task-space inverse kinematics: nozzle pose in the world -> hose shape and platform axes.
 
-A print asks for the nozzle position ``p_W`` and the nozzle axis ``n_W`` (the tip frame's
-``z``, usually straight down, ``(0, 0, -1)``) in the world frame W of
-:mod:`hoseprint.plan.mount`. :class:`TaskIK` finds the hose shape ``(..., K, 2)`` and the
-platform position that put the nozzle there, for any kinematic model and any mount:
-
-=================  ==========================  ====================================
-mount              unknowns                    with a direction (5 constraints)
-=================  ==========================  ====================================
-``fixed``          2K = 4 (hose only)          over-determined: least squares,
-                                               :class:`WorkspaceError` unless exact
-``vertical-axis``  4 + 1 (platform z)          exactly determined (the paper's case)
-``gantry``         4 + 3 (platform x, y, z)    2 redundant: secondary objective
-``cable``          4 + 3 (platform x, y, z)    2 redundant: secondary objective
-=================  ==========================  ====================================
-
-Without a direction only the position (3 constraints) is asked for and every mount is
-redundant. The redundancy is resolved by a stated secondary objective, minimised on the set
-of poses that meet the target (see ``docs/planning.md``):
-
-``"least-bending"`` (default)
-    ``sum_k theta_k^2``. For a straight-down nozzle under a gantry or a cable robot this is
-    the straight hose (the platform straight above the nozzle).
-``"travel-margin"``
-    ``sum_i ((dl_i - c_i) / h_i)^2`` with ``dl_i`` tendon ``i``'s displacement from its
-    straight length, ``c_i`` and ``h_i`` the centre and half-width of the drive's travel
-    range: a smooth stand-in for "stay far from the travel limits".
-``"vertical"``
-    ``|n_W - (0, 0, -1)|^2``, the nozzle as close to vertical as the target allows, then
-    (weight 1e-9) least bending for what that leaves free. When a direction is given it is
-    already a constraint, so this objective acts as ``"least-bending"``.
-
-Numerics. The shape is solved in the bending-vector coordinates ``(u, v) = theta (cos phi,
-sin phi)`` per section, which are smooth through the straight hose (where ``(theta, phi)``
-is singular). The analytic Jacobian (:func:`nozzle_jacobian`) chains, per section, the
-derivative of the end point (from the model's :meth:`planar_tip` and
-:meth:`planar_tip_derivative`) and the left Jacobian of the section rotation ``exp([w]x)``,
-``w = (-v, u, 0)`` (which is ``Rz(phi) Ry(theta) Rz(-phi)`` of DESIGN.md §2). The direction
-is matched in the tangent plane of the current nozzle axis (2 rows, the geodesic error). All
-targets are solved at once, each with its own step length and damping: Levenberg–Marquardt
-where the mount has no more unknowns than constraints; where it has more, a
-sequential-quadratic-programming step (the KKT system of the secondary objective's quadratic
-model under the linearised constraints, with Levenberg damping of the objective's part as a
-trust region), switching for position-only targets near a solution to Newton on the KKT
-conditions (the position constraints' curvature from forward differences of the analytic
-gradient). The per-sample arithmetic is compiled (:mod:`hoseprint.plan._ik_kernels`); there
-is no Python loop over samples. Details and measurements: ``docs/planning.md``.
+:class:`TaskIK` solves a batch of nozzle targets at once for any kinematic model and mount,
+resolving redundancy by a stated secondary objective; :class:`TaskIKOptions` holds the
+constants of its damped Newton / SQP iteration. Method, objectives and measurements:
+``docs/planning.md`` ("Task-space IK"); the bending-vector kinematics it iterates on:
+:mod:`hoseprint.models.jacobian`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import finite_array, integer, positive
+from hoseprint._types import F64
+from hoseprint.errors import UnreachableError
 from hoseprint.models.base import KinematicModel, check_shape
+from hoseprint.models.jacobian import (
+    bending_from_shape,
+    nozzle_chain,
+    shape_from_bending,
+)
 from hoseprint.plan._ik_kernels import (
-    hose_chain,
     kkt_step,
     normal_step,
     task_residuals,
@@ -70,13 +36,9 @@ __all__ = [
     "SECONDARY_OBJECTIVES",
     "IKResult",
     "TaskIK",
+    "TaskIKOptions",
     "WorkspaceError",
-    "bending_from_shape",
-    "nozzle_jacobian",
-    "shape_from_bending",
 ]
-
-F64 = NDArray[np.float64]
 
 #: Straight down in the world frame W (z up): the usual nozzle direction.
 DOWN_W: F64 = np.array([0.0, 0.0, -1.0])
@@ -85,143 +47,124 @@ DOWN_W.setflags(write=False)
 #: The secondary objectives :class:`TaskIK` knows.
 SECONDARY_OBJECTIVES: tuple[str, ...] = ("least-bending", "travel-margin", "vertical")
 
-_FLIP = np.array([1.0, -1.0, -1.0])  # R_WB = diag(1, -1, -1) as a row scaling
-_ONES = np.ones(3)
-_VERTICAL_TIE_BREAK = 1e-9  # weight of least bending under the "vertical" objective
-_MAX_STEP_RAD = 0.5  # largest change of one section's bending vector per iteration
-_KICK_RAD = 0.2  # bend of every section (toward x_B) that restarts a stalled target once
-_UNIT_TOL = 1e-6  # |direction_w| must be within this of 1
+_UNIT_TOL = 1e-6  # |axis_w| must be within this of 1
 
 
-# -- bending-vector coordinates -------------------------------------------------------------
-def bending_from_shape(shape: ArrayLike) -> F64:
-    """Bending vectors ``(u, v) = theta (cos phi, sin phi)`` of a shape.
+@dataclass(frozen=True)
+class TaskIKOptions:
+    """Constants of :class:`TaskIK`'s iteration (``docs/planning.md``, "How it solves").
 
-    Parameters
+    The defaults are what the published accuracy and speed were measured with; change them
+    only to study the solver.
+
+    Attributes
     ----------
-    shape
-        ``(..., K, 2)`` of ``(theta, phi)`` per section, rad (any ``K``).
-
-    Returns
-    -------
-    bending
-        ``(..., K, 2)`` of ``(u, v)``, rad.
+    max_step_rad
+        Largest change of one section's bending vector per iteration, rad (each part of a
+        redundant step is capped separately).
+    kick_rad
+        Bend of every section (toward ``x_B``) that restarts, once, a target that makes no
+        step at a residual (e.g. the straight hose under a fixed base asked to lift).
+    vertical_tie_break
+        Weight of least bending under the ``"vertical"`` objective.
+    lm_damping
+        Levenberg-Marquardt damping ``mu / (1 + trace A^T A)`` of the square step.
+    kkt_damping
+        Damping added to the objective Hessian's diagonal in the SQP step, relative to
+        ``1 + max |H|``.
+    kkt_regularisation
+        Regularisation of the constraint block of the KKT system (keeps a rank-deficient
+        constraint Jacobian solvable).
+    envelope_fraction
+        How far, as a fraction of the hose length, a step that improves the objective may
+        leave the target and still be accepted.
+    newton_fraction
+        Task error, as a fraction of the hose length, below which a position-only target
+        switches to Newton on the KKT conditions (exact curvature).
+    curvature_step_rad
+        Forward-difference step of the analytic gradient for that curvature, rad.
+    stall_fraction
+        A step below this fraction of ``tol_rad``/``tol_m`` at a residual is "no step".
+    sufficient_decrease
+        Fraction by which a redundant step must cut the task error to be accepted on that
+        ground alone.
+    objective_rounding
+        Relative increase of the objective still counted as "not worse".
+    flat_fraction
+        A square step that cuts the task error by less than this fraction ends the target
+        (a least-squares or singular stationary point).
+    trust_start, trust_max
+        Levenberg damping of the objective's part set on the first rejected redundant step,
+        and the largest it grows to before the step length shrinks instead.
+    trust_floor
+        Damping below which an accepted step resets it to 0.
+    trust_grow, trust_shrink
+        Factors on that damping after a rejected / accepted step.
+    step_grow, step_shrink
+        Factors on the step length after an accepted / rejected step (the length never
+        exceeds 1).
+    min_step_fraction
+        Step length below which a target stops.
     """
-    s = np.asarray(shape, dtype=np.float64)
-    if s.ndim < 2 or s.shape[-1] != 2:
-        raise ValueError(f"shape must have shape (..., n_sections, 2), got shape {s.shape}")
-    return np.stack([s[..., 0] * np.cos(s[..., 1]), s[..., 0] * np.sin(s[..., 1])], axis=-1)
+
+    max_step_rad: float = 0.5
+    kick_rad: float = 0.2
+    vertical_tie_break: float = 1e-9
+    lm_damping: float = 1e-12
+    kkt_damping: float = 1e-12
+    kkt_regularisation: float = 1e-14
+    envelope_fraction: float = 1e-4
+    newton_fraction: float = 1e-2
+    curvature_step_rad: float = 1e-7
+    stall_fraction: float = 1e-6
+    sufficient_decrease: float = 1e-4
+    objective_rounding: float = 1e-15
+    flat_fraction: float = 1e-9
+    trust_start: float = 1e-2
+    trust_max: float = 1e6
+    trust_floor: float = 1e-6
+    trust_grow: float = 10.0
+    trust_shrink: float = 0.1
+    step_grow: float = 2.0
+    step_shrink: float = 0.25
+    min_step_fraction: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            positive(f"TaskIKOptions.{f.name}", getattr(self, f.name))
+        for name in ("trust_shrink", "step_shrink"):
+            if getattr(self, name) >= 1.0:
+                raise ValueError(
+                    f"TaskIKOptions.{name} must be < 1, got {getattr(self, name)!r}"
+                )
+        for name in ("trust_grow", "step_grow"):
+            if getattr(self, name) <= 1.0:
+                raise ValueError(
+                    f"TaskIKOptions.{name} must be > 1, got {getattr(self, name)!r}"
+                )
 
 
-def shape_from_bending(bending: ArrayLike) -> F64:
-    """Shape ``(theta, phi)`` from bending vectors ``(u, v)``, both ``(..., K, 2)``, rad.
-
-    ``theta = |(u, v)| >= 0``, ``phi = atan2(v, u)`` in ``(-pi, pi]`` (0 for a straight
-    section).
-    """
-    b = np.asarray(bending, dtype=np.float64)
-    if b.ndim < 2 or b.shape[-1] != 2:
-        raise ValueError(f"bending must have shape (..., n_sections, 2), got shape {b.shape}")
-    return np.stack(
-        [np.hypot(b[..., 0], b[..., 1]), np.arctan2(b[..., 1], b[..., 0])], axis=-1
-    )
-
-
-def _chain(
-    model: KinematicModel, bending: F64, jac: bool, world: bool
-) -> tuple[F64, F64, F64, F64]:
-    """The compiled chain (:mod:`._ik_kernels`) for bending vectors ``(..., K, 2)``.
-
-    The model supplies the planar end point and its derivative (numpy); the chain of section
-    transforms and the Jacobian columns are one compiled loop. Rows in B, or with ``world``
-    mapped to W by ``R_WB`` (the platform not added). Without ``jac`` the Jacobians are
-    empty.
-    """
-    k = bending.shape[-2]
-    flat = bending.reshape(-1, k, 2)
-    u = np.ascontiguousarray(flat[..., 0])
-    v = np.ascontiguousarray(flat[..., 1])
-    theta = np.hypot(u, v)
-    x, z = model.planar_tip(theta)
-    if jac:
-        dx, dz = model.planar_tip_derivative(theta)
-    else:
-        dx = dz = x
-    return hose_chain(
-        np.ascontiguousarray(model.lengths_m, dtype=np.float64),
-        u,
-        v,
-        np.ascontiguousarray(x, dtype=np.float64),
-        np.ascontiguousarray(z, dtype=np.float64),
-        np.ascontiguousarray(dx, dtype=np.float64),
-        np.ascontiguousarray(dz, dtype=np.float64),
-        jac,
-        _FLIP if world else _ONES,
-    )
-
-
-def _hose_pose(model: KinematicModel, bending: F64, world: bool = False) -> tuple[F64, F64]:
-    """Nozzle position and axis ``(..., 3)`` for bending vectors ``(..., K, 2)``."""
+def _hose_pose(model: KinematicModel, bending: F64) -> tuple[F64, F64]:
+    """Nozzle position and axis in W (platform not added), ``(..., 3)``, unchecked."""
     batch = bending.shape[:-2]
-    p, n, _, _ = _chain(model, bending, False, world)
-    return p.reshape(batch + (3,)), n.reshape(batch + (3,))
+    p, rot, _, _ = nozzle_chain(model, bending, jacobian=False, world=True)
+    return p.reshape(batch + (3,)), rot[:, :, 2].reshape(batch + (3,))
 
 
-def _hose_jacobian(
-    model: KinematicModel, bending: F64, world: bool = False
-) -> tuple[F64, F64, F64, F64]:
-    """Nozzle position, axis and their Jacobians ``(..., 3, 2K)`` wrt the bending vectors."""
+def _hose_jacobian(model: KinematicModel, bending: F64) -> tuple[F64, F64, F64, F64]:
+    """Nozzle position, axis (W) and their Jacobians ``(..., 3, 2K)``, unchecked."""
     batch = bending.shape[:-2]
     k2 = 2 * bending.shape[-2]
-    p, n, jp, jn = _chain(model, bending, True, world)
+    p, rot, jp, jn = nozzle_chain(model, bending, jacobian=True, world=True)
     return (
         p.reshape(batch + (3,)),
-        n.reshape(batch + (3,)),
+        np.ascontiguousarray(rot[:, :, 2]).reshape(batch + (3,)),
         jp.reshape(batch + (3, k2)),
         jn.reshape(batch + (3, k2)),
     )
 
 
-def nozzle_jacobian(model: KinematicModel, bending: ArrayLike) -> tuple[F64, F64, F64, F64]:
-    """Nozzle pose in the base frame B and its analytic Jacobian wrt the bending vectors.
-
-    Parameters
-    ----------
-    model
-        Any kinematic model (uses its section lengths, ``planar_tip`` and
-        ``planar_tip_derivative``).
-    bending
-        ``(..., K, 2)`` bending vectors ``(u, v)`` per section, rad (:func:`bending_from_shape`).
-
-    Returns
-    -------
-    position_b
-        Nozzle position in B, m, ``(..., 3)``.
-    direction_b
-        Nozzle axis (tip frame ``z``) in B, unit, ``(..., 3)``.
-    jac_position_b
-        ``d position_b / d (u_1, v_1, ..., u_K, v_K)``, m/rad, ``(..., 3, 2K)``.
-    jac_direction_b
-        ``d direction_b / d (u_1, v_1, ...)``, 1/rad, ``(..., 3, 2K)``.
-
-    Examples
-    --------
-    >>> from hoseprint import model
-    >>> p, n, jp, jn = nozzle_jacobian(model("constant"), np.zeros((2, 2)))
-    >>> p, jp[0]            # straight hose; tilting section 1 swings 0.35 + 0.7 m per rad
-    (array([0. , 0. , 1.4]), array([1.05, 0.  , 0.35, 0.  ]))
-    """
-    b = np.asarray(bending, dtype=np.float64)
-    k = model.robot.n_sections
-    if b.ndim < 2 or b.shape[-2:] != (k, 2):
-        raise ValueError(
-            f"bending must have shape (..., {k}, 2) for this {k}-section robot, got {b.shape}"
-        )
-    if not np.isfinite(b).all():
-        raise ValueError("bending must be finite, got a NaN or infinite entry")
-    return _hose_jacobian(model, b)
-
-
+# -- result and error ----------------------------------------------------------------------
 # -- result and error ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class IKResult:
@@ -239,21 +182,25 @@ class IKResult:
         ``cable``; m. Column names: :attr:`Mount.axis_names`.
     tendon_lengths_m
         Tendon lengths of ``shape`` from the model, m, ``(..., n_tendons)``.
-    position_w, direction_w
-        The nozzle pose reached, in W, m and unit, ``(..., 3)``.
+    position_w, axis_w
+        The nozzle pose reached, in W: position, m, and axis (tip frame ``z``), unit,
+        ``(..., 3)``.
     converged
         ``(...)`` bool: the target is met within ``tol_m``/``tol_rad`` and, where the mount
         is redundant, the secondary objective is stationary within the same tolerances.
     iterations
         ``(...)`` int: solver iterations spent on each target.
-    position_residual_m
+    position_error_m
         ``(...)``: distance between the reached and the target nozzle position, m.
-    direction_residual_rad
+    axis_error_rad
         ``(...)``: angle between the reached and the target nozzle axis, rad (0 where no
-        direction was asked for).
+        axis was asked for).
     within_limits
-        ``(...)`` bool: tendon travel and platform workspace respected. Always True in a
-        result :meth:`TaskIK.solve` returns; read it in :attr:`WorkspaceError.result`.
+        ``(...)`` bool: tendon travel and platform workspace respected.
+    reachable
+        ``(...)`` bool: the target is met within tolerance and within the limits; False
+        only in a result returned with ``raise_on_unreachable=False`` (or carried by a
+        :class:`WorkspaceError`).
     """
 
     shape: F64
@@ -261,31 +208,33 @@ class IKResult:
     axes: F64
     tendon_lengths_m: F64
     position_w: F64
-    direction_w: F64
+    axis_w: F64
     converged: NDArray[np.bool_]
     iterations: NDArray[np.int64]
-    position_residual_m: F64
-    direction_residual_rad: F64
+    position_error_m: F64
+    axis_error_rad: F64
     within_limits: NDArray[np.bool_]
+    reachable: NDArray[np.bool_]
 
 
-class WorkspaceError(ValueError):
+class WorkspaceError(UnreachableError):
     """A nozzle target the hose and mount cannot reach (or only past a limit).
 
     Attributes
     ----------
-    target_position_w, target_direction_w
-        The offending target in W (``target_direction_w`` is None when none was asked for).
+    target_position_w, target_axis_w
+        The offending target in W (``target_axis_w`` is None when none was asked for).
     index
         Its index in the batch (``()`` for a single target).
-    closest_position_w, closest_direction_w
+    closest_position_w, closest_axis_w
         The closest pose the solver reached for it (for a limit violation: the pose that
         violates the limit).
     reason
-        What failed: the residual, or the tendon / platform axis and the limit.
+        What failed: the error, or the tendon / platform axis and the limit.
     result
-        The :class:`IKResult` of the whole batch, with :attr:`IKResult.converged` and
-        :attr:`IKResult.within_limits` per target, to list every failing target.
+        The :class:`IKResult` of the whole batch, with :attr:`IKResult.reachable`,
+        :attr:`IKResult.converged` and :attr:`IKResult.within_limits` per target, to list
+        every failing target.
     """
 
     def __init__(
@@ -293,19 +242,19 @@ class WorkspaceError(ValueError):
         message: str,
         *,
         target_position_w: F64,
-        target_direction_w: F64 | None,
+        target_axis_w: F64 | None,
         index: tuple[int, ...],
         closest_position_w: F64,
-        closest_direction_w: F64,
+        closest_axis_w: F64,
         reason: str,
         result: IKResult,
     ) -> None:
         super().__init__(message)
         self.target_position_w = target_position_w
-        self.target_direction_w = target_direction_w
+        self.target_axis_w = target_axis_w
         self.index = index
         self.closest_position_w = closest_position_w
-        self.closest_direction_w = closest_direction_w
+        self.closest_axis_w = closest_axis_w
         self.reason = reason
         self.result = result
 
@@ -334,13 +283,17 @@ class TaskIK:
     mount
         The platform (:mod:`hoseprint.plan.mount`).
     secondary
-        How redundancy is resolved: ``"least-bending"`` (default), ``"travel-margin"`` or
-        ``"vertical"`` (module docstring).
+        How redundancy is resolved: ``"least-bending"`` (default, ``sum_k theta_k^2``),
+        ``"travel-margin"`` (tendon displacements far from the drive's travel limits) or
+        ``"vertical"`` (the nozzle as close to straight down as the target allows); see
+        ``docs/planning.md``.
     max_iterations
         Largest number of iterations per target.
     tol_m, tol_rad
         Largest accepted nozzle position error, m, and axis error, rad; also the step size
         below which the secondary objective counts as stationary.
+    options
+        The iteration's constants (:class:`TaskIKOptions`; default: its defaults).
 
     Examples
     --------
@@ -348,7 +301,7 @@ class TaskIK:
     >>> from hoseprint.plan.mount import VerticalAxisMount
     >>> ik = TaskIK(model("euler"), VerticalAxisMount((0.0, 0.0, 2.5), (1.5, 3.5)))
     >>> res = ik.solve([0.1, 0.0, 1.0], DOWN_W)
-    >>> bool(res.converged), round(float(res.position_residual_m), 12)
+    >>> bool(res.converged), round(float(res.position_error_m), 12)
     (True, 0.0)
     """
 
@@ -361,6 +314,7 @@ class TaskIK:
         max_iterations: int = 100,
         tol_m: float = 1e-9,
         tol_rad: float = 1e-9,
+        options: TaskIKOptions | None = None,
     ) -> None:
         if not isinstance(model, KinematicModel):
             raise TypeError(f"model must be a KinematicModel, got {type(model).__name__}")
@@ -370,24 +324,20 @@ class TaskIK:
             raise ValueError(
                 f"secondary must be one of {', '.join(SECONDARY_OBJECTIVES)}, got {secondary!r}"
             )
-        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or (
-            max_iterations < 1
-        ):
-            raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
-        for name, value in (("tol_m", tol_m), ("tol_rad", tol_rad)):
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if options is not None and not isinstance(options, TaskIKOptions):
+            raise TypeError(f"options must be a TaskIKOptions, got {type(options).__name__}")
         self.model = model
         self.mount = mount
         self.secondary = secondary
-        self.max_iterations = int(max_iterations)
-        self.tol_m = float(tol_m)
-        self.tol_rad = float(tol_rad)
+        self.max_iterations = integer("max_iterations", max_iterations, 1)
+        self.tol_m = positive("tol_m", tol_m)
+        self.tol_rad = positive("tol_rad", tol_rad)
+        self.options = TaskIKOptions() if options is None else options
         robot = model.robot
         self._k = robot.n_sections
         self._ny = 2 * self._k
         self._nq = mount.n_dof
-        #: metres per radian weighting the direction rows against the position rows
+        #: metres per radian weighting the axis rows against the position rows
         self._scale_m = robot.total_length_m
         self._selection = mount.selection
         self._offset = mount.offset_m
@@ -426,19 +376,17 @@ class TaskIK:
 
         Returns
         -------
-        position_w, direction_w
+        position_w, axis_w
             ``(..., 3)``: ``platform_m + R_WB p_B`` and ``R_WB n_B``.
         """
         s = check_shape(shape, self._k)
-        plat = np.asarray(platform_m, dtype=np.float64)
-        if plat.ndim < 1 or plat.shape[-1] != 3 or not np.isfinite(plat).all():
-            raise ValueError(f"platform_m must be a finite array (..., 3), got shape {plat.shape}")
-        p_w, n_w = _hose_pose(self.model, bending_from_shape(s), world=True)
+        plat = finite_array("platform_m", platform_m, shape=(3,))
+        p_w, n_w = _hose_pose(self.model, bending_from_shape(s))
         p_w = p_w + plat
         return p_w, np.broadcast_to(n_w, p_w.shape).copy()
 
     def jacobian(self, shape: ArrayLike) -> F64:
-        """Analytic Jacobian of ``(position_w, direction_w)`` wrt the unknowns.
+        """Analytic Jacobian of ``(position_w, axis_w)`` wrt the unknowns.
 
         Parameters
         ----------
@@ -448,11 +396,11 @@ class TaskIK:
         Returns
         -------
         jacobian
-            ``(..., 6, 2K + n_dof)``: rows ``position_w`` (m) then ``direction_w``; columns
+            ``(..., 6, 2K + n_dof)``: rows ``position_w`` (m) then ``axis_w``; columns
             ``u_1, v_1, ..., u_K, v_K`` (rad) then the mount coordinates (m).
         """
         s = check_shape(shape, self._k)
-        _, _, jp, jn = _hose_jacobian(self.model, bending_from_shape(s), world=True)
+        _, _, jp, jn = _hose_jacobian(self.model, bending_from_shape(s))
         batch = s.shape[:-2]
         out = np.zeros(batch + (6, self.n_variables))
         out[..., :3, : self._ny] = jp
@@ -463,9 +411,10 @@ class TaskIK:
     def solve(
         self,
         position_w: ArrayLike,
-        direction_w: ArrayLike | None = None,
+        axis_w: ArrayLike | None = None,
         *,
-        initial: IKResult | ArrayLike | None = None,
+        warm_start: IKResult | ArrayLike | None = None,
+        raise_on_unreachable: bool = True,
     ) -> IKResult:
         """Shapes and platform positions that put the nozzle at the targets.
 
@@ -473,13 +422,16 @@ class TaskIK:
         ----------
         position_w
             Nozzle positions in W, m, ``(..., 3)``.
-        direction_w
+        axis_w
             Nozzle axes in W, unit vectors ``(..., 3)`` (broadcast against ``position_w``),
-            e.g. :data:`DOWN_W`; None to leave the direction free.
-        initial
+            e.g. :data:`DOWN_W`; None to leave the axis free.
+        warm_start
             Start of the iteration: an :class:`IKResult` (its shape and platform) or a shape
             ``(..., K, 2)`` (broadcast). Default: the straight hose. The platform starts where
             the initial shape puts the nozzle on the target (projected on the mount's axes).
+        raise_on_unreachable
+            Raise :class:`WorkspaceError` for an unreachable target (below); with False,
+            return the result with :attr:`IKResult.reachable` False there.
 
         Returns
         -------
@@ -494,41 +446,33 @@ class TaskIK:
             the mount's workspace; the message names the first such target, its batch
             index and what failed, the exception carries the whole result.
         ValueError
-            Malformed targets (wrong shape, NaN, a direction that is not a unit vector).
+            Malformed targets (wrong shape, NaN, an axis that is not a unit vector).
         """
-        pos, dirn, batch = self._targets(position_w, direction_w)
+        pos, dirn, batch = self._targets(position_w, axis_w)
         n = int(np.prod(batch, dtype=np.int64))
         pos = pos.reshape(n, 3)
         dirn = None if dirn is None else dirn.reshape(n, 3)
-        y0, q0 = self._initial(initial, batch, pos)
-        y, q, iterations, converged = self._iterate(pos, dirn, y0, q0)
-        return self._finish(pos, dirn, batch, y, q, iterations, converged)
+        y0, q0 = self._initial(warm_start, batch, pos)
+        y, q, iterations, converged = _Iteration(self, pos, dirn, y0, q0).run()
+        return self._finish(
+            pos, dirn, batch, y, q, iterations, converged, bool(raise_on_unreachable)
+        )
 
     # -- validation and set-up ------------------------------------------------------------
     def _targets(
-        self, position_w: ArrayLike, direction_w: ArrayLike | None
+        self, position_w: ArrayLike, axis_w: ArrayLike | None
     ) -> tuple[F64, F64 | None, tuple[int, ...]]:
-        pos = np.asarray(position_w, dtype=np.float64)
-        if pos.ndim < 1 or pos.shape[-1] != 3:
-            raise ValueError(f"position_w must have shape (..., 3), got shape {pos.shape}")
-        if not np.isfinite(pos).all():
-            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(pos))[0])
-            raise ValueError(f"position_w must be finite, got {float(pos[bad])!r} at index {bad}")
-        if direction_w is None:
+        pos = finite_array("position_w", position_w, shape=(3,))
+        if axis_w is None:
             return pos, None, pos.shape[:-1]
-        dirn = np.asarray(direction_w, dtype=np.float64)
-        if dirn.ndim < 1 or dirn.shape[-1] != 3:
-            raise ValueError(f"direction_w must have shape (..., 3), got shape {dirn.shape}")
-        if not np.isfinite(dirn).all():
-            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(dirn))[0])
-            raise ValueError(f"direction_w must be finite, got {float(dirn[bad])!r} at index {bad}")
+        dirn = finite_array("axis_w", axis_w, shape=(3,))
         norm = np.linalg.norm(dirn, axis=-1)
         off = np.abs(norm - 1.0) > _UNIT_TOL
         if off.any():
             # batch index of the first offending vector (``()`` for a single one)
             bad = tuple(int(i) for i in np.argwhere(off)[0]) if dirn.ndim > 1 else ()
             raise ValueError(
-                f"direction_w must be a unit vector (norm within {_UNIT_TOL:g} of 1), got "
+                f"axis_w must be a unit vector (norm within {_UNIT_TOL:g} of 1), got "
                 f"{_fmt(dirn[bad])} with norm {float(norm[bad]):.9g}"
                 + (f" at index {bad}" if dirn.ndim > 1 else "")
             )
@@ -536,54 +480,55 @@ class TaskIK:
             batch = np.broadcast_shapes(pos.shape[:-1], dirn.shape[:-1])
         except ValueError:
             raise ValueError(
-                f"position_w {pos.shape} and direction_w {dirn.shape} do not broadcast"
+                f"position_w {pos.shape} and axis_w {dirn.shape} do not broadcast"
             ) from None
         pos = np.broadcast_to(pos, batch + (3,))
         dirn = np.broadcast_to(dirn / norm[..., None], batch + (3,))
         return pos, dirn, batch
 
     def _initial(
-        self, initial: IKResult | ArrayLike | None, batch: tuple[int, ...], pos: F64
+        self, warm_start: IKResult | ArrayLike | None, batch: tuple[int, ...], pos: F64
     ) -> tuple[F64, F64]:
         n = pos.shape[0]
-        if initial is None:
+        if warm_start is None:
             y0 = np.zeros((n, self._k, 2))
             plat = None
         else:
-            shape = initial.shape if isinstance(initial, IKResult) else initial
+            shape = warm_start.shape if isinstance(warm_start, IKResult) else warm_start
             s = check_shape(shape, self._k)
             try:
                 s = np.broadcast_to(s, batch + (self._k, 2))
             except ValueError:
                 raise ValueError(
-                    f"initial shape {s.shape} does not broadcast to the targets' batch {batch}"
+                    f"warm_start shape {s.shape} does not broadcast to the targets' batch "
+                    f"{batch}"
                 ) from None
             y0 = bending_from_shape(s).reshape(n, self._k, 2)
             plat = None
-            if isinstance(initial, IKResult):
-                plat = np.broadcast_to(initial.platform_m, batch + (3,)).reshape(n, 3)
+            if isinstance(warm_start, IKResult):
+                plat = np.broadcast_to(warm_start.platform_m, batch + (3,)).reshape(n, 3)
         if plat is None:
-            p_w, _ = _hose_pose(self.model, y0, world=True)
+            p_w, _ = _hose_pose(self.model, y0)
             plat = pos - p_w
         q0 = (plat - self._offset) @ self._selection
         return y0, q0
 
-    # -- the solver ------------------------------------------------------------------------
+    # -- what the iteration evaluates -----------------------------------------------------
     def _evaluate(self, y: F64, q: F64) -> _State:
-        p_w, n_w, jp, jn = _hose_jacobian(self.model, y, world=True)
+        p_w, n_w, jp, jn = _hose_jacobian(self.model, y)
         p_w += self._offset + q @ self._selection.T
         return _State(p_w, n_w, jp, jn)
 
     def _system(
         self, st: _State, pos: F64, dirn: F64 | None
     ) -> tuple[F64, F64, F64, F64]:
-        """Linearised constraints ``A dx = e`` and the residual norms (``_ik_kernels``)."""
+        """Linearised constraints ``A dx = e`` and the error norms (``_ik_kernels``)."""
         return task_system(
             st.p_w, st.n_w, st.jp, st.jn, pos, pos if dirn is None else dirn,
             np.ascontiguousarray(self._selection), self._scale_m, dirn is not None,
         )
 
-    def _residuals(self, st: _State, pos: F64, dirn: F64 | None) -> tuple[F64, F64]:
+    def _errors(self, st: _State, pos: F64, dirn: F64 | None) -> tuple[F64, F64]:
         """Position error norm, m, and axis error, rad, ``(N,)``."""
         return task_residuals(st.p_w, st.n_w, pos, pos if dirn is None else dirn,
                               dirn is not None)
@@ -599,13 +544,14 @@ class TaskIK:
         nv = self.n_variables
         ny = self._ny
         yf = y.reshape(n, ny)
+        tie = self.options.vertical_tie_break
         vertical = self.secondary == "vertical" and free_direction
         if self.secondary == "travel-margin":
             r = (yf @ self._dl - self._travel_centre) / self._travel_half
             value = np.sum(r * r, axis=-1)
         elif vertical:
             d = st.n_w - DOWN_W
-            value = np.sum(d * d, axis=-1) + _VERTICAL_TIE_BREAK * np.sum(yf * yf, axis=-1)
+            value = np.sum(d * d, axis=-1) + tie * np.sum(yf * yf, axis=-1)
         else:
             value = np.sum(yf * yf, axis=-1)
         if not derivatives:
@@ -616,11 +562,10 @@ class TaskIK:
             grad[:, :ny] = 2.0 * (r / self._travel_half) @ self._dl.T
             hess[0, :ny, :ny] = 2.0 * (self._dl / self._travel_half**2) @ self._dl.T
         elif vertical:
-            eps = _VERTICAL_TIE_BREAK
             hess = np.zeros((n, nv, nv))
-            grad[:, :ny] = 2.0 * np.matmul(d[:, None, :], st.jn)[:, 0, :] + 2.0 * eps * yf
+            grad[:, :ny] = 2.0 * np.matmul(d[:, None, :], st.jn)[:, 0, :] + 2.0 * tie * yf
             hess[:, :ny, :ny] = 2.0 * np.matmul(np.swapaxes(st.jn, 1, 2), st.jn)
-            hess[:, :ny, :ny] += 2.0 * eps * np.eye(ny)
+            hess[:, :ny, :ny] += 2.0 * tie * np.eye(ny)
         else:
             hess = np.zeros((1, nv, nv))
             grad[:, :ny] = 2.0 * yf
@@ -630,181 +575,24 @@ class TaskIK:
     def _lagrangian_hessian(self, y: F64, nu_p: F64) -> F64:
         """Hessian ``(M, 2K, 2K)`` of ``h + nu_p . p_W`` wrt the bending vectors.
 
-        Forward differences (step 1e-7 rad) of the analytic gradient ``grad h + J_pW^T nu_p``:
-        the curvature of the position constraints that the Gauss–Newton model leaves out.
-        The platform coordinates enter linearly and add nothing.
+        Forward differences (:attr:`TaskIKOptions.curvature_step_rad`) of the analytic
+        gradient ``grad h + J_pW^T nu_p``: the curvature of the position constraints that
+        the Gauss–Newton model leaves out. The platform coordinates enter linearly and add
+        nothing.
         """
         m = y.shape[0]
         ny = self._ny
-        eps = 1e-7
+        eps = self.options.curvature_step_rad
         base = y.reshape(m, 1, ny)
         pts = np.concatenate([base, base + eps * np.eye(ny)], axis=1)
         pts = pts.reshape(m * (ny + 1), self._k, 2)
-        st = _State(*_hose_jacobian(self.model, pts, world=True))
+        st = _State(*_hose_jacobian(self.model, pts))
         _, grad, _ = self._objective(pts, st, True)
         nu = np.repeat(nu_p, ny + 1, axis=0)
         g = grad[:, :ny] + np.einsum("mi,mij->mj", nu, st.jp)
         g = g.reshape(m, ny + 1, ny)
         h = (g[:, 1:, :] - g[:, :1, :]) / eps
         return 0.5 * (h + np.swapaxes(h, 1, 2))
-
-    def _iterate(
-        self, pos: F64, dirn: F64 | None, y: F64, q: F64
-    ) -> tuple[F64, F64, NDArray[np.int64], NDArray[np.bool_]]:
-        n = pos.shape[0]
-        nv = self.n_variables
-        ny = self._ny
-        m = 3 if dirn is None else 5
-        redundant = nv > m
-        free_direction = dirn is None
-        y = y.copy()
-        q = q.copy()
-        st = self._evaluate(y, q)
-        alpha = np.ones(n)
-        iterations = np.zeros(n, dtype=np.int64)
-        converged = np.zeros(n, dtype=bool)
-        done = np.zeros(n, dtype=bool)
-        nu = np.zeros((n, m))  # multipliers of the linearised constraints
-        newton = np.ones(n, dtype=bool)  # may use the exact Lagrangian curvature
-        damp = np.zeros(n)  # Levenberg damping of the objective's model (trust region)
-        kicked = np.zeros(n, dtype=bool)
-        w = self._scale_m
-        task_scale = max(self.tol_m, w * self.tol_rad)
-        envelope = 1e-4 * w  # how far a step that improves the objective may leave the target
-        near = 1e-2 * w  # task error below which the exact curvature is used
-        for _ in range(self.max_iterations + 1):
-            idx = np.flatnonzero(~done)
-            if idx.size == 0:
-                break
-            full = idx.size == n  # no copies while every target is still iterating
-            if full:
-                sub = st
-                psub, dsub, ysub, qsub = pos, dirn, y, q
-            else:
-                sub = _State(st.p_w[idx], st.n_w[idx], st.jp[idx], st.jn[idx])
-                psub, dsub = pos[idx], None if dirn is None else dirn[idx]
-                ysub, qsub = y[idx], q[idx]
-            a_mat, e, pos_res, ang = self._system(sub, psub, dsub)
-            task_ok = (pos_res <= self.tol_m) & (ang <= self.tol_rad)
-            task_norm = np.sqrt(pos_res**2 + (w * ang) ** 2)
-            if redundant:
-                value, grad, hess = self._objective(ysub, sub, free_direction)
-                exact = np.zeros(idx.size, dtype=bool)
-                if free_direction:
-                    # Newton on the KKT conditions: add the position constraints' curvature
-                    exact = newton[idx] & (task_norm <= near) & (iterations[idx] > 0)
-                    if exact.any():
-                        hess = np.repeat(hess, idx.size, axis=0) if hess.shape[0] == 1 else hess
-                        hess[exact, :ny, :ny] = self._lagrangian_hessian(
-                            ysub[exact], nu[idx[exact], :3]
-                        )
-                scale = 1.0 + np.abs(hess).max(axis=(1, 2))
-                reg = (1e-12 + damp[idx]) * scale
-                # Newton/SQP step, multipliers, and the minimum-norm step onto the linearised
-                # constraints; the rest of the step moves along them and is capped apart
-                step, nu_new, feas = kkt_step(a_mat, e, grad, hess, reg, 1e-14)
-                along = step - feas
-            else:
-                step = normal_step(a_mat, e, 1e-12)
-            dy = step[:, :ny]
-            dq = step[:, ny:]
-            step_y = np.abs(dy).max(axis=1, initial=0.0)
-            step_q = np.abs(dq).max(axis=1, initial=0.0)
-            if redundant:
-                # stationary: the step the objective still asks for is below tolerance
-                now = task_ok & (step_y <= self.tol_rad) & (step_q <= self.tol_m)
-            else:
-                now = task_ok
-            # no step at a residual: a least-squares point, or a symmetric singular start (a
-            # straight hose under a fixed base, asked to raise the nozzle). Kick it once.
-            stuck = ~task_ok & (step_y <= 1e-6 * self.tol_rad) & (step_q <= 1e-6 * self.tol_m)
-            kick = stuck & ~kicked[idx]
-            if kick.any():
-                kicked[idx[kick]] = True
-                step[kick] = 0.0
-                step[kick, 0:ny:2] = _KICK_RAD
-                if redundant:
-                    feas[kick] = step[kick]
-                    along[kick] = 0.0
-                alpha[idx[kick]] = 1.0
-                stuck &= ~kick
-            converged[idx[now]] = True
-            stop = now | stuck | (iterations[idx] >= self.max_iterations)
-            done[idx[stop]] = True
-            keep = ~stop
-            if not keep.any():
-                continue
-            kick = kick[keep]
-            if not keep.all():
-                full = False
-                idx = idx[keep]
-                psub = psub[keep]
-                dsub = None if dsub is None else dsub[keep]
-                ysub, qsub = ysub[keep], qsub[keep]
-            if redundant:
-                parts = (feas[keep], along[keep])
-            else:
-                parts = (step[keep],)
-            move = np.zeros((idx.size, nv))
-            for part in parts:
-                # cap the change of any section's bending vector
-                sec = np.sqrt(np.sum(part[:, :ny].reshape(-1, self._k, 2) ** 2, axis=-1))
-                cap = np.minimum(1.0, _MAX_STEP_RAD / np.maximum(sec.max(axis=1), 1e-300))
-                move += cap[:, None] * part
-            move *= alpha[idx][:, None]
-            y_try = ysub + move[:, :ny].reshape(-1, self._k, 2)
-            q_try = qsub + move[:, ny:]
-            st_try = self._evaluate(y_try, q_try)
-            pos_t, ang_t = self._residuals(st_try, psub, dsub)
-            norm_t = np.sqrt(pos_t**2 + (w * ang_t) ** 2)
-            norm_c = task_norm[keep]
-            if redundant:
-                val_t, _, _ = self._objective(y_try, st_try, free_direction, False)
-                val_c = value[keep]
-                accept = (
-                    (norm_t < (1.0 - 1e-4) * norm_c)
-                    | (
-                        (val_t <= val_c + 1e-15 * (1.0 + np.abs(val_c)))
-                        & (norm_t <= np.maximum(norm_c, envelope))
-                    )
-                    | ((norm_t <= task_scale) & (norm_c <= task_scale))
-                    | kick
-                )
-                nu[idx] = nu_new[keep]
-                # after a rejected exact-curvature step, take one Gauss–Newton step
-                newton[idx] = accept | ~exact[keep]
-                # a rejected step first shrinks the objective's trust region, then the step
-                good = idx[accept]
-                damp[good] = np.where(damp[good] > 1e-6, 0.1 * damp[good], 0.0)
-                bad = idx[~accept]
-                grow = damp[bad] < 1e6
-                damp[bad[grow]] = np.maximum(10.0 * damp[bad[grow]], 1e-2)
-                shrink = ~accept
-                shrink[~accept] = ~grow
-            else:
-                accept = (norm_t < norm_c) | kick
-                shrink = ~accept
-                # a least-squares (or singular) stationary point: no measurable progress
-                flat = (norm_t < norm_c) & (norm_c - norm_t <= 1e-9 * norm_c) & (
-                    norm_t > task_scale
-                )
-                done[idx[flat & ~kick]] = True
-            iterations[idx] += 1
-            good = idx[accept]
-            if full and accept.all():
-                y, q, st = y_try, q_try, st_try
-            else:
-                y[good] = y_try[accept]
-                q[good] = q_try[accept]
-                st.p_w[good] = st_try.p_w[accept]
-                st.n_w[good] = st_try.n_w[accept]
-                st.jp[good] = st_try.jp[accept]
-                st.jn[good] = st_try.jn[accept]
-            alpha[good] = np.minimum(1.0, 2.0 * alpha[good])
-            bad = idx[shrink]
-            alpha[bad] *= 0.25
-            done[bad[alpha[bad] < 1e-9]] = True
-        return y, q, iterations, converged
 
     # -- results and limits ----------------------------------------------------------------
     def _finish(
@@ -816,19 +604,20 @@ class TaskIK:
         q: F64,
         iterations: NDArray[np.int64],
         converged: NDArray[np.bool_],
+        raise_on_unreachable: bool,
     ) -> IKResult:
         n = pos.shape[0]
         shape = shape_from_bending(y)
-        p_w, n_w = _hose_pose(self.model, y, world=True)
+        p_w, n_w = _hose_pose(self.model, y)
         plat = self._offset + q @ self._selection.T
         p_w = p_w + plat
-        pos_res = np.linalg.norm(p_w - pos, axis=-1)
+        pos_err = np.linalg.norm(p_w - pos, axis=-1)
         if dirn is None:
             ang = np.zeros(n)
         else:
             cross = np.cross(n_w, dirn)
             ang = np.arctan2(np.linalg.norm(cross, axis=-1), np.sum(n_w * dirn, axis=-1))
-        reached = (pos_res <= self.tol_m) & (ang <= self.tol_rad)
+        reached = (pos_err <= self.tol_m) & (ang <= self.tol_rad)
         lengths = self.model.tendon_lengths(shape)
         travel = lengths - self._straight
         drive = self.model.robot.drive
@@ -842,20 +631,21 @@ class TaskIK:
             axes=axes.reshape(batch + axes.shape[-1:]),
             tendon_lengths_m=lengths.reshape(batch + lengths.shape[-1:]),
             position_w=p_w.reshape(batch + (3,)),
-            direction_w=n_w.reshape(batch + (3,)),
+            axis_w=n_w.reshape(batch + (3,)),
             converged=(converged & reached).reshape(batch),
             iterations=iterations.reshape(batch),
-            position_residual_m=pos_res.reshape(batch),
-            direction_residual_rad=ang.reshape(batch),
+            position_error_m=pos_err.reshape(batch),
+            axis_error_rad=ang.reshape(batch),
             within_limits=within.reshape(batch),
+            reachable=(reached & within).reshape(batch),
         )
-        if reached.all() and within.all():
+        if (reached.all() and within.all()) or not raise_on_unreachable:
             return result
         if not reached.all():
             i = int(np.flatnonzero(~reached)[0])
             reason = (
-                f"closest reachable pose is {pos_res[i]:.6g} m and {ang[i]:.6g} rad away "
-                f"(position_w {_fmt(p_w[i])} m, direction_w {_fmt(n_w[i])}) after "
+                f"closest reachable pose is {pos_err[i]:.6g} m and {ang[i]:.6g} rad away "
+                f"(position_w {_fmt(p_w[i])} m, axis_w {_fmt(n_w[i])}) after "
                 f"{iterations[i]} iterations; tolerance tol_m={self.tol_m:g} m, "
                 f"tol_rad={self.tol_rad:g} rad"
             )
@@ -878,16 +668,236 @@ class TaskIK:
         index = tuple(int(j) for j in np.unravel_index(i, batch)) if batch else ()
         where = f" at batch index {index}" if batch else ""
         target = f"position_w {_fmt(pos[i])} m" + (
-            "" if dirn is None else f", direction_w {_fmt(dirn[i])}"
+            "" if dirn is None else f", axis_w {_fmt(dirn[i])}"
         )
         raise WorkspaceError(
             f"nozzle target {target}{where} is unreachable with the {self.mount.kind!r} mount "
             f"and the {self.model.name!r} model: {reason}",
             target_position_w=pos[i].copy(),
-            target_direction_w=None if dirn is None else dirn[i].copy(),
+            target_axis_w=None if dirn is None else dirn[i].copy(),
             index=index,
             closest_position_w=p_w[i].copy(),
-            closest_direction_w=n_w[i].copy(),
+            closest_axis_w=n_w[i].copy(),
             reason=reason,
             result=result,
         )
+
+
+class _Iteration:
+    """The damped Newton / SQP iteration of :meth:`TaskIK.solve` over a flat batch.
+
+    Every target iterates at once with its own step length and damping; finished targets
+    drop out. Levenberg–Marquardt where the mount has no more unknowns than constraints;
+    otherwise an SQP step split into its minimum-norm part onto the linearised constraints
+    and the rest (each capped), with a trust-region damping of the objective's part and,
+    for position-only targets near a solution, the exact Lagrangian curvature
+    (``docs/planning.md``, "How it solves"). Constants: :class:`TaskIKOptions`.
+    """
+
+    def __init__(self, ik: TaskIK, pos: F64, dirn: F64 | None, y: F64, q: F64) -> None:
+        n = pos.shape[0]
+        self.ik = ik
+        self.opt = ik.options
+        self.pos, self.dirn = pos, dirn
+        self.n = n
+        self.redundant = ik.n_variables > (3 if dirn is None else 5)
+        self.free_direction = dirn is None
+        self.y = y.copy()
+        self.q = q.copy()
+        self.st = ik._evaluate(self.y, self.q)
+        self.alpha = np.ones(n)  # step length
+        self.iterations = np.zeros(n, dtype=np.int64)
+        self.converged = np.zeros(n, dtype=bool)
+        self.done = np.zeros(n, dtype=bool)
+        self.nu = np.zeros((n, 3 if dirn is None else 5))  # linearised constraints' multipliers
+        self.newton = np.ones(n, dtype=bool)  # may use the exact Lagrangian curvature
+        self.damp = np.zeros(n)  # Levenberg damping of the objective's model (trust region)
+        self.kicked = np.zeros(n, dtype=bool)
+        w = ik._scale_m
+        self.task_scale = max(ik.tol_m, w * ik.tol_rad)
+        self.envelope = self.opt.envelope_fraction * w
+        self.near = self.opt.newton_fraction * w
+
+    def run(self) -> tuple[F64, F64, NDArray[np.int64], NDArray[np.bool_]]:
+        """Iterate until every target is done; the bending vectors, mount coordinates,
+        iterations and convergence flags per target."""
+        for _ in range(self.ik.max_iterations + 1):
+            idx = np.flatnonzero(~self.done)
+            if idx.size == 0:
+                break
+            self._iteration(idx)
+        return self.y, self.q, self.iterations, self.converged
+
+    def _sqp_step(
+        self, idx: NDArray[np.int64], ysub: F64, sub: _State, a_mat: F64, e: F64,
+        task_norm: F64,
+    ) -> tuple[F64, F64, F64, F64, NDArray[np.bool_], F64]:
+        """The redundant step: full step, its part onto the constraints and along them, the
+        objective value, where the exact curvature was used, the new multipliers."""
+        ik, opt = self.ik, self.opt
+        value, grad, hess = ik._objective(ysub, sub, self.free_direction)
+        exact = np.zeros(idx.size, dtype=bool)
+        if self.free_direction:
+            # Newton on the KKT conditions: add the position constraints' curvature
+            exact = self.newton[idx] & (task_norm <= self.near) & (self.iterations[idx] > 0)
+            if exact.any():
+                hess = np.repeat(hess, idx.size, axis=0) if hess.shape[0] == 1 else hess
+                hess[exact, : ik._ny, : ik._ny] = ik._lagrangian_hessian(
+                    ysub[exact], self.nu[idx[exact], :3]
+                )
+        scale = 1.0 + np.abs(hess).max(axis=(1, 2))
+        reg = (opt.kkt_damping + self.damp[idx]) * scale
+        # Newton/SQP step, multipliers, and the minimum-norm step onto the linearised
+        # constraints; the rest of the step moves along them and is capped apart
+        step, nu_new, feas = kkt_step(a_mat, e, grad, hess, reg, opt.kkt_regularisation)
+        return step, feas, step - feas, value, exact, nu_new
+
+    def _iteration(self, idx: NDArray[np.int64]) -> None:
+        ik, opt = self.ik, self.opt
+        ny = ik._ny
+        full = idx.size == self.n  # no copies while every target is still iterating
+        if full:
+            sub = self.st
+            psub, dsub, ysub, qsub = self.pos, self.dirn, self.y, self.q
+        else:
+            st = self.st
+            sub = _State(st.p_w[idx], st.n_w[idx], st.jp[idx], st.jn[idx])
+            psub, dsub = self.pos[idx], None if self.dirn is None else self.dirn[idx]
+            ysub, qsub = self.y[idx], self.q[idx]
+        a_mat, e, pos_err, ang = ik._system(sub, psub, dsub)
+        task_ok = (pos_err <= ik.tol_m) & (ang <= ik.tol_rad)
+        task_norm = np.sqrt(pos_err**2 + (ik._scale_m * ang) ** 2)
+        if self.redundant:
+            step, feas, along, value, exact, nu_new = self._sqp_step(
+                idx, ysub, sub, a_mat, e, task_norm
+            )
+        else:
+            step = normal_step(a_mat, e, opt.lm_damping)
+        step_y = np.abs(step[:, :ny]).max(axis=1, initial=0.0)
+        step_q = np.abs(step[:, ny:]).max(axis=1, initial=0.0)
+        if self.redundant:
+            # stationary: the step the objective still asks for is below tolerance
+            now = task_ok & (step_y <= ik.tol_rad) & (step_q <= ik.tol_m)
+        else:
+            now = task_ok
+        # no step at a residual: a least-squares point, or a symmetric singular start (a
+        # straight hose under a fixed base, asked to raise the nozzle). Kick it once.
+        stall = opt.stall_fraction
+        stuck = ~task_ok & (step_y <= stall * ik.tol_rad) & (step_q <= stall * ik.tol_m)
+        kick = stuck & ~self.kicked[idx]
+        if kick.any():
+            self.kicked[idx[kick]] = True
+            step[kick] = 0.0
+            step[kick, 0:ny:2] = opt.kick_rad
+            if self.redundant:
+                feas[kick] = step[kick]
+                along[kick] = 0.0
+            self.alpha[idx[kick]] = 1.0
+            stuck &= ~kick
+        self.converged[idx[now]] = True
+        stop = now | stuck | (self.iterations[idx] >= ik.max_iterations)
+        self.done[idx[stop]] = True
+        keep = ~stop
+        if not keep.any():
+            return
+        kick = kick[keep]
+        if not keep.all():
+            full = False
+            idx = idx[keep]
+            psub = psub[keep]
+            dsub = None if dsub is None else dsub[keep]
+            ysub, qsub = ysub[keep], qsub[keep]
+        parts = (feas[keep], along[keep]) if self.redundant else (step[keep],)
+        move = np.zeros((idx.size, ik.n_variables))
+        for part in parts:
+            # cap the change of any section's bending vector
+            sec = np.sqrt(np.sum(part[:, :ny].reshape(-1, ik._k, 2) ** 2, axis=-1))
+            cap = np.minimum(1.0, opt.max_step_rad / np.maximum(sec.max(axis=1), 1e-300))
+            move += cap[:, None] * part
+        move *= self.alpha[idx][:, None]
+        y_try = ysub + move[:, :ny].reshape(-1, ik._k, 2)
+        q_try = qsub + move[:, ny:]
+        st_try = ik._evaluate(y_try, q_try)
+        pos_t, ang_t = ik._errors(st_try, psub, dsub)
+        norm_t = np.sqrt(pos_t**2 + (ik._scale_m * ang_t) ** 2)
+        norm_c = task_norm[keep]
+        if self.redundant:
+            val_t, _, _ = ik._objective(y_try, st_try, self.free_direction, False)
+            accept, shrink = self._judge_redundant(
+                idx, norm_t, norm_c, val_t, value[keep], kick, exact[keep]
+            )
+            self.nu[idx] = nu_new[keep]
+        else:
+            accept = (norm_t < norm_c) | kick
+            shrink = ~accept
+            # a least-squares (or singular) stationary point: no measurable progress
+            flat = (norm_t < norm_c) & (norm_c - norm_t <= opt.flat_fraction * norm_c) & (
+                norm_t > self.task_scale
+            )
+            self.done[idx[flat & ~kick]] = True
+        self.iterations[idx] += 1
+        self._adopt(idx, full, accept, shrink, y_try, q_try, st_try)
+
+    def _judge_redundant(
+        self,
+        idx: NDArray[np.int64],
+        norm_t: F64,
+        norm_c: F64,
+        val_t: F64,
+        val_c: F64,
+        kick: NDArray[np.bool_],
+        exact: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Accept a redundant step if it cuts the task error, or improves the objective
+        without leaving the target's envelope (a filter); update the trust region. Returns
+        the accepted steps and those whose step length shrinks."""
+        opt = self.opt
+        accept = (
+            (norm_t < (1.0 - opt.sufficient_decrease) * norm_c)
+            | (
+                (val_t <= val_c + opt.objective_rounding * (1.0 + np.abs(val_c)))
+                & (norm_t <= np.maximum(norm_c, self.envelope))
+            )
+            | ((norm_t <= self.task_scale) & (norm_c <= self.task_scale))
+            | kick
+        )
+        # after a rejected exact-curvature step, take one Gauss–Newton step
+        self.newton[idx] = accept | ~exact
+        # a rejected step first shrinks the objective's trust region, then the step
+        damp = self.damp
+        good = idx[accept]
+        damp[good] = np.where(damp[good] > opt.trust_floor, opt.trust_shrink * damp[good], 0.0)
+        bad = idx[~accept]
+        grow = damp[bad] < opt.trust_max
+        damp[bad[grow]] = np.maximum(opt.trust_grow * damp[bad[grow]], opt.trust_start)
+        shrink = ~accept
+        shrink[~accept] = ~grow
+        return accept, shrink
+
+    def _adopt(
+        self,
+        idx: NDArray[np.int64],
+        full: bool,
+        accept: NDArray[np.bool_],
+        shrink: NDArray[np.bool_],
+        y_try: F64,
+        q_try: F64,
+        st_try: _State,
+    ) -> None:
+        """Take the accepted trial points; grow or shrink the step lengths."""
+        opt = self.opt
+        good = idx[accept]
+        if full and accept.all():
+            self.y, self.q, self.st = y_try, q_try, st_try
+        else:
+            st = self.st
+            self.y[good] = y_try[accept]
+            self.q[good] = q_try[accept]
+            st.p_w[good] = st_try.p_w[accept]
+            st.n_w[good] = st_try.n_w[accept]
+            st.jp[good] = st_try.jp[accept]
+            st.jn[good] = st_try.jn[accept]
+        self.alpha[good] = np.minimum(1.0, opt.step_grow * self.alpha[good])
+        bad = idx[shrink]
+        self.alpha[bad] *= opt.step_shrink
+        self.done[bad[self.alpha[bad] < opt.min_step_fraction]] = True

@@ -35,13 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hoseprint.models import KinematicModel, model
-from hoseprint.plan.ik import (
-    IKResult,
-    TaskIK,
-    WorkspaceError,
-    bending_from_shape,
-    shape_from_bending,
-)
+from hoseprint.models.jacobian import bending_from_shape, shape_from_bending
+from hoseprint.plan.ik import IKResult, TaskIK, WorkspaceError
 from hoseprint.plan.job import Job, JobError, load_job
 from hoseprint.plan.layers import LayerReport, layer_reports, stack_contour, stack_shape_sweep
 from hoseprint.plan.paths import (
@@ -555,10 +550,10 @@ def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None) -> IKResult:
             raise WorkspaceError(
                 str(exc).replace(f"batch index {exc.index}", f"waypoint {index[0]}"),
                 target_position_w=exc.target_position_w,
-                target_direction_w=exc.target_direction_w,
+                target_axis_w=exc.target_axis_w,
                 index=index,
                 closest_position_w=exc.closest_position_w,
-                closest_direction_w=exc.closest_direction_w,
+                closest_axis_w=exc.closest_axis_w,
                 reason=exc.reason,
                 result=exc.result,
             ) from None
@@ -605,8 +600,8 @@ def _solve_task(
     except WorkspaceError as exc:
         _raise_with_layer(exc, tp, job)
     shapes, plats = res.shape, res.platform_m
-    pos_res = [float(res.position_residual_m.max())]
-    dir_res = [float(res.direction_residual_rad.max())]
+    pos_res = [float(res.position_error_m.max())]
+    dir_res = [float(res.axis_error_rad.max())]
     tol = job.ik.max_deviation_m
     deviation = 0.0
     for round_ in range(_MAX_REFINE + 1):  # the last pass only measures the final deviation
@@ -630,8 +625,8 @@ def _solve_task(
         s[~is_new], q[~is_new] = shapes, plats
         s[is_new], q[is_new] = new.shape, new.platform_m
         shapes, plats = s, q
-        pos_res.append(float(new.position_residual_m.max()))
-        dir_res.append(float(new.direction_residual_rad.max()))
+        pos_res.append(float(new.position_error_m.max()))
+        dir_res.append(float(new.axis_error_rad.max()))
     info = {
         "max_position_residual_m": max(pos_res),
         "max_direction_residual_rad": max(dir_res),
@@ -655,10 +650,10 @@ def _raise_with_layer(
     raise WorkspaceError(
         f"{job.source}: {where}: {exc}",
         target_position_w=exc.target_position_w,
-        target_direction_w=exc.target_direction_w,
+        target_axis_w=exc.target_axis_w,
         index=(i,),
         closest_position_w=exc.closest_position_w,
-        closest_direction_w=exc.closest_direction_w,
+        closest_axis_w=exc.closest_axis_w,
         reason=exc.reason,
         result=exc.result,
     ) from None
@@ -691,17 +686,17 @@ def _check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath) -
     n = shapes.shape[0]
     result = IKResult(
         shape=shapes, platform_m=plats, axes=job.mount.axes(plats), tendon_lengths_m=lengths,
-        position_w=pos, direction_w=dirn, converged=np.ones(n, dtype=bool),
-        iterations=np.zeros(n, dtype=np.int64), position_residual_m=np.zeros(n),
-        direction_residual_rad=np.zeros(n), within_limits=within,
+        position_w=pos, axis_w=dirn, converged=np.ones(n, dtype=bool),
+        iterations=np.zeros(n, dtype=np.int64), position_error_m=np.zeros(n),
+        axis_error_rad=np.zeros(n), within_limits=within, reachable=within,
     )
     seg = min(max(i - 1, 0), tp.layer.size - 1)
     raise WorkspaceError(
         f"{job.source}: layer {int(tp.layer[seg])}, waypoint {i}: shape "
         f"{np.round(shapes[i], 6).tolist()} rad under platform {np.round(plats[i], 6).tolist()} m "
         f"is outside the workspace: {reason}",
-        target_position_w=pos[i], target_direction_w=None, index=(i,),
-        closest_position_w=pos[i], closest_direction_w=dirn[i], reason=reason, result=result,
+        target_position_w=pos[i], target_axis_w=None, index=(i,),
+        closest_position_w=pos[i], closest_axis_w=dirn[i], reason=reason, result=result,
     )
 
 

@@ -1,4 +1,4 @@
-"""The result of a twin solve, and the errors a solve can raise."""
+"""The result of a twin solve, and the errors a solve can raise (``docs/twin.md``)."""
 
 from __future__ import annotations
 
@@ -8,16 +8,17 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hoseprint._types import F64
+from hoseprint.errors import UnreachableError
 from hoseprint.twin.rod import STATUS_CONVERGED, STATUS_LINE_SEARCH, STATUS_MAX_ITERATIONS
 
 __all__ = [
     "TendonThroughHoseError",
     "TwinConvergenceError",
     "TwinResult",
-    "UnreachableError",
+    "TwinUnreachableError",
+    "stack_results",
 ]
-
-F64 = NDArray[np.float64]
 
 _STATUS_TEXT = {
     STATUS_CONVERGED: "converged",
@@ -37,7 +38,8 @@ class TwinResult:
 
     Every array carries the batch axes of the commanded input first (none for a single
     solve; then the scalars below are 0-d arrays, usable as ``bool``/``float``/``int``).
-    Positions, directions, forces and moments are in the base frame B (DESIGN.md §2).
+    Positions, directions, forces and moments are in the base frame B
+    (``docs/conventions.md``).
 
     Attributes
     ----------
@@ -56,7 +58,7 @@ class TwinResult:
     tendon_path_m
         Length of each tendon's path of straight chords, from its drive-exit bearing at
         ``s = 0`` to its last collar, m, ``(..., n_tendons)``.
-    tendon_free_m
+    tendon_lengths_m
         Commanded (unstretched) tendon lengths, m, ``(..., n_tendons)``; ``None`` for a
         tension-controlled solve.
     curvature_per_m
@@ -94,6 +96,10 @@ class TwinResult:
         Gravity used, m/s², in B, ``(3,)``.
     section_end_index
         Node index of each section's end, ``(n_sections,)``.
+    reachable
+        ``(...)`` bool: the state is inside the twin's validity domain (no taut tendon
+        crossing the backbone, no bend tighter than the rated radius). False only in a
+        result returned with ``raise_on_unreachable=False``.
     """
 
     points_m: F64
@@ -102,7 +108,7 @@ class TwinResult:
     tip_pose: F64
     tensions_n: F64
     tendon_path_m: F64
-    tendon_free_m: F64 | None
+    tendon_lengths_m: F64 | None
     curvature_per_m: F64
     axial_strain: F64
     element_s_m: F64
@@ -116,6 +122,7 @@ class TwinResult:
     mode: Literal["tension", "length"]
     gravity_mps2: F64
     section_end_index: tuple[int, ...]
+    reachable: NDArray[np.bool_]
     _factor: F64 | None = field(default=None, repr=False)
 
     @property
@@ -124,9 +131,14 @@ class TwinResult:
         return self.points_m.shape[:-2]
 
     @property
-    def tip_position_m(self) -> F64:
+    def position_b(self) -> F64:
         """Nozzle position in B, m, ``(..., 3)``."""
         return self.tip_pose[..., :3, 3]
+
+    @property
+    def axis_b(self) -> F64:
+        """Nozzle axis (tip frame ``z``) in B, unit, ``(..., 3)``."""
+        return self.tip_pose[..., :3, 2]
 
     @property
     def bending_curvature_per_m(self) -> F64:
@@ -135,7 +147,8 @@ class TwinResult:
 
     @property
     def shape(self) -> F64:
-        """Section bending angles in the DESIGN.md §2 sense, ``(..., n_sections, 2)``.
+        """Section bending angles ``(theta, phi)`` (``docs/conventions.md``),
+        ``(..., n_sections, 2)``.
 
         ``theta`` is the angle between the tangents at a section's two ends and ``phi`` the
         azimuth of the end tangent about the section's base ``z``, measured from the base
@@ -209,7 +222,7 @@ class TwinConvergenceError(RuntimeError):
         self.result = result
 
 
-class UnreachableError(ValueError):
+class TwinUnreachableError(UnreachableError):
     """The command asks for a state outside the twin's validity domain.
 
     Attributes
@@ -223,14 +236,14 @@ class UnreachableError(ValueError):
         self.result = result
 
 
-class TendonThroughHoseError(UnreachableError):
+class TendonThroughHoseError(TwinUnreachableError):
     """A commanded tendon length below the tendon's chord lower bound.
 
     No admissible bend of the hose makes the chord path that short: the tendon would have
     to pass through the hose. ``tendon`` is 1-based (paper numbering); ``result`` is the
     closest reachable equilibrium: the one at the largest fraction of the way from the
     straight-hose lengths to the commanded ones (``None`` if not even the straight-hose
-    lengths are accepted), with ``tendon_free_m`` the lengths it was solved at.
+    lengths are accepted), with ``tendon_lengths_m`` the lengths it was solved at.
     """
 
     def __init__(
@@ -245,3 +258,31 @@ class TendonThroughHoseError(UnreachableError):
         self.tendon = tendon
         self.length_m = length_m
         self.bound_m = bound_m
+
+
+_SHARED = ("s_m", "element_s_m", "mode", "gravity_mps2", "section_end_index")
+
+
+def stack_results(results: list[TwinResult], batch: tuple[int, ...]) -> TwinResult:
+    """One batched :class:`TwinResult` from single-solve results of one twin (in order).
+
+    The per-sample arrays are stacked to ``batch`` (whose size is ``len(results)``); the
+    mesh, mode and gravity are the first result's; ``status`` is the first failing
+    sample's; the Hessian factor is the last sample's (a warm start continues from it).
+    """
+    first, last = results[0], results[-1]
+    values: dict[str, object] = {}
+    for name in TwinResult.__dataclass_fields__:
+        if name in _SHARED:
+            values[name] = getattr(first, name)
+        elif name == "status":
+            failed = [r.status for r in results if not bool(r.converged)]
+            values[name] = failed[0] if failed else first.status
+        elif name == "_factor":
+            values[name] = last._factor
+        elif name == "tendon_lengths_m" and first.tendon_lengths_m is None:
+            values[name] = None
+        else:
+            parts = [np.asarray(getattr(r, name)) for r in results]
+            values[name] = np.stack(parts).reshape(batch + parts[0].shape)
+    return TwinResult(**values)  # type: ignore[arg-type]

@@ -7,7 +7,7 @@ validation; :mod:`hoseprint.twin.rod` holds the compiled kernels.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,19 +16,19 @@ from hoseprint._checks import integer as _integer
 from hoseprint._checks import nonnegative as _nonnegative
 from hoseprint._checks import number as _number
 from hoseprint._checks import positive as _positive
+from hoseprint._types import F64
 from hoseprint.robot import Robot
 from hoseprint.twin import rod
 from hoseprint.twin.result import (
     TendonThroughHoseError,
     TwinConvergenceError,
     TwinResult,
-    UnreachableError,
+    TwinUnreachableError,
     status_text,
 )
 
 __all__ = ["FILL_DIAMETER_M", "Twin"]
 
-F64 = NDArray[np.float64]
 
 FILL_DIAMETER_M = 0.0508
 """Inner diameter of the paper's hose (2"), m: the mortar column's diameter."""
@@ -112,7 +112,7 @@ class Twin:
     >>> from hoseprint import Robot, Twin
     >>> twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
     >>> hanging = twin.solve(lengths_m=Robot.prototype().straight_tendon_lengths_m)
-    >>> bool(hanging.converged), np.round(hanging.tip_position_m, 6)
+    >>> bool(hanging.converged), np.round(hanging.position_b, 6)
     (True, array([0. , 0. , 1.4]))
     """
 
@@ -378,7 +378,7 @@ class Twin:
         reuse_ratio: float = 0.25,
         fd_step_per_m: float = 1e-6,
         raise_on_failure: bool = True,
-        check_limits: bool = True,
+        raise_on_unreachable: bool = True,
         closest: bool = True,
     ) -> TwinResult:
         """Static equilibrium under gravity for tendon tensions or commanded lengths.
@@ -409,10 +409,13 @@ class Twin:
         raise_on_failure
             Raise :class:`TwinConvergenceError` (carrying the flagged result) when a solve
             does not converge; with False, return it with ``converged`` False.
-        check_limits
-            Check the validity domain: raise :class:`UnreachableError` when a taut tendon
-            would cross the backbone, or the hose bends tighter than its rated
-            ``min_bend_radius_m``.
+        raise_on_unreachable
+            Raise :class:`TwinUnreachableError` when the state leaves the validity domain (a
+            taut tendon would cross the backbone, or the hose bends tighter than its rated
+            ``min_bend_radius_m``); with False, return the state with
+            :attr:`TwinResult.reachable` False there. A commanded length at or below the
+            chord lower bound raises :class:`TendonThroughHoseError` either way (there is no
+            state to return).
         closest
             On a refused command, search for the closest reachable equilibrium (up to 13
             extra solves) and attach it to the error; False refuses at once with
@@ -430,7 +433,7 @@ class Twin:
             Bad arguments (shape, NaN, negative tensions), naming the value.
         TendonThroughHoseError
             A commanded length at or below the tendon's chord lower bound.
-        UnreachableError
+        TwinUnreachableError
             The state leaves the validity domain. Both errors carry the closest
             reachable equilibrium: the one at the largest fraction of the way from the
             neutral command (zero tensions, or the straight-hose lengths) to this one.
@@ -455,12 +458,13 @@ class Twin:
                 self._raise_too_short(free, short, opts, closest)
         q0, factor = self._start(warm_start)
         result = self._run(mode, tension, free, q0, factor, opts)
-        if check_limits:
-            violation = self._violation(result)
-            if violation is not None:
+        outside, violation = self._domain(result)
+        if violation is not None:
+            if raise_on_unreachable:
                 self._raise_unreachable(
                     result, *violation, mode, tension, free, opts, closest
                 )
+            result = replace(result, reachable=~outside)
         if raise_on_failure and not result.converged.all():
             failed = np.argwhere(~result.converged)[0] if result.batch_shape else ()
             idx = tuple(int(i) for i in failed)
@@ -547,7 +551,7 @@ class Twin:
             tip_pose=tip.reshape(*batch, 4, 4),
             tensions_n=ten.reshape(*batch, n_t),
             tendon_path_m=pth.reshape(*batch, n_t),
-            tendon_free_m=None if mode == rod.MODE_TENSION else free.copy(),
+            tendon_lengths_m=None if mode == rod.MODE_TENSION else free.copy(),
             curvature_per_m=q_out[..., :3].reshape(*e_shape, 3),
             axial_strain=(
                 q_out[..., 3].reshape(e_shape) if nd == 4 else np.zeros(e_shape)
@@ -563,13 +567,21 @@ class Twin:
             mode="tension" if mode == rod.MODE_TENSION else "length",
             gravity_mps2=self.gravity_mps2.copy(),
             section_end_index=self.section_end_index,
+            reachable=np.ones(batch, dtype=bool),
             _factor=factor if have_factor else None,
         )
 
     # -- the validity domain ------------------------------------------------------------
     def _violation(self, result: TwinResult) -> tuple[tuple[int, ...], str] | None:
         """The first place (batch index, words) where the state leaves the validity
-        domain, or None.
+        domain, or None."""
+        return self._domain(result)[1]
+
+    def _domain(
+        self, result: TwinResult
+    ) -> tuple[NDArray[np.bool_], tuple[tuple[int, ...], str] | None]:
+        """Where the state leaves the validity domain: per sample ``(...)``, and the first
+        place (batch index, words), or None.
 
         A taut tendon ``i`` in an element bent with curvature ``kappa_i`` toward its azimuth
         has its bearings at radius ``1/kappa_i - d`` from the centre of curvature: at
@@ -584,26 +596,29 @@ class Twin:
         taut = result.tensions_n[..., None, :] > 0.0
         d = self.robot.offsets_m[self.element_section]  # (N,)
         cross = (toward * d[:, None] >= 1.0 - 1e-6) & runs & taut
+        outside = cross.any(axis=(-2, -1))
+        over = None
+        if self.rated_bend_radius_m is not None:
+            bend = np.hypot(k[..., 0], k[..., 1])
+            over = bend * self.rated_bend_radius_m >= 1.0 - 1e-6
+            outside = outside | over.any(axis=-1)
         if cross.any():
             *where, e, i = (int(j) for j in np.argwhere(cross)[0])
             sec = int(self.element_section[e])
-            return tuple(where), (
+            return outside, (tuple(where), (
                 f"bends section {sec + 1} at s = {result.element_s_m[e]:.4g} m to radius "
                 f"{1.0 / toward[(*where, e, i)]:.4g} m toward taut tendon {i + 1}, at or "
                 f"below its offset d = {d[e]:.4g} m: the collar arm reaches the centre of "
                 "curvature and the tendon would cross the backbone, i.e. pass through the hose"
-            )
-        if self.rated_bend_radius_m is not None:
-            bend = np.hypot(k[..., 0], k[..., 1])
-            over = bend * self.rated_bend_radius_m >= 1.0 - 1e-6
-            if over.any():
-                *where, e = (int(j) for j in np.argwhere(over)[0])
-                return tuple(where), (
-                    f"bends section {int(self.element_section[e]) + 1} at s = "
-                    f"{result.element_s_m[e]:.4g} m to radius {1.0 / bend[(*where, e)]:.4g} m, "
-                    f"tighter than min_bend_radius_m = {self.rated_bend_radius_m:.4g} m"
-                )
-        return None
+            ))
+        if over is not None and over.any():
+            *where, e = (int(j) for j in np.argwhere(over)[0])
+            return outside, (tuple(where), (
+                f"bends section {int(self.element_section[e]) + 1} at s = "
+                f"{result.element_s_m[e]:.4g} m to radius {1.0 / bend[(*where, e)]:.4g} m, "
+                f"tighter than min_bend_radius_m = {self.rated_bend_radius_m:.4g} m"
+            ))
+        return outside, None
 
     def _closest(
         self, mode: int, command: F64, opts: _Options, steps: int = 12
@@ -647,14 +662,14 @@ class Twin:
     ) -> None:
         state = "equilibrium" if bool(result.converged[where]) else "last iterate"
         if not search:
-            raise UnreachableError(
+            raise TwinUnreachableError(
                 f"the command is out of reach{_where(where)}: the {state} {words} "
                 "(closest equilibrium not searched: closest=False)",
                 None,
             )
         command = tension[where] if mode == rod.MODE_TENSION else free[where]
         closest, frac = self._closest(mode, command, opts)
-        raise UnreachableError(
+        raise TwinUnreachableError(
             f"the command is out of reach{_where(where)}: the {state} {words}. The closest "
             f"reachable equilibrium, {100.0 * frac:.3g} % of the way from the neutral command "
             "(zero tensions or the straight-hose lengths) to this one, is the error's result",

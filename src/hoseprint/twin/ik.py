@@ -1,156 +1,180 @@
 """Mechanics-based inverse kinematics: tendon lengths that point the *twin's* nozzle.
 
-The kinematic models answer "which tendon lengths give this shape" for an idealised hose.
-Under gravity, with stretching tendons and chords between collars, the hose that the
-mechanics twin (:class:`hoseprint.Twin`) computes bends differently. :class:`TwinIK` finds
-commanded lengths whose *twin equilibrium* has the nozzle axis (and, where reachable, the
-nozzle position) asked for, all in the base frame B.
-
-Unknowns. Not the six lengths: the command is parametrised by bending vectors
-``c = (u_k, v_k) = theta_k (cos phi_k, sin phi_k)`` per section, mapped to lengths by a
-kinematic model's tendon law, minus a fixed pretension::
-
-    lengths_m = model.tendon_lengths(shape_from_bending(c)) - pretension_m
-
-(every model's law is linear in ``c``: ``lengths = l0 + c D``), so every command is an
-antagonistic one: hauling a tendon in pays its opposite out.
-
-Targets. An axis (2 equations) leaves 2 of the ``2K = 4`` unknowns free. ``redundancy=``
-
-``"equal-split"`` (default)
-    every section is commanded the same bending vector ``w / K``: the kinematic
-    least-bending shape of a "virtual" axis, and the IK solves 2 equations for ``w``. The
-    command moves smoothly with the target.
-``"least-bending"``
-    all ``2K`` bending vectors, with the smallest ``sum_k |c_k|^2`` that meets the target on
-    the twin (the kinematic IK's "least-bending" choice, the twin in place of the model). Its
-    optimum often sits where a tendon is just taut, and can jump along a trajectory.
-
-An axis and a position (5 equations) over-determine the 4 unknowns: the result is the
-weighted least-squares fit (``position_scale_m`` metres weigh as one radian), reachable when
-both errors are within tolerance.
-
-Solver. Gauss–Newton with Levenberg damping (Nielsen's update, gain-ratio acceptance) on
-the residual ``(a - a*, (x - x*) / scale)`` (``a`` the nozzle axis, ``x`` its position);
-under ``"least-bending"`` the step toward ``c = 0`` in the Jacobian's null space (SVD) is
-added. The Jacobian with respect to the unknowns is taken by forward differences of
-warm-started twin solves (one batched twin call), kept up to date by Broyden's rank-one
-update after each accepted step, and re-taken when a step fails or the fit looks
-stationary. The twin's validity domain enters as linearised per-section margins (the
-tightest bend against the collar-arm or rated limit), held just inside by an active-set step,
-so an unreachable target ends on the rim of the domain. A result keeps its Jacobian and
-its twin state: ``warm_start=`` a previous result (a slowly moving target) typically costs
-one to three warm twin solves. A cold solve starts from the kinematic model's own IK: the
-closed-form least-bending shape for an axis (:func:`axis_guess`: exact for every model,
-whose section rotations are all ``Rz(phi) Ry(theta) Rz(-phi)``), refined by Gauss–Newton on
-the model's forward kinematics (:func:`hoseprint.plan.ik.nozzle_jacobian`) when a position
-is asked for too.
-
-Every iterate is a converged equilibrium of the twin (commands it refuses are rejected
-steps). A target not met within tolerance is reported (``reachable`` False, or
-:class:`TwinIKUnreachableError`) with the closest equilibrium found: the twin state at the
-command that minimises the weighted residual (a local search). See ``docs/twin_ik.md``.
+:class:`TwinIK` finds commanded tendon lengths whose twin equilibrium
+(:class:`hoseprint.Twin`) has the nozzle axis (and, where reachable, the nozzle position)
+asked for, in the base frame B; :class:`TwinIKOptions` holds the iteration's constants.
+Method, redundancy choices and measurements: ``docs/twin_ik.md``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import finite_array, integer, positive, unit_vector, vector
+from hoseprint._types import F64
+from hoseprint.errors import UnreachableError
 from hoseprint.models import model as get_model
 from hoseprint.models.base import KinematicModel
-from hoseprint.plan.ik import nozzle_jacobian, shape_from_bending
-from hoseprint.twin import Twin, TwinResult, UnreachableError
+from hoseprint.models.jacobian import axis_guess, nozzle_jacobian, shape_from_bending
+from hoseprint.twin.result import TwinResult, stack_results
+from hoseprint.twin.solver import Twin
 
-__all__ = ["REDUNDANCY", "TwinIK", "TwinIKResult", "TwinIKUnreachableError", "axis_guess"]
-
-F64 = NDArray[np.float64]
+__all__ = ["REDUNDANCY", "TwinIK", "TwinIKOptions", "TwinIKResult", "TwinIKUnreachableError"]
 
 #: How :class:`TwinIK` resolves the free unknowns of an axis-only target.
 REDUNDANCY: tuple[str, ...] = ("equal-split", "least-bending")
 
-_UNIT_TOL = 1e-6  # |target_axis_b| must be within this of 1
-_FD_STEP_RAD = 1e-6  # forward-difference step of the bending vectors, rad
-_MAX_STEP_RAD = 0.3  # largest change of one section's bending vector per iteration, rad
-_RANK_RTOL = 1e-8  # singular values below this fraction of the largest span the null space
-_LAMBDA_START = 1e-6  # Levenberg damping, relative to the largest singular value squared
-_LAMBDA_MIN = 1e-12
-_LAMBDA_MAX = 1e6  # damping past which no step improves: the iteration stops there
-_LAMBDA_STATIONARY = 1e-2  # a tiny step at damping up to this is stationarity of the fit
-_STATIONARY_FRACTION = 1e-3  # "tiny": below this fraction of tol_rad
-_LAMBDA_CONSTRAINED = 1e-6  # least damping of a step held on the domain margins
-_GAIN_ACCEPT = 1e-4  # accept a step that achieves this fraction of its predicted decrease
-_BETA_MIN = 1e-4  # smallest fraction of the least-bending step tried before more damping
-_NULL_TOL_RAD = 1e-4  # least-bending step below which the least bending counts as stationary
-_MARGIN_SAFETY = 1e-3  # steps keep the domain margins (curvature / limit - 1) below -this
-_KINEMATIC_ITERATIONS = 50  # Gauss-Newton iterations of the kinematic start
-_GAIN_TILT_MIN = 0.05  # axis tilt, rad, below which the bending gain of a pose start is 1
-_START_HALVINGS = 30  # halvings of a cold start the twin refuses, toward the straight hose
+_UNIT_TOL = 1e-6  # |axis_b| must be within this of 1
+
+
+@dataclass(frozen=True)
+class TwinIKOptions:
+    """Constants of :class:`TwinIK`'s iteration (``docs/twin_ik.md``, "Method").
+
+    The defaults are what the published accuracy and speed were measured with.
+
+    Attributes
+    ----------
+    fd_step_rad
+        Forward-difference step of the bending vectors for the Jacobian, rad.
+    max_step_rad
+        Largest change of one section's bending vector per iteration, rad.
+    rank_rtol
+        Singular values below this fraction of the largest span the Jacobian's null space.
+    lambda_start
+        Levenberg damping at the start, relative to the largest singular value squared.
+    lambda_min, lambda_max
+        Smallest damping; the damping past which no step improves (the iteration stops
+        there, a stationary point).
+    lambda_stationary
+        A tiny step at damping up to this counts as stationarity of the fit.
+    stationary_fraction
+        "Tiny": a Gauss–Newton step below this fraction of ``tol_rad``.
+    lambda_constrained
+        Least damping of a step held on the domain margins.
+    gain_accept
+        Accept a step that achieves this fraction of its predicted decrease.
+    beta_min
+        Smallest fraction of the least-bending step tried before more damping.
+    null_tol_rad
+        Least-bending step, rad, below which the least bending counts as stationary.
+    margin_safety
+        Steps keep the domain margins (curvature / limit - 1) below ``-margin_safety``.
+    kinematic_iterations
+        Gauss–Newton iterations of the kinematic start (a pose target).
+    gain_tilt_min_rad
+        Axis tilt, rad, below which the bending gain of a pose's extra start is 1.
+    start_halvings
+        Halvings of a cold start the twin refuses, toward the straight hose.
+    """
+
+    fd_step_rad: float = 1e-6
+    max_step_rad: float = 0.3
+    rank_rtol: float = 1e-8
+    lambda_start: float = 1e-6
+    lambda_min: float = 1e-12
+    lambda_max: float = 1e6
+    lambda_stationary: float = 1e-2
+    stationary_fraction: float = 1e-3
+    lambda_constrained: float = 1e-6
+    gain_accept: float = 1e-4
+    beta_min: float = 1e-4
+    null_tol_rad: float = 1e-4
+    margin_safety: float = 1e-3
+    kinematic_iterations: int = 50
+    gain_tilt_min_rad: float = 0.05
+    start_halvings: int = 30
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "int":
+                integer(f"TwinIKOptions.{f.name}", value, 0)
+            else:
+                positive(f"TwinIKOptions.{f.name}", value)
+        if self.lambda_min > self.lambda_max:
+            raise ValueError(
+                f"TwinIKOptions.lambda_min must be <= lambda_max ({self.lambda_max!r}), "
+                f"got {self.lambda_min!r}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
 class TwinIKResult:
     """Result of :meth:`TwinIK.solve`: a command, the twin's equilibrium at it, the errors.
 
-    All vectors are in the base frame B (DESIGN.md §2).
+    Every array carries the batch axes of the targets first (none for a single target; then
+    the per-target scalars below are 0-d arrays, usable as ``bool``/``float``/``int``). All
+    vectors are in the base frame B (``docs/conventions.md``).
 
     Attributes
     ----------
-    lengths_m
-        Commanded tendon lengths, m, ``(n_tendons,)``, paper order: what the drives pay out.
+    tendon_lengths_m
+        Commanded tendon lengths, m, ``(..., n_tendons)``, paper order: what the drives pay
+        out.
     bending_rad
-        The command's bending vectors ``(u, v)`` per section, rad, ``(n_sections, 2)``: the
-        shape whose lengths under the IK's kinematic model, minus the pretension, are
-        ``lengths_m``. Not the twin's shape (that is ``twin.shape``).
+        The command's bending vectors ``(u, v)`` per section, rad, ``(..., n_sections, 2)``:
+        the shape whose lengths under the IK's kinematic model, minus the pretension, are
+        ``tendon_lengths_m``. Not the twin's shape (that is ``twin.shape``).
     twin
-        The twin's equilibrium at ``lengths_m`` (a converged :class:`hoseprint.TwinResult`).
-        For an unreachable target it is the closest equilibrium found.
+        The twin's equilibrium at ``tendon_lengths_m`` (a converged
+        :class:`hoseprint.TwinResult` with the same batch axes). For an unreachable target
+        it is the closest equilibrium found.
     target_axis_b
-        The nozzle axis asked for, unit, ``(3,)``.
+        The nozzle axis asked for, unit, ``(..., 3)``.
     target_position_b
-        The nozzle position asked for, m, ``(3,)``; None when only the axis was asked for.
+        The nozzle position asked for, m, ``(..., 3)``; None when only the axis was asked for.
     axis_error_rad
-        Angle between the twin's nozzle axis and the target axis, rad.
+        ``(...)``: angle between the twin's nozzle axis and the target axis, rad.
     position_error_m
-        Distance between the twin's nozzle and the target position, m (0 when no position
-        was asked for).
+        ``(...)``: distance between the twin's nozzle and the target position, m (0 when no
+        position was asked for).
     iterations
-        Gauss–Newton iterations on the twin (the kinematic start not counted).
+        ``(...)``: Gauss–Newton iterations on the twin (the kinematic start not counted).
     twin_solves
-        Twin equilibria computed, the finite-difference ones included.
+        ``(...)``: twin equilibria computed, the finite-difference ones included.
     jacobian_evaluations
-        Finite-difference Jacobians taken (each is one batched twin call of ``2K`` solves).
+        ``(...)``: finite-difference Jacobians taken (each is one batched twin call of
+        ``2K`` solves).
     converged
-        The iteration stopped at a solution: the target met within tolerance with the least
-        bending stationary, or (an over-determined or unreachable target) a stationary point
-        of the least-squares fit.
+        ``(...)``: the iteration stopped at a solution: the target met within tolerance with
+        the least bending stationary, or (an over-determined or unreachable target) a
+        stationary point of the least-squares fit.
     reachable
-        The target is met: ``axis_error_rad <= tol_rad``, ``position_error_m <= tol_m``, and
-        the tendon displacements are within the drive's travel.
+        ``(...)``: the target is met: ``axis_error_rad <= tol_rad``,
+        ``position_error_m <= tol_m``, and the tendon displacements are within the drive's
+        travel.
     reason
-        Why the target is not reachable, in words ("" when it is).
+        Why the target is not reachable, in words ("" when it is); for a batch, the first
+        unreachable target's reason with its batch index.
     """
 
-    lengths_m: F64
+    tendon_lengths_m: F64
     bending_rad: F64
     twin: TwinResult
     target_axis_b: F64
     target_position_b: F64 | None
-    axis_error_rad: float
-    position_error_m: float
-    iterations: int
-    twin_solves: int
-    jacobian_evaluations: int
-    converged: bool
-    reachable: bool
+    axis_error_rad: NDArray[np.float64]
+    position_error_m: NDArray[np.float64]
+    iterations: NDArray[np.int64]
+    twin_solves: NDArray[np.int64]
+    jacobian_evaluations: NDArray[np.int64]
+    converged: NDArray[np.bool_]
+    reachable: NDArray[np.bool_]
     reason: str
     _jacobian: F64 = field(repr=False)
     _unknowns: str = field(repr=False)
     _owner: object = field(repr=False)
+    _last: TwinIKResult | None = field(default=None, repr=False)
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Batch axes of the targets (``()`` for a single one)."""
+        return self.bending_rad.shape[:-2]
 
     @property
     def command_shape(self) -> F64:
@@ -159,89 +183,41 @@ class TwinIKResult:
 
     @property
     def axis_b(self) -> F64:
-        """The twin's nozzle axis (tip frame ``z``) in B, unit, ``(3,)``."""
-        return self.twin.tip_pose[:3, 2].copy()
+        """The twin's nozzle axis (tip frame ``z``) in B, unit, ``(..., 3)``."""
+        return self.twin.axis_b
 
     @property
     def position_b(self) -> F64:
-        """The twin's nozzle position in B, m, ``(3,)``."""
-        return self.twin.tip_pose[:3, 3].copy()
+        """The twin's nozzle position in B, m, ``(..., 3)``."""
+        return self.twin.position_b
+
+    def _last_single(self) -> TwinIKResult:
+        """The last target's result on its own (a warm start for the next target)."""
+        return self if self._last is None else self._last
 
 
-class TwinIKUnreachableError(ValueError):
-    """The twin cannot reach the target within tolerance.
+class TwinIKUnreachableError(UnreachableError):
+    """The twin cannot reach a target within tolerance.
 
     Attributes
     ----------
     result
-        The :class:`TwinIKResult` at the closest equilibrium found (``reachable`` False):
-        ``result.twin`` is that equilibrium, ``result.lengths_m`` its command.
+        The :class:`TwinIKResult` of the whole batch, with the closest equilibrium found
+        for each unreachable target (``reachable`` False there): ``result.twin`` holds the
+        equilibria, ``result.tendon_lengths_m`` their commands.
     reason
         What is not met, in words.
+    index
+        Batch index of the first unreachable target (``()`` for a single one).
     """
 
-    def __init__(self, message: str, result: TwinIKResult) -> None:
+    def __init__(
+        self, message: str, result: TwinIKResult, index: tuple[int, ...] = ()
+    ) -> None:
         super().__init__(message)
         self.result = result
         self.reason = result.reason
-
-
-def _vector3(name: str, value: Any) -> F64:
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a 3-vector in the base frame B, got {value!r}") from None
-    if arr.shape != (3,):
-        raise ValueError(
-            f"{name} must be a 3-vector in the base frame B, got shape {arr.shape}"
-        )
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite, got {arr.tolist()!r}")
-    return arr
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number > 0, got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-    return v
-
-
-def axis_guess(target_axis_b: ArrayLike, n_sections: int) -> F64:
-    """The least-bending shape whose nozzle axis is ``target_axis_b``, for any model.
-
-    Every section bent by ``alpha / K`` toward the target's azimuth ``phi``, with ``alpha``
-    the angle between ``z_B`` and the target: ``prod_k Rz(phi) Ry(alpha/K) Rz(-phi)`` is
-    ``Rz(phi) Ry(alpha) Rz(-phi)``, and no other split bends less (the axis turns by at most
-    ``sum_k theta_k``, so ``sum_k theta_k^2 >= alpha^2 / K``).
-
-    Parameters
-    ----------
-    target_axis_b
-        Unit vector ``(3,)`` in B.
-    n_sections
-        ``K``.
-
-    Returns
-    -------
-    bending
-        ``(K, 2)`` bending vectors ``(u, v)``, rad.
-    """
-    if (
-        isinstance(n_sections, bool)
-        or not isinstance(n_sections, (int, np.integer))
-        or n_sections < 1
-    ):
-        raise ValueError(f"n_sections must be an integer >= 1, got {n_sections!r}")
-    t = _vector3("target_axis_b", target_axis_b)
-    if not np.linalg.norm(t) > 0.0:
-        raise ValueError(f"target_axis_b must be a non-zero direction, got {t.tolist()!r}")
-    alpha = math.atan2(math.hypot(t[0], t[1]), t[2])
-    phi = math.atan2(t[1], t[0])
-    row = (alpha / n_sections) * np.array([math.cos(phi), math.sin(phi)])
-    return np.tile(row, (n_sections, 1))
+        self.index = index
 
 
 class TwinIK:
@@ -277,6 +253,8 @@ class TwinIK:
         2 equations: smooth along a trajectory); ``"least-bending"`` takes all ``2K``
         bending vectors and the smallest ``sum |c_k|^2`` that meets the target on the twin
         (which can jump where tendons go slack; see ``docs/twin_ik.md``).
+    options
+        The iteration's constants (:class:`TwinIKOptions`; default: its defaults).
 
     Examples
     --------
@@ -288,8 +266,11 @@ class TwinIK:
     >>> bool(res.reachable), bool(res.axis_error_rad <= 1e-6)
     (True, True)
     >>> nxt = ik.solve([np.sin(0.51), 0.0, np.cos(0.51)], warm_start=res)
-    >>> bool(nxt.reachable), nxt.twin_solves < res.twin_solves
+    >>> bool(nxt.reachable), bool(nxt.twin_solves < res.twin_solves)
     (True, True)
+    >>> track = ik.solve([[np.sin(a), 0.0, np.cos(a)] for a in (0.52, 0.53)], warm_start=nxt)
+    >>> track.tendon_lengths_m.shape, bool(track.reachable.all())
+    ((2, 6), True)
     """
 
     def __init__(
@@ -303,6 +284,7 @@ class TwinIK:
         tol_m: float = 1e-5,
         position_scale_m: float | None = None,
         redundancy: str = "equal-split",
+        options: TwinIKOptions | None = None,
     ) -> None:
         if not isinstance(twin, Twin):
             raise ValueError(f"twin must be a hoseprint.Twin, got {twin!r}")
@@ -321,28 +303,20 @@ class TwinIK:
                 f"model must be a model name or a KinematicModel, got {model!r}"
             )
         n_t = robot.n_tendons
-        try:
-            pre = np.array(pretension_m, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"pretension_m must be a number or ({n_t},) array in m, got {pretension_m!r}"
-            ) from None
+        pre = finite_array("pretension_m", pretension_m)
         if pre.shape not in ((), (n_t,)):
             raise ValueError(
                 f"pretension_m must be a number or ({n_t},) array in m, got shape {pre.shape}"
             )
-        if not np.isfinite(pre).all() or (pre < 0.0).any():
-            raise ValueError(f"pretension_m must be finite and >= 0 m, got {pre.tolist()!r}")
-        if (
-            isinstance(max_iterations, bool)
-            or not isinstance(max_iterations, (int, np.integer))
-            or max_iterations < 1
-        ):
-            raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+        if (pre < 0.0).any():
+            raise ValueError(f"pretension_m must be >= 0 m, got {pre.tolist()!r}")
         if redundancy not in REDUNDANCY:
             raise ValueError(
                 f"redundancy must be one of {', '.join(REDUNDANCY)}, got {redundancy!r}"
             )
+        if options is not None and not isinstance(options, TwinIKOptions):
+            raise ValueError(f"options must be a TwinIKOptions, got {options!r}")
+        self.options = TwinIKOptions() if options is None else options
         self.redundancy = redundancy
         self.twin = twin
         self.model = kin
@@ -354,13 +328,13 @@ class TwinIK:
                 f"pretension_m of tendon {i + 1} must be shorter than its straight length "
                 f"{float(straight[i])!r} m, got {float(self.pretension_m[i])!r} m"
             )
-        self.max_iterations = int(max_iterations)
-        self.tol_rad = _positive("tol_rad", tol_rad)
-        self.tol_m = _positive("tol_m", tol_m)
+        self.max_iterations = integer("max_iterations", max_iterations, 1)
+        self.tol_rad = positive("tol_rad", tol_rad)
+        self.tol_m = positive("tol_m", tol_m)
         self.position_scale_m = (
             robot.total_length_m
             if position_scale_m is None
-            else _positive("position_scale_m", position_scale_m)
+            else positive("position_scale_m", position_scale_m)
         )
         self._k = robot.n_sections
         self._n = 2 * self._k
@@ -424,8 +398,8 @@ class TwinIK:
 
     def solve(
         self,
-        target_axis_b: ArrayLike,
-        target_position_b: ArrayLike | None = None,
+        axis_b: ArrayLike,
+        position_b: ArrayLike | None = None,
         *,
         warm_start: TwinIKResult | None = None,
         raise_on_unreachable: bool = True,
@@ -434,23 +408,27 @@ class TwinIK:
 
         Parameters
         ----------
-        target_axis_b
-            Nozzle axis (tip frame ``z``) in B, a unit vector ``(3,)``.
-        target_position_b
-            Nozzle position in B, m, ``(3,)``; None (default) for an axis-only target.
+        axis_b
+            Nozzle axes (tip frame ``z``) in B, unit vectors ``(..., 3)``.
+        position_b
+            Nozzle positions in B, m, ``(..., 3)`` (broadcast against ``axis_b``); None
+            (default) for axis-only targets.
         warm_start
             A previous result (a nearby target): its command, Jacobian and twin state start
-            the iteration. A result of another :class:`TwinIK` of the same twin
-            discretisation is only a starting command (re-solved, new Jacobian). Default,
-            and the fallback when a warm-started solve misses the target: the kinematic
-            model's IK.
+            the iteration (for a batch result, its last target's). A result of another
+            :class:`TwinIK` of the same twin discretisation is only a starting command
+            (re-solved, new Jacobian). Default, and the fallback when a warm-started solve
+            misses the target: the kinematic model's IK.
         raise_on_unreachable
-            Raise :class:`TwinIKUnreachableError` (carrying the closest equilibrium) when the
-            target is not met; with False, return that result with ``reachable`` False.
+            Raise :class:`TwinIKUnreachableError` (carrying the whole result, with the
+            closest equilibrium for each missed target) when a target is not met; with
+            False, return that result with ``reachable`` False there.
 
         Returns
         -------
         TwinIKResult
+            With the batch axes of the targets first. A batch is solved in order, each
+            target warm-started from the previous one's result: pass trajectories in order.
 
         Raises
         ------
@@ -458,33 +436,75 @@ class TwinIK:
             A target that is not a finite 3-vector, an axis that is not a unit vector, a
             ``warm_start`` that is not a result of this IK's twin.
         TwinIKUnreachableError
-            The target is not met within ``tol_rad`` / ``tol_m`` or only past the drive's
-            travel (with ``raise_on_unreachable``).
+            A target is not met within ``tol_rad`` / ``tol_m`` or only past the drive's
+            travel (with ``raise_on_unreachable``); the message names the first one.
         """
-        axis = _vector3("target_axis_b", target_axis_b)
-        norm = float(np.linalg.norm(axis))
-        if abs(norm - 1.0) > _UNIT_TOL:
-            raise ValueError(
-                f"target_axis_b must be a unit vector (|a| within {_UNIT_TOL:g} of 1), got "
-                f"{axis.tolist()!r} with |a| = {norm:.9g}"
-            )
-        axis = axis / norm
-        position = (
-            None if target_position_b is None
-            else _vector3("target_position_b", target_position_b)
-        )
+        axes, positions, batch = self._targets(axis_b, position_b)
         if warm_start is not None and not isinstance(warm_start, TwinIKResult):
             raise ValueError(f"warm_start must be a TwinIKResult, got {warm_start!r}")
-        result = self._attempts(axis, position, warm_start)
-        if raise_on_unreachable and not result.reachable:
+        warm = None if warm_start is None else warm_start._last_single()
+        results = []
+        for i in range(axes.shape[0]):
+            res = self._attempts(axes[i], None if positions is None else positions[i], warm)
+            results.append(res)
+            warm = res
+        result = results[0] if not batch else _stack(results, batch)
+        if raise_on_unreachable and not np.all(result.reachable):
+            flat = int(np.flatnonzero(~np.asarray(result.reachable).reshape(-1))[0])
+            index = tuple(int(j) for j in np.unravel_index(flat, batch)) if batch else ()
+            one = results[flat]
             raise TwinIKUnreachableError(
-                f"the twin cannot reach the target: {result.reason}. The closest equilibrium "
-                f"found (axis error {result.axis_error_rad:.4g} rad, position error "
-                f"{result.position_error_m:.4g} m, command lengths_m "
-                f"{np.round(result.lengths_m, 6).tolist()}) is the error's result",
+                f"the twin cannot reach the target{f' at batch index {index}' if batch else ''}"
+                f": {one.reason}. The closest equilibrium found (axis error "
+                f"{float(one.axis_error_rad):.4g} rad, position error "
+                f"{float(one.position_error_m):.4g} m, command tendon_lengths_m "
+                f"{np.round(one.tendon_lengths_m, 6).tolist()}) is in the error's result",
                 result,
+                index,
             )
         return result
+
+    def _targets(
+        self, axis_b: ArrayLike, position_b: ArrayLike | None
+    ) -> tuple[F64, F64 | None, tuple[int, ...]]:
+        """Flat ``(N, 3)`` unit axes and positions (or None), and the batch shape."""
+        frame = "the base frame B"
+        raw = np.asarray(axis_b) if not isinstance(axis_b, str) else axis_b
+        if isinstance(raw, np.ndarray) and raw.ndim <= 1:
+            axes = unit_vector("axis_b", axis_b, frame=frame, tol=_UNIT_TOL)
+        else:
+            axes = finite_array("axis_b", axis_b, shape=(3,))
+            # per target, exactly as a single target is normalised (a batch equals the
+            # chain of single solves bit for bit)
+            norm = np.array([np.linalg.norm(a) for a in axes.reshape(-1, 3)]).reshape(
+                axes.shape[:-1]
+            )
+            off = np.abs(norm - 1.0) > _UNIT_TOL
+            if off.any():
+                bad = tuple(int(i) for i in np.argwhere(off)[0])
+                raise ValueError(
+                    f"axis_b{list(bad)} must be a unit 3-vector in {frame} "
+                    f"(|v| = 1 +- {_UNIT_TOL:g}), got {axes[bad].tolist()!r} "
+                    f"(|v| = {float(norm[bad]):.6g})"
+                )
+            axes = axes / norm[..., None]
+        if position_b is None:
+            batch = axes.shape[:-1]
+            return axes.reshape(-1, 3), None, batch
+        pos_raw = np.asarray(position_b) if not isinstance(position_b, str) else position_b
+        if isinstance(pos_raw, np.ndarray) and pos_raw.ndim <= 1:
+            positions = vector("position_b", position_b, frame=frame)
+        else:
+            positions = finite_array("position_b", position_b, shape=(3,))
+        try:
+            batch = np.broadcast_shapes(axes.shape[:-1], positions.shape[:-1])
+        except ValueError:
+            raise ValueError(
+                f"axis_b {axes.shape} and position_b {positions.shape} do not broadcast"
+            ) from None
+        axes = np.broadcast_to(axes, batch + (3,)).reshape(-1, 3)
+        positions = np.broadcast_to(positions, batch + (3,)).reshape(-1, 3)
+        return axes, positions, batch
 
     # -- internals used by _Run -------------------------------------------------------------
     def _attempts(
@@ -498,7 +518,7 @@ class TwinIK:
             starts.append((warm_start, None))
         starts.append((None, None))  # the kinematic model's IK
         kept, kept_cost = self._attempt(axis, position, *starts[0])
-        totals = [kept.iterations, kept.twin_solves, kept.jacobian_evaluations]
+        totals = list(self._counts(kept))
         k = 1
         while not kept.reachable and k <= len(starts):
             if k == len(starts):
@@ -510,16 +530,20 @@ class TwinIK:
                 totals = [t + n for t, n in zip(totals, self._counts(aim), strict=True)]
                 w = aim.bending_rad.sum(axis=0)
                 tilt = math.atan2(math.hypot(axis[0], axis[1]), axis[2])
-                gain = float(np.linalg.norm(w)) / tilt if tilt > _GAIN_TILT_MIN else 1.0
+                big = tilt > self.options.gain_tilt_min_rad
+                gain = float(np.linalg.norm(w)) / tilt if big else 1.0
                 kinematic = self._kinematic_start(axis, position)
                 starts += [(None, gain * kinematic), (None, aim.bending_rad.reshape(-1))]
             res, cost = self._attempt(axis, position, *starts[k])
             totals = [t + n for t, n in zip(totals, self._counts(res), strict=True)]
-            if (res.reachable, -cost) > (kept.reachable, -kept_cost):
+            if (bool(res.reachable), -cost) > (bool(kept.reachable), -kept_cost):
                 kept, kept_cost = res, cost
             k += 1
         return replace(
-            kept, iterations=totals[0], twin_solves=totals[1], jacobian_evaluations=totals[2]
+            kept,
+            iterations=np.asarray(totals[0], dtype=np.int64),
+            twin_solves=np.asarray(totals[1], dtype=np.int64),
+            jacobian_evaluations=np.asarray(totals[2], dtype=np.int64),
         )
 
     def _attempt(
@@ -537,7 +561,7 @@ class TwinIK:
 
     @staticmethod
     def _counts(res: TwinIKResult) -> tuple[int, int, int]:
-        return res.iterations, res.twin_solves, res.jacobian_evaluations
+        return int(res.iterations), int(res.twin_solves), int(res.jacobian_evaluations)
 
     def _features(self, tw: TwinResult) -> F64:
         """Nozzle axis, nozzle position / scale and per-section domain margins,
@@ -579,7 +603,7 @@ class TwinIK:
         per try)."""
         f0 = self._features(tw)
         solves = 0
-        for h in (_FD_STEP_RAD, -_FD_STEP_RAD):
+        for h in (self.options.fd_step_rad, -self.options.fd_step_rad):
             lengths = self._l0 + (c[None, :] + h * basis.T) @ self._dl
             if (lengths <= self._lower).any():
                 continue
@@ -613,19 +637,19 @@ class TwinIK:
             return float(r @ r), r, np.concatenate([jn, jp / scale]), n
 
         phi, r, jac, n = evaluate(c)
-        lam = _LAMBDA_START
-        for _ in range(_KINEMATIC_ITERATIONS):
-            step = _step(jac, r, c, n, lam=lam)[0]
+        lam = self.options.lambda_start
+        for _ in range(self.options.kinematic_iterations):
+            step = _step(jac, r, c, n, opt=self.options, lam=lam)[0]
             if float(np.linalg.norm(step)) <= 1e-12:
                 break
             trial = c + step
             phi_t, r_t, jac_t, n_t = evaluate(trial)
             if phi_t < phi:
                 c, phi, r, jac, n = trial, phi_t, r_t, jac_t, n_t
-                lam = max(lam / 3.0, _LAMBDA_MIN)
+                lam = max(lam / 3.0, self.options.lambda_min)
             else:
                 lam *= 4.0
-                if lam > _LAMBDA_MAX:
+                if lam > self.options.lambda_max:
                     break
         return c
 
@@ -636,6 +660,7 @@ def _step(
     c: F64,
     axis: F64,
     *,
+    opt: TwinIKOptions,
     lam: float,
     null_factor: float = 0.0,
     margins: F64 | None = None,
@@ -646,6 +671,8 @@ def _step(
 
     Parameters
     ----------
+    opt
+        The iteration's constants.
     jac, r
         Jacobian ``(m, 2K)`` and residual ``(m,)``; rows 0–2 are the nozzle axis, projected
         here on the tangent plane of the current axis ``axis`` (a unit vector has no
@@ -656,8 +683,8 @@ def _step(
         Fraction of the least-bending step (toward ``c = 0`` in the null space of ``jac``).
     margins, margin_jac
         Domain margins ``(K,)`` (``< 0`` inside) and their Jacobian ``(K, 2K)``: a step the
-        linearised margins put past ``-_MARGIN_SAFETY`` is replaced by the damped
-        least-squares step with those margins held at ``-_MARGIN_SAFETY`` (an active set).
+        linearised margins put past ``-opt.margin_safety`` is replaced by the damped
+        least-squares step with those margins held at ``-opt.margin_safety`` (an active set).
 
     basis
         ``(2K, m)``: the unknowns ``z`` move the bending vectors by ``basis @ dz`` (default:
@@ -666,10 +693,10 @@ def _step(
     Returns
     -------
     step, range_norm, null_norm
-        The step ``dz`` (limited to :data:`_MAX_STEP_RAD` per section of ``basis @ dz``), the
-        length of its
-        Gauss–Newton part and of the *full* least-bending step (before ``null_factor``; 0
-        when the domain margins replaced the step).
+        The step ``dz`` (limited to :attr:`TwinIKOptions.max_step_rad` per section of
+        ``basis @ dz``), the length of its Gauss–Newton part and of the *full*
+        least-bending step (before ``null_factor``; 0 when the domain margins replaced the
+        step).
     """
     m = jac.shape[1]
     j = jac.copy()
@@ -678,7 +705,7 @@ def _step(
     smax = float(s[0])
     if not smax > 0.0:
         return np.zeros(m), 0.0, 0.0
-    keep = s > _RANK_RTOL * smax
+    keep = s > opt.rank_rtol * smax
     sk = s[keep]
     step = -vt[keep].T @ ((sk / (sk * sk + lam * smax * smax)) * (u[:, keep].T @ r))
     range_norm = float(np.linalg.norm(step))
@@ -690,18 +717,18 @@ def _step(
         step -= null_factor * null
     if margins is not None and margin_jac is not None:
         predicted = margins + margin_jac @ step
-        if (predicted > -_MARGIN_SAFETY).any():
-            hess = j.T @ j + max(lam, _LAMBDA_CONSTRAINED) * smax * smax * np.eye(m)
+        if (predicted > -opt.margin_safety).any():
+            hess = j.T @ j + max(lam, opt.lambda_constrained) * smax * smax * np.eye(m)
             grad = j.T @ r
             active: list[int] = []
             for _ in range(margins.size):
-                add = np.flatnonzero(predicted > -_MARGIN_SAFETY + 1e-12)
+                add = np.flatnonzero(predicted > -opt.margin_safety + 1e-12)
                 add = [int(k) for k in add if k not in active]
                 if not add:
                     break
                 active.append(add[int(np.argmax(predicted[add]))])
                 g = margin_jac[active]  # (A, 2K)
-                b = -_MARGIN_SAFETY - margins[active]
+                b = -opt.margin_safety - margins[active]
                 # min |r + j d|^2 + damping |d|^2  subject to  g d = b
                 kkt = np.block([[hess, g.T], [g, np.zeros((len(active), len(active)))]])
                 try:
@@ -714,8 +741,8 @@ def _step(
     dc = step if basis is None else basis @ step
     per_section = np.hypot(dc[0::2], dc[1::2])
     big = float(per_section.max())
-    if big > _MAX_STEP_RAD:
-        step = step * (_MAX_STEP_RAD / big)
+    if big > opt.max_step_rad:
+        step = step * (opt.max_step_rad / big)
     return step, range_norm, null_norm
 
 
@@ -821,7 +848,7 @@ class _Run:
         # has an equilibrium there (the straight command always has one)
         c = ik._kinematic_start(self.axis, self.position) if command is None else command
         c = self._in_span(c)
-        for _ in range(_START_HALVINGS):
+        for _ in range(ik.options.start_halvings):
             tw = ik._solve_twin(c, None)
             self.solves += 1
             if tw is not None:
@@ -841,25 +868,26 @@ class _Run:
 
     def iterate(self) -> None:
         ik = self.ik
+        opt = ik.options
         if self.stuck:
             return
-        lam, nu = _LAMBDA_START, 2.0
+        lam, nu = opt.lambda_start, 2.0
         beta = 1.0 if self.redundant else 0.0  # fraction of the least-bending step taken
         r = self.f[: self.rows] - self.target
         phi = float(r @ r)
         while self.iterations < ik.max_iterations:
             dz, range_norm, null_norm = _step(
-                self.jac[: self.rows], r, self.c, self.f[:3], lam=lam, null_factor=beta,
-                margins=self.f[6:], margin_jac=self.jac[6:], basis=self.basis,
+                self.jac[: self.rows], r, self.c, self.f[:3], opt=opt, lam=lam,
+                null_factor=beta, margins=self.f[6:], margin_jac=self.jac[6:], basis=self.basis,
             )
             met = self._met(self.tw)
-            if range_norm <= ik.tol_rad and met and beta * null_norm <= _NULL_TOL_RAD:
+            if range_norm <= ik.tol_rad and met and beta * null_norm <= opt.null_tol_rad:
                 # the target, with the least bending stationary (or, where a tendon switches
                 # between slack and taut, no smaller least-bending step left)
                 self.converged = True
                 return
-            if range_norm <= _STATIONARY_FRACTION * ik.tol_rad and not met:
-                if null_norm == 0.0 and lam <= _LAMBDA_STATIONARY:
+            if range_norm <= opt.stationary_fraction * ik.tol_rad and not met:
+                if null_norm == 0.0 and lam <= opt.lambda_stationary:
                     # a stationary point of the fit: trust it on a fresh Jacobian only
                     if self.fresh or not self._refresh_jacobian():
                         self.converged = True
@@ -880,7 +908,7 @@ class _Run:
                     ok = True  # a least-bending move that keeps the target met
                 elif predicted > 0.0:
                     ratio = (phi - phi_t) / predicted
-                    ok = ratio >= _GAIN_ACCEPT
+                    ok = ratio >= opt.gain_accept
                 else:
                     ok = phi_t < phi
             if ok:
@@ -890,21 +918,21 @@ class _Run:
                 self._adopt(trial_c, tw)
                 r, phi = r_t, phi_t
                 # Nielsen's damping update
-                lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3), _LAMBDA_MIN)
+                lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3), opt.lambda_min)
                 nu = 2.0
                 beta = min(1.0, 2.0 * beta) if self.redundant else 0.0
                 continue
-            if self.redundant and beta > _BETA_MIN and self._met(self.tw):
+            if self.redundant and beta > opt.beta_min and self._met(self.tw):
                 beta *= 0.25  # at the target, only the least-bending part can have failed
                 continue
             if not self.fresh and self._refresh_jacobian():
                 continue
-            if beta > _BETA_MIN:
+            if beta > opt.beta_min:
                 beta *= 0.25  # the least-bending part overshot (e.g. a tendon going slack)
                 continue
             lam *= nu
             nu *= 2.0
-            if lam > _LAMBDA_MAX:
+            if lam > opt.lambda_max:
                 self.converged = True  # no step improves: a stationary point (a limit)
                 return
 
@@ -930,26 +958,60 @@ class _Run:
             reasons.append(self.stuck)
         margins = self.f[6:]
         if reasons:
-            for s in np.flatnonzero(margins > -2.0 * _MARGIN_SAFETY):
+            for s in np.flatnonzero(margins > -2.0 * ik.options.margin_safety):
                 reasons.append(
                     f"section {s + 1} is at the twin's bending limit (curvature at "
                     f"{100 * (1 + margins[s]):.4g} % of it)"
                 )
         return TwinIKResult(
-            lengths_m=lengths,
+            tendon_lengths_m=lengths,
             bending_rad=self.c.reshape(ik._k, 2).copy(),
             twin=self.tw,
             target_axis_b=self.axis.copy(),
             target_position_b=None if self.position is None else self.position.copy(),
-            axis_error_rad=angle,
-            position_error_m=dist,
-            iterations=self.iterations,
-            twin_solves=self.solves,
-            jacobian_evaluations=self.jacobians,
-            converged=self.converged,
-            reachable=not reasons,
+            axis_error_rad=np.asarray(angle),
+            position_error_m=np.asarray(dist),
+            iterations=np.asarray(self.iterations, dtype=np.int64),
+            twin_solves=np.asarray(self.solves, dtype=np.int64),
+            jacobian_evaluations=np.asarray(self.jacobians, dtype=np.int64),
+            converged=np.asarray(self.converged),
+            reachable=np.asarray(not reasons),
             reason="; ".join(reasons),
             _jacobian=self.jac,
             _unknowns=self.kind,
             _owner=ik._token,
         )
+
+
+def _stack(results: list[TwinIKResult], batch: tuple[int, ...]) -> TwinIKResult:
+    """One batched :class:`TwinIKResult` from per-target results (flat, in order)."""
+    def arr(name: str) -> NDArray[np.generic]:
+        values = [getattr(r, name) for r in results]
+        return np.stack(values).reshape(batch + np.shape(values[0]))
+
+    last = results[-1]
+    unreachable = [i for i, r in enumerate(results) if not bool(r.reachable)]
+    reason = ""
+    if unreachable:
+        i = unreachable[0]
+        index = tuple(int(j) for j in np.unravel_index(i, batch))
+        reason = f"at batch index {index}: {results[i].reason}"
+    return TwinIKResult(
+        tendon_lengths_m=arr("tendon_lengths_m"),
+        bending_rad=arr("bending_rad"),
+        twin=stack_results([r.twin for r in results], batch),
+        target_axis_b=arr("target_axis_b"),
+        target_position_b=None if last.target_position_b is None else arr("target_position_b"),
+        axis_error_rad=arr("axis_error_rad"),
+        position_error_m=arr("position_error_m"),
+        iterations=arr("iterations"),
+        twin_solves=arr("twin_solves"),
+        jacobian_evaluations=arr("jacobian_evaluations"),
+        converged=arr("converged"),
+        reachable=arr("reachable"),
+        reason=reason,
+        _jacobian=last._jacobian,
+        _unknowns=last._unknowns,
+        _owner=last._owner,
+        _last=last,
+    )
