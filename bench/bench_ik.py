@@ -96,7 +96,7 @@ def main() -> None:
         pos = circle(100_000, 0.25, 0.1)
         first = ik.solve(pos, DOWN_W)
         t, res = best_of(lambda ik=ik, pos=pos, first=first: ik.solve(
-            pos + [0.0, 0.0, 0.01], DOWN_W, initial=first), 3)
+            pos + [0.0, 0.0, 0.01], DOWN_W, warm_start=first), 3)
         print(
             f"{name:<9}{'vertical-axis, next layer warm':<32}{100_000:>9,}{1e3 * t:>11.1f}"
             f"{100_000 / t:>11,.0f}{int(res.iterations.max()):>9}"

@@ -35,10 +35,9 @@ import platform  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-from hoseprint.twin_ik import TwinIK  # noqa: E402
 
 import hoseprint as hp  # noqa: E402
-from hoseprint.twin import Twin  # noqa: E402
+from hoseprint.twin import Twin, TwinIK  # noqa: E402
 
 
 def unit(alpha: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -151,7 +150,7 @@ def report(robot: hp.Robot, twin: Twin, track_axes: np.ndarray) -> None:
             res = ik.solve(unit(np.array(alpha), np.array(phi)))
             w = res.bending_rad.sum(axis=0)
             shift = math.degrees(math.atan2(w[1], w[0]) - phi)
-            disp = res.lengths_m - robot.straight_tendon_lengths_m
+            disp = res.tendon_lengths_m - robot.straight_tendon_lengths_m
             print(f"  tilt {alpha:4.2f} azimuth {math.degrees(phi):4.0f} deg: |w|/tilt "
                   f"{np.linalg.norm(w) / alpha:.3f}, shift {shift:+6.2f} deg, "
                   f"T max {res.twin.tensions_n.max():5.0f} N, |dl| max "
@@ -161,7 +160,7 @@ def report(robot: hp.Robot, twin: Twin, track_axes: np.ndarray) -> None:
         ikr, prev, lengths = TwinIK(twin, redundancy=redundancy), None, []
         for a in track_axes:
             prev = ikr.solve(a, warm_start=prev)
-            lengths.append(prev.lengths_m)
+            lengths.append(prev.tendon_lengths_m)
         step = np.abs(np.diff(np.array(lengths), axis=0)).max(axis=1)
         print(f"  {redundancy:<14} median {1e3 * np.median(step):.3f} mm, "
               f"max {1e3 * step.max():.3f} mm")

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 import hoseprint as hp
 from hoseprint.models import CalibratedModel
 
-L, D = 0.7, 0.055  # prototype section length and tendon offset (DESIGN.md §4)
+L, D = 0.7, 0.055  # prototype section length and tendon offset (docs/models.md)
 EXPONENTS = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 2.7, 3.0, 4.0)
 
 
@@ -42,7 +42,7 @@ def quad_xz(theta: float, n: float, sigma: float = 1.0) -> tuple[float, float]:
 
 
 def quad_tip_pose(shape: np.ndarray, exponents) -> np.ndarray:
-    """Tip pose composed section by section from quad end points (DESIGN.md §2)."""
+    """Tip pose composed section by section from quad end points (docs/conventions.md)."""
     pose = np.eye(4)
     for (theta, phi), n in zip(shape, exponents, strict=True):
         x, z = quad_xz(theta, n)

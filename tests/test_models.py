@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 import hoseprint as hp
 from hoseprint.models import InconsistentLengthsError
 
-L, D = 0.7, 0.055  # the prototype's section length and tendon offset (DESIGN.md §4)
+L, D = 0.7, 0.055  # the prototype's section length and tendon offset (docs/models.md)
 MODELS = ("constant", "euler")
 
 
@@ -293,6 +293,74 @@ def test_frames_helpers_match_scipy() -> None:
     r, p = frames.compose(r1, p1, r2, p2)
     np.testing.assert_allclose(np.block([[r, p[:, None]], [np.zeros((1, 3)), 1.0]]),
                                t[0] @ t[1], atol=1e-14)
+
+
+def _calibrated_mixed() -> hp.KinematicModel:
+    from hoseprint.models import CalibratedModel
+
+    return CalibratedModel(hp.Robot.prototype(), exponents=(0.6, 2.4), gains=(1.3, 1.0))
+
+
+def _scipy_chain(m: hp.KinematicModel, shape: np.ndarray) -> np.ndarray:
+    """Tip pose composed with scipy rotations from the model's planar end points only:
+    section k is ``[Rz(phi) Ry(theta) Rz(-phi), L_k (X cos phi, X sin phi, Z)]``."""
+    theta = shape[:, 0]
+    x, z = m.planar_tip(theta)  # (K,) per section (any model, mixed exponents included)
+    pose = np.eye(4)
+    for k, (t, phi) in enumerate(shape):
+        rot = (Rotation.from_rotvec([0.0, 0.0, phi]) * Rotation.from_rotvec([0.0, t, 0.0])
+               * Rotation.from_rotvec([0.0, 0.0, -phi])).as_matrix()
+        step = np.eye(4)
+        step[:3, :3] = rot
+        length = m.robot.sections[k].length_m
+        step[:3, 3] = length * np.array([x[k] * np.cos(phi), x[k] * np.sin(phi), z[k]])
+        pose = pose @ step
+    return pose
+
+
+@pytest.mark.parametrize("name", ["constant", "euler", "calibrated", "calibrated-mixed"])
+def test_one_fk_chain_for_tip_pose_backbone_and_the_jacobian(name: str) -> None:
+    """The compiled FK chain (tip_pose, the planner, the twin IK) against a scipy chain and
+    the backbone's own numpy chain, to 1e-12 on random shapes, the straight hose included."""
+    from hoseprint.models.jacobian import bending_from_shape, nozzle_jacobian, nozzle_pose
+
+    m = _calibrated_mixed() if name == "calibrated-mixed" else hp.model(name)
+    rng = np.random.default_rng(2024)
+    shapes = np.stack([rng.uniform(0.0, 2.5, (40, 2)), rng.uniform(-np.pi, np.pi, (40, 2))], -1)
+    shapes[0] = 0.0
+    shapes[1, 0] = [1e-9, 0.3]
+    poses = m.tip_pose(shapes)
+    for i, shape in enumerate(shapes):
+        np.testing.assert_allclose(poses[i], _scipy_chain(m, shape), rtol=0, atol=1e-12)
+    pts, rots = m.backbone(shapes, 3, frames=True)
+    np.testing.assert_allclose(pts[:, -1], poses[:, :3, 3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rots[:, -1], poses[:, :3, :3], rtol=0, atol=1e-12)
+    bend = bending_from_shape(shapes)
+    p, n = nozzle_pose(m, bend)
+    p_j, n_j, _, _ = nozzle_jacobian(m, bend)
+    np.testing.assert_array_equal(p, p_j)
+    np.testing.assert_array_equal(n, n_j)
+    np.testing.assert_allclose(p, poses[:, :3, 3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(n, poses[:, :3, 2], rtol=0, atol=1e-12)
+    p_w, n_w = nozzle_pose(m, bend, world=True)
+    r_wb = np.diag([1.0, -1.0, -1.0])
+    np.testing.assert_allclose(p_w, p @ r_wb.T, rtol=0, atol=0)
+    np.testing.assert_allclose(n_w, n @ r_wb.T, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize(
+    "bending, match",
+    [
+        (np.zeros((3, 2)), r"bending must have shape \(\.\.\., 2, 2\) .* got \(3, 2\)"),
+        (np.array([[0.0, np.nan], [0.0, 0.0]]), r"bending\[0, 1\] must be finite, got nan"),
+    ],
+)
+def test_nozzle_pose_names_bad_bending(bending, match) -> None:
+    from hoseprint.models.jacobian import nozzle_jacobian, nozzle_pose
+
+    for fn in (nozzle_pose, nozzle_jacobian):
+        with pytest.raises(ValueError, match=match):
+            fn(hp.model("constant"), bending)
 
 
 def test_inconsistent_lengths_are_reported(prototype) -> None:
