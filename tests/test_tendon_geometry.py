@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 
 import hoseprint as hp
-from hoseprint.tendons import chord_tendon_lengths
+from hoseprint.models.tendons import chord_tendon_lengths
 
 L, D = 0.7, 0.055
 

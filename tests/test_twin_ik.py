@@ -1,7 +1,7 @@
 """Mechanics-based IK (hoseprint.twin.ik.TwinIK).
 
 Every check is against something the IK does not compute itself: a fresh, cold twin solve at
-the returned lengths (the forward check), the chord lengths of ``hoseprint.tendons`` and
+the returned lengths (the forward check), the chord lengths of ``hoseprint.models.tendons`` and
 Hooke's law (zero gravity, stiff cables: the twin is geometry), the CC tendon law, the
 hose-length and bend-radius bounds of the workspace, and brute-force grids of commands.
 """
@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 
 from hoseprint import Robot, model
 from hoseprint.models.jacobian import axis_guess
+from hoseprint.models.tendons import chord_tendon_lengths
 from hoseprint.robot import TendonSpec
-from hoseprint.tendons import chord_tendon_lengths
 from hoseprint.twin import Twin
 from hoseprint.twin.ik import (
     REDUNDANCY,
@@ -170,7 +170,7 @@ def test_one_section_without_gravity_agrees_with_cc_within_the_chord_bound(
     The target axis pins a one-section shape: theta = alpha, phi = its azimuth. Without
     gravity the twin is geometry, so a taut tendon's command is its chord path along that
     arc minus its stretch ``T L / EA``: ``L_ik = chord - T L / EA`` (chords from
-    ``hoseprint.tendons``). The IK's command differs from the CC lengths ``L_cc`` by a CC
+    ``hoseprint.models.tendons``). The IK's command differs from the CC lengths ``L_cc`` by a CC
     displacement, and the three of a section sum to zero (sum of cos(beta_i - phi) over
     120° = 0), so with one or two tendons taut at ``chord - stretch`` no tendon differs by
     more than ``B = 2 (max |chord - L_cc| + max stretch)``: the chord correction bound.

@@ -2,20 +2,22 @@
 
 The kinematic models integrate a tendon as a continuous curve at offset ``d``; on the
 hardware a tendon runs in straight chords from bearing to bearing. This module measures the
-difference for any model, using that model's backbone frames at the collar positions.
+difference for any model, using that model's backbone frames at the collar positions
+(``docs/models.md``, "Discrete collars").
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from hoseprint._types import F64
 from hoseprint.models.base import KinematicModel
 
 __all__ = ["bearing_points", "chord_tendon_lengths"]
 
 
-def bearing_points(m: KinematicModel, shape: ArrayLike) -> NDArray[np.float64]:
+def bearing_points(m: KinematicModel, shape: ArrayLike) -> F64:
     """Positions of every tendon's bearing at every collar, in the base frame B.
 
     Parameters
@@ -47,7 +49,7 @@ def bearing_points(m: KinematicModel, shape: ArrayLike) -> NDArray[np.float64]:
     return centres[..., None, :, :] + np.einsum("...cij,tcj->...tci", frames, local_b)
 
 
-def chord_tendon_lengths(m: KinematicModel, shape: ArrayLike) -> NDArray[np.float64]:
+def chord_tendon_lengths(m: KinematicModel, shape: ArrayLike) -> F64:
     """Tendon lengths along straight chords between collar bearings, ``(..., n_tendons)``, m.
 
     Each tendon runs from the drive exit (``s = 0``) through every collar up to the last
