@@ -3,7 +3,7 @@
 :class:`TaskIK` solves a batch of nozzle targets at once for any kinematic model and mount,
 resolving redundancy by a stated secondary objective; :class:`TaskIKOptions` holds the
 constants of its damped Newton / SQP iteration. Method, objectives and measurements:
-``docs/planning.md`` ("Task-space IK"); the bending-vector kinematics it iterates on:
+``docs/planning.md`` ("Task-space IK and platforms"); the bending-vector kinematics it iterates on:
 :mod:`hoseprint.models.jacobian`.
 """
 
