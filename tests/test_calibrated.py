@@ -264,13 +264,16 @@ def test_frames_are_rotations(prototype, shapes):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"exponents": -0.1}, r"exponents: section 1 must be finite and >= 0, got -0.1"),
-        ({"exponents": (0.0, np.nan)}, r"exponents: section 2 must be finite"),
-        ({"exponents": (0.0, 1.0, 2.0)}, r"exponents must be .*\(shape \(2,\)\), got shape \(3,\)"),
-        ({"gains": (1.0, 0.0)}, r"gains: section 2 must be finite and > 0, got 0.0"),
-        ({"gains": np.inf}, r"gains: section 1 must be finite"),
-        ({"offsets_m": (0.05, -0.01)}, r"offsets_m: section 2 must be finite and > 0"),
-        ({"offsets_m": (0.7, 0.05)}, r"offsets_m: section 1 must be smaller than its length_m"),
+        ({"exponents": -0.1}, r"exponents must be >= 0, got -0\.1"),
+        ({"exponents": (0.0, np.nan)}, r"exponents\[1\] must be finite, got nan"),
+        ({"exponents": (0.0, 1.0, 2.0)},
+         r"exponents must be one value or 2 \(one per section\), got 3"),
+        ({"gains": (1.0, 0.0)}, r"gains\[1\] must be > 0, got 0\.0"),
+        ({"gains": np.inf}, r"gains must be finite, got inf"),
+        ({"gains": "2"}, r"gains must be a number, got '2' \(str\)"),
+        ({"offsets_m": (0.05, -0.01)}, r"offsets_m\[1\] must be > 0, got -0\.01"),
+        ({"offsets_m": (0.7, 0.05)},
+         r"offsets_m\[0\] must be smaller than section 1's length_m \(0\.7\), got 0\.7"),
     ],
 )
 def test_bad_parameters_rejected(prototype, kwargs, message):

@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import roots_jacobi
 
+from hoseprint._checks import nonnegative, per_section, positive
 from hoseprint._types import F64
 from hoseprint.models.base import KinematicModel
 from hoseprint.robot import Robot
@@ -64,27 +65,13 @@ def _rule(exponent: float, nodes: int) -> tuple[F64, F64]:
     return w, weights
 
 
-def _per_section(
-    name: str, values: ArrayLike, n_sections: int, *, minimum: float, strict: bool
-) -> F64:
-    """Validate a per-section parameter: a scalar or ``(n_sections,)``, finite, above a bound."""
-    arr = np.asarray(values, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n_sections, float(arr))
-    if arr.shape != (n_sections,):
-        raise ValueError(
-            f"{name} must be a number or one value per section (shape ({n_sections},)), "
-            f"got shape {arr.shape}"
-        )
-    for k, value in enumerate(arr):
-        ok = np.isfinite(value) and (value > minimum if strict else value >= minimum)
-        if not ok:
-            bound = ">" if strict else ">="
-            raise ValueError(
-                f"{name}: section {k + 1} must be finite and {bound} {minimum:g}, "
-                f"got {float(value)!r}"
-            )
-    return arr.copy()
+def _per_section(name: str, values: ArrayLike, n_sections: int, *, strict: bool) -> F64:
+    """A per-section parameter (a number or one per section), ``> 0`` (``strict``) or
+    ``>= 0``, as a float64 array ``(n_sections,)``."""
+    if isinstance(values, np.ndarray) and values.ndim == 0:
+        values = float(values)
+    check = positive if strict else nonnegative
+    return np.array(per_section(name, values, n_sections, check=check), dtype=np.float64)
 
 
 class CalibratedModel(KinematicModel):
@@ -110,7 +97,7 @@ class CalibratedModel(KinematicModel):
     ------
     ValueError
         A parameter of the wrong size, not finite or out of range; the message names the
-        parameter, the section and the value.
+        parameter, the section index (0-based, ``gains[1]``) and the value.
 
     Examples
     --------
@@ -145,13 +132,13 @@ class CalibratedModel(KinematicModel):
         if offsets_m is None:
             offsets_m = [s.tendon_offset_m if s.effective_offset_m is None
                          else s.effective_offset_m for s in secs]
-        self.exponents = _per_section("exponents", exponents, k, minimum=0.0, strict=False)
-        self._gains = _per_section("gains", gains, k, minimum=0.0, strict=True)
-        offsets = _per_section("offsets_m", offsets_m, k, minimum=0.0, strict=True)
+        self.exponents = _per_section("exponents", exponents, k, strict=False)
+        self._gains = _per_section("gains", gains, k, strict=True)
+        offsets = _per_section("offsets_m", offsets_m, k, strict=True)
         for j, (d, s) in enumerate(zip(offsets, secs, strict=True)):
             if d >= s.length_m:
                 raise ValueError(
-                    f"offsets_m: section {j + 1} must be smaller than its length_m "
+                    f"offsets_m[{j}] must be smaller than section {j + 1}'s length_m "
                     f"({s.length_m!r}), got {float(d)!r}"
                 )
         self._offsets = offsets

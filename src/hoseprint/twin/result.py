@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hoseprint._checks import integer
 from hoseprint._types import F64
 from hoseprint.errors import UnreachableError
 from hoseprint.twin.rod import STATUS_CONVERGED, STATUS_LINE_SEARCH, STATUS_MAX_ITERATIONS
@@ -179,15 +180,7 @@ class TwinResult:
             Material arc lengths ``(Q,)``, m, and points ``(..., Q, 3)`` in B, m, with
             ``Q = 1 + n_elements * points_per_element``.
         """
-        if (
-            isinstance(points_per_element, bool)
-            or not isinstance(points_per_element, (int, np.integer))
-            or points_per_element < 1
-        ):
-            raise ValueError(
-                f"points_per_element must be an integer >= 1, got {points_per_element!r}"
-            )
-        n = int(points_per_element)
+        n = integer("points_per_element", points_per_element, 1)
         h = np.diff(self.s_m)  # (N,)
         frac = np.arange(1, n + 1) / n  # (n,)
         w = self.curvature_per_m[..., :, None, :] * (h[:, None] * frac[None, :])[..., None]
