@@ -571,11 +571,10 @@ def test_options_are_the_iterations_constants(twin: Twin, ik: TwinIK) -> None:
     default = ik.solve(target)
     same = TwinIK(twin, options=TwinIKOptions()).solve(target)
     np.testing.assert_array_equal(same.tendon_lengths_m, default.tendon_lengths_m)
-    # a step cap of 0.02 rad per section: at least 0.7 / 2 / 0.02 iterations from the
-    # straight hose are not needed (the cold start is the kinematic IK), but the answer
-    # must be the same target met
-    capped = TwinIK(twin, options=TwinIKOptions(max_step_rad=0.02)).solve(target)
+    # a tighter step cap is obeyed: more iterations, the same target met
+    capped = TwinIK(twin, options=TwinIKOptions(max_step_rad=0.01)).solve(target)
     assert capped.reachable and angle(capped.axis_b, target) <= 1e-6
+    assert capped.iterations > default.iterations
     with pytest.raises(ValueError, match=r"TwinIKOptions\.fd_step_rad must be > 0, got -1\.0"):
         TwinIKOptions(fd_step_rad=-1.0)
     with pytest.raises(ValueError, match=r"TwinIKOptions\.start_halvings must be an integer"):
