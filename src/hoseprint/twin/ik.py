@@ -469,11 +469,11 @@ class TwinIK:
     ) -> tuple[F64, F64 | None, tuple[int, ...]]:
         """Flat ``(N, 3)`` unit axes and positions (or None), and the batch shape."""
         frame = "the base frame B"
-        raw = np.asarray(axis_b) if not isinstance(axis_b, str) else axis_b
-        if isinstance(raw, np.ndarray) and raw.ndim <= 1:
-            axes = unit_vector("axis_b", axis_b, frame=frame, tol=_UNIT_TOL)
+        axes = finite_array("axis_b", axis_b)  # numbers, finite (the first bad one named)
+        if axes.ndim <= 1:
+            axes = unit_vector("axis_b", axes, frame=frame, tol=_UNIT_TOL)
         else:
-            axes = finite_array("axis_b", axis_b, shape=(3,))
+            axes = finite_array("axis_b", axes, shape=(3,))
             # per target, exactly as a single target is normalised (a batch equals the
             # chain of single solves bit for bit)
             norm = np.array([np.linalg.norm(a) for a in axes.reshape(-1, 3)]).reshape(
@@ -491,11 +491,11 @@ class TwinIK:
         if position_b is None:
             batch = axes.shape[:-1]
             return axes.reshape(-1, 3), None, batch
-        pos_raw = np.asarray(position_b) if not isinstance(position_b, str) else position_b
-        if isinstance(pos_raw, np.ndarray) and pos_raw.ndim <= 1:
-            positions = vector("position_b", position_b, frame=frame)
+        positions = finite_array("position_b", position_b)
+        if positions.ndim <= 1:
+            positions = vector("position_b", positions, frame=frame)
         else:
-            positions = finite_array("position_b", position_b, shape=(3,))
+            positions = finite_array("position_b", positions, shape=(3,))
         try:
             batch = np.broadcast_shapes(axes.shape[:-1], positions.shape[:-1])
         except ValueError:
