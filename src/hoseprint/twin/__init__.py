@@ -13,13 +13,8 @@ lengths whose equilibrium points the nozzle (``docs/twin_ik.md``).
 from __future__ import annotations
 
 from hoseprint.errors import UnreachableError  # the base every refusal subclasses
-from hoseprint.twin.ik import (
-    REDUNDANCY,
-    TwinIK,
-    TwinIKOptions,
-    TwinIKResult,
-    TwinIKUnreachableError,
-)
+from hoseprint.twin.ik import REDUNDANCY, TwinIK
+from hoseprint.twin.ik_result import TwinIKOptions, TwinIKResult, TwinIKUnreachableError
 from hoseprint.twin.result import (
     TendonThroughHoseError,
     TwinConvergenceError,
