@@ -61,7 +61,7 @@ def test_arrays_name_the_first_bad_entry_by_index() -> None:
     pts = [[0.0, 0.0, 0.0], [1.0, np.nan, 0.0]]
     with pytest.raises(ValueError, match=r"^points\[1, 1\] must be finite, got nan$"):
         c.finite_array("points", pts, shape=(None, 3))
-    with pytest.raises(ValueError, match=r"^points must have shape \(N, 3\), got \(2, 2\)$"):
+    with pytest.raises(ValueError, match=r"^points must have shape \(\.\.\., N, 3\), got"):
         c.finite_array("points", [[0, 0], [1, 1]], shape=(None, 3))
     with pytest.raises(ValueError, match=r"^speed\[2\] must be finite and > 0, got 0.0$"):
         c.finite_array("speed", [1, 2, 0], positive=True)

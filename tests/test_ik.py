@@ -551,9 +551,10 @@ def test_raise_on_unreachable_false_returns_the_flagged_result():
 @pytest.mark.parametrize(
     "position, direction, message",
     [
-        ([0.0, 0.0], None, r"position_w must have shape \(3\), got \(2,\)"),
+        ([0.0, 0.0], None, r"position_w must have shape \(\.\.\., 3\), got \(2,\)"),
         ([0.0, np.nan, 0.0], None, r"position_w\[1\] must be finite, got nan"),
-        ([0.0, 0.0, 0.5], [0.0, 0.0, -2.0], r"axis_w must be a unit vector .* norm 2"),
+        ([0.0, 0.0, 0.5], [0.0, 0.0, -2.0],
+         r"axis_w must be a unit 3-vector .*got \[0.0, 0.0, -2.0\] \(\|v\| = 2\)"),
         ([0.0, 0.0, 0.5], [0.0, np.inf, -1.0], r"axis_w\[1\] must be finite, got inf"),
         ([[0.0, 0.0, 0.5]] * 2, [[0, 0, -1.0]] * 3, r"do not broadcast"),
     ],
@@ -569,7 +570,8 @@ def test_non_unit_direction_in_a_deep_batch_is_named_with_its_index():
     direction = np.tile(DOWN_W, (2, 3, 1))
     direction[1, 2] = [0.0, 0.6, -0.6]  # norm 0.6 sqrt 2 = 0.848528137
     with pytest.raises(
-        ValueError, match=r"got \[0, 0\.6, -0\.6\] with norm 0\.848528137 at index \(1, 2\)"
+        ValueError,
+        match=r"axis_w\[1, 2\] must be .*got \[0\.0, 0\.6, -0\.6\] \(\|v\| = 0\.848528\)",
     ):
         ik.solve(np.tile([0.0, 0.0, 0.5], (2, 3, 1)), direction)
 

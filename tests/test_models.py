@@ -277,10 +277,6 @@ def test_frames_helpers_match_scipy() -> None:
 
     rng = np.random.default_rng(11)
     a, b = rng.uniform(-4, 4, (2, 5, 3))
-    np.testing.assert_allclose(frames.rot_z(a), Rotation.from_rotvec(
-        np.stack([0 * a.ravel(), 0 * a.ravel(), a.ravel()], -1)).as_matrix().reshape(5, 3, 3, 3),
-        atol=1e-15)
-    np.testing.assert_allclose(frames.rot_y(b[0, 0]), ry(b[0, 0]), atol=1e-15)
     theta, phi = np.abs(a), b
     got = frames.section_rotation(np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi))
     want = np.array([rz(p) @ ry(t) @ rz(-p) for t, p in zip(theta.ravel(), phi.ravel(),
@@ -290,9 +286,24 @@ def test_frames_helpers_match_scipy() -> None:
     p1, p2 = rng.normal(size=(2, 3))
     t = frames.transform(np.stack([r1, r2]), np.stack([p1, p2]))
     assert t.shape == (2, 4, 4)
-    r, p = frames.compose(r1, p1, r2, p2)
-    np.testing.assert_allclose(np.block([[r, p[:, None]], [np.zeros((1, 3)), 1.0]]),
-                               t[0] @ t[1], atol=1e-14)
+    np.testing.assert_array_equal(t[:, :3, :3], [r1, r2])
+    np.testing.assert_array_equal(t[:, :3, 3], [p1, p2])
+    np.testing.assert_array_equal(t[:, 3], [[0, 0, 0, 1]] * 2)
+    # R_WB: a rotation by pi about x (scipy), its own inverse, and read-only
+    np.testing.assert_allclose(frames.R_WB, Rotation.from_rotvec([np.pi, 0, 0]).as_matrix(),
+                               atol=1e-15)
+    assert not frames.R_WB.flags.writeable
+    # axis_angle_rad against arccos where arccos is well conditioned, and exact at 0 and pi
+    u = Rotation.random(50, random_state=5).apply([0.0, 0.0, 1.0])
+    v = Rotation.random(50, random_state=6).apply([0.0, 0.0, 2.0])
+    cos = np.sum(u * v, axis=-1) / 2.0
+    ok = np.abs(cos) < 0.9
+    np.testing.assert_allclose(frames.axis_angle_rad(u, v)[ok], np.arccos(cos[ok]), atol=1e-14)
+    assert frames.axis_angle_rad(u[0], 3 * u[0]) == 0.0
+    assert frames.axis_angle_rad(u[0], -u[0]) == np.pi
+    tiny = 1e-9
+    assert frames.axis_angle_rad([0, 0, 1], [np.sin(tiny), 0, np.cos(tiny)]) == pytest.approx(
+        tiny, rel=1e-12)
 
 
 def _calibrated_mixed() -> hp.KinematicModel:

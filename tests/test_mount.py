@@ -189,7 +189,7 @@ def test_platform_positions_are_checked():
     gantry = mount_from_table(TABLES["gantry"])
     with pytest.raises(ValueError, match=r"platform_m\[1, 2\] must be finite, got nan"):
         gantry.outside([[0.0, 0.0, 2.0], [0.0, 0.0, float("nan")]])
-    with pytest.raises(ValueError, match=r"platform_m must have shape \(3\), got \(2,\)"):
+    with pytest.raises(ValueError, match=r"platform_m must have shape \(\.\.\., 3\), got \(2,\)"):
         gantry.why_outside([0.0, 0.0])
     with pytest.raises(ValueError, match=r"gantry mount coordinates\[0\] must be finite, got inf"):
         gantry.platform_m([float("inf"), 0.0, 0.0])

@@ -417,7 +417,7 @@ def test_toolpath_arrays_are_checked() -> None:
                                         r"platform position per layer\), got \(3, 3\)"):
         stack_shape_sweep(sweep, spec, np.zeros((3, 3)), lift_w=np.zeros(3), step_m=0.01,
                           step_rad=0.01, print_speed_mps=0.05, travel_speed_mps=0.05)
-    with pytest.raises(PathError, match=r"layers: lift_w must be finite, got \[0\.0, 0\.0, nan\]"):
+    with pytest.raises(PathError, match=r"layers: lift_w\[2\] must be finite, got nan"):
         stack_shape_sweep(sweep, spec, np.zeros((2, 3)), lift_w=[0, 0, np.nan], step_m=0.01,
                           step_rad=0.01, print_speed_mps=0.05, travel_speed_mps=0.05)
     tp = stack_contour(line([0, 0], [1, 0]), spec, step_m=0.5, print_speed_mps=0.05,

@@ -347,7 +347,7 @@ def test_a_target_past_the_drive_travel_is_unreachable(robot: Robot) -> None:
         (([0.0, 0.0, 1.0], [0.0, 1.0]), {},
          r"position_b must be a 3-vector in the base frame B, got shape \(2,\)"),
         (([0.0, 0.0, 1.0], [[0.0, 0.0]]), {},
-         r"position_b must have shape \(3\), got \(1, 2\)"),
+         r"position_b must have shape \(\.\.\., 3\), got \(1, 2\)"),
         (([[0.0, 0.0, 1.0]] * 2, [[0.0, 0.0, 1.0]] * 3), {},
          r"axis_b \(2, 3\) and position_b \(3, 3\) do not broadcast"),
         (([0.0, 0.0, 1.0],), {"warm_start": "previous"}, "warm_start must be a TwinIKResult"),

@@ -35,6 +35,7 @@ __all__ = [
     "per_section",
     "positive",
     "unit_vector",
+    "unit_vectors",
     "vector",
 ]
 
@@ -132,7 +133,7 @@ def finite_array(
     if shape is not None:
         tail = arr.shape[arr.ndim - len(shape) :] if arr.ndim >= len(shape) else None
         if tail is None or any(s is not None and s != t for s, t in zip(shape, tail, strict=True)):
-            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+            want = "(..., " + ", ".join("N" if s is None else str(s) for s in shape) + ")"
             raise error(f"{name} must have shape {want}, got {arr.shape}")
     ok = np.isfinite(arr) & (arr > 0.0) if positive else np.isfinite(arr)
     if not ok.all():
@@ -162,9 +163,7 @@ def vector(
     where = f" in {frame}" if frame else ""
     if arr.shape != (n,):
         raise error(f"{name} must be a {n}-vector{where}, got shape {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise error(f"{name} must be finite, got {arr.tolist()!r}")
-    return arr
+    return finite_array(name, arr, error=error)
 
 
 def unit_vector(
@@ -177,15 +176,36 @@ def unit_vector(
     error: Error = ValueError,
 ) -> F64:
     """A finite ``(n,)`` vector of norm 1 within ``tol`` (returned exactly normalised)."""
-    arr = vector(name, value, n, frame=frame, error=error)
-    norm = float(np.linalg.norm(arr))
-    if abs(norm - 1.0) > tol:
-        where = f" in {frame}" if frame else ""
+    vector(name, value, n, frame=frame, error=error)
+    return unit_vectors(name, value, n, frame=frame, tol=tol, error=error)
+
+
+def unit_vectors(
+    name: str,
+    value: ArrayLike,
+    n: int = 3,
+    *,
+    frame: str = "",
+    tol: float = 1e-6,
+    error: Error = ValueError,
+) -> F64:
+    """A batch ``(..., n)`` of finite vectors of norm 1 within ``tol``, each normalised.
+
+    The first vector off the unit sphere is named by its batch index. A single ``(n,)``
+    vector is normalised exactly as it would be inside a batch.
+    """
+    arr = finite_array(name, value, shape=(n,), error=error)
+    norm = np.sqrt(np.sum(arr * arr, axis=-1))
+    off = np.abs(norm - 1.0) > tol
+    if off.any():
+        idx = tuple(int(i) for i in np.argwhere(off)[0]) if arr.ndim > 1 else ()
+        where = f"[{', '.join(map(str, idx))}]" if idx else ""
+        inside = f" in {frame}" if frame else ""
         raise error(
-            f"{name} must be a unit {n}-vector{where} (|v| = 1 +- {tol:g}), "
-            f"got {arr.tolist()!r} (|v| = {norm:.6g})"
+            f"{name}{where} must be a unit {n}-vector{inside} (|v| = 1 +- {tol:g}), "
+            f"got {arr[idx].tolist()!r} (|v| = {float(norm[idx]):.6g})"
         )
-    return arr / norm
+    return arr / norm[..., None]
 
 
 def per_section(

@@ -17,28 +17,10 @@ R_WB.flags.writeable = False
 
 __all__ = [
     "R_WB",
-    "compose",
-    "rot_y",
-    "rot_z",
+    "axis_angle_rad",
     "section_rotation",
     "transform",
 ]
-
-
-def rot_z(angle_rad: ArrayLike) -> NDArray[np.float64]:
-    """Rotation about ``z`` by ``angle_rad``, shape ``(..., 3, 3)``."""
-    a = np.asarray(angle_rad, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([c, -s, z, s, c, z, z, z, o], axis=-1).reshape(a.shape + (3, 3))
-
-
-def rot_y(angle_rad: ArrayLike) -> NDArray[np.float64]:
-    """Rotation about ``y`` by ``angle_rad``, shape ``(..., 3, 3)``."""
-    a = np.asarray(angle_rad, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([c, z, s, z, o, z, -s, z, c], axis=-1).reshape(a.shape + (3, 3))
 
 
 def section_rotation(
@@ -80,17 +62,12 @@ def transform(rotation: ArrayLike, translation: ArrayLike) -> NDArray[np.float64
     return out
 
 
-def compose(
-    r_a2b: NDArray[np.float64],
-    p_a2b: NDArray[np.float64],
-    r_b2c: NDArray[np.float64],
-    p_b2c: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Chain two rigid transforms given as rotation ``(..., 3, 3)`` and translation ``(..., 3)``.
+def axis_angle_rad(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Angle between direction vectors ``a`` and ``b`` (any length), rad, shape ``(...)``.
 
-    Returns the rotation and translation of ``c`` in ``a``: ``R = R_ab R_bc``,
-    ``p = p_ab + R_ab p_bc``.
+    ``atan2(|a x b|, a . b)``: exact at 0 and pi, where ``arccos`` of the dot product loses
+    half its digits. ``a`` and ``b`` broadcast, ``(..., 3)``, in one and the same frame.
     """
-    r = np.matmul(r_a2b, r_b2c)
-    p = p_a2b + np.einsum("...ij,...j->...i", r_a2b, p_b2c)
-    return r, p
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))

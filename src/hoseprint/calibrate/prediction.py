@@ -12,6 +12,7 @@ import numpy as np
 
 from hoseprint._types import F64
 from hoseprint.calibrate.measurements import MeasurementFileError, Measurements
+from hoseprint.frames import axis_angle_rad
 from hoseprint.models.base import KinematicModel
 from hoseprint.robot import Robot
 
@@ -66,11 +67,6 @@ def _predict(model: KinematicModel, lengths_m: F64) -> F64:
     return model.tip_pose(shape)
 
 
-def _angle(a: F64, b: F64) -> F64:
-    """Angle between unit vectors along the last axis, rad, accurate at small angles."""
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
-
 def prediction_errors(model: KinematicModel, measurements: Measurements) -> PredictionErrors:
     """Errors of ``model`` (any registered model) on ``measurements``.
 
@@ -83,7 +79,7 @@ def prediction_errors(model: KinematicModel, measurements: Measurements) -> Pred
     if measurements.tip_position_m is not None:
         pos = np.linalg.norm(pose[:, :3, 3] - measurements.tip_position_m, axis=-1)
     if measurements.tip_axis is not None:
-        axis = _angle(pose[:, :3, 2], measurements.tip_axis)
+        axis = axis_angle_rad(pose[:, :3, 2], measurements.tip_axis)
     return PredictionErrors(pos, axis)
 
 

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 
 from hoseprint._checks import nonnegative
 from hoseprint._types import F64
+from hoseprint.frames import axis_angle_rad
 from hoseprint.models import model as get_model
 from hoseprint.models.base import check_shape
 from hoseprint.paper import PAPER_EXPERIMENTS
@@ -31,16 +32,6 @@ OUTCOMES = ("converged", "not converged", "unreachable", "tendon through hose")
 
 POINTS_PER_SECTION = 40  # model backbones in the report (figures)
 POINTS_PER_ELEMENT = 4  # twin backbones in the report
-
-
-def axis_angle_rad(a: ArrayLike, b: ArrayLike) -> F64:
-    """Angle between direction vectors, rad, ``(...)``: ``atan2(|a x b|, a . b)``.
-
-    Exact at 0 and π (no ``arccos`` rounding); ``a`` and ``b`` broadcast, ``(..., 3)``.
-    """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
 
 
 def json_ready(value: Any) -> Any:

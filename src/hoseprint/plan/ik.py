@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hoseprint._checks import finite_array, integer, positive
+from hoseprint._checks import finite_array, integer, positive, unit_vectors
 from hoseprint._types import F64
 from hoseprint.errors import UnreachableError
 from hoseprint.models.base import KinematicModel, check_shape
@@ -43,7 +43,6 @@ DOWN_W.setflags(write=False)
 #: The secondary objectives :class:`TaskIK` knows.
 SECONDARY_OBJECTIVES: tuple[str, ...] = ("least-bending", "travel-margin", "vertical")
 
-_UNIT_TOL = 1e-6  # |axis_w| must be within this of 1
 
 
 @dataclass(frozen=True)
@@ -451,17 +450,7 @@ class TaskIK:
         pos = finite_array("position_w", position_w, shape=(3,))
         if axis_w is None:
             return pos, None, pos.shape[:-1]
-        dirn = finite_array("axis_w", axis_w, shape=(3,))
-        norm = np.linalg.norm(dirn, axis=-1)
-        off = np.abs(norm - 1.0) > _UNIT_TOL
-        if off.any():
-            # batch index of the first offending vector (``()`` for a single one)
-            bad = tuple(int(i) for i in np.argwhere(off)[0]) if dirn.ndim > 1 else ()
-            raise ValueError(
-                f"axis_w must be a unit vector (norm within {_UNIT_TOL:g} of 1), got "
-                f"{_fmt(dirn[bad])} with norm {float(norm[bad]):.9g}"
-                + (f" at index {bad}" if dirn.ndim > 1 else "")
-            )
+        dirn = unit_vectors("axis_w", axis_w, frame="the world frame W")
         try:
             batch = np.broadcast_shapes(pos.shape[:-1], dirn.shape[:-1])
         except ValueError:
@@ -469,7 +458,7 @@ class TaskIK:
                 f"position_w {pos.shape} and axis_w {dirn.shape} do not broadcast"
             ) from None
         pos = np.broadcast_to(pos, batch + (3,))
-        dirn = np.broadcast_to(dirn / norm[..., None], batch + (3,))
+        dirn = np.broadcast_to(dirn, batch + (3,))
         return pos, dirn, batch
 
     def _initial(

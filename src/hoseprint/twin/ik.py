@@ -14,7 +14,14 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hoseprint._checks import finite_array, integer, positive, unit_vector, vector
+from hoseprint._checks import (
+    finite_array,
+    integer,
+    positive,
+    unit_vector,
+    unit_vectors,
+    vector,
+)
 from hoseprint._types import F64
 from hoseprint.errors import UnreachableError
 from hoseprint.models import model as get_model
@@ -35,7 +42,6 @@ __all__ = ["REDUNDANCY", "TwinIK", "TwinIKOptions", "TwinIKResult", "TwinIKUnrea
 #: How :class:`TwinIK` resolves the free unknowns of an axis-only target.
 REDUNDANCY: tuple[str, ...] = ("equal-split", "least-bending")
 
-_UNIT_TOL = 1e-6  # |axis_b| must be within this of 1
 
 
 class TwinIK:
@@ -288,24 +294,8 @@ class TwinIK:
         """Flat ``(N, 3)`` unit axes and positions (or None), and the batch shape."""
         frame = "the base frame B"
         axes = finite_array("axis_b", axis_b)  # numbers, finite (the first bad one named)
-        if axes.ndim <= 1:
-            axes = unit_vector("axis_b", axes, frame=frame, tol=_UNIT_TOL)
-        else:
-            axes = finite_array("axis_b", axes, shape=(3,))
-            # per target, exactly as a single target is normalised (a batch equals the
-            # chain of single solves bit for bit)
-            norm = np.array([np.linalg.norm(a) for a in axes.reshape(-1, 3)]).reshape(
-                axes.shape[:-1]
-            )
-            off = np.abs(norm - 1.0) > _UNIT_TOL
-            if off.any():
-                bad = tuple(int(i) for i in np.argwhere(off)[0])
-                raise ValueError(
-                    f"axis_b{list(bad)} must be a unit 3-vector in {frame} "
-                    f"(|v| = 1 +- {_UNIT_TOL:g}), got {axes[bad].tolist()!r} "
-                    f"(|v| = {float(norm[bad]):.6g})"
-                )
-            axes = axes / norm[..., None]
+        check = unit_vector if axes.ndim <= 1 else unit_vectors  # the same normalisation
+        axes = check("axis_b", axes, frame=frame)
         if position_b is None:
             batch = axes.shape[:-1]
             return axes.reshape(-1, 3), None, batch

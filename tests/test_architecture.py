@@ -1,0 +1,174 @@
+"""The package's import graph: no cycles, and every module sits in a declared layer.
+
+``make lint`` runs import-linter's layers contract (``[tool.importlinter]`` in
+pyproject.toml, docs/architecture.md); these tests add what a layers contract cannot see: a
+cycle between modules of one package, and a new module that no layer names (and so escapes
+the contract). The graph is read from the source with :mod:`ast`, lazy imports inside
+functions included, independently of import-linter.
+"""
+
+from __future__ import annotations
+
+import ast
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+PACKAGE = "hoseprint"
+
+
+def _module_name(path: Path, src: Path) -> str:
+    parts = list(path.relative_to(src).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
+    """Every node, lazy imports in functions included, except under ``if TYPE_CHECKING:``
+    (an import for type hints only, which never runs and so cannot close a cycle)."""
+    out: list[ast.AST] = []
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            todo.extend(node.orelse)
+            continue
+        todo.extend(ast.iter_child_nodes(node))
+    return out
+
+
+def import_graph(src: Path = SRC, package: str = PACKAGE) -> dict[str, set[str]]:
+    """``{module: {imported project modules}}`` from the source, every import statement."""
+    files = {_module_name(p, src): p for p in (src / package).rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        is_pkg = path.name == "__init__.py"
+        base = name.split(".") if is_pkg else name.split(".")[:-1]
+        deps: set[str] = set()
+        for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
+            targets: list[str] = []
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    stem = base[: len(base) - (node.level - 1)]
+                    mod = ".".join(stem + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                # "from a import b": the module a.b where it is one, else the module a
+                subs = [f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in files]
+                targets = subs if len(subs) == len(node.names) else [mod, *subs]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            for t in targets:
+                if t in files and t != name:
+                    deps.add(t)
+        graph[name] = deps
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), sorted.
+
+    A package's ``__init__`` importing its own submodules is not a cycle of concern
+    (``a/__init__ -> a.b -> a`` is how re-exports work); such edges from a submodule to
+    its own parent package are dropped first.
+    """
+    edges = {
+        m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()
+    }
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def _layers() -> list[list[str]]:
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    contracts = config["tool"]["importlinter"]["contracts"]
+    (layers,) = [c["layers"] for c in contracts if c["type"] == "layers"]
+    return [[m.strip().strip("()") for m in line.split("|")] for line in layers]
+
+
+def test_cycle_finder_finds_a_planted_cycle() -> None:
+    graph = {"p.a": {"p.b"}, "p.b": {"p.c"}, "p.c": {"p.a"}, "p.d": {"p.a"}, "p": {"p.a"}}
+    assert cycles(graph) == [["p.a", "p.b", "p.c"]]
+    graph["p.c"] = set()
+    assert cycles(graph) == []
+
+
+def test_the_graph_reader_sees_lazy_imports(tmp_path: Path) -> None:
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "low.py").write_text("def f():\n    from pkg import high\n    return high\n")
+    (pkg / "high.py").write_text("from pkg.low import f\n")
+    (pkg / "hints.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from pkg import high\n"
+    )
+    graph = import_graph(tmp_path, "pkg")
+    assert graph["pkg.low"] == {"pkg.high"}
+    assert graph["pkg.high"] == {"pkg.low"}
+    assert graph["pkg.hints"] == set()  # a type-checking import never runs
+    assert cycles(graph) == [["pkg.high", "pkg.low"]]
+
+
+def test_no_import_cycles() -> None:
+    assert cycles(import_graph()) == []
+
+
+def test_every_module_is_in_a_layer() -> None:
+    layered = [m for line in _layers() for m in line]
+    root_init = {PACKAGE}  # the package's __init__ re-exports the public names
+    loose = [
+        m
+        for m in sorted(import_graph())
+        if m not in root_init and not any(m == lay or m.startswith(lay + ".") for lay in layered)
+    ]
+    assert loose == [], f"modules outside every layer of [tool.importlinter]: {loose}"
+
+
+@pytest.mark.parametrize(
+    ("low", "high"),
+    [("hoseprint.models", "hoseprint.twin"), ("hoseprint.twin", "hoseprint.plan"),
+     ("hoseprint.plan", "hoseprint.view"), ("hoseprint.view", "hoseprint.cli")],
+)
+def test_layers_are_ordered_as_documented(low: str, high: str) -> None:
+    pos = {m: i for i, line in enumerate(_layers()) for m in line}
+    assert pos[high] < pos[low], f"{high} must be listed above {low}"
