@@ -101,3 +101,11 @@ def test_grid_is_strictly_increasing() -> None:
         c.grid("g", [0, 1, 1])
     with pytest.raises(ValueError, match=r"^g must be a 1-D grid of >= 2 numbers, got shape"):
         c.grid("g", [0.0])
+
+
+def test_one_of_lists_every_allowed_value() -> None:
+    assert c.one_of("kind", "circle", ("circle", "wall")) == "circle"
+    with pytest.raises(ValueError, match=r"^kind must be one of 'circle', 'wall', got 'spiral'$"):
+        c.one_of("kind", "spiral", ("circle", "wall"))
+    with pytest.raises(ValueError, match=r"^kind must be one of 'circle', got \['circle'\]$"):
+        c.one_of("kind", ["circle"], ("circle",))  # unhashable: refused, not a TypeError

@@ -474,7 +474,8 @@ def test_round_trip_property_vertical_axis(t1, p1, t2, p2, z, name):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"secondary": "stiffest"}, r"secondary must be one of least-bending, travel-margin, vert"),
+        ({"secondary": "stiffest"},
+         r"secondary must be one of 'least-bending', 'travel-margin', 'vertical', got 'stiffest'"),
         ({"max_iterations": 0}, r"max_iterations must be an integer >= 1, got 0"),
         ({"tol_m": float("nan")}, r"tol_m must be finite, got nan"),
         ({"tol_rad": -1.0}, r"tol_rad must be > 0, got -1.0"),

@@ -373,7 +373,8 @@ def test_bad_targets_are_named(ik: TwinIK, args: tuple, kwargs: dict, match: str
         ({"tol_m": math.inf}, "tol_m must be finite, got inf"),
         ({"position_scale_m": -1.0}, r"position_scale_m must be > 0, got -1\.0"),
         ({"options": {"fd_step_rad": 1e-6}}, "options must be a TwinIKOptions, got"),
-        ({"redundancy": "minimal"}, "redundancy must be one of equal-split, least-bending"),
+        ({"redundancy": "minimal"},
+         "redundancy must be one of 'equal-split', 'least-bending', got 'minimal'"),
     ],
 )
 def test_bad_settings_are_named(twin: Twin, kwargs: dict, match: str) -> None:

@@ -15,7 +15,7 @@ error) with a message that names the field, the value and what is allowed::
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
 import numpy as np
@@ -32,6 +32,7 @@ __all__ = [
     "nonnegative",
     "nonnegative_array",
     "number",
+    "one_of",
     "per_section",
     "positive",
     "unit_vector",
@@ -96,6 +97,13 @@ def fraction(
 ) -> float:
     """A number in ``[0, 1]`` (``[0, 1)`` with ``upper_open``)."""
     return in_range(name, value, 0.0, 1.0, high_open=upper_open, error=error)
+
+
+def one_of(name: str, value: Any, allowed: Sequence[Any], *, error: Error = ValueError) -> Any:
+    """One of the ``allowed`` values (compared with ``==``), returned as given."""
+    if isinstance(value, Hashable) and value in allowed:
+        return value
+    raise error(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
 
 
 def integer(name: str, value: Any, minimum: int, *, error: Error = ValueError) -> int:

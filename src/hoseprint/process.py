@@ -95,8 +95,7 @@ class Bead:
     def __post_init__(self) -> None:
         _checks.positive("width_m", self.width_m)
         _checks.positive("height_m", self.height_m)
-        if self.shape not in BEAD_SHAPES:
-            raise ValueError(f"shape must be one of {BEAD_SHAPES}, got {self.shape!r}")
+        _checks.one_of("shape", self.shape, BEAD_SHAPES)
         if self.width_m < self.height_m:
             why = (
                 "(its semicircular sides have diameter height_m)"

@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hoseprint._checks import finite_array, integer, positive, unit_vectors
+from hoseprint._checks import finite_array, integer, one_of, positive, unit_vectors
 from hoseprint._types import F64
 from hoseprint.errors import UnreachableError
 from hoseprint.models.base import KinematicModel, check_shape
@@ -305,10 +305,7 @@ class TaskIK:
             raise TypeError(f"model must be a KinematicModel, got {type(model).__name__}")
         if not isinstance(mount, Mount):
             raise TypeError(f"mount must be a Mount, got {type(mount).__name__}")
-        if secondary not in SECONDARY_OBJECTIVES:
-            raise ValueError(
-                f"secondary must be one of {', '.join(SECONDARY_OBJECTIVES)}, got {secondary!r}"
-            )
+        one_of("secondary", secondary, SECONDARY_OBJECTIVES)
         if options is not None and not isinstance(options, TaskIKOptions):
             raise TypeError(f"options must be a TaskIKOptions, got {type(options).__name__}")
         self.model = model

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 from hoseprint._checks import (
     finite_array,
     integer,
+    one_of,
     positive,
     unit_vector,
     unit_vectors,
@@ -134,10 +135,7 @@ class TwinIK:
             )
         if (pre < 0.0).any():
             raise ValueError(f"pretension_m must be >= 0 m, got {pre.tolist()!r}")
-        if redundancy not in REDUNDANCY:
-            raise ValueError(
-                f"redundancy must be one of {', '.join(REDUNDANCY)}, got {redundancy!r}"
-            )
+        one_of("redundancy", redundancy, REDUNDANCY)
         if options is not None and not isinstance(options, TwinIKOptions):
             raise ValueError(f"options must be a TwinIKOptions, got {options!r}")
         self.options = TwinIKOptions() if options is None else options
