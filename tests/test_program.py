@@ -26,6 +26,7 @@ from hoseprint.plan.ik import WorkspaceError
 from hoseprint.plan.job import job_from_dict
 from hoseprint.plan.program import (
     OpenTimeError,
+    PlanSummary,
     ProgramFormatError,
     plan,
     plan_job,
@@ -33,6 +34,7 @@ from hoseprint.plan.program import (
 )
 from hoseprint.plan.timing import LimitError
 from hoseprint.process import MixDesign
+from hoseprint.view.preview import preview_figures
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 GCODE = Path(__file__).parent / "data" / "gcode"
@@ -142,9 +144,13 @@ def cylinder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, dict
     out = tmp_path_factory.mktemp("cyl")
     job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
                layers={"count": 3, "height_m": H})
-    plan_job(job, out, preview=False)
+    returned = plan_job(job, out, preview=None)
     meta, cols = _read_csv(out / "program.csv")
-    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    data = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    summary = PlanSummary.from_dict(data)
+    # the JSON round trip is exact (allow_nan=False refuses NaN and infinity)
+    assert summary == returned
+    assert json.loads(json.dumps(summary.to_dict(), allow_nan=False)) == data
     return out, meta, cols, summary
 
 
@@ -183,14 +189,14 @@ def test_cylinder_flow_is_speed_times_bead_area(cylinder) -> None:
     assert printed == pytest.approx(3 * 2 * math.pi * 0.2, rel=2e-3)
     q = cols["flow_lpm"] / 60_000
     assert np.sum(0.5 * (q[1:] + q[:-1])) / RATE == pytest.approx(area * printed, rel=5e-3)
-    assert summary["volume_m3"] == pytest.approx(area * printed, rel=5e-3)
+    assert summary.volume_m3 == pytest.approx(area * printed, rel=5e-3)
 
 
 def test_cylinder_summary_mix_closes_to_one_cubic_metre(cylinder) -> None:
     _, _, cols, s = cylinder
-    assert s["n_setpoints"] == cols["t_s"].size
-    assert s["duration_s"] == pytest.approx(cols["t_s"][-1])
-    m = s["mix"]["per_m3"]
+    assert s.n_setpoints == cols["t_s"].size
+    assert s.duration_s == pytest.approx(cols["t_s"][-1])
+    m = s.mix["per_m3"]
     d = MixDesign()  # the paper's mix and its stated densities
     volume = (m["cement_kg"] / d.cement_density_kg_m3 + m["metakaolin_kg"] /
               d.metakaolin_density_kg_m3 + m["sand_kg"] / d.sand_density_kg_m3 +
@@ -198,14 +204,14 @@ def test_cylinder_summary_mix_closes_to_one_cubic_metre(cylinder) -> None:
               d.air_content)
     assert volume == pytest.approx(1.0, abs=1e-12)
     assert m["water_kg"] / (m["cement_kg"] + m["metakaolin_kg"]) == pytest.approx(0.38)
-    batch = s["mix"]["batch"]
-    assert batch["cement_kg"] == pytest.approx(m["cement_kg"] * s["volume_m3"] * 1.1)
-    lim = s["limits"]["tendon_speed"]
+    batch = s.mix["batch"]
+    assert batch["cement_kg"] == pytest.approx(m["cement_kg"] * s.volume_m3 * 1.1)
+    lim = s.limits["tendon_speed"]
     assert lim["limit_mps"] == pytest.approx(5300 / 60 / 100 * 2 * math.pi * 0.03)
     assert lim["max_used_mps"] <= lim["limit_mps"]
-    assert s["slowdowns"] == []
-    assert len(s["layers"]) == 3 and all(r["within_open_time"] for r in s["layers"])
-    assert s["workspace"]["tendon_travel_margin_m"] > 0
+    assert s.slowdowns == []
+    assert len(s.layers) == 3 and all(r["within_open_time"] for r in s.layers)
+    assert s.workspace["tendon_travel_margin_m"] > 0
 
 
 def test_read_program_round_trip(cylinder) -> None:
@@ -232,7 +238,7 @@ def test_read_program_round_trip(cylinder) -> None:
 def test_wall_is_straight(tmp_path: Path) -> None:
     job = _job({"kind": "line", "start_m": [-0.25, 0.05], "end_m": [0.25, -0.05]},
                layers={"count": 3, "height_m": H})
-    plan_job(job, tmp_path, preview=False)
+    plan_job(job, tmp_path, preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
     pr = cols["printing"] == 1
@@ -254,7 +260,7 @@ def test_paper_shape_sweep(tmp_path: Path) -> None:
                layers={"count": 2, "height_m": H},
                mount={"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.6],
                       "z_range_m": [1.0, 2.5]})
-    plan_job(job, tmp_path, preview=False)
+    plan_job(job, tmp_path, preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
     pr = cols["printing"] == 1
@@ -281,7 +287,7 @@ def test_fixed_mount_sweep_notes_the_manual_bed() -> None:
                layers={"count": 2, "height_m": H},
                mount={"kind": "fixed", "base_m": [0.0, 0.0, tip_depth + H]})
     result = plan(job)
-    assert any("lower the bed" in n for n in result.summary["notes"])
+    assert any("lower the bed" in n for n in result.summary.notes)
     pr = result.program.printing
     np.testing.assert_allclose(result.program.nozzle_w[pr, 2], H, atol=1e-5)
     platform = np.broadcast_to([0.0, 0.0, tip_depth + H], result.program.platform_w.shape)
@@ -291,17 +297,17 @@ def test_fixed_mount_sweep_notes_the_manual_bed() -> None:
 def test_slicer_gcode_plans_as_it_is(tmp_path: Path) -> None:
     job = _job({"kind": "gcode", "file": str(GCODE / "slicer_sample.gcode"),
                 "center_xy_m": [0.0, 0.0]})
-    summary = plan_job(job, tmp_path, preview=True)
+    summary = plan_job(job, tmp_path, preview=preview_figures)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
     assert {Path(f).name for f in summary.files} >= {"program.csv", "summary.json", "path.png",
                                                      "tendons.png", "flow_speed.png"}
-    s = summary.to_dict()
+    s = summary
     # layers: Z 0.2 mm and 0.4 mm (the intro line is on the first)
-    np.testing.assert_allclose(s["layer_z_m"], [0.0002, 0.0004])
+    np.testing.assert_allclose(s.layer_z_m, [0.0002, 0.0004])
     # printed: intro line 60 + 40 mm, then per layer 20 + 20 + 20 + 19.4 mm
-    assert s["printed_length_m"] == pytest.approx(0.100 + 2 * 0.0794, abs=2e-4)
-    skipped = " ".join(s["notes"])
+    assert s.printed_length_m == pytest.approx(0.100 + 2 * 0.0794, abs=2e-4)
+    skipped = " ".join(s.notes)
     for code in ("M104", "M140", "M106", "G28", "G80"):
         assert code in skipped
     pr = cols["printing"] == 1
@@ -321,18 +327,18 @@ def test_real_slicer_output_plans_as_it_is(tmp_path: Path) -> None:
                     if line.startswith("; ") and " = " in line)
     layer_h = float(settings["layer_height"]) * 1e-3
     assert float(settings["first_layer_height"]) * 1e-3 == layer_h
-    summary = plan_job(_job({"kind": "gcode", "file": str(path)}), tmp_path, preview=False)
+    summary = plan_job(_job({"kind": "gcode", "file": str(path)}), tmp_path, preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
-    s = summary.to_dict()
+    s = summary
     n_layers = round(6.0e-3 / layer_h)  # 6 mm part
-    np.testing.assert_allclose(s["layer_z_m"], layer_h * np.arange(1, n_layers + 1), atol=1e-9)
+    np.testing.assert_allclose(s.layer_z_m, layer_h * np.arange(1, n_layers + 1), atol=1e-9)
     pr = cols["printing"] == 1
     radius = np.hypot(cols["nozzle_x_m"][pr], cols["nozzle_y_m"][pr])
     assert radius.min() > 25e-3 - 1e-4 and radius.max() < 30e-3 + 1e-4
     # both walls are printed: perimeters hug the inside and the outside of the wall
     assert radius.min() < 25.6e-3 and radius.max() > 29.4e-3
-    skipped = " ".join(s["notes"])
+    skipped = " ".join(s.notes)
     for code in ("G28", "M104", "M109", "M106", "M107", "M140", "M84"):
         assert code in skipped
 
@@ -342,7 +348,7 @@ def test_gcode_fixtures_plan_alike_in_inches_and_mm(tmp_path: Path) -> None:
     for name, scale in (("square_abs_mm.gcode", 1.0), ("square_rel_inch.gcode", 1 / 25.4)):
         out = tmp_path / name
         plan_job(_job({"kind": "gcode", "file": str(GCODE / name), "scale": scale}), out,
-                 preview=False)
+                 preview=None)
         progs.append(_read_csv(out / "program.csv")[1])
     _check_rows(progs[0], Robot.prototype())
     for col in ("nozzle_x_m", "nozzle_y_m", "nozzle_z_m", "l_4_m", "printing", "flow_lpm"):
@@ -355,7 +361,7 @@ def test_gcode_fixtures_plan_alike_in_inches_and_mm(tmp_path: Path) -> None:
 
 def test_arcs_fixture_plans_on_its_circles(tmp_path: Path) -> None:
     plan_job(_job({"kind": "gcode", "file": str(GCODE / "arcs.gcode")}), tmp_path,
-             preview=False)
+             preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
     xy = np.column_stack([cols["nozzle_x_m"], cols["nozzle_y_m"]])[cols["printing"] == 1] * 1e3
@@ -403,7 +409,7 @@ def test_cable_mount_columns_are_cable_lengths(tmp_path: Path) -> None:
                layers={"count": 1, "height_m": H},
                mount={"kind": "cable", "anchors_m": anchors, "attachments_m": attach,
                       "cable_length_range_m": [0.5, 6.0]})
-    plan_job(job, tmp_path, preview=False)
+    plan_job(job, tmp_path, preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
     plat = np.column_stack([cols[f"platform_{a}_m"] for a in "xyz"])
@@ -420,7 +426,7 @@ def test_path_deviation_is_measured_after_the_last_bisection_and_warned() -> Non
     layers = {"count": 1, "height_m": H}
     loose = plan(job_from_dict({**_job_dict(path, layers), "ik": {"max_deviation_m": 1.0}}))
     tight = plan(job_from_dict({**_job_dict(path, layers), "ik": {"max_deviation_m": 1e-12}}))
-    w0, w8 = loose.summary["workspace"], tight.summary["workspace"]
+    w0, w8 = loose.summary.workspace, tight.summary.workspace
     assert w8["targets"] == 256 * (w0["targets"] - 1) + 1
     assert w8["max_path_deviation_m"] == pytest.approx(w0["max_path_deviation_m"] / 4**8,
                                                        rel=0.01)
@@ -439,19 +445,19 @@ def test_unreachable_path_raises_workspace_error() -> None:
 
 
 def test_final_check_error_names_a_channel_that_breaks_the_named_limit() -> None:
-    from hoseprint.plan.program import _final_check_error
+    from hoseprint.plan.planner import _final_check_error
     from hoseprint.plan.timing import ChannelLimits, check_limits
 
     # at 1 Hz: l_1_m moves 1.01 m per row (speed 1.01 > 1 m/s, acceleration within 100);
     # l_2_m goes 0, 0.5, 0 (speed 0.5 within 1 m/s, acceleration |0 - 1 + 0| = 1 > 0.5)
     values = np.array([[0.0, 0.0], [1.01, 0.5], [2.02, 0.0]])
     limits = ChannelLimits(("l_1_m", "l_2_m"), np.array([1.0, 1.0]), np.array([100.0, 0.5]))
-    err = _final_check_error(check_limits(values, 1.0, limits), limits, np.arange(3.0))
+    err = _final_check_error(check_limits(values, 1.0, limits), limits, 1.0)
     assert (err.limit, err.channel) == ("tendon speed", "l_1_m")
     assert err.value == pytest.approx(1.01) and err.allowed == 1.0 and err.setpoint == 1
     # without a speed violation the worst acceleration is named
     values[:, 0] = [0.0, 0.5, 1.0]
-    err = _final_check_error(check_limits(values, 1.0, limits), limits, np.arange(3.0))
+    err = _final_check_error(check_limits(values, 1.0, limits), limits, 1.0)
     assert (err.limit, err.channel, err.value, err.allowed) == (
         "tendon acceleration", "l_2_m", 1.0, 0.5)
 
@@ -469,12 +475,12 @@ def test_drive_limit_slows_down_and_is_reported(tmp_path: Path) -> None:
     job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
                layers={"count": 1, "height_m": H}, robot=str(robot_file))
     out = tmp_path / "out"
-    summary = plan_job(job, out, preview=False)
+    summary = plan_job(job, out, preview=None)
     _, cols = _read_csv(out / "program.csv")
     robot = Robot.from_file(robot_file)
     _check_rows(cols, robot)  # no row past the slow drive's limits
     vmax = 200 / 60 / 100 * 2 * math.pi * 0.03
-    sd = summary["slowdowns"]
+    sd = summary.slowdowns
     assert sd and all(s["limit"] == "tendon speed" and s["drive_limit"] for s in sd)
     assert all(s["allowed"] == pytest.approx(vmax) for s in sd)
     assert max(s["value_at_requested"] for s in sd) > vmax
@@ -489,7 +495,7 @@ def test_drive_limit_refused_when_asked(tmp_path: Path) -> None:
                process={"on_limit": "refuse"})
     out = tmp_path / "out"
     with pytest.raises(LimitError, match="tendon speed") as info:
-        plan_job(job, out, preview=False)
+        plan_job(job, out, preview=None)
     assert info.value.allowed == pytest.approx(200 / 60 / 100 * 2 * math.pi * 0.03)
     assert info.value.value > info.value.allowed
     assert "set-point" in str(info.value)
@@ -515,7 +521,7 @@ def test_open_time(tmp_path: Path) -> None:
     layers = {"count": 2, "height_m": H}
     warn = plan(_job(path, layers=layers, material={"open_time_s": 10.0}))
     assert any("open time" in w for w in warn.summary.warnings)
-    assert not warn.summary["layers"][0]["within_open_time"]
+    assert not warn.summary.layers[0]["within_open_time"]
     with pytest.raises(OpenTimeError, match="open time"):
         plan(_job(path, layers=layers,
                   material={"open_time_s": 10.0, "strict_open_time": True}))
@@ -524,16 +530,16 @@ def test_open_time(tmp_path: Path) -> None:
 # -- examples and the command line ----------------------------------------------------------
 @pytest.mark.parametrize("name", ["triangle.toml", "wall.toml", "gcode_tower.toml"])
 def test_examples_plan(name: str, tmp_path: Path) -> None:
-    summary = plan_job(EXAMPLES / name, tmp_path, preview=False)
+    summary = plan_job(EXAMPLES / name, tmp_path, preview=None)
     _, cols = _read_csv(tmp_path / "program.csv")
     _check_rows(cols, Robot.prototype())
-    assert summary.n_setpoints == cols["t_s"].size and summary["slowdowns"] == []
+    assert summary.n_setpoints == cols["t_s"].size and summary.slowdowns == []
 
 
 def test_cylinder_example_plans() -> None:
     result = plan(EXAMPLES / "cylinder.toml")
     assert result.program.n_setpoints >= 100_000
-    assert result.summary["n_layers"] == 100
+    assert result.summary.n_layers == 100
 
 
 def test_cli_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -231,8 +231,10 @@ def _add_plan(sub: Any) -> None:
 
 def _plan(args: argparse.Namespace) -> int:
     from hoseprint.plan.program import plan_job
+    from hoseprint.view.preview import preview_figures
 
-    summary = plan_job(args.job, Path(args.out), preview=not args.no_preview)
+    summary = plan_job(args.job, Path(args.out),
+                       preview=None if args.no_preview else preview_figures)
     _print(args, summary.to_dict(), summary.to_text())
     return 0
 

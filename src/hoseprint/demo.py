@@ -88,10 +88,11 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
 
     from hoseprint.plan.job import job_from_dict
     from hoseprint.plan.program import plan_job
+    from hoseprint.view.preview import preview_figures
 
     for name, table in DEMO_JOBS.items():
         job = job_from_dict(table, source=f"demo job {name!r}")
-        result = plan_job(job, out_dir / name)
+        result = plan_job(job, out_dir / name, preview=preview_figures)
         summary[name] = result.to_dict()
         yield f"\n== {name} ==\n{result.to_text()}"
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")

@@ -30,6 +30,7 @@ __all__ = [
     "Job",
     "JobError",
     "MaterialSpec",
+    "PlanLimits",
     "PathSpec",
     "ProcessSpec",
     "job_from_dict",
@@ -40,7 +41,8 @@ _SECONDARY = ("least-bending", "travel-margin", "vertical")
 _MIX_KEYS = tuple(f.name for f in fields(MixDesign))
 _PRESETS = {"paper": PAPER_MIX}
 
-_TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik")
+_TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik",
+        "plan")
 _COMMON_PATH = ("kind", "direction_w", "step_m", "corner_stop_rad", "corner_stop_deg")
 _PATH_KEYS: dict[str, tuple[str, ...]] = {
     "shape-sweep": (
@@ -64,6 +66,7 @@ _PROCESS_KEYS = (
 _MATERIAL_KEYS = ("preset", "open_time_s", "strict_open_time", "waste_fraction", *_MIX_KEYS)
 _PUMP_KEYS = ("min_flow_lpm", "max_flow_lpm", "max_pressure_bar")
 _IK_KEYS = ("secondary", "step_m", "max_deviation_m")
+_PLAN_KEYS = ("max_setpoints",)
 
 
 class JobError(ValueError):
@@ -239,6 +242,17 @@ class IKSpec:
 
 
 @dataclass(frozen=True)
+class PlanLimits:
+    """The optional ``[plan]`` table: the largest job the planner takes on.
+
+    ``max_setpoints``: a job whose estimated set-points (or waypoints) exceed it is refused
+    before anything is allocated (``docs/planning.md``, "Limits on a job's size").
+    """
+
+    max_setpoints: float = 5e7
+
+
+@dataclass(frozen=True)
 class Job:
     """A validated job.
 
@@ -259,6 +273,8 @@ class Job:
         G-code).
     warnings
         Things that are allowed but probably unintended.
+    limits
+        The ``[plan]`` table (size limit).
     """
 
     source: str
@@ -274,6 +290,7 @@ class Job:
     pump: Pump
     ik: IKSpec
     warnings: tuple[str, ...] = field(default=())
+    limits: PlanLimits = field(default_factory=PlanLimits)
 
 
 def _robot(value: Any, source: str, base_dir: Path) -> tuple[Robot, str]:
@@ -498,6 +515,32 @@ def _ik(data: Any, source: str) -> IKSpec:
     )
 
 
+def _plan(data: Any, source: str) -> PlanLimits:
+    t = _Table(source, "plan", data, _PLAN_KEYS)
+    limit = t.number("max_setpoints", PlanLimits().max_setpoints, positive=True)
+    if limit is not None and limit < 1:
+        raise t.err("max_setpoints", ">= 1", limit)
+    return PlanLimits(max_setpoints=float(limit))  # type: ignore[arg-type]
+
+
+def _physical(path: PathSpec, layers: LayerSpec | None, process: ProcessSpec, source: str
+              ) -> None:
+    """Refuse jobs that cannot be printed as beads (the reason in the message)."""
+    width = process.bead.width_m
+    if path.kind == "circle" and path.params["radius_m"] < width:
+        raise JobError(
+            f"{source}: [path] radius_m {path.params['radius_m']:g} m is smaller than "
+            f"[process] bead_width_m {width:g} m: the bead would fill the circle (a blob, not "
+            "a wall); use a radius >= the bead width"
+        )
+    if layers is not None and layers.height_m > width:
+        raise JobError(
+            f"{source}: [layers] height_m {layers.height_m:g} m is above [process] "
+            f"bead_width_m {width:g} m: a layer taller than its bead is wide cannot stand on "
+            "the one below; use height_m <= bead_width_m"
+        )
+
+
 def job_from_dict(
     data: dict[str, Any], *, source: str = "<dict>", base_dir: str | Path = "."
 ) -> Job:
@@ -556,6 +599,8 @@ def job_from_dict(
     material = _material(data.get("material", {}), source)
     pump = _pump(data.get("pump", {}), source)
     ik = _ik(data.get("ik", {}), source)
+    limits = _plan(data.get("plan", {}), source)
+    _physical(path, layers, process, source)
     return Job(
         source=source,
         name=name,
@@ -570,6 +615,7 @@ def job_from_dict(
         pump=pump,
         ik=ik,
         warnings=tuple(warnings),
+        limits=limits,
     )
 
 

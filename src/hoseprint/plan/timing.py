@@ -33,6 +33,7 @@ none is left.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,6 +47,7 @@ __all__ = [
     "ChannelLimits",
     "LimitCheck",
     "LimitError",
+    "RateCheck",
     "SlowDown",
     "Timing",
     "TimingOptions",
@@ -59,6 +61,9 @@ F64 = NDArray[np.float64]
 
 #: What to do where the requested speed would break a drive limit.
 ON_LIMIT: tuple[str, ...] = ("slow", "refuse")
+
+#: Set-points per chunk when a timing is sampled and checked (memory, not results).
+SAMPLE_CHUNK = 65_536
 
 _EPS_DS = 1e-9  # floor of a segment's tip-path length, m
 _MIN_ACCEL = 1e-9  # floor of a segment's ramp acceleration, m/s^2
@@ -309,18 +314,15 @@ class LimitCheck:
 class Timing:
     """A time parametrisation of a toolpath, sampled at ``rate_hz``.
 
+    The set-points are not stored: :meth:`sample` evaluates any range of them from the
+    per-segment speed profile (so a long program is sampled chunk by chunk, see
+    :meth:`chunks`); the ``(M,)`` properties evaluate all of them at once.
+
     Attributes
     ----------
-    t_s
-        ``(M,)`` set-point times ``k / rate_hz``, s. The last one is at rest at the end.
-    segment
-        ``(M,)`` waypoint segment each set-point lies on (``0..N-2``).
-    fraction
-        ``(M,)`` position along that segment, 0..1 (of its tip-path length).
-    speed_mps
-        ``(M,)`` planned nozzle speed, m/s.
-    distance_m
-        ``(M,)`` tip-path arc length from the start, m.
+    n_setpoints
+        Number of set-points ``M``; set-point ``k`` is at ``t = k / rate_hz``, the last one
+        at rest at the end.
     point_speed_mps
         ``(N,)`` planned speed at the waypoints, m/s.
     segment_time_s
@@ -335,28 +337,66 @@ class Timing:
         Set-point rate, Hz.
     """
 
-    t_s: F64
-    segment: NDArray[np.intp]
-    fraction: F64
-    speed_mps: F64
-    distance_m: F64
+    n_setpoints: int
     point_speed_mps: F64
     segment_time_s: F64
     slowdowns: tuple[SlowDown, ...]
     iterations: int
     check: LimitCheck
     rate_hz: float
+    profile: _Profile = field(repr=False)
+    ds_m: F64 = field(repr=False)
+    tip_distance_m: F64 = field(repr=False)
+    tip_ds_m: F64 = field(repr=False)
     notes: tuple[str, ...] = field(default=())
+
+    def sample(self, start: int, stop: int) -> tuple[F64, NDArray[np.intp], F64, F64]:
+        """Set-points ``start .. stop - 1``: time (s), segment, fraction along it, speed (m/s).
+
+        The values are those of the whole program's arrays at these indices, bit for bit.
+        """
+        k = np.arange(max(start, 0), min(stop, self.n_setpoints))
+        return _sample_at(self.profile, self.ds_m, self.rate_hz, k)
+
+    def chunks(self, size: int = SAMPLE_CHUNK) -> Iterator[tuple[int, int]]:
+        """``(start, stop)`` set-point ranges of at most ``size`` rows covering the program."""
+        for k0 in range(0, self.n_setpoints, size):
+            yield k0, min(k0 + size, self.n_setpoints)
+
+    def distance_at(self, segment: NDArray[np.intp], fraction: F64) -> F64:
+        """Tip-path arc length from the start at ``(segment, fraction)``, m."""
+        return self.tip_distance_m[segment] + fraction * self.tip_ds_m[segment]
+
+    @property
+    def t_s(self) -> F64:
+        """``(M,)`` set-point times ``k / rate_hz``, s."""
+        return self.sample(0, self.n_setpoints)[0]
+
+    @property
+    def segment(self) -> NDArray[np.intp]:
+        """``(M,)`` waypoint segment each set-point lies on (``0..N-2``)."""
+        return self.sample(0, self.n_setpoints)[1]
+
+    @property
+    def fraction(self) -> F64:
+        """``(M,)`` position along that segment, 0..1 (of its tip-path length)."""
+        return self.sample(0, self.n_setpoints)[2]
+
+    @property
+    def speed_mps(self) -> F64:
+        """``(M,)`` planned nozzle speed, m/s."""
+        return self.sample(0, self.n_setpoints)[3]
+
+    @property
+    def distance_m(self) -> F64:
+        """``(M,)`` tip-path arc length from the start, m."""
+        _, seg, frac, _ = self.sample(0, self.n_setpoints)
+        return self.distance_at(seg, frac)
 
     @property
     def duration_s(self) -> float:
         """Time of the last set-point, s."""
-        return float(self.t_s[-1])
-
-    @property
-    def n_setpoints(self) -> int:
-        """Number of set-points ``M``."""
-        return int(self.t_s.shape[0])
+        return float(np.int64(self.n_setpoints - 1) / self.rate_hz)
 
 
 def interpolate_channels(values: ArrayLike, segment: ArrayLike, fraction: ArrayLike) -> F64:
@@ -439,10 +479,22 @@ def _profile(ds: F64, v: F64, cap: F64, a: F64) -> _Profile:
     return _Profile(v0, v1, vp, a, t1, t2, t3, d1, d2, start)
 
 
-def _sample(pr: _Profile, ds: F64, rate_hz: float) -> tuple[F64, NDArray[np.intp], F64, F64]:
-    total = float(pr.start[-1])
-    m = math.ceil(total * rate_hz - 1e-9) + 1
-    t = np.arange(m) / rate_hz
+def _count(pr: _Profile, rate_hz: float) -> int:
+    """Number of set-points of a profile: ``t = k / rate_hz`` up to and including its end."""
+    return math.ceil(float(pr.start[-1]) * rate_hz - 1e-9) + 1
+
+
+def _seg_at(pr: _Profile, rate_hz: float, k: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Segment of the set-points ``k``."""
+    t = k / rate_hz
+    return np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, pr.v0.size - 1)
+
+
+def _sample_at(
+    pr: _Profile, ds: F64, rate_hz: float, k: NDArray[np.int64]
+) -> tuple[F64, NDArray[np.intp], F64, F64]:
+    """Time, segment, fraction and speed of the set-points ``k`` (any indices, elementwise)."""
+    t = k / rate_hz
     s_count = ds.size
     seg = np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, s_count - 1)
     seg_t = pr.t1 + pr.t2 + pr.t3
@@ -463,16 +515,158 @@ def _sample(pr: _Profile, ds: F64, rate_hz: float) -> tuple[F64, NDArray[np.intp
     return t, seg, frac, np.maximum(speed, 0.0)
 
 
-def _windows(idx: NDArray[np.intp], seg: NDArray[np.intp], lo_off: int, hi_off: int) -> tuple:
-    """Segment ranges touched by samples ``idx + lo_off .. idx + hi_off``."""
-    m = seg.size
-    lo = seg[np.clip(idx + lo_off, 0, m - 1)]
-    hi = seg[np.clip(idx + hi_off, 0, m - 1)]
+def _windows(lo: NDArray[np.intp], hi: NDArray[np.intp]) -> tuple:
+    """Segment ranges ``lo .. hi`` (inclusive), flattened: (owner index, segment)."""
     n = hi - lo + 1
-    rep = np.repeat(np.arange(idx.size), n)
+    rep = np.repeat(np.arange(lo.size), n)
     start = np.cumsum(n) - n
     segs = lo[rep] + (np.arange(n.sum()) - start[rep])
     return rep, segs
+
+
+class RateCheck:
+    """Finite-difference channel speeds and accelerations of a program fed in chunks.
+
+    Feed consecutive ``(R, C)`` chunks of sampled channel values with :meth:`feed`, then call
+    :meth:`finish`. The channels are at rest before the first and after the last set-point
+    (as in :func:`channel_rates`). The result, :meth:`check`, equals :func:`check_limits` of
+    the whole array to the last bit, but only two rows are kept between chunks.
+
+    Parameters
+    ----------
+    limits
+        The limits the maxima are compared with.
+    rate_hz
+        Set-point rate, Hz.
+    """
+
+    def __init__(self, limits: ChannelLimits, rate_hz: float) -> None:
+        self.limits = limits
+        self.rate_hz = float(rate_hz)
+        c = len(limits.names)
+        self._tail: F64 | None = None  # the last two rows fed (or one), for the differences
+        self._rows = 0
+        self.max_speed = np.zeros(c)
+        self.speed_at = np.zeros(c, dtype=np.intp)
+        self._any_speed = False
+        self.max_accel = np.full(c, -np.inf)
+        self.accel_at = np.zeros(c, dtype=np.intp)
+
+    def _take(self, sp: F64, i0: int, ac: F64, j0: int) -> None:
+        if sp.shape[0]:
+            mx, at = sp.max(axis=0), sp.argmax(axis=0)
+            better = mx > self.max_speed if self._any_speed else np.ones(mx.size, dtype=bool)
+            self.max_speed = np.where(better, mx, self.max_speed)
+            self.speed_at = np.where(better, at + i0 + 1, self.speed_at)
+            self._any_speed = True
+        if ac.shape[0]:
+            mx, at = ac.max(axis=0), ac.argmax(axis=0)
+            better = mx > self.max_accel
+            self.max_accel = np.where(better, mx, self.max_accel)
+            self.accel_at = np.where(better, at + j0, self.accel_at)
+
+    def feed(self, values: ArrayLike) -> tuple[F64, int, F64, int]:
+        """Add the next rows ``(L, C)``.
+
+        Returns
+        -------
+        speed, i0
+            ``(P, C)`` speeds of the pairs ``(i, i + 1)``, ``i = i0, i0 + 1, ...``, now known.
+        accel, j0
+            ``(Q, C)`` accelerations of the rows ``j0, j0 + 1, ...`` whose next row is known.
+        """
+        v = np.asarray(values, dtype=np.float64)
+        rate = self.rate_hz
+        r = self._rows
+        if v.shape[0] == 0:
+            c = len(self.limits.names)
+            return np.zeros((0, c)), max(r - 1, 0), np.zeros((0, c)), max(r - 1, 0)
+        tail = self._tail
+        if tail is None:
+            sp_src, ext = v, np.concatenate([v[:1], v], axis=0)
+        elif tail.shape[0] == 1:
+            sp_src, ext = np.concatenate([tail, v], axis=0), np.concatenate([tail, tail, v])
+        else:
+            sp_src, ext = np.concatenate([tail[-1:], v]), np.concatenate([tail, v], axis=0)
+        speed = np.abs(np.diff(sp_src, axis=0)) * rate
+        accel = np.abs(ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) * rate * rate
+        i0 = j0 = max(r - 1, 0)
+        self._rows = r + v.shape[0]
+        self._tail = (v if tail is None else np.concatenate([tail, v], axis=0))[-2:].copy()
+        self._take(speed, i0, accel, j0)
+        return speed, i0, accel, j0
+
+    def finish(self) -> tuple[F64, int]:
+        """The acceleration ``(1, C)`` of the last row (at rest after it) and that row."""
+        if self._tail is None:
+            raise ValueError("RateCheck: no rows were fed")
+        rate = self.rate_hz
+        t = self._tail
+        ext = np.concatenate([t, t[-1:]]) if t.shape[0] == 2 else np.concatenate([t, t, t])
+        accel = np.abs(ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) * rate * rate
+        j = self._rows - 1
+        self._take(np.zeros((0, accel.shape[1])), 0, accel, j)
+        return accel, j
+
+    def check(self) -> LimitCheck:
+        """The :class:`LimitCheck` of everything fed (after :meth:`finish`)."""
+        lim = self.limits
+        return LimitCheck(
+            max_speed=self.max_speed.copy(),
+            max_accel=self.max_accel.copy(),
+            speed_ratio=self.max_speed / lim.max_speed,
+            accel_ratio=self.max_accel / lim.max_accel,
+            speed_at=self.speed_at.astype(np.intp),
+            accel_at=self.accel_at.astype(np.intp),
+        )
+
+
+@dataclass
+class _Violations:
+    """Set-points where the sampled channels break a limit, gathered over the chunks."""
+
+    speed_k: list[NDArray[np.int64]] = field(default_factory=list)
+    speed: list[F64] = field(default_factory=list)
+    accel_k: list[NDArray[np.int64]] = field(default_factory=list)
+    accel: list[F64] = field(default_factory=list)
+
+    def add(self, sp: F64, i0: int, ac: F64, j0: int, vmax: F64, amax: F64) -> None:
+        bad_s = (sp > vmax * (1 + 1e-9)).any(axis=1)
+        bad_a = (ac > amax * (1 + 1e-9)).any(axis=1)
+        if bad_s.any():
+            k = np.flatnonzero(bad_s)
+            self.speed_k.append(k + i0)
+            self.speed.append(sp[k])
+        if bad_a.any():
+            k = np.flatnonzero(bad_a)
+            self.accel_k.append(k + j0)
+            self.accel.append(ac[k])
+
+    def arrays(self, c: int) -> tuple[NDArray[np.int64], F64, NDArray[np.int64], F64]:
+        def cat(ks: list, vs: list) -> tuple:
+            if not ks:
+                return np.zeros(0, dtype=np.int64), np.zeros((0, c))
+            return np.concatenate(ks), np.concatenate(vs)
+
+        return (*cat(self.speed_k, self.speed), *cat(self.accel_k, self.accel))
+
+
+def _check_profile(
+    prof: _Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float
+) -> tuple[int, _Violations, LimitCheck]:
+    """Sample a profile chunk by chunk and check the channels; nothing ``(M, ...)`` is kept."""
+    m = _count(prof, rate_hz)
+    check = RateCheck(limits, rate_hz)
+    found = _Violations()
+    vmax, amax = limits.max_speed, limits.max_accel
+    for k0 in range(0, m, SAMPLE_CHUNK):
+        k = np.arange(k0, min(k0 + SAMPLE_CHUNK, m))
+        _, seg, frac, _ = _sample_at(prof, ds, rate_hz, k)
+        sp, i0, ac, j0 = check.feed(interpolate_channels(c, seg, frac))
+        found.add(sp, i0, ac, j0, vmax, amax)
+    ac, j = check.finish()
+    found.add(np.zeros((0, c.shape[1])), 0, ac, j, vmax, amax)
+    return m, found, check.check()
 
 
 def plan_timing(
@@ -575,6 +769,7 @@ def plan_timing(
         pchan[1:-1] = pc.argmin(axis=1)
 
     ds_true = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    del slope, ratio, ramp  # (S, C) temporaries; aslope and kink are kept for the report
     for iteration in range(1, opt.max_iterations + 1):
         vlim = pcap.copy()
         vlim[stp] = 0.0
@@ -582,72 +777,76 @@ def plan_timing(
         vlim[1:] = np.minimum(vlim[1:], cap)
         v = np.sqrt(_passes(vlim * vlim, a_seg, ds))
         prof = _profile(ds, v, cap, a_seg)
-        t, seg, frac, speed = _sample(prof, ds, opt.rate_hz)
-        values = interpolate_channels(c, seg, frac)
-        sp, ac = channel_rates(values, opt.rate_hz)
-        bad_s = (sp > vmax * (1 + 1e-9)).any(axis=1)
-        bad_a = (ac > amax * (1 + 1e-9)).any(axis=1)
-        if not (bad_s.any() or bad_a.any()):
+        n_set, found, check = _check_profile(prof, ds, c, limits, opt.rate_hz)
+        ks, sp_k, ka, ac_k = found.arrays(c.shape[1])
+        if not (ks.size or ka.size):
             break
         if iteration == opt.max_iterations:
-            if bad_s.any():
-                k = int(np.flatnonzero(bad_s)[0])
-                ch = int(np.argmax(sp[k] / vmax))
-                what, value, allowed, k = "speed", float(sp[k, ch]), float(vmax[ch]), k + 1
+            if ks.size:
+                k = int(ks[0])
+                ch = int(np.argmax(sp_k[0] / vmax))
+                what, value, allowed, k = "speed", float(sp_k[0, ch]), float(vmax[ch]), k + 1
             else:
-                k = int(np.flatnonzero(bad_a)[0])
-                ch = int(np.argmax(ac[k] / amax))
-                what, value, allowed = "acceleration", float(ac[k, ch]), float(amax[ch])
+                k = int(ka[0])
+                ch = int(np.argmax(ac_k[0] / amax))
+                what, value, allowed = "acceleration", float(ac_k[0, ch]), float(amax[ch])
+            t_k = k / opt.rate_hz
             raise LimitError(
                 f"could not bring the plan within the {limits.kind} limits of {limits.source} "
                 f"after {opt.max_iterations} rounds: {limits.kind} {what} {value:.6g} on "
-                f"{limits.names[ch]} at set-point {k} (t = {t[k]:.3f} s) exceeds {allowed:.6g}",
+                f"{limits.names[ch]} at set-point {k} (t = {t_k:.3f} s) exceeds {allowed:.6g}",
                 limit=f"{limits.kind} {what}",
                 channel=limits.names[ch],
                 value=value,
                 allowed=allowed,
                 setpoint=k,
-                t_s=float(t[k]),
+                t_s=float(t_k),
             )
+        last = n_set - 1
         # speed violations: between samples k and k+1
-        ks = np.flatnonzero(bad_s)
         if ks.size:
-            r = (sp[ks] / vmax).max(axis=1)
-            ch = (sp[ks] / vmax).argmax(axis=1)
-            rep, segs = _windows(ks, seg, 0, 1)
-            local = np.maximum(speed[ks], speed[np.minimum(ks + 1, speed.size - 1)])
+            r = (sp_k / vmax).max(axis=1)
+            ch = (sp_k / vmax).argmax(axis=1)
+            nxt = np.minimum(ks + 1, last)
+            _, seg_k, _, speed_k = _sample_at(prof, ds, opt.rate_hz, ks)
+            _, seg_n, _, speed_n = _sample_at(prof, ds, opt.rate_hz, nxt)
+            rep, segs = _windows(seg_k, seg_n)
+            local = np.maximum(speed_k, speed_n)
             new = 0.97 * local / r
             tight = new[rep] < cap[segs]
             np.minimum.at(cap, segs, new[rep])
             reason[segs[tight]] = _VSPEED
             chan[segs[tight]] = ch[rep[tight]]
-        ka = np.flatnonzero(bad_a)
         if ka.size:
-            r = (ac[ka] / amax).max(axis=1)
-            ch = (ac[ka] / amax).argmax(axis=1)
+            r = (ac_k / amax).max(axis=1)
+            ch = (ac_k / amax).argmax(axis=1)
             # share of the acceleration due to the ramp: |c'| |s''| at that sample
-            dist = np.concatenate([[0.0], np.cumsum(ds)])[seg] + frac * ds[seg]
-            padded = np.concatenate([dist[:1], dist, dist[-1:]])
-            s_acc = np.abs(padded[2:] - 2 * padded[1:-1] + padded[:-2]) * opt.rate_hz**2
-            ramp_part = aslope[seg[ka], ch] * s_acc[ka]
-            ramp_driven = ramp_part > 0.5 * ac[ka, ch]
-            rep, segs = _windows(ka, seg, -1, 1)
+            cum = np.concatenate([[0.0], np.cumsum(ds)])
+            lo = np.maximum(ka - 1, 0)
+            hi = np.minimum(ka + 1, last)
+            _, seg_l, frac_l, speed_l = _sample_at(prof, ds, opt.rate_hz, lo)
+            _, seg_c, frac_c, speed_c = _sample_at(prof, ds, opt.rate_hz, ka)
+            _, seg_h, frac_h, speed_h = _sample_at(prof, ds, opt.rate_hz, hi)
+            d_l = cum[seg_l] + frac_l * ds[seg_l]
+            d_c = cum[seg_c] + frac_c * ds[seg_c]
+            d_h = cum[seg_h] + frac_h * ds[seg_h]
+            s_acc = np.abs(d_h - 2 * d_c + d_l) * opt.rate_hz**2
+            ramp_part = aslope[seg_c, ch] * s_acc
+            ramp_driven = ramp_part > 0.5 * ac_k[np.arange(ka.size), ch]
+            rep, segs = _windows(seg_l, seg_h)
             fac = 0.97 / r
             a_new = a_seg[segs] * np.where(ramp_driven[rep], fac[rep], 1.0)
             np.minimum.at(a_seg, segs, np.maximum(a_new, _MIN_ACCEL))
-            lo = np.maximum(ka - 1, 0)
-            hi = np.minimum(ka + 1, speed.size - 1)
-            local = np.maximum(np.maximum(speed[lo], speed[ka]), speed[hi])
+            local = np.maximum(np.maximum(speed_l, speed_c), speed_h)
             new = np.where(ramp_driven, np.inf, np.sqrt(fac) * local)
             tight = new[rep] < cap[segs]
             np.minimum.at(cap, segs, new[rep])
             reason[segs[tight]] = _VACCEL
             chan[segs[tight]] = ch[rep[tight]]
-    check = check_limits(values, opt.rate_hz, limits)
 
     slowdowns = _slowdowns(
-        req, cap, reason, chan, pcap, preason, pchan, stp, aslope, kink, kappa, seg, t,
-        lay, limits, a_noz,
+        req, cap, reason, chan, pcap, preason, pchan, stp, aslope, kink, kappa, prof,
+        n_set, opt.rate_hz, lay, limits, a_noz,
     )
     if opt.on_limit == "refuse":
         for sd in slowdowns:
@@ -667,20 +866,18 @@ def plan_timing(
                     setpoint=sd.first_setpoint,
                     t_s=sd.start_s,
                 )
-    dist = np.concatenate([[0.0], np.cumsum(ds_true)])
-    distance = dist[seg] + frac * ds_true[seg]
     return Timing(
-        t_s=t,
-        segment=seg,
-        fraction=frac,
-        speed_mps=speed,
-        distance_m=distance,
+        n_setpoints=n_set,
         point_speed_mps=v,
         segment_time_s=np.diff(prof.start),
         slowdowns=tuple(slowdowns),
         iterations=iteration,
         check=check,
         rate_hz=float(opt.rate_hz),
+        profile=prof,
+        ds_m=ds,
+        tip_distance_m=np.concatenate([[0.0], np.cumsum(ds_true)]),
+        tip_ds_m=ds_true,
     )
 
 
@@ -696,8 +893,9 @@ def _slowdowns(
     aslope: F64,
     kink: F64,
     kappa: F64,
-    seg: NDArray[np.intp],
-    t: F64,
+    prof: _Profile,
+    n_set: int,
+    rate_hz: float,
     layer: NDArray[np.int64],
     limits: ChannelLimits,
     a_noz: float,
@@ -717,8 +915,8 @@ def _slowdowns(
     breaks = np.flatnonzero(np.diff(idx) > 1)
     starts = np.concatenate([[0], breaks + 1])
     ends = np.concatenate([breaks, [idx.size - 1]])
-    first_sample = np.searchsorted(seg, idx[starts], side="left")
-    last_sample = np.searchsorted(seg, idx[ends], side="right") - 1
+    first_sample = _search_segment(prof, rate_hz, n_set, idx[starts], right=False)
+    last_sample = _search_segment(prof, rate_hz, n_set, idx[ends], right=True) - 1
     out = []
     names = limits.names
     for a, b, fs, ls in zip(starts, ends, first_sample, last_sample, strict=True):
@@ -727,8 +925,8 @@ def _slowdowns(
         why = int(src_reason[j])
         ch = int(src_chan[j])
         r = float(req[j])
-        fs = int(min(fs, t.size - 1))
-        ls = int(max(min(ls, t.size - 1), fs))
+        fs = int(min(fs, n_set - 1))
+        ls = int(max(min(ls, n_set - 1), fs))
         if why == _CURV:
             point = int(src_point[j])
             value = r * r * float(kappa[point - 1])
@@ -754,8 +952,8 @@ def _slowdowns(
                 channel=channel,
                 first_setpoint=fs,
                 last_setpoint=ls,
-                start_s=float(t[fs]),
-                end_s=float(t[ls]),
+                start_s=float(np.int64(fs) / rate_hz),
+                end_s=float(np.int64(ls) / rate_hz),
                 layer=int(layer[segs[0]]),
                 requested_mps=r,
                 planned_mps=float(eff[j]),
@@ -765,3 +963,21 @@ def _slowdowns(
             )
         )
     return out
+
+
+def _search_segment(
+    prof: _Profile, rate_hz: float, n_set: int, x: NDArray[np.intp], *, right: bool
+) -> NDArray[np.int64]:
+    """``np.searchsorted(segment, x, side)`` over the set-points' segments (non-decreasing),
+    by bisection on the profile instead of an ``(M,)`` array."""
+    lo = np.zeros(x.size, dtype=np.int64)
+    hi = np.full(x.size, n_set, dtype=np.int64)
+    while True:
+        active = lo < hi
+        if not active.any():
+            return lo
+        mid = (lo + hi) // 2
+        s = _seg_at(prof, rate_hz, np.minimum(mid, n_set - 1))
+        go_left = (s > x) if right else (s >= x)
+        hi = np.where(active & go_left, mid, hi)
+        lo = np.where(active & ~go_left, mid + 1, lo)

@@ -1,0 +1,218 @@
+"""The second step of planning: a shape and a platform position for every waypoint.
+
+Task-space waypoints go through the task-space IK in chunks, and segments whose interpolated
+tip path strays from the target path are bisected (``[ik] max_deviation_m``); a shape path is
+checked against the tendon travel and the mount's workspace. ``docs/planning.md``, "Planning
+steps".
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hoseprint._types import F64
+from hoseprint.models import KinematicModel
+from hoseprint.plan.ik import (
+    IKResult,
+    TaskIK,
+    WorkspaceError,
+    bending_from_shape,
+    shape_from_bending,
+)
+from hoseprint.plan.job import Job
+from hoseprint.plan.paths import Toolpath
+
+__all__ = ["MAX_REFINE", "check_shape_path", "solve_toolpath"]
+
+IK_CHUNK = 4096  # targets per IK call (keeps the batch in cache; same result as one call)
+MAX_REFINE = 8  # rounds of target bisection where the tip path strays from the target path
+
+
+def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None
+                   ) -> tuple[F64, F64, float, float]:
+    """:meth:`TaskIK.solve` over ``(N, 3)`` targets in chunks: shapes, platforms and the
+    largest position and direction residuals (the rest of each result is dropped)."""
+    shapes, plats = [], []
+    pos_res, dir_res = 0.0, 0.0
+    for i in range(0, points.shape[0], IK_CHUNK):
+        try:
+            r = ik.solve(points[i : i + IK_CHUNK], direction)
+        except WorkspaceError as exc:
+            index = (exc.index[0] + i,) if exc.index else (i,)
+            raise WorkspaceError(
+                str(exc).replace(f"batch index {exc.index}", f"waypoint {index[0]}"),
+                target_position_w=exc.target_position_w,
+                target_direction_w=exc.target_direction_w,
+                index=index,
+                closest_position_w=exc.closest_position_w,
+                closest_direction_w=exc.closest_direction_w,
+                reason=exc.reason,
+                result=exc.result,
+            ) from None
+        shapes.append(r.shape)
+        plats.append(r.platform_m)
+        pos_res = max(pos_res, float(r.position_residual_m.max()))
+        dir_res = max(dir_res, float(r.direction_residual_rad.max()))
+    return np.concatenate(shapes), np.concatenate(plats), pos_res, dir_res
+
+
+def _split(tp: Toolpath, points: F64, mask: NDArray[np.bool_]) -> tuple[Toolpath, F64]:
+    """Insert the midpoint of every segment where ``mask``.
+
+    Returns the refined toolpath and ``is_new`` ``(N',)``: True at the inserted points.
+    """
+    seg = np.flatnonzero(mask)
+    mid = 0.5 * (points[seg] + points[seg + 1])
+    new_points = np.insert(points, seg + 1, mid, axis=0)
+    rep = np.ones(points.shape[0] - 1, dtype=np.intp)
+    rep[seg] = 2
+    stop = np.insert(tp.stop, seg + 1, False)
+    out = Toolpath(
+        points_w=new_points,
+        shapes=None,
+        platform_w=None,
+        printing=np.repeat(tp.printing, rep),
+        speed_mps=np.repeat(tp.speed_mps, rep),
+        layer=np.repeat(tp.layer, rep),
+        stop=stop,
+        source_line=np.repeat(tp.source_line, rep),
+        layer_z_m=tp.layer_z_m,
+        notes=tp.notes,
+    )
+    is_new = np.zeros(new_points.shape[0], dtype=bool)
+    is_new[seg + np.arange(1, seg.size + 1)] = True
+    return out, is_new
+
+
+def solve_toolpath(
+    job: Job, tp: Toolpath, ik: TaskIK
+) -> tuple[Toolpath, F64, F64, dict[str, Any]]:
+    """IK for every target, bisecting segments whose interpolated tip path strays too far.
+
+    Returns
+    -------
+    toolpath, shapes, platforms, info
+        The refined toolpath, ``(N, K, 2)`` shapes, ``(N, 3)`` platform positions in W (m),
+        and the residuals and path deviation for the summary.
+
+    Raises
+    ------
+    WorkspaceError
+        A target out of reach (names the layer, the G-code line where known, the waypoint).
+    """
+    direction = None if job.path.direction_w is None else np.asarray(job.path.direction_w)
+    pts = np.asarray(tp.points_w, dtype=np.float64)
+    try:
+        shapes, plats, pos, dirr = _solve_chunked(ik, pts, direction)
+    except WorkspaceError as exc:
+        _raise_with_layer(exc, tp, job)
+    pos_res, dir_res = [pos], [dirr]
+    tol = job.ik.max_deviation_m
+    deviation = 0.0
+    for round_ in range(MAX_REFINE + 1):  # the last pass only measures the final deviation
+        uv = bending_from_shape(shapes)
+        mid_shape = shape_from_bending(0.5 * (uv[:-1] + uv[1:]))
+        del uv
+        mid_plat = 0.5 * (plats[:-1] + plats[1:])
+        mid_w, _ = ik.forward(mid_shape, mid_plat)
+        del mid_shape, mid_plat
+        target = 0.5 * (tp.points_w[:-1] + tp.points_w[1:])  # type: ignore[index]
+        dev = np.linalg.norm(mid_w - target, axis=1)
+        del mid_w, target
+        deviation = float(dev.max()) if dev.size else 0.0
+        bad = dev > tol
+        if not bad.any() or round_ == MAX_REFINE:
+            break
+        tp, is_new = _split(tp, np.asarray(tp.points_w), bad)
+        try:
+            new_s, new_p, pos, dirr = _solve_chunked(ik, np.asarray(tp.points_w)[is_new],
+                                                     direction)
+        except WorkspaceError as exc:
+            _raise_with_layer(exc, tp, job, mask=is_new)
+        s = np.empty((is_new.size, *shapes.shape[1:]))
+        q = np.empty((is_new.size, 3))
+        s[~is_new], q[~is_new] = shapes, plats
+        s[is_new], q[is_new] = new_s, new_p
+        shapes, plats = s, q
+        pos_res.append(pos)
+        dir_res.append(dirr)
+    info = {
+        "max_position_residual_m": max(pos_res),
+        "max_direction_residual_rad": max(dir_res),
+        "max_path_deviation_m": deviation,
+        "path_deviation_tolerance_m": tol,
+        "targets": int(shapes.shape[0]),
+    }
+    return tp, shapes, plats, info
+
+
+def _raise_with_layer(
+    exc: WorkspaceError, tp: Toolpath, job: Job, mask: NDArray[np.bool_] | None = None
+) -> None:
+    i = exc.index[0] if exc.index else 0
+    if mask is not None:
+        i = int(np.flatnonzero(mask)[i])
+    seg = min(max(i - 1, 0), tp.layer.size - 1)
+    where = f"layer {int(tp.layer[seg])}"
+    if tp.source_line[seg]:
+        where += f", G-code line {int(tp.source_line[seg])}"
+    raise WorkspaceError(
+        f"{job.source}: {where}: {exc}",
+        target_position_w=exc.target_position_w,
+        target_direction_w=exc.target_direction_w,
+        index=(i,),
+        closest_position_w=exc.closest_position_w,
+        closest_direction_w=exc.closest_direction_w,
+        reason=exc.reason,
+        result=exc.result,
+    ) from None
+
+
+def check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath) -> None:
+    """Tendon travel and mount workspace of a shape path (no IK checks them).
+
+    Raises
+    ------
+    WorkspaceError
+        Naming the layer, the waypoint, the shape, the platform and what failed.
+    """
+    shapes = np.asarray(tp.shapes)
+    plats = np.asarray(tp.platform_w)
+    lengths = kin.tendon_lengths(shapes)
+    drive = kin.robot.drive
+    travel = lengths - kin.robot.straight_tendon_lengths_m
+    bad_t = (travel < drive.travel_min_m) | (travel > drive.travel_max_m)
+    bad_p = job.mount.outside(plats)
+    if not (bad_t.any() or bad_p.any()):
+        return
+    pos, dirn = ik.forward(shapes, plats)
+    if bad_t.any():
+        i, t = (int(v) for v in np.argwhere(bad_t)[0])
+        reason = (
+            f"tendon {t + 1} would move {travel[i, t]:.6g} m from its straight length, outside "
+            f"the drive's travel [{drive.travel_min_m:g}, {drive.travel_max_m:g}] m"
+        )
+    else:
+        i = int(np.flatnonzero(bad_p)[0])
+        reason = f"the platform would leave the {job.mount.kind} mount's workspace: " + (
+            job.mount.why_outside(plats[i])
+        )
+    within = ~(bad_t.any(axis=1) | bad_p)
+    n = shapes.shape[0]
+    result = IKResult(
+        shape=shapes, platform_m=plats, axes=job.mount.axes(plats), tendon_lengths_m=lengths,
+        position_w=pos, direction_w=dirn, converged=np.ones(n, dtype=bool),
+        iterations=np.zeros(n, dtype=np.int64), position_residual_m=np.zeros(n),
+        direction_residual_rad=np.zeros(n), within_limits=within,
+    )
+    seg = min(max(i - 1, 0), tp.layer.size - 1)
+    raise WorkspaceError(
+        f"{job.source}: layer {int(tp.layer[seg])}, waypoint {i}: shape "
+        f"{np.round(shapes[i], 6).tolist()} rad under platform {np.round(plats[i], 6).tolist()} m "
+        f"is outside the workspace: {reason}",
+        target_position_w=pos[i], target_direction_w=None, index=(i,),
+        closest_position_w=pos[i], closest_direction_w=dirn[i], reason=reason, result=result,
+    )

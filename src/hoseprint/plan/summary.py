@@ -1,0 +1,290 @@
+"""What a plan amounts to: :class:`PlanSummary` (``summary.json``) and the streamed
+statistics it is built from (:class:`ProgramStats`, one pass over the set-points in chunks).
+
+The keys are listed in ``docs/planning.md``, "summary.json".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoseprint._types import F64
+from hoseprint.plan.layers import LayerReport
+from hoseprint.plan.programfile import Program
+
+__all__ = ["PlanSummary", "ProgramStats"]
+
+
+@dataclass(frozen=True)
+class PlanSummary:
+    """What a plan amounts to; :meth:`to_dict` is ``summary.json``, :meth:`from_dict` reads it.
+
+    Scalars are SI (the unit is in the name); the nested tables (``mount``, ``bead``,
+    ``speed``, ``flow``, ``mix``, ``limits``, ``workspace``) and the lists of slow-downs and
+    layers are JSON-ready dicts, documented in ``docs/planning.md``, "summary.json".
+    """
+
+    job: str
+    name: str
+    robot: str
+    robot_ref: str
+    model: str
+    mount: dict[str, Any]
+    path_kind: str
+    program_format: int
+    rate_hz: float
+    n_setpoints: int
+    duration_s: float
+    print_time_s: float
+    n_layers: int
+    layer_z_m: list[float]
+    printed_length_m: float
+    volume_m3: float
+    volume_from_flow_m3: float
+    bead: dict[str, Any]
+    speed: dict[str, Any]
+    flow: dict[str, Any]
+    mix: dict[str, Any]
+    limits: dict[str, Any]
+    slowdowns: list[dict[str, Any]]
+    workspace: dict[str, Any]
+    open_time_s: float | None
+    layers: list[dict[str, Any]]
+    warnings: list[str]
+    notes: list[str]
+    waypoints: int
+    estimated_setpoints: float
+    planning_time_s: float = 0.0
+    files: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the files as a list)."""
+        out = asdict(self)
+        out["files"] = list(self.files)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PlanSummary:
+        """The inverse of :meth:`to_dict` (e.g. of a ``summary.json`` read back).
+
+        Raises
+        ------
+        ValueError
+            A missing or unknown key (names it).
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"summary: unknown key {unknown[0]!r}")
+        missing = [f.name for f in fields(cls) if f.name not in data
+                   and f.name not in ("planning_time_s", "files")]
+        if missing:
+            raise ValueError(f"summary: missing key {missing[0]!r}")
+        values = dict(data)
+        values["files"] = tuple(values.get("files", ()))
+        return cls(**values)
+
+    def with_files(self, files: tuple[str, ...]) -> PlanSummary:
+        """The same summary listing ``files``."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["files"] = tuple(files)
+        return PlanSummary(**values)
+
+    def write_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` as JSON (NaN and infinity refused); returns the path."""
+        p = Path(path)
+        p.write_text(json.dumps(self.to_dict(), indent=2, allow_nan=False), encoding="utf-8")
+        return p
+
+    def to_text(self) -> str:
+        """A few human-readable lines: duration, material, limits, warnings, files."""
+        lim = self.limits
+        batch = self.mix["batch"]
+        lines = [
+            f"job {self.name!r}: {self.path_kind} path, {self.n_layers} layer(s), "
+            f"{self.robot}, model {self.model}, {self.mount['kind']} mount",
+            f"program: {self.n_setpoints} set-points at {self.rate_hz:g} Hz, "
+            f"{self.duration_s:.1f} s ({self.print_time_s:.1f} s printing)",
+            f"printed {self.printed_length_m:.3f} m of bead, {self.volume_m3 * 1e3:.2f} L; "
+            f"flow {self.flow['nominal_lpm']:.3g} L/min at {self.speed['requested_mps']:.3g} m/s",
+            f"tendon speed: max {lim['tendon_speed']['max_used_mps']:.4g} of "
+            f"{lim['tendon_speed']['limit_mps']:.4g} m/s; tendon accel: max "
+            f"{lim['tendon_accel']['max_used_mps2']:.4g} of "
+            f"{lim['tendon_accel']['limit_mps2']:.4g} m/s^2",
+            f"tendon travel margin {self.workspace['tendon_travel_margin_m']:.4g} m",
+        ]
+        if batch is not None:
+            lines.append(
+                f"mix batch ({self.mix['preset']}, +{self.mix['waste_fraction']:.0%}): "
+                f"cement {batch['cement_kg']:.2f} kg, metakaolin {batch['metakaolin_kg']:.2f} kg, "
+                f"sand {batch['sand_kg']:.2f} kg, water {batch['water_kg']:.2f} kg, "
+                f"HRWR {batch['hrwr_l']:.3f} L, VMA {batch['vma_l']:.3f} L"
+            )
+        if self.slowdowns:
+            lines.append(f"slowed: {len(self.slowdowns)} stretch(es) (see summary.json)")
+        lines += [f"warning: {w}" for w in self.warnings]
+        lines += [f"note: {n}" for n in self.notes]
+        lines += [f"wrote {f}" for f in self.files]
+        return "\n".join(lines)
+
+
+def thin_index(n: int, max_points: int) -> np.ndarray:
+    """Indices of at most ``max_points`` of ``n`` rows, evenly spread, first and last in."""
+    if n <= max_points:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_points).astype(np.int64))
+
+
+class ProgramStats:
+    """Statistics of a program fed in chunks of rows (nothing ``(M, ...)`` is kept).
+
+    Parameters
+    ----------
+    n_setpoints
+        Rows that will be fed (for the decimated preview rows).
+    n_layers
+        Number of layers.
+    rate_hz
+        Set-point rate, Hz.
+    min_flow_lpm
+        The pump's smallest flow, L/min (rows printing below it are counted).
+    straight_lengths_m, travel_range_m
+        The tendons' straight lengths and the drive's travel range, m.
+    mount_table
+        The mount's table (its ranges give the mount margins).
+    preview_rows
+        Rows kept for the previews at most (evenly spread).
+    """
+
+    def __init__(self, n_setpoints: int, n_layers: int, rate_hz: float, min_flow_lpm: float,
+                 straight_lengths_m: F64, travel_range_m: tuple[float, float],
+                 mount_table: dict[str, Any], preview_rows: int = 20_000) -> None:
+        self.rate_hz = rate_hz
+        self.min_flow = min_flow_lpm
+        self.straight = straight_lengths_m
+        self.travel = travel_range_m
+        self.table = mount_table
+        self.rows = 0
+        self._prev: Program | None = None
+        self._printed: list[float] = []
+        self._volume: list[float] = []
+        self.print_rows = 0
+        self.low_rows = 0
+        self.max_flow = -math.inf
+        self.max_speed = -math.inf
+        self.layer_start = np.full(n_layers, np.inf)
+        self.layer_end = np.full(n_layers, -np.inf)
+        self.layer_print_s = np.zeros(n_layers)
+        self.layer_length = np.zeros(n_layers)
+        self.margin = (math.inf, 0, 0)
+        self.disp_range = [math.inf, -math.inf]
+        self.mount_margin: dict[str, float] = {}
+        self._keep = thin_index(n_setpoints, preview_rows)
+        self._preview: list[Program] = []
+
+    def add(self, chunk: Program) -> None:
+        """Feed the next rows."""
+        m = chunk.n_setpoints
+        if m == 0:
+            return
+        prev = self._prev
+        nozzle = chunk.nozzle_w if prev is None else np.concatenate(
+            [prev.nozzle_w[-1:], chunk.nozzle_w])
+        t = chunk.t_s if prev is None else np.concatenate([prev.t_s[-1:], chunk.t_s])
+        flow = chunk.flow_lpm if prev is None else np.concatenate([prev.flow_lpm[-1:],
+                                                                   chunk.flow_lpm])
+        pr = chunk.printing
+        dp = np.linalg.norm(np.diff(nozzle, axis=0), axis=1)  # pairs ending at this chunk's rows
+        dt = np.diff(t)
+        pr_pairs = pr if prev is not None else pr[1:]
+        self._printed.append(float(dp[pr_pairs].sum()))
+        self._volume.append(float(np.sum(0.5 * (flow[1:] + flow[:-1]) * dt)))
+        self.print_rows += int(np.count_nonzero(pr_pairs))
+        self.low_rows += int(np.count_nonzero(pr & (chunk.flow_lpm > 0)
+                                              & (chunk.flow_lpm < self.min_flow)))
+        self.max_flow = max(self.max_flow, float(chunk.flow_lpm.max()))
+        self.max_speed = max(self.max_speed, float(chunk.speed_mps.max()))
+        # per layer: rows' times, printing time and length (the first row of all: dt = dp = 0)
+        lay = chunk.layer
+        n = self.layer_start.size
+        np.minimum.at(self.layer_start, lay, chunk.t_s)
+        np.maximum.at(self.layer_end, lay, chunk.t_s)
+        dt_rows = dt if prev is not None else np.concatenate([[0.0], dt])
+        dp_rows = dp if prev is not None else np.concatenate([[0.0], dp])
+        self.layer_print_s += np.bincount(lay, weights=dt_rows * pr, minlength=n)[:n]
+        self.layer_length += np.bincount(lay, weights=dp_rows * pr, minlength=n)[:n]
+        # tendon travel and mount margins
+        disp = chunk.lengths_m - self.straight
+        margin = np.minimum(disp - self.travel[0], self.travel[1] - disp)
+        i, k = np.unravel_index(int(np.argmin(margin)), margin.shape)
+        if margin[i, k] < self.margin[0]:
+            self.margin = (float(margin[i, k]), int(k) + 1, int(i) + self.rows)
+        self.disp_range = [min(self.disp_range[0], float(disp.min())),
+                           max(self.disp_range[1], float(disp.max()))]
+        p = chunk.platform_w
+        for j, axis in enumerate("xyz"):
+            key = f"{axis}_range_m"
+            if key in self.table:
+                lo, hi = self.table[key]
+                v = float(np.minimum(p[:, j] - lo, hi - p[:, j]).min())
+                name = f"platform_{axis}_m"
+                self.mount_margin[name] = min(self.mount_margin.get(name, math.inf), v)
+        if "cable_length_range_m" in self.table:
+            lo, hi = self.table["cable_length_range_m"]
+            v = float(np.minimum(chunk.axes - lo, hi - chunk.axes).min())
+            self.mount_margin["cable_length_m"] = min(
+                self.mount_margin.get("cable_length_m", math.inf), v)
+        keep = self._keep[(self._keep >= self.rows) & (self._keep < self.rows + m)] - self.rows
+        if keep.size:
+            self._preview.append(chunk.rows(keep))
+        self.rows += m
+        self._prev = chunk.rows(slice(m - 1, m))
+
+    @property
+    def printed_length_m(self) -> float:
+        """Nozzle path length between rows whose second one prints, m."""
+        return math.fsum(self._printed)
+
+    @property
+    def volume_from_flow_m3(self) -> float:
+        """Trapezoid integral of the flow over time, m^3."""
+        return math.fsum(self._volume) / 60_000.0
+
+    def preview(self) -> Program:
+        """The kept rows (at most ``preview_rows``, evenly spread, first and last included)."""
+        return Program.concatenate(self._preview)
+
+    def layer_reports(self, layer_z_m: F64, open_time_s: float | None) -> list[LayerReport]:
+        """Per-layer times and lengths (as :func:`hoseprint.plan.layers.layer_reports`)."""
+        out = []
+        for k in range(self.layer_start.size):
+            seen = np.isfinite(self.layer_start[k])
+            start = float(self.layer_start[k]) if seen else 0.0
+            end = float(self.layer_end[k]) if seen else 0.0
+            duration = end - start if seen else 0.0
+            out.append(LayerReport(
+                index=k, z_m=float(layer_z_m[k]), start_s=start, end_s=end,
+                print_s=float(self.layer_print_s[k]), length_m=float(self.layer_length[k]),
+                within_open_time=bool(open_time_s is None or duration <= open_time_s),
+            ))
+        return out
+
+    def workspace(self) -> dict[str, Any]:
+        """The tendon travel and mount margins of ``summary.json``'s ``workspace``."""
+        out: dict[str, Any] = {
+            "tendon_travel_margin_m": self.margin[0],
+            "tendon_travel_margin_tendon": self.margin[1],
+            "tendon_travel_margin_setpoint": self.margin[2],
+            "tendon_travel_range_m": list(self.travel),
+            "tendon_displacement_range_m": list(self.disp_range),
+        }
+        if self.mount_margin:
+            out["mount_margin_m"] = dict(self.mount_margin)
+            out["mount_margin_min_m"] = min(self.mount_margin.values())
+        return out

@@ -1,0 +1,246 @@
+"""The first step of planning: a job's path as waypoints, sized before it is built.
+
+:func:`job_toolpath` turns the ``[path]`` and ``[layers]`` tables into a
+:class:`~hoseprint.plan.paths.Toolpath` (task-space targets, or shapes with platforms for a
+shape sweep); it estimates the job's size from the parameters first and refuses one above
+``[plan] max_setpoints`` (:mod:`~hoseprint.plan.sizing`), and a G-code move outside the
+reachable box before the G-code is densified (``docs/planning.md``, "Planning steps").
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from hoseprint.models import KinematicModel
+from hoseprint.plan.gcode import GcodeProgram, GcodeWarning, read_gcode
+from hoseprint.plan.job import Job, JobError
+from hoseprint.plan.layers import stack_contour, stack_shape_sweep
+from hoseprint.plan.paths import (
+    Toolpath,
+    circle,
+    gcode_toolpath,
+    line,
+    polygon,
+    polyline,
+    read_polyline,
+    shape_sweep,
+)
+from hoseprint.plan.sizing import (
+    SizeEstimate,
+    check_size,
+    contour_length_m,
+    estimate_layers,
+    outside_box,
+    reachable_box_w,
+)
+
+__all__ = ["job_toolpath"]
+
+
+def job_toolpath(job: Job, kin: KinematicModel) -> tuple[Toolpath, list[str], SizeEstimate]:
+    """Waypoints of the whole job, its planning notes and its size estimate.
+
+    Raises
+    ------
+    JobSizeError
+        The job's estimated set-points or waypoints are above ``[plan] max_setpoints``.
+    JobError
+        A G-code move that leaves the box the mount and hose can reach (names the line), or
+        a table the path kind needs is missing or contradicts the mount.
+    """
+    step = job.path.step_m if job.path.step_m is not None else job.ik.step_m
+    if job.path.kind == "gcode":
+        return _gcode(job, kin, step)
+    if job.layers is None:
+        raise JobError(f"{job.source}: missing table [layers] (needed by kind {job.path.kind!r})")
+    if job.path.kind == "shape-sweep":
+        return _shape_sweep(job, kin, step)
+    return _contour(job, step)
+
+
+def _gcode(job: Job, kin: KinematicModel, step: float
+           ) -> tuple[Toolpath, list[str], SizeEstimate]:
+    p = job.path.params
+    proc = job.process
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", GcodeWarning)
+        prog = read_gcode(p["file"], chord_tolerance_m=p["chord_tolerance_m"])
+    for w in caught:
+        if issubclass(w.category, GcodeWarning):
+            notes.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if prog.skipped:
+        codes = sorted({s.code for s in prog.skipped})
+        notes.append(
+            f"G-code: {len(prog.skipped)} code(s) skipped as not applicable to a hose "
+            f"printer: {', '.join(codes)}"
+        )
+    estimate = _gcode_size(job, kin, prog, step)
+    tp = gcode_toolpath(
+        prog,
+        print_speed_mps=proc.speed_mps,
+        travel_speed_mps=proc.travel_speed_mps,
+        step_m=step,
+        offset_m=p["offset_m"],
+        scale=p["scale"],
+        center_xy_m=p["center_xy_m"],
+        use_feed=p["use_feed"],
+        corner_stop_rad=job.path.corner_stop_rad,
+    )
+    return tp, notes + list(tp.notes), estimate
+
+
+def _gcode_size(job: Job, kin: KinematicModel, prog: GcodeProgram, step: float) -> SizeEstimate:
+    """Check every G-code move against the reachable box and the size limit, undensified.
+
+    The moves are mapped to W as :func:`~hoseprint.plan.paths.gcode_toolpath` maps them
+    (``scale * p + offset_m``, then centred on ``center_xy_m``).
+    """
+    p = job.path.params
+    proc = job.process
+    pts = np.asarray(prog.points_m, dtype=np.float64)
+    printing = np.asarray(prog.printing, dtype=bool)
+    if pts.shape[0] < 2 or not printing.any():
+        return SizeEstimate(0.0, 0.0, 0.0, "no printing move")  # gcode_toolpath names it
+    if pts.shape[0] >= 3:  # the reader's assumed start (the machine origin) is dropped
+        pts, printing, lines = pts[1:], printing[1:], np.asarray(prog.line_numbers)[1:]
+    else:
+        lines = np.asarray(prog.line_numbers)
+    w = float(p["scale"]) * pts + np.asarray(p["offset_m"], dtype=np.float64)
+    if p["center_xy_m"] is not None:
+        seg_pts = np.concatenate([w[:-1][printing], w[1:][printing]])
+        mid = 0.5 * (seg_pts[:, :2].min(axis=0) + seg_pts[:, :2].max(axis=0))
+        w = w + np.array([*(np.asarray(p["center_xy_m"]) - mid), 0.0])
+    box = reachable_box_w(job.mount, kin.robot.total_length_m)
+    out = outside_box(w[1:], box)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        axis = int(np.flatnonzero((w[i + 1] < box[:, 0]) | (w[i + 1] > box[:, 1]))[0])
+        raise JobError(
+            f"{job.source}: G-code line {int(lines[i])}: the move ends at "
+            f"{np.round(w[i + 1], 6).tolist()} m in W, outside what the {job.mount.kind} mount "
+            f"and the {kin.robot.total_length_m:g} m hose can reach ({'xyz'[axis]} in "
+            f"[{box[axis, 0]:.6g}, {box[axis, 1]:.6g}] m); check the G-code's units, scale "
+            "and offset_m"
+        )
+    length = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    feed = np.asarray(prog.feed_mps, dtype=np.float64)[-length.size:]
+    speed = np.where(printing, proc.speed_mps, proc.travel_speed_mps)
+    if p["use_feed"]:
+        speed = np.where(np.isfinite(feed) & (feed > 0), feed, speed)
+    seconds = float(np.sum(length / speed))
+    total = float(length.sum())
+    estimate = SizeEstimate(
+        setpoints=seconds * proc.rate_hz,
+        waypoints=total / step + length.size,
+        path_length_m=total,
+        what=f"{length.size} G-code moves, {total:.4g} m of path, x {proc.rate_hz:g} Hz",
+    )
+    check_size(job, estimate)
+    return estimate
+
+
+def _shape_sweep(job: Job, kin: KinematicModel, step: float
+                 ) -> tuple[Toolpath, list[str], SizeEstimate]:
+    p = job.path.params
+    proc = job.process
+    spec = job.layers
+    assert spec is not None
+    notes: list[str] = []
+    per_layer = abs(p["phi_end_rad"] - p["phi_start_rad"]) / p["step_rad"] + 1
+    check_size(job, SizeEstimate(0.0, per_layer * spec.count, 0.0,
+                                 f"{spec.count} layer(s) x {per_layer:.4g} shapes"))
+    sweep = shape_sweep(
+        kin.robot.n_sections,
+        p["theta_rad"],
+        p["sections"],
+        phi_start_rad=p["phi_start_rad"],
+        phi_end_rad=p["phi_end_rad"],
+        step_rad=p["step_rad"],
+    )
+    tips = kin.tip_pose(sweep.shapes)[:, :3, 3]
+    estimate = estimate_layers(job, float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()),
+                               step)
+    check_size(job, estimate)
+    mount = job.mount
+    depth = float(tips[:, 2].max())  # lowest nozzle, in B
+    z = spec.z_m + depth  # platform z that puts the lowest nozzle point on the layer
+    if mount.kind == "fixed":
+        plat = np.broadcast_to(mount.offset_m, (spec.count, 3)).copy()
+        lift = np.zeros(3)
+        if spec.count > 1:
+            notes.append(
+                f"fixed mount: the nozzle cannot rise; lower the bed by {spec.height_m:g} m "
+                "after each layer by hand (as in the paper); the program's W is the bed at "
+                "layer 0"
+            )
+        if p["platform_xy_m"] is not None:
+            raise JobError(f"{job.source}: [path] platform_xy_m is not used by a fixed mount")
+    else:
+        if mount.kind == "vertical-axis":
+            if p["platform_xy_m"] is not None:
+                raise JobError(
+                    f"{job.source}: [path] platform_xy_m is set by the vertical-axis "
+                    "mount's base_m; remove it"
+                )
+            xy = np.asarray(mount.base_m[:2])  # type: ignore[attr-defined]
+        else:
+            if p["platform_xy_m"] is None:
+                raise JobError(
+                    f"{job.source}: [path] platform_xy_m is required for a shape sweep on a "
+                    f"{mount.kind} mount (where the platform holds the hose base)"
+                )
+            xy = np.asarray(p["platform_xy_m"])
+        plat = np.column_stack([np.broadcast_to(xy, (spec.count, 2)), z])
+        lift = np.array([0.0, 0.0, spec.travel_lift_m])
+    tp = stack_shape_sweep(
+        sweep,
+        spec,
+        plat,
+        lift_w=lift,
+        step_m=step,
+        step_rad=p["step_rad"],
+        print_speed_mps=proc.speed_mps,
+        travel_speed_mps=proc.travel_speed_mps,
+    )
+    return tp, notes, estimate
+
+
+def _contour(job: Job, step: float) -> tuple[Toolpath, list[str], SizeEstimate]:
+    p = job.path.params
+    proc = job.process
+    spec = job.layers
+    assert spec is not None
+    kind = job.path.kind
+    if kind == "polyline" and "file" in p:
+        contour = read_polyline(p["file"], closed=p["closed"])
+        layer_length = contour.length_m
+    else:
+        layer_length = contour_length_m(kind, p)
+    estimate = estimate_layers(job, layer_length, step)
+    check_size(job, estimate)
+    if kind == "circle":
+        contour = circle(
+            p["center_m"], p["radius_m"], step_m=step, start_angle_rad=p["start_angle_rad"],
+            clockwise=p["clockwise"],
+        )
+    elif kind == "line":
+        contour = line(p["start_m"], p["end_m"])
+    elif kind == "polygon":
+        contour = polygon(p["vertices_m"])
+    elif "file" not in p:
+        contour = polyline(p["points_m"], closed=p["closed"])
+    tp = stack_contour(
+        contour,
+        spec,
+        step_m=step,
+        print_speed_mps=proc.speed_mps,
+        travel_speed_mps=proc.travel_speed_mps,
+        corner_stop_rad=job.path.corner_stop_rad,
+    )
+    return tp, [], estimate
+
