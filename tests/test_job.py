@@ -161,3 +161,87 @@ def test_files(tmp_path: Path) -> None:
 def test_examples_load(name: str) -> None:
     job = load_job(EXAMPLES / name)
     assert job.source.endswith(name) and job.process.speed_mps > 0
+
+
+# -- physically meaningless jobs and the size limit ------------------------------------------
+def test_circle_smaller_than_its_bead_is_refused() -> None:
+    with pytest.raises(JobError, match=r"\[path\] radius_m 0\.04 m is smaller than \[process\] "
+                                       r"bead_width_m 0\.05 m"):
+        job_from_dict(_with(path={"radius_m": 0.04}))
+    job_from_dict(_with(path={"radius_m": 0.05}))  # equal: allowed
+
+
+def test_layer_taller_than_the_bead_is_wide_is_refused() -> None:
+    with pytest.raises(JobError, match=r"\[layers\] height_m 0\.06 m is above \[process\] "
+                                       r"bead_width_m 0\.05 m"):
+        job_from_dict(_with(layers={"height_m": 0.06},
+                            process={"bead_height_m": 0.06}))
+
+
+@pytest.mark.parametrize("value, message", [
+    (0, r"\[plan\]: max_setpoints must be > 0, got 0\.0"),
+    (0.5, r"\[plan\]: max_setpoints must be >= 1, got 0\.5"),
+    ("many", r"\[plan\]: max_setpoints must be a number, got 'many'"),
+])
+def test_max_setpoints_is_validated(value: object, message: str) -> None:
+    with pytest.raises(JobError, match=message):
+        job_from_dict(_with(plan={"max_setpoints": value}))
+
+
+def _refused_quickly(data: dict, match: str) -> None:
+    """Planning ``data`` raises JobSizeError naming ``match``, allocating under 20 MB."""
+    import tracemalloc
+
+    from hoseprint.plan.program import plan
+    from hoseprint.plan.sizing import JobSizeError
+
+    job = job_from_dict(data)
+    tracemalloc.start()
+    try:
+        with pytest.raises(JobSizeError, match=match):
+            plan(job)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6
+
+
+def test_a_hundred_million_layers_are_refused_before_anything_is_built() -> None:
+    # (1e8 x 2 pi 0.2 m + (1e8 - 1) x 2 x 0.02 m lift) / 0.05 m/s x 50 Hz = 1.30e11
+    _refused_quickly(_with(layers={"count": 100_000_000}),
+                     r"about 1\.3e\+11 set-points \(100000000 layer\(s\) x 1\.257 m at 0\.05 "
+                     r"m/s, x 50 Hz\), above \[plan\] max_setpoints = 5e\+07")
+
+
+def test_a_gigahertz_rate_is_refused_before_anything_is_built() -> None:
+    # (3 x 2 pi 0.2 m + 2 x 2 x 0.02 m) / 0.05 m/s = 77.0 s, x 1e9 Hz
+    _refused_quickly(_with(process={"rate_hz": 1e9}),
+                     r"about 7\.7e\+10 set-points \(3 layer\(s\) x 1\.257 m at 0\.05 m/s, "
+                     r"x 1e\+09 Hz\), above \[plan\] max_setpoints = 5e\+07")
+
+
+def test_the_limit_is_the_jobs_own() -> None:
+    # 3 layers: 3 x 1.2566 / 0.05 x 50 + 2 x 2 x 0.02 / 0.05 x 50 = 3850 set-points at least
+    _refused_quickly(_with(plan={"max_setpoints": 1000}),
+                     r"about 3\.85e\+03 set-points .* max_setpoints = 1e\+03")
+
+
+def test_a_gcode_move_out_of_reach_is_refused_naming_the_line(tmp_path: Path) -> None:
+    import tracemalloc
+
+    from hoseprint.plan.program import plan
+
+    gcode = tmp_path / "far.gcode"
+    gcode.write_text("G21\nG90\nG1 X0 Y0 Z0.2 F1200\nG1 X1000000000 Y0 Z0.2 E5 F1200\n")
+    data = _with(path={"kind": "gcode", "file": str(gcode)}, layers=None, replace=("path",))
+    job = job_from_dict(data)
+    tracemalloc.start()
+    try:
+        # the prototype hangs 1.4 m from the base at x = 0: x within +-1.4 m at most
+        with pytest.raises(JobError, match=r"G-code line 4: the move ends at \[1000000\.0, 0\.0, "
+                                           r"0\.0002\] m in W, .*\(x in \[-1\.4, 1\.4\] m\)"):
+            plan(job)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6

@@ -28,9 +28,11 @@ from hoseprint.plan.program import (
     OpenTimeError,
     PlanSummary,
     ProgramFormatError,
+    iter_program,
     plan,
     plan_job,
     read_program,
+    write_program,
 )
 from hoseprint.plan.timing import LimitError
 from hoseprint.process import MixDesign
@@ -214,6 +216,75 @@ def test_cylinder_summary_mix_closes_to_one_cubic_metre(cylinder) -> None:
     assert s.workspace["tendon_travel_margin_m"] > 0
 
 
+def _bad_copy(src: Path, dst: Path, row: int, column: str, value: str) -> int:
+    """Copy a program with one cell replaced; returns the cell's 1-based line number."""
+    lines = src.read_text(encoding="utf-8").splitlines()
+    first = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    cells = lines[first + 1 + row].split(",")
+    cells[lines[first].split(",").index(column)] = value
+    lines[first + 1 + row] = ",".join(cells)
+    dst.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return first + 2 + row
+
+
+@pytest.mark.parametrize("column, value, message", [
+    ("l_2_m", "nan", "column l_2_m is nan; every cell must be a finite number"),
+    ("nozzle_z_m", "inf", "column nozzle_z_m is inf; every cell must be a finite number"),
+    ("flow_lpm", "-inf", "column flow_lpm is -inf; every cell must be a finite number"),
+    ("t_s", "0.001", r"t_s = 0\.001 s does not increase \(the row before has t_s = 1\.98 s\)"),
+    ("speed_mps", "fast", "'fast' is not a number"),
+])
+def test_read_program_rejects_bad_cells_naming_the_line(cylinder, tmp_path: Path, column: str,
+                                                        value: str, message: str) -> None:
+    out, _, cols, _ = cylinder
+    row = 100  # t_s = 2.0 s at 50 Hz
+    line = _bad_copy(out / "program.csv", tmp_path / "bad.csv", row, column, value)
+    for read in (read_program, lambda p: list(iter_program(p, chunk_rows=7))):
+        with pytest.raises(ProgramFormatError, match=rf"bad\.csv: line {line}: {message}"):
+            read(tmp_path / "bad.csv")
+
+
+def test_read_program_missing_file_or_folder_is_a_format_error(tmp_path: Path) -> None:
+    with pytest.raises(ProgramFormatError, match=r"nothere\.csv: no such program file"):
+        read_program(tmp_path / "nothere.csv")
+    with pytest.raises(ProgramFormatError, match=r": is a folder, not a program file"):
+        read_program(tmp_path)
+    assert issubclass(ProgramFormatError, ValueError)
+
+
+def test_iter_program_chunks_are_the_file_in_order(cylinder) -> None:
+    out, _, cols, _ = cylinder
+    chunks = list(iter_program(out / "program.csv", chunk_rows=1000))
+    m = cols["t_s"].size
+    assert [c.n_setpoints for c in chunks] == [1000] * (m // 1000) + [m % 1000]
+    whole = read_program(out / "program.csv")
+    np.testing.assert_array_equal(np.concatenate([c.t_s for c in chunks]), cols["t_s"])
+    np.testing.assert_array_equal(np.concatenate([c.lengths_m for c in chunks]),
+                                  whole.lengths_m)
+    with pytest.raises(ValueError, match="chunk_rows must be an integer >= 1, got 0"):
+        next(iter_program(out / "program.csv", chunk_rows=0))
+
+
+def test_streamed_program_is_the_in_memory_program(cylinder, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """plan_job (chunks of 333 rows, streamed) writes exactly what plan() holds in memory."""
+    import hoseprint.plan.timing as timing_module
+
+    out, _, cols, _ = cylinder
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 3, "height_m": H})
+    monkeypatch.setattr(timing_module, "SAMPLE_CHUNK", 333)
+    small = tmp_path / "small"
+    plan_job(job, small, preview=None)
+    assert (small / "program.csv").read_bytes() == (out / "program.csv").read_bytes()
+    result = plan(job)
+    write_program(result.program, tmp_path / "mem.csv")
+    assert (tmp_path / "mem.csv").read_bytes() == (out / "program.csv").read_bytes()
+    # phi is unwrapped across chunk boundaries (no 2 pi jumps between rows)
+    phi = np.column_stack([cols["phi_1_rad"], cols["phi_2_rad"]])
+    assert np.abs(np.diff(phi, axis=0)).max() < 0.5
+
+
 def test_read_program_round_trip(cylinder) -> None:
     out, _, cols, _ = cylinder
     prog = read_program(out / "program.csv")
@@ -224,7 +295,7 @@ def test_read_program_round_trip(cylinder) -> None:
         "t_s", "theta_1_rad", "phi_1_rad", "theta_2_rad", "phi_2_rad")
     broken = out / "broken.csv"
     broken.write_text("# format: 1\nt_s,flow_lpm\n0,1\n", encoding="utf-8")
-    with pytest.raises(ProgramFormatError, match="missing column"):
+    with pytest.raises(ProgramFormatError, match="broken.csv: missing column 'printing'"):
         read_program(broken)
     cols_no_phi = "t_s,theta_1_rad,l_1_m,nozzle_x_m,nozzle_y_m,nozzle_z_m,platform_x_m," \
         "platform_y_m,platform_z_m,flow_lpm,printing,layer,speed_mps"

@@ -207,3 +207,24 @@ def test_any_polyline_is_timed_within_limits(xy: list, gain: float, speed: float
     length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
     assert timing.distance_m[-1] == pytest.approx(length, rel=1e-9)
     assert timing.speed_mps.max() <= speed * (1 + 1e-9)
+
+
+def test_rate_check_in_chunks_equals_the_whole_array_check() -> None:
+    """RateCheck fed in uneven chunks gives check_limits of the whole array, bit for bit."""
+    from hoseprint.plan.timing import RateCheck
+
+    rng = np.random.default_rng(7)
+    values = np.cumsum(rng.normal(size=(1001, 3)), axis=0)
+    values[500, 1] += 40.0  # one spike: its speed and acceleration are the maxima
+    limits = ChannelLimits(("a", "b", "c"), np.array([5.0, 5.0, 5.0]), np.array([9.0, 9.0, 9.0]))
+    whole = check_limits(values, 2.0, limits)
+    for sizes in ([1001], [1, 1, 999], [2, 7, 992], [500, 1, 500]):
+        rc = RateCheck(limits, 2.0)
+        edges = np.cumsum([0, *sizes])
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            rc.feed(values[a:b])
+        rc.finish()
+        got = rc.check()
+        for name in ("max_speed", "max_accel", "speed_at", "accel_at"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
+    assert whole.speed_at[1] in (500, 501) and whole.accel_at[1] == 500

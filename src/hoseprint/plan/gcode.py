@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 __all__ = [
     "DEFAULT_CHORD_TOLERANCE_M",
     "GcodeError",
+    "GcodeFileError",
     "GcodeProgram",
     "GcodeWarning",
     "SkippedCode",
@@ -73,6 +74,10 @@ _ARC_RADIUS_ABS_TOL_M = 5e-6
 _ARC_RADIUS_REL_TOL = 1e-3
 # XY chords shorter than this (m) count as "end == start" (full circle for I/J arcs).
 _FULL_CIRCLE_EPS_M = 1e-12
+
+
+class GcodeFileError(ValueError):
+    """A G-code file that cannot be opened (missing, a folder, unreadable); names the file."""
 
 
 class GcodeError(ValueError):
@@ -702,7 +707,21 @@ def read_gcode(
     -------
     GcodeProgram
         With ``source`` set to ``str(path)``.
+
+    Raises
+    ------
+    GcodeFileError
+        A missing file, a folder, or a file that cannot be read (names the file).
+    GcodeError
+        As :func:`parse_gcode`.
     """
     p = Path(path)
-    text = p.read_text(encoding="utf-8", errors="replace")
+    if p.is_dir():
+        raise GcodeFileError(f"{path}: is a folder, not a G-code file")
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise GcodeFileError(f"{path}: no such G-code file") from None
+    except OSError as exc:
+        raise GcodeFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     return _parse(text, str(path), chord_tolerance_m, stacklevel=3)

@@ -413,7 +413,7 @@ def _check_chunk(path: Path, layout: _Layout, data: F64, line_of_row: list[int],
     if bad.any():
         r, c = (int(v) for v in np.argwhere(bad)[0])
         raise ProgramFormatError(
-            f"{path}: line {line_of_row[r]}: column {layout.header[c]} is {data[r, c]!r}; "
+            f"{path}: line {line_of_row[r]}: column {layout.header[c]} is {float(data[r, c])!r}; "
             "every cell must be a finite number"
         )
     t = data[:, layout.header.index("t_s")]
@@ -423,8 +423,8 @@ def _check_chunk(path: Path, layout: _Layout, data: F64, line_of_row: list[int],
         if back.size:
             r = int(back[0])
             raise ProgramFormatError(
-                f"{path}: line {line_of_row[r]}: t_s = {t[r]!r} s does not increase (the row "
-                f"before has t_s = {prev[r]!r} s); t_s must be strictly increasing"
+                f"{path}: line {line_of_row[r]}: t_s = {float(t[r])!r} s does not increase (the row "
+                f"before has t_s = {float(prev[r])!r} s); t_s must be strictly increasing"
             )
         return float(t[-1])
     return t_prev

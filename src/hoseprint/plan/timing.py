@@ -358,8 +358,10 @@ class Timing:
         k = np.arange(max(start, 0), min(stop, self.n_setpoints))
         return _sample_at(self.profile, self.ds_m, self.rate_hz, k)
 
-    def chunks(self, size: int = SAMPLE_CHUNK) -> Iterator[tuple[int, int]]:
-        """``(start, stop)`` set-point ranges of at most ``size`` rows covering the program."""
+    def chunks(self, size: int | None = None) -> Iterator[tuple[int, int]]:
+        """``(start, stop)`` set-point ranges of at most ``size`` rows (default
+        :data:`SAMPLE_CHUNK`) covering the program."""
+        size = SAMPLE_CHUNK if size is None else size
         for k0 in range(0, self.n_setpoints, size):
             yield k0, min(k0 + size, self.n_setpoints)
 
