@@ -236,7 +236,7 @@ def _bad_copy(src: Path, dst: Path, row: int, column: str, value: str) -> int:
 ])
 def test_read_program_rejects_bad_cells_naming_the_line(cylinder, tmp_path: Path, column: str,
                                                         value: str, message: str) -> None:
-    out, _, cols, _ = cylinder
+    out, _, _, _ = cylinder
     row = 100  # t_s = 2.0 s at 50 Hz
     line = _bad_copy(out / "program.csv", tmp_path / "bad.csv", row, column, value)
     for read in (read_program, lambda p: list(iter_program(p, chunk_rows=7))):
@@ -295,7 +295,7 @@ def test_read_program_round_trip(cylinder) -> None:
         "t_s", "theta_1_rad", "phi_1_rad", "theta_2_rad", "phi_2_rad")
     broken = out / "broken.csv"
     broken.write_text("# format: 1\nt_s,flow_lpm\n0,1\n", encoding="utf-8")
-    with pytest.raises(ProgramFormatError, match="broken.csv: missing column 'printing'"):
+    with pytest.raises(ProgramFormatError, match=r"broken\.csv: missing column 'printing'"):
         read_program(broken)
     cols_no_phi = "t_s,theta_1_rad,l_1_m,nozzle_x_m,nozzle_y_m,nozzle_z_m,platform_x_m," \
         "platform_y_m,platform_z_m,flow_lpm,printing,layer,speed_mps"

@@ -6,6 +6,7 @@ profiles), hand arithmetic for finite differences, and limits recomputed in the 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -160,13 +161,15 @@ def test_tendon_limits_of_the_prototype_drive() -> None:
 
 
 def test_bad_options_are_named() -> None:
-    with pytest.raises(ValueError, match="on_limit"):
+    with pytest.raises(ValueError, match=r"on_limit must be one of 'slow', 'refuse', got 'ignore'"):
         TimingOptions(on_limit="ignore")
-    with pytest.raises(ValueError, match="rate_hz"):
+    with pytest.raises(ValueError, match=r"rate_hz must be > 0, got 0\.0"):
         TimingOptions(rate_hz=0.0)
-    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got '0\.9'"):
+    with pytest.raises(ValueError, match=r"accel_mps2 must be finite, got nan"):
+        TimingOptions(accel_mps2=math.nan)
+    with pytest.raises(ValueError, match=r"margin must be a number, got '0\.9'"):
         TimingOptions(margin="0.9")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got 1\.5"):
+    with pytest.raises(ValueError, match=r"margin must be in \(0, 1\], got 1\.5"):
         TimingOptions(margin=1.5)
     with pytest.raises(ValueError, match=r"max_iterations must be an integer >= 1, got True"):
         TimingOptions(max_iterations=True)
@@ -221,7 +224,7 @@ def test_rate_check_in_chunks_equals_the_whole_array_check() -> None:
     for sizes in ([1001], [1, 1, 999], [2, 7, 992], [500, 1, 500]):
         rc = RateCheck(limits, 2.0)
         edges = np.cumsum([0, *sizes])
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for a, b in itertools.pairwise(edges):
             rc.feed(values[a:b])
         rc.finish()
         got = rc.check()

@@ -39,6 +39,8 @@ FORMAT_VERSION = 1
 #: Rows per chunk of :func:`iter_program` (and of the planner's streamed output).
 CHUNK_ROWS = 65_536
 
+_WRITE_ROWS = 4096  # rows formatted at a time (Python floats and strings: ~1 kB a row)
+
 _REQUIRED = ("t_s", "flow_lpm", "printing", "layer", "speed_mps") + tuple(
     f"{q}_{a}_m" for q in ("nozzle", "platform") for a in "xyz"
 )
@@ -244,9 +246,11 @@ class ProgramWriter:
         if program.n_setpoints == 0:
             return
         fmt = self._fmt
-        rows = program.table().tolist()
-        self._fh.write("\n".join([fmt % tuple(r) for r in rows]))
-        self._fh.write("\n")
+        table = program.table()
+        for i in range(0, table.shape[0], _WRITE_ROWS):  # bounded text in memory
+            rows = table[i : i + _WRITE_ROWS].tolist()
+            self._fh.write("\n".join([fmt % tuple(r) for r in rows]))
+            self._fh.write("\n")
         self.rows_written += program.n_setpoints
 
     def close(self) -> Path:
@@ -423,8 +427,8 @@ def _check_chunk(path: Path, layout: _Layout, data: F64, line_of_row: list[int],
         if back.size:
             r = int(back[0])
             raise ProgramFormatError(
-                f"{path}: line {line_of_row[r]}: t_s = {float(t[r])!r} s does not increase (the row "
-                f"before has t_s = {float(prev[r])!r} s); t_s must be strictly increasing"
+                f"{path}: line {line_of_row[r]}: t_s = {float(t[r])!r} s does not increase (the "
+                f"row before has t_s = {float(prev[r])!r} s); t_s must be strictly increasing"
             )
         return float(t[-1])
     return t_prev

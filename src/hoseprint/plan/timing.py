@@ -1,33 +1,10 @@
 """Time parametrisation of a toolpath and the drive-limit checks.
 
-The nozzle moves at the requested speed along printing moves, measured along the *tip path*
-(the arc length of the model's forward kinematics of the planned shapes, not a distance in
-shape space), with trapezoidal ramps of a stated acceleration where it starts and stops. The
-drive's channels (the tendon lengths; any other actuator given as a channel) must stay within
-their speed and acceleration limits; where the requested speed would break one, that stretch
-is slowed (and reported as a :class:`SlowDown`), or the plan is refused with a
-:class:`LimitError` naming the limit, the value and the set-point.
-
-How (``docs/planning.md``, "Timing and drive limits")
------------------------------------------------------
-Waypoints ``i = 0..N-1`` with arc length ``s_i``; between waypoints every channel is linear in
-``s`` (tendon lengths are linear in the bending vectors, which are interpolated linearly), with
-slope ``c'_j``. Then on segment ``j``:
-
-- channel speed ``|c'_j| v`` must stay below ``margin * max_speed``: a speed cap per segment;
-- channel acceleration ``|c'_j| a + |c''| v^2``: the ramp acceleration of a segment is at most
-  ``margin * max_accel / (2 |c'_j|)`` (half the budget), and the kink ``c''`` at a waypoint
-  caps the speed through it at ``sqrt(margin * max_accel / |c''|)``;
-- the nozzle's own path acceleration (``accel_mps2``) bounds the ramps and, through the
-  discrete curvature of the tip path, the speed through bends.
-
-Speeds at the waypoints come from one forward and one backward pass (``v_{i+1}^2 <= v_i^2 +
-2 a_j ds_j``), each a cumulative minimum (no Python loop). Inside each segment the speed rises
-to a peak and falls (trapezoid), so every segment has an exact time and the set-points follow
-by evaluating that profile at ``t = k / rate_hz``. The sampled channels are then re-checked by
-finite differences (``|dc| rate`` and ``|d^2 c| rate^2``, at rest before the first and after
-the last set-point); any violation tightens the caps around it and the plan is redone, until
-none is left.
+The nozzle moves at the requested speed along the tip path with trapezoidal ramps; stretches
+that would break a channel's speed or acceleration limit are slowed (:class:`SlowDown`) or
+refused (:class:`LimitError`). The set-points are sampled and checked in chunks
+(:meth:`Timing.sample`, :class:`RateCheck`), never held whole. The method is in
+``docs/planning.md``, "Timing and drive limits".
 """
 
 from __future__ import annotations
@@ -40,6 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import in_range, integer, positive
+from hoseprint._types import F64
 from hoseprint.plan.paths import turning_angles
 
 __all__ = [
@@ -57,13 +36,12 @@ __all__ = [
     "plan_timing",
 ]
 
-F64 = NDArray[np.float64]
 
 #: What to do where the requested speed would break a drive limit.
 ON_LIMIT: tuple[str, ...] = ("slow", "refuse")
 
 #: Set-points per chunk when a timing is sampled and checked (memory, not results).
-SAMPLE_CHUNK = 65_536
+SAMPLE_CHUNK = 32_768
 
 _EPS_DS = 1e-9  # floor of a segment's tip-path length, m
 _MIN_ACCEL = 1e-9  # floor of a segment's ramp acceleration, m/s^2
@@ -193,27 +171,15 @@ class TimingOptions:
     max_iterations: int = 60
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "accel_mps2"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v > 0
-            ):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        positive("rate_hz", self.rate_hz)
+        positive("accel_mps2", self.accel_mps2)
         if self.on_limit not in ON_LIMIT:
             raise ValueError(
                 f"on_limit must be one of {', '.join(repr(x) for x in ON_LIMIT)}, "
                 f"got {self.on_limit!r}"
             )
-        if (
-            isinstance(self.margin, bool)
-            or not isinstance(self.margin, (int, float))
-            or not (0.0 < self.margin <= 1.0)
-        ):
-            raise ValueError(f"margin must be a number in (0, 1], got {self.margin!r}")
-        if isinstance(self.max_iterations, bool) or not (
-            isinstance(self.max_iterations, int) and self.max_iterations >= 1
-        ):
-            raise ValueError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        in_range("margin", self.margin, 0.0, 1.0, low_open=True)
+        integer("max_iterations", self.max_iterations, 1)
 
 
 @dataclass(frozen=True)
