@@ -59,6 +59,21 @@ def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None
     return np.concatenate(shapes), np.concatenate(plats), pos_res, dir_res
 
 
+def _midpoint_deviation(ik: TaskIK, shapes: F64, plats: F64, points: F64) -> F64:
+    """``(N - 1,)`` distance between each segment's interpolated tip midpoint (bending vectors
+    and platform averaged) and the target midpoint, m; in blocks of :data:`IK_CHUNK`."""
+    dev = np.empty(max(shapes.shape[0] - 1, 0))
+    for i in range(0, dev.size, IK_CHUNK):
+        j = min(i + IK_CHUNK, dev.size)
+        uv = bending_from_shape(shapes[i : j + 1])
+        mid_shape = shape_from_bending(0.5 * (uv[:-1] + uv[1:]))
+        mid_plat = 0.5 * (plats[i:j] + plats[i + 1 : j + 1])
+        mid_w, _ = ik.forward(mid_shape, mid_plat)
+        target = 0.5 * (points[i:j] + points[i + 1 : j + 1])
+        dev[i:j] = np.linalg.norm(mid_w - target, axis=1)
+    return dev
+
+
 def _split(tp: Toolpath, points: F64, mask: NDArray[np.bool_]) -> tuple[Toolpath, F64]:
     """Insert the midpoint of every segment where ``mask``.
 
@@ -113,15 +128,7 @@ def solve_toolpath(
     tol = job.ik.max_deviation_m
     deviation = 0.0
     for round_ in range(MAX_REFINE + 1):  # the last pass only measures the final deviation
-        uv = bending_from_shape(shapes)
-        mid_shape = shape_from_bending(0.5 * (uv[:-1] + uv[1:]))
-        del uv
-        mid_plat = 0.5 * (plats[:-1] + plats[1:])
-        mid_w, _ = ik.forward(mid_shape, mid_plat)
-        del mid_shape, mid_plat
-        target = 0.5 * (tp.points_w[:-1] + tp.points_w[1:])  # type: ignore[index]
-        dev = np.linalg.norm(mid_w - target, axis=1)
-        del mid_w, target
+        dev = _midpoint_deviation(ik, shapes, plats, np.asarray(tp.points_w))
         deviation = float(dev.max()) if dev.size else 0.0
         bad = dev > tol
         if not bad.any() or round_ == MAX_REFINE:

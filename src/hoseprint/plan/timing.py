@@ -418,6 +418,67 @@ def _passes(vlim2: F64, a: F64, ds: F64) -> F64:
     return np.maximum(np.minimum(v2, bwd), 0.0)
 
 
+_CAP_BLOCK = 65_536  # segments per block of the (S, C) cap computations
+
+
+def _channel_caps(
+    c: F64, ds: F64, speed_budget: F64, ramp_budget: F64, kink_budget: F64
+) -> tuple[F64, NDArray[np.intp], F64, F64, NDArray[np.intp]]:
+    """Per-segment and per-waypoint caps from the channels, in blocks of segments.
+
+    Returns the speed cap ``min_c budget / |c'|`` per segment and its channel, the smallest
+    ramp acceleration ``min_c ramp_budget / |c'|`` per segment, and the kink cap
+    ``min_c sqrt(kink_budget / |c''|)`` per interior waypoint and its channel. The ``(S, C)``
+    intermediates exist one block at a time; the values are the whole-array ones.
+    """
+    s_count = ds.size
+    cap_t = np.empty(s_count)
+    chan_t = np.empty(s_count, dtype=np.intp)
+    ramp_min = np.empty(s_count)
+    n_int = max(s_count - 1, 0)
+    pa = np.empty(n_int)
+    pa_chan = np.empty(n_int, dtype=np.intp)
+    for j0 in range(0, s_count, _CAP_BLOCK):
+        j1 = min(j0 + _CAP_BLOCK, s_count)
+        hi = min(j1 + 1, s_count)  # one more segment for the kinks at the block's end
+        slope = np.diff(c[j0 : hi + 1], axis=0) / ds[j0:hi, None]
+        aslope = np.abs(slope[: j1 - j0])
+        with np.errstate(divide="ignore"):
+            ratio = speed_budget / aslope  # inf where a channel does not move
+            cap_t[j0:j1] = ratio.min(axis=1)
+            chan_t[j0:j1] = ratio.argmin(axis=1)
+            ramp_min[j0:j1] = (ramp_budget / aslope).min(axis=1)
+        k1 = min(j1, n_int)
+        if k1 > j0:
+            h = 0.5 * (ds[j0:k1] + ds[j0 + 1 : k1 + 1])
+            kink = np.abs(np.diff(slope[: k1 - j0 + 1], axis=0)) / h[:, None]
+            with np.errstate(divide="ignore"):
+                pc = np.sqrt(kink_budget / kink)
+            pa[j0:k1] = pc.min(axis=1)
+            pa_chan[j0:k1] = pc.argmin(axis=1)
+    return cap_t, chan_t, ramp_min, pa, pa_chan
+
+
+class _Slopes:
+    """Channel slopes ``|c'|`` per segment and kinks ``|c''|`` per interior waypoint, evaluated
+    where asked (the same operations as the whole ``(S, C)`` arrays, without holding them)."""
+
+    def __init__(self, c: F64, ds: F64) -> None:
+        self.c, self.ds = c, ds
+
+    def abs_slope(self, j: NDArray[np.intp], ch: NDArray[np.intp]) -> F64:
+        """``|diff(c)[j, ch] / ds[j]|``."""
+        return np.abs((self.c[j + 1, ch] - self.c[j, ch]) / self.ds[j])
+
+    def kink(self, i: int, ch: int) -> float:
+        """``|slope[i + 1, ch] - slope[i, ch]| / h[i]``, ``h = (ds[i] + ds[i + 1]) / 2``."""
+        c, ds = self.c, self.ds
+        s0 = (c[i + 1, ch] - c[i, ch]) / ds[i]
+        s1 = (c[i + 2, ch] - c[i + 1, ch]) / ds[i + 1]
+        h = 0.5 * (ds[i] + ds[i + 1])
+        return float(np.abs(s1 - s0) / h)
+
+
 @dataclass
 class _Profile:
     v0: F64
@@ -702,42 +763,35 @@ def plan_timing(
     a_noz = float(opt.accel_mps2)
 
     ds = np.maximum(np.linalg.norm(np.diff(p, axis=0), axis=1), _EPS_DS)
-    slope = np.diff(c, axis=0) / ds[:, None]  # (S, C)
-    aslope = np.abs(slope)
-    with np.errstate(divide="ignore"):
-        ratio = (m * vmax) / aslope  # inf where a channel does not move
-        ramp = (0.5 * m * amax) / aslope
-    cap_t = ratio.min(axis=1)
-    chan_t = ratio.argmin(axis=1)
-    a_seg = np.maximum(np.minimum(a_noz, ramp.min(axis=1)), _MIN_ACCEL)
+    slopes = _Slopes(c, ds)
+    cap_t, chan_t, ramp_min, pa, pa_chan = _channel_caps(c, ds, m * vmax, 0.5 * m * amax,
+                                                         m * amax)
+    a_seg = np.maximum(np.minimum(a_noz, ramp_min), _MIN_ACCEL)
+    del ramp_min
 
     cap = req.copy()
     reason = np.full(n - 1, _REQ)
     chan = np.zeros(n - 1, dtype=np.intp)
     lower = cap_t < cap
     cap[lower], reason[lower], chan[lower] = cap_t[lower], _SPEED, chan_t[lower]
+    del cap_t, chan_t, lower
 
     pcap = np.full(n, np.inf)
     preason = np.full(n, _REQ)
     pchan = np.zeros(n, dtype=np.intp)
-    kink = np.zeros((max(n - 2, 0), c.shape[1]))
     kappa = np.zeros(max(n - 2, 0))
     if n > 2:
         h = 0.5 * (ds[:-1] + ds[1:])
-        kink = np.abs(np.diff(slope, axis=0)) / h[:, None]  # |c''| at interior waypoints
-        with np.errstate(divide="ignore"):
-            pc = np.sqrt((m * amax) / kink)
         kappa = turning_angles(p) / h
         with np.errstate(divide="ignore"):
             pk = np.sqrt(a_noz / kappa)
-        pa = pc.min(axis=1)
         use_k = pk < pa
         pcap[1:-1] = np.where(use_k, pk, pa)
         preason[1:-1] = np.where(use_k, _CURV, _ACCEL)
-        pchan[1:-1] = pc.argmin(axis=1)
+        pchan[1:-1] = pa_chan
+        del pk, pa, pa_chan, use_k, h
 
     ds_true = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    del slope, ratio, ramp  # (S, C) temporaries; aslope and kink are kept for the report
     for iteration in range(1, opt.max_iterations + 1):
         vlim = pcap.copy()
         vlim[stp] = 0.0
@@ -799,7 +853,7 @@ def plan_timing(
             d_c = cum[seg_c] + frac_c * ds[seg_c]
             d_h = cum[seg_h] + frac_h * ds[seg_h]
             s_acc = np.abs(d_h - 2 * d_c + d_l) * opt.rate_hz**2
-            ramp_part = aslope[seg_c, ch] * s_acc
+            ramp_part = slopes.abs_slope(seg_c, ch) * s_acc
             ramp_driven = ramp_part > 0.5 * ac_k[np.arange(ka.size), ch]
             rep, segs = _windows(seg_l, seg_h)
             fac = 0.97 / r
@@ -813,7 +867,7 @@ def plan_timing(
             chan[segs[tight]] = ch[rep[tight]]
 
     slowdowns = _slowdowns(
-        req, cap, reason, chan, pcap, preason, pchan, stp, aslope, kink, kappa, prof,
+        req, cap, reason, chan, pcap, preason, pchan, stp, slopes, kappa, prof,
         n_set, opt.rate_hz, lay, limits, a_noz,
     )
     if opt.on_limit == "refuse":
@@ -858,8 +912,7 @@ def _slowdowns(
     preason: NDArray[np.int64],
     pchan: NDArray[np.intp],
     stop: NDArray[np.bool_],
-    aslope: F64,
-    kink: F64,
+    slopes: _Slopes,
     kappa: F64,
     prof: _Profile,
     n_set: int,
@@ -905,10 +958,10 @@ def _slowdowns(
             channel = names[ch]
             allowed = float(limits.max_speed[ch] if kind == "speed" else limits.max_accel[ch])
             if why == _SPEED:
-                value = r * float(aslope[j, ch])
+                value = r * float(slopes.abs_slope(np.array([j]), np.array([ch]))[0])
             elif why == _ACCEL:
                 point = int(src_point[j])
-                value = r * r * float(kink[point - 1, ch])
+                value = r * r * float(slopes.kink(point - 1, ch))
             elif why == _VSPEED:
                 value = allowed * r / float(eff[j])
             else:
