@@ -70,7 +70,8 @@ def _plot(rows: list[dict], slope: float, intercept: float, path: Path) -> None:
     m = np.array([r["setpoints"] for r in rows], dtype=float)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     a1.loglog(m, [r["time_s"] for r in rows], "o-", label="plan_job wall time")
-    a1.loglog(m, slope * m + intercept, ":", label=f"{slope * 1e6:.1f} µs × set-points")
+    del intercept  # a log plot: the proportional part only
+    a1.loglog(m, slope * m, ":", label=f"{slope * 1e6:.1f} µs × set-points (least squares)")
     a1.set_xlabel("set-points (50 Hz)")
     a1.set_ylabel("time (s)")
     a1.legend(fontsize=8)

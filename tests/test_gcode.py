@@ -378,7 +378,7 @@ def test_crlf_and_empty_input() -> None:
 
 def test_output_arrays_are_read_only() -> None:
     prog = parse_gcode("G1 X1\n")
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(ValueError, match=r"assignment destination is read-only"):
         prog.points_m[0, 0] = 1.0
 
 
@@ -428,9 +428,20 @@ def test_read_gcode_names_the_file_in_errors(tmp_path: Path) -> None:
         read_gcode(path)
 
 
+def test_read_gcode_missing_file_or_folder_is_a_named_error(tmp_path: Path) -> None:
+    from hoseprint.plan.gcode import GcodeFileError
+
+    with pytest.raises(GcodeFileError, match=r"nothere\.gcode: no such G-code file"):
+        read_gcode(tmp_path / "nothere.gcode")
+    with pytest.raises(GcodeFileError, match=r": is a folder, not a G-code file"):
+        read_gcode(tmp_path)
+    assert issubclass(GcodeFileError, ValueError)
+
+
 @pytest.mark.parametrize("tol", [0.0, -1e-4, float("nan")])
 def test_bad_chord_tolerance(tol: float) -> None:
-    with pytest.raises(ValueError, match=r"chord_tolerance_m must be"):
+    with pytest.raises(ValueError, match=rf"chord_tolerance_m must be (a finite number )?> 0, got "
+                                         rf"{re.escape(repr(tol))}"):
         parse_gcode("G1 X1\n", chord_tolerance_m=tol)
 
 

@@ -148,11 +148,11 @@ def test_gcode_jobs_take_their_layers_from_the_gcode(tmp_path: Path) -> None:
 
 
 def test_files(tmp_path: Path) -> None:
-    with pytest.raises(JobError, match="does not exist"):
+    with pytest.raises(JobError, match=r"job file '.*nope\.toml' does not exist"):
         load_job(tmp_path / "nope.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("[path\nkind = 1\n", encoding="utf-8")
-    with pytest.raises(JobError, match="not valid TOML"):
+    with pytest.raises(JobError, match=r"bad\.toml: not valid TOML: .*\(at line 1, column 6\)"):
         load_job(bad)
 
 

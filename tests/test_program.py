@@ -565,7 +565,8 @@ def test_drive_limit_refused_when_asked(tmp_path: Path) -> None:
                layers={"count": 1, "height_m": H}, robot=str(_slow_robot(tmp_path)),
                process={"on_limit": "refuse"})
     out = tmp_path / "out"
-    with pytest.raises(LimitError, match="tendon speed") as info:
+    with pytest.raises(LimitError, match=r"needs tendon speed 0\.00792\d* m/s on l_3_m at "
+                                         r"set-point 0 .*above the limit 0\.006283 m/s") as info:
         plan_job(job, out, preview=None)
     assert info.value.allowed == pytest.approx(200 / 60 / 100 * 2 * math.pi * 0.03)
     assert info.value.value > info.value.allowed
@@ -576,7 +577,9 @@ def test_drive_limit_refused_when_asked(tmp_path: Path) -> None:
 def test_pump_range_is_checked() -> None:
     job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
                layers={"count": 1, "height_m": H}, process={"speed_mps": 0.02})
-    with pytest.raises(ValueError, match="pump's range"):  # 0.02 * 0.05 * 0.015 -> 0.9 L/min
+    # 0.02 m/s x 0.05 m x 0.015 m -> 0.9 L/min
+    with pytest.raises(ValueError, match=r"\[process\] flow \(speed_mps x bead area\): flow_lpm "
+                                         r"0\.9 is outside the pump's range 2–15 L/min"):
         plan(job)
 
 
@@ -593,7 +596,8 @@ def test_open_time(tmp_path: Path) -> None:
     warn = plan(_job(path, layers=layers, material={"open_time_s": 10.0}))
     assert any("open time" in w for w in warn.summary.warnings)
     assert not warn.summary.layers[0]["within_open_time"]
-    with pytest.raises(OpenTimeError, match="open time"):
+    with pytest.raises(OpenTimeError, match=r"strict_open_time: 2 layer\(s\) take longer than the "
+                                            r"open time 10 s \(longest: layer 1, 25\.8 s\)"):
         plan(_job(path, layers=layers,
                   material={"open_time_s": 10.0, "strict_open_time": True}))
 

@@ -173,7 +173,7 @@ def test_bad_options_are_named() -> None:
         TimingOptions(margin=1.5)
     with pytest.raises(ValueError, match=r"max_iterations must be an integer >= 1, got True"):
         TimingOptions(max_iterations=True)
-    with pytest.raises(ValueError, match="requested_mps"):
+    with pytest.raises(ValueError, match=r"plan_timing: requested_mps must be finite and > 0"):
         plan_timing(_line(1, 3), np.zeros((3, 1)), np.array([0.1, np.nan]),
                     np.zeros(3, dtype=bool), _free_limits())
 
