@@ -440,7 +440,8 @@ def test_read_gcode_missing_file_or_folder_is_a_named_error(tmp_path: Path) -> N
 
 @pytest.mark.parametrize("tol", [0.0, -1e-4, float("nan")])
 def test_bad_chord_tolerance(tol: float) -> None:
-    with pytest.raises(ValueError, match=rf"chord_tolerance_m must be (a finite number )?> 0, got "
+    what = "finite" if math.isnan(tol) else "> 0"
+    with pytest.raises(ValueError, match=rf"chord_tolerance_m must be {what}, got "
                                          rf"{re.escape(repr(tol))}"):
         parse_gcode("G1 X1\n", chord_tolerance_m=tol)
 

@@ -1,39 +1,9 @@
-"""G-code reader for a hose printer.
+"""G-code reader for a hose printer: the slicer subset of RS-274 / RepRap G-code as a polyline
+in metres with, per segment, whether mortar is deposited, the feed rate and the source line.
 
-Reads the subset of RS-274 / RepRap G-code that slicers (PrusaSlicer, Cura, ...) emit and
-turns it into a polyline in metres with, per segment, whether mortar is being deposited,
-the feed rate and the source line. Codes that mean nothing for a hose printer
-(temperatures, fans, stepper power, tool changes, bed levelling, ...) are reported in
-:attr:`GcodeProgram.skipped` and otherwise ignored; anything that would change the path and
-is not understood raises :class:`GcodeError`.
-
-Semantics (Marlin 2 flavour where dialects differ)
---------------------------------------------------
-- Units: G21 (mm, default) or G20 (inch) apply to X Y Z E I J R and F (F per minute).
-- Positions: G90 absolute (default) / G91 relative. G90/G91 also set E to the same mode;
-  M82/M83 then set E alone (absolute/relative) until the next G90/G91, as Marlin 2 does.
-- G0 and G1 are treated alike (Marlin). A move *prints* when E increases over it: in
-  absolute E, E greater than the previous E; in relative E, E > 0. Retractions (E
-  decreasing) and moves without E are travel.
-- G2 (clockwise) / G3 (counter-clockwise), viewed from +Z, in the XY plane (G17) only;
-  centre by I J (offsets from the start; G90.1 makes them absolute, G91.1 restores the
-  default) or radius by R (R > 0 the shorter arc, R < 0 the longer one); Z moves linearly
-  along the arc (helix); P n adds n - 1 extra full turns; a full circle is an I/J arc whose
-  end equals its start. Arcs are linearised so that no chord strays from the true arc by
-  more than ``chord_tolerance_m`` (sagitta), every vertex on the arc.
-- G92 sets the logical position of the named axes (no words: all of X Y Z E to 0) without
-  moving: the path stays continuous in the machine frame, later absolute coordinates are
-  shifted accordingly.
-- G28 (home) is reported as skipped with a :class:`GcodeWarning`; the position is not
-  changed (the reader does not know where "home" is).
-- Modal motion: a line with axis words but no G code repeats the last motion code.
-- Comments ``; ...`` and ``( ... )``, line numbers ``N123``, checksums ``*71`` (verified:
-  XOR of the line's bytes before ``*``), lower-case letters, blank lines and ``%`` lines are
-  accepted. An M or T code takes the rest of its line as its own arguments (so
-  ``M117 Printing...`` and ``M862.3 P "MK3S"`` need no quoting).
-
-The start position is the origin of the machine frame, with E = 0 and no feed rate set:
-segments before the first F have a NaN feed rate.
+Codes that mean nothing for a hose printer are reported in :attr:`GcodeProgram.skipped`;
+anything that would change the path and is not understood raises :class:`GcodeError`. The
+dialect (units, modes, arcs, G92, G28, comments) is in ``docs/planning.md``, "G-code dialect".
 """
 
 from __future__ import annotations
@@ -48,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+
+from hoseprint._checks import positive
 
 __all__ = [
     "DEFAULT_CHORD_TOLERANCE_M",
@@ -668,12 +640,8 @@ def parse_gcode(
 def _parse(text: str, source: str, chord_tolerance_m: float, *, stacklevel: int) -> GcodeProgram:
     if not isinstance(text, str):
         raise ValueError(f"text must be a str, got {type(text).__name__}")
-    tol = chord_tolerance_m
-    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol):
-        raise ValueError(f"chord_tolerance_m must be a finite number > 0, got {tol!r}")
-    if tol <= 0:
-        raise ValueError(f"chord_tolerance_m must be > 0, got {tol!r}")
-    reader = _Reader(source, float(tol))
+    tol = positive("chord_tolerance_m", chord_tolerance_m)
+    reader = _Reader(source, tol)
     if text.startswith("\ufeff"):
         text = text[1:]
     for number, raw in enumerate(_LINE_BREAK_RE.split(text), start=1):

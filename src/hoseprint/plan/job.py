@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hoseprint import _checks
 from hoseprint._toml import read_toml
 from hoseprint.models import known_models
 from hoseprint.plan.layers import LayerSpec
@@ -108,16 +109,12 @@ class _Table:
                 raise JobError(f"{self.where}: missing key {key!r}")
             return default
         v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.err(key, "a number", v)
-        v = float(v)
-        if not math.isfinite(v):
-            raise self.err(key, "finite", v)
-        if positive and v <= 0:
-            raise self.err(key, "> 0", v)
-        if nonneg and v < 0:
-            raise self.err(key, ">= 0", v)
-        return v
+        name = f"{self.where}: {key}"
+        if positive:
+            return _checks.positive(name, v, error=JobError)
+        if nonneg:
+            return _checks.nonnegative(name, v, error=JobError)
+        return _checks.number(name, v, error=JobError)
 
     def angle(self, base: str, default: float | None = None, *, required: bool = False) -> Any:
         rad, deg = f"{base}_rad", f"{base}_deg"
@@ -412,8 +409,7 @@ def _layers(data: Any, source: str) -> LayerSpec:
     count = data.get("count")
     if count is None:
         raise JobError(f"{t.where}: missing key 'count'")
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise t.err("count", "an integer >= 1", count)
+    _checks.integer(f"{t.where}: count", count, 1, error=JobError)
     return LayerSpec(
         count=count,
         height_m=t.number("height_m", positive=True, required=True),  # type: ignore[arg-type]
