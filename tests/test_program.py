@@ -626,3 +626,36 @@ def test_cli_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad.write_text((EXAMPLES / "wall.toml").read_text() + "\nspeed = 3\n", encoding="utf-8")
     assert main(["plan", str(bad), "-o", str(tmp_path / "bad")]) == 2
     assert "unknown key 'speed'" in capsys.readouterr().err
+
+
+def test_summary_from_dict_names_a_wrong_key(cylinder) -> None:
+    _, _, _, s = cylinder
+    data = s.to_dict()
+    with pytest.raises(ValueError, match=r"summary: unknown key 'extra'"):
+        PlanSummary.from_dict({**data, "extra": 1})
+    del data["volume_m3"]
+    with pytest.raises(ValueError, match=r"summary: missing key 'volume_m3'"):
+        PlanSummary.from_dict(data)
+
+
+def test_plan_job_does_not_hold_the_program(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """5e4 set-points (8.5 MB as float64 columns) from 250 waypoints, streamed in chunks of
+    2000 rows: the traced peak (3.2 MB when written) stays below half the program's size."""
+    import tracemalloc
+
+    import hoseprint.plan.timing as timing_module
+
+    monkeypatch.setattr(timing_module, "SAMPLE_CHUNK", 2000)
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 1, "height_m": H}, process={"rate_hz": 2000.0})
+    plan_job(job, tmp_path / "warm", preview=None)  # compiled kernels, caches
+    tracemalloc.start()
+    try:
+        summary = plan_job(job, tmp_path / "out", preview=None)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    program_bytes = summary.n_setpoints * 21 * 8
+    assert summary.n_setpoints > 50_000 and summary.waypoints < 300
+    assert peak < program_bytes / 2  # holding the rows whole would take at least all of it

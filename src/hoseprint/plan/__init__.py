@@ -1,4 +1,7 @@
-"""Planning: paths, G-code import, layers, timing, task-space IK and programs."""
+"""Planning: paths, G-code import, layers, timing, task-space IK and programs.
+
+The modules and the planning steps are listed in ``docs/planning.md``.
+"""
 
 from hoseprint.plan.ik import DOWN_W, IKResult, TaskIK, WorkspaceError
 from hoseprint.plan.mount import Mount, MountError, mount_from_table

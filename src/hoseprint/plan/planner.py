@@ -48,6 +48,10 @@ __all__ = ["OpenTimeError", "Plan", "PreviewWriter", "plan", "plan_job"]
 PreviewWriter = Callable[..., list[Path]]
 
 
+#: Rows of the program handed to ``preview`` at most (evenly spread, first and last included).
+PREVIEW_ROWS = 20_000
+
+
 class OpenTimeError(ValueError):
     """A layer takes longer than the mortar's open time and ``strict_open_time`` is set."""
 
@@ -247,7 +251,7 @@ def _mix_dict(props: Any) -> dict[str, float]:
     return out
 
 
-def _stream(s: _Solved, sink: Callable[[Program], None]
+def _stream(s: _Solved, sink: Callable[[Program], None], preview_rows: int = 0
             ) -> tuple[LimitCheck, ProgramStats]:
     """Sample every set-point chunk, check the drive limits, gather statistics, hand the rows
     to ``sink``; raises the final check's :class:`LimitError` at the end."""
@@ -257,7 +261,7 @@ def _stream(s: _Solved, sink: Callable[[Program], None]
     stats = ProgramStats(
         s.timing.n_setpoints, int(s.toolpath.n_layers), job.process.rate_hz,
         job.pump.min_flow_lpm, kin.robot.straight_tendon_lengths_m,
-        (drive.travel_min_m, drive.travel_max_m), job.mount.to_table(),
+        (drive.travel_min_m, drive.travel_max_m), job.mount.to_table(), preview_rows,
     )
     for chunk in _setpoints(s):
         check.feed(chunk.lengths_m)
@@ -462,7 +466,7 @@ def plan_job(
     k, n = s.kin.robot.n_sections, s.kin.robot.n_tendons
     axis_names = s.job.mount.axis_names if s.job.mount.kind == "cable" else ()
     with ProgramWriter(out / "program.csv", _meta(s.job), k, n, axis_names) as writer:
-        final, stats = _stream(s, writer.write)
+        final, stats = _stream(s, writer.write, PREVIEW_ROWS if preview is not None else 0)
         summary, _ = _summary(s, final, stats)
     files: list[str] = [str(writer.path)]
     if preview is not None:

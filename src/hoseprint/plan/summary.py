@@ -159,7 +159,7 @@ class ProgramStats:
     mount_table
         The mount's table (its ranges give the mount margins).
     preview_rows
-        Rows kept for the previews at most (evenly spread).
+        Rows kept for the previews at most (evenly spread); 0: none.
     """
 
     def __init__(self, n_setpoints: int, n_layers: int, rate_hz: float, min_flow_lpm: float,
@@ -185,7 +185,9 @@ class ProgramStats:
         self.margin = (math.inf, 0, 0)
         self.disp_range = [math.inf, -math.inf]
         self.mount_margin: dict[str, float] = {}
-        self._keep = thin_index(n_setpoints, preview_rows)
+        self._keep_rows = preview_rows > 0
+        self._keep = thin_index(n_setpoints, preview_rows) if preview_rows > 0 else np.zeros(
+            0, dtype=np.int64)
         self._preview: list[Program] = []
 
     def add(self, chunk: Program) -> None:
@@ -241,7 +243,7 @@ class ProgramStats:
             self.mount_margin["cable_length_m"] = min(
                 self.mount_margin.get("cable_length_m", math.inf), v)
         keep = self._keep[(self._keep >= self.rows) & (self._keep < self.rows + m)] - self.rows
-        if keep.size:
+        if keep.size and self._keep_rows:
             self._preview.append(chunk.rows(keep))
         self.rows += m
         self._prev = chunk.rows(slice(m - 1, m))
@@ -257,7 +259,15 @@ class ProgramStats:
         return math.fsum(self._volume) / 60_000.0
 
     def preview(self) -> Program:
-        """The kept rows (at most ``preview_rows``, evenly spread, first and last included)."""
+        """The kept rows (at most ``preview_rows``, evenly spread, first and last included).
+
+        Raises
+        ------
+        ValueError
+            When no rows were kept (``preview_rows = 0``).
+        """
+        if not self._preview:
+            raise ValueError("ProgramStats.preview: no rows were kept (preview_rows = 0)")
         return Program.concatenate(self._preview)
 
     def layer_reports(self, layer_z_m: F64, open_time_s: float | None) -> list[LayerReport]:
