@@ -428,6 +428,16 @@ def test_read_gcode_names_the_file_in_errors(tmp_path: Path) -> None:
         read_gcode(path)
 
 
+def test_an_arc_past_max_points_is_refused_before_it_is_built() -> None:
+    # a full circle of radius 1 m at 1e-12 m sagitta: 2 pi / (2 acos(1 - 1e-12)) = 2.2e6 chords
+    text = "G21\nG90\nG1 X1000 Y0\nG2 X1000 Y0 I-1000 J0 E1\n"
+    with pytest.raises(GcodeError, match=r"line 4: the arc needs 2\.22e\+06 chords at "
+                                         r"chord_tolerance_m = 1e-12 m, more than the 1e\+06 "
+                                         r"points allowed"):
+        parse_gcode(text, chord_tolerance_m=1e-12, max_points=1e6)
+    assert parse_gcode(text, chord_tolerance_m=1e-4).n_segments > 100  # unlimited by default
+
+
 def test_read_gcode_missing_file_or_folder_is_a_named_error(tmp_path: Path) -> None:
     from hoseprint.plan.gcode import GcodeFileError
 

@@ -211,9 +211,12 @@ def _code_name(letter: str, value: str) -> str:
 class _Reader:
     """State machine over the lines of one program."""
 
-    def __init__(self, source: str, chord_tolerance_m: float) -> None:
+    def __init__(self, source: str, chord_tolerance_m: float, max_points: float = math.inf
+                 ) -> None:
         self.source = source
         self.tol = chord_tolerance_m
+        self.max_points = max_points
+        self.n_points = 0
         self.unit = _MM
         self.unit_name = "mm"
         self.abs_xyz = True
@@ -565,6 +568,13 @@ class _Reader:
             step = math.pi
         step = min(step, math.pi / 2.0)
         n = max(1, math.ceil(abs(sweep) / step))
+        if self.n_points + n > self.max_points:
+            raise self.error(
+                f"the arc needs {n:.3g} chords at chord_tolerance_m = {self.tol:g} m, more than "
+                f"the {self.max_points:.3g} points allowed (max_points); raise "
+                "chord_tolerance_m or check the arc's words"
+            )
+        self.n_points += n
         t = np.arange(1, n + 1, dtype=np.float64) / n
         angle = a0 + sweep * t
         radius = r0 + (r1 - r0) * t
@@ -600,6 +610,7 @@ def parse_gcode(
     *,
     source: str = "<string>",
     chord_tolerance_m: float = DEFAULT_CHORD_TOLERANCE_M,
+    max_points: float = math.inf,
 ) -> GcodeProgram:
     """Read G-code text into a :class:`GcodeProgram` (metres, machine frame).
 
@@ -612,6 +623,9 @@ def parse_gcode(
     chord_tolerance_m : float
         Largest distance between an arc and the chords that replace it, m (> 0).
         Default 1e-4 (0.1 mm).
+    max_points : float
+        Largest number of arc points to create (an arc that would need more is an error,
+        before it is built); default unlimited. The planner passes ``[plan] max_setpoints``.
 
     Returns
     -------
@@ -634,14 +648,15 @@ def parse_gcode(
 
     See the module docstring for the dialect.
     """
-    return _parse(text, source, chord_tolerance_m, stacklevel=3)
+    return _parse(text, source, chord_tolerance_m, max_points, stacklevel=3)
 
 
-def _parse(text: str, source: str, chord_tolerance_m: float, *, stacklevel: int) -> GcodeProgram:
+def _parse(text: str, source: str, chord_tolerance_m: float, max_points: float, *,
+           stacklevel: int) -> GcodeProgram:
     if not isinstance(text, str):
         raise ValueError(f"text must be a str, got {type(text).__name__}")
     tol = positive("chord_tolerance_m", chord_tolerance_m)
-    reader = _Reader(source, tol)
+    reader = _Reader(source, tol, max_points)
     if text.startswith("\ufeff"):
         text = text[1:]
     for number, raw in enumerate(_LINE_BREAK_RE.split(text), start=1):
@@ -661,6 +676,7 @@ def read_gcode(
     path: str | os.PathLike[str],
     *,
     chord_tolerance_m: float = DEFAULT_CHORD_TOLERANCE_M,
+    max_points: float = math.inf,
 ) -> GcodeProgram:
     """Read a G-code file; see :func:`parse_gcode`.
 
@@ -670,6 +686,8 @@ def read_gcode(
         The file (UTF-8; undecodable bytes, which can only matter in comments, are replaced).
     chord_tolerance_m : float
         Largest distance between an arc and its chords, m. Default 1e-4 (0.1 mm).
+    max_points : float
+        Largest number of arc points to create; see :func:`parse_gcode`.
 
     Returns
     -------
@@ -692,4 +710,4 @@ def read_gcode(
         raise GcodeFileError(f"{path}: no such G-code file") from None
     except OSError as exc:
         raise GcodeFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
-    return _parse(text, str(path), chord_tolerance_m, stacklevel=3)
+    return _parse(text, str(path), chord_tolerance_m, max_points, stacklevel=3)

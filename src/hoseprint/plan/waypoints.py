@@ -67,7 +67,8 @@ def _gcode(job: Job, kin: KinematicModel, step: float
     notes: list[str] = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", GcodeWarning)
-        prog = read_gcode(p["file"], chord_tolerance_m=p["chord_tolerance_m"])
+        prog = read_gcode(p["file"], chord_tolerance_m=p["chord_tolerance_m"],
+                          max_points=job.limits.max_setpoints)
     for w in caught:
         if issubclass(w.category, GcodeWarning):
             notes.append(str(w.message))
