@@ -249,6 +249,11 @@ def test_read_program_missing_file_or_folder_is_a_format_error(tmp_path: Path) -
         read_program(tmp_path / "nothere.csv")
     with pytest.raises(ProgramFormatError, match=r": is a folder, not a program file"):
         read_program(tmp_path)
+    latin = tmp_path / "latin1.csv"
+    latin.write_bytes(b"# format: 1\n# robot: caf\xe9\n")
+    with pytest.raises(ProgramFormatError, match=r"latin1\.csv: not UTF-8 text \(invalid "
+                                                 r"continuation byte\)"):
+        read_program(latin)
     assert issubclass(ProgramFormatError, ValueError)
 
 
