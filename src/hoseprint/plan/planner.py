@@ -22,21 +22,13 @@ from hoseprint.models import KinematicModel, model
 from hoseprint.plan.ik import TaskIK, bending_from_shape, shape_from_bending
 from hoseprint.plan.job import Job, load_job
 from hoseprint.plan.layers import LayerReport
+from hoseprint.plan.limits import ChannelLimits, LimitCheck, LimitError, RateCheck
 from hoseprint.plan.paths import Toolpath
 from hoseprint.plan.programfile import FORMAT_VERSION, Program, ProgramWriter
 from hoseprint.plan.sizing import SizeEstimate
 from hoseprint.plan.solve import MAX_REFINE, check_shape_path, solve_toolpath
 from hoseprint.plan.summary import PlanSummary, ProgramStats
-from hoseprint.plan.timing import (
-    ChannelLimits,
-    LimitCheck,
-    LimitError,
-    RateCheck,
-    Timing,
-    TimingOptions,
-    interpolate_channels,
-    plan_timing,
-)
+from hoseprint.plan.timing import Timing, TimingOptions, interpolate_channels, plan_timing
 from hoseprint.plan.waypoints import job_toolpath
 from hoseprint.process import LPM_PER_M3S
 

@@ -1,0 +1,268 @@
+"""Drive limits of the channels a program commands, and their finite-difference checks.
+
+:class:`ChannelLimits` (speed and acceleration per channel), :class:`LimitError`,
+:func:`check_limits` on a whole array and :class:`RateCheck` on one fed in chunks (the same
+result to the last bit). ``docs/planning.md``, "Timing and drive limits".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hoseprint._types import F64
+
+__all__ = [
+    "ChannelLimits",
+    "LimitCheck",
+    "LimitError",
+    "RateCheck",
+    "channel_rates",
+    "check_limits",
+]
+
+
+class LimitError(ValueError):
+    """A plan that would break a drive limit (or could not be brought within it).
+
+    Attributes
+    ----------
+    limit
+        E.g. ``"tendon speed"``.
+    channel
+        The channel, e.g. ``"l_4_m"``.
+    value, allowed
+        The value the plan would need and the limit, in SI units (m/s or m/s^2).
+    setpoint
+        0-based index of the first set-point concerned, or -1 when not known.
+    t_s
+        Its time, s.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        limit: str,
+        channel: str,
+        value: float,
+        allowed: float,
+        setpoint: int,
+        t_s: float,
+    ) -> None:
+        super().__init__(message)
+        self.limit = limit
+        self.channel = channel
+        self.value = value
+        self.allowed = allowed
+        self.setpoint = setpoint
+        self.t_s = t_s
+
+
+@dataclass(frozen=True)
+class ChannelLimits:
+    """Speed and acceleration limits of the channels a program commands.
+
+    Parameters
+    ----------
+    names
+        Column name of each channel, e.g. ``("l_1_m", ...)``.
+    max_speed
+        ``(C,)`` largest speed, channel units per s (``inf``: unlimited).
+    max_accel
+        ``(C,)`` largest acceleration, channel units per s^2.
+    kind
+        What the channels are, for messages (``"tendon"``).
+    source
+        Where the limits come from, for messages.
+    """
+
+    names: tuple[str, ...]
+    max_speed: F64
+    max_accel: F64
+    kind: str = "tendon"
+    source: str = "robot.drive"
+
+    def __post_init__(self) -> None:
+        c = len(self.names)
+        for name in ("max_speed", "max_accel"):
+            arr = np.broadcast_to(np.asarray(getattr(self, name), dtype=np.float64), (c,)).copy()
+            if np.isnan(arr).any() or (arr <= 0).any():
+                raise ValueError(f"ChannelLimits: {name} must be > 0 (inf allowed), got {arr}")
+            object.__setattr__(self, name, arr)
+
+    @classmethod
+    def tendons(cls, robot: Any) -> ChannelLimits:
+        """The tendon limits of ``robot.drive`` (the same for every tendon).
+
+        Speed: ``motor_speed_rpm / 60 / gear_ratio * 2 pi * capstan_radius_m``
+        (``Drive.max_tendon_speed_mps``); acceleration: ``max_accel_mps2``.
+        """
+        n = robot.n_tendons
+        return cls(
+            names=tuple(f"l_{i + 1}_m" for i in range(n)),
+            max_speed=np.full(n, robot.drive.max_tendon_speed_mps),
+            max_accel=np.full(n, robot.drive.max_accel_mps2),
+            kind="tendon",
+            source="robot.drive (max_tendon_speed_mps, max_accel_mps2)",
+        )
+
+
+@dataclass(frozen=True)
+class LimitCheck:
+    """Finite-difference speeds and accelerations of sampled channels against their limits.
+
+    Attributes
+    ----------
+    max_speed, max_accel
+        ``(C,)`` largest ``|dc| rate`` and ``|d^2 c| rate^2`` per channel.
+    speed_ratio, accel_ratio
+        ``(C,)`` those over the limits (<= 1 is within).
+    speed_at, accel_at
+        ``(C,)`` set-point index where each maximum occurs (for speed: the later set-point of
+        the pair).
+    """
+
+    max_speed: F64
+    max_accel: F64
+    speed_ratio: F64
+    accel_ratio: F64
+    speed_at: NDArray[np.intp]
+    accel_at: NDArray[np.intp]
+
+    @property
+    def ok(self) -> bool:
+        """True when no channel exceeds a limit (1e-9 relative rounding allowed)."""
+        return bool((self.speed_ratio <= 1 + 1e-9).all() and (self.accel_ratio <= 1 + 1e-9).all())
+
+
+def channel_rates(values: ArrayLike, rate_hz: float) -> tuple[F64, F64]:
+    """Finite-difference speed ``(M - 1, C)`` and acceleration ``(M, C)`` of sampled channels.
+
+    The channels are at rest before the first and after the last set-point (the drive holds
+    them), so the accelerations at both ends include starting and stopping.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    speed = np.abs(np.diff(v, axis=0)) * rate_hz
+    padded = np.concatenate([v[:1], v, v[-1:]], axis=0)
+    accel = np.abs(padded[2:] - 2.0 * padded[1:-1] + padded[:-2]) * rate_hz * rate_hz
+    return speed, accel
+
+
+def check_limits(values: ArrayLike, rate_hz: float, limits: ChannelLimits) -> LimitCheck:
+    """Check sampled channels ``(M, C)`` against ``limits`` by finite differences."""
+    speed, accel = channel_rates(values, rate_hz)
+    c = len(limits.names)
+    if speed.shape[0]:
+        max_speed = speed.max(axis=0)
+        speed_at = speed.argmax(axis=0) + 1
+    else:
+        max_speed, speed_at = np.zeros(c), np.zeros(c, dtype=np.intp)
+    return LimitCheck(
+        max_speed=max_speed,
+        max_accel=accel.max(axis=0),
+        speed_ratio=max_speed / limits.max_speed,
+        accel_ratio=accel.max(axis=0) / limits.max_accel,
+        speed_at=speed_at.astype(np.intp),
+        accel_at=accel.argmax(axis=0).astype(np.intp),
+    )
+
+
+class RateCheck:
+    """Finite-difference channel speeds and accelerations of a program fed in chunks.
+
+    Feed consecutive ``(R, C)`` chunks of sampled channel values with :meth:`feed`, then call
+    :meth:`finish`. The channels are at rest before the first and after the last set-point
+    (as in :func:`channel_rates`). The result, :meth:`check`, equals :func:`check_limits` of
+    the whole array to the last bit, but only two rows are kept between chunks.
+
+    Parameters
+    ----------
+    limits
+        The limits the maxima are compared with.
+    rate_hz
+        Set-point rate, Hz.
+    """
+
+    def __init__(self, limits: ChannelLimits, rate_hz: float) -> None:
+        self.limits = limits
+        self.rate_hz = float(rate_hz)
+        c = len(limits.names)
+        self._tail: F64 | None = None  # the last two rows fed (or one), for the differences
+        self._rows = 0
+        self.max_speed = np.zeros(c)
+        self.speed_at = np.zeros(c, dtype=np.intp)
+        self._any_speed = False
+        self.max_accel = np.full(c, -np.inf)
+        self.accel_at = np.zeros(c, dtype=np.intp)
+
+    def _take(self, sp: F64, i0: int, ac: F64, j0: int) -> None:
+        if sp.shape[0]:
+            mx, at = sp.max(axis=0), sp.argmax(axis=0)
+            better = mx > self.max_speed if self._any_speed else np.ones(mx.size, dtype=bool)
+            self.max_speed = np.where(better, mx, self.max_speed)
+            self.speed_at = np.where(better, at + i0 + 1, self.speed_at)
+            self._any_speed = True
+        if ac.shape[0]:
+            mx, at = ac.max(axis=0), ac.argmax(axis=0)
+            better = mx > self.max_accel
+            self.max_accel = np.where(better, mx, self.max_accel)
+            self.accel_at = np.where(better, at + j0, self.accel_at)
+
+    def feed(self, values: ArrayLike) -> tuple[F64, int, F64, int]:
+        """Add the next rows ``(L, C)``.
+
+        Returns
+        -------
+        speed, i0
+            ``(P, C)`` speeds of the pairs ``(i, i + 1)``, ``i = i0, i0 + 1, ...``, now known.
+        accel, j0
+            ``(Q, C)`` accelerations of the rows ``j0, j0 + 1, ...`` whose next row is known.
+        """
+        v = np.asarray(values, dtype=np.float64)
+        rate = self.rate_hz
+        r = self._rows
+        if v.shape[0] == 0:
+            c = len(self.limits.names)
+            return np.zeros((0, c)), max(r - 1, 0), np.zeros((0, c)), max(r - 1, 0)
+        tail = self._tail
+        if tail is None:
+            sp_src, ext = v, np.concatenate([v[:1], v], axis=0)
+        elif tail.shape[0] == 1:
+            sp_src, ext = np.concatenate([tail, v], axis=0), np.concatenate([tail, tail, v])
+        else:
+            sp_src, ext = np.concatenate([tail[-1:], v]), np.concatenate([tail, v], axis=0)
+        speed = np.abs(np.diff(sp_src, axis=0)) * rate
+        accel = np.abs(ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) * rate * rate
+        i0 = j0 = max(r - 1, 0)
+        self._rows = r + v.shape[0]
+        self._tail = (v if tail is None else np.concatenate([tail, v], axis=0))[-2:].copy()
+        self._take(speed, i0, accel, j0)
+        return speed, i0, accel, j0
+
+    def finish(self) -> tuple[F64, int]:
+        """The acceleration ``(1, C)`` of the last row (at rest after it) and that row."""
+        if self._tail is None:
+            raise ValueError("RateCheck: no rows were fed")
+        rate = self.rate_hz
+        t = self._tail
+        ext = np.concatenate([t, t[-1:]]) if t.shape[0] == 2 else np.concatenate([t, t, t])
+        accel = np.abs(ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) * rate * rate
+        j = self._rows - 1
+        self._take(np.zeros((0, accel.shape[1])), 0, accel, j)
+        return accel, j
+
+    def check(self) -> LimitCheck:
+        """The :class:`LimitCheck` of everything fed (after :meth:`finish`)."""
+        lim = self.limits
+        return LimitCheck(
+            max_speed=self.max_speed.copy(),
+            max_accel=self.max_accel.copy(),
+            speed_ratio=self.max_speed / lim.max_speed,
+            accel_ratio=self.max_accel / lim.max_accel,
+            speed_at=self.speed_at.astype(np.intp),
+            accel_at=self.accel_at.astype(np.intp),
+        )
