@@ -6,6 +6,7 @@ profiles), hand arithmetic for finite differences, and limits recomputed in the 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -160,17 +161,19 @@ def test_tendon_limits_of_the_prototype_drive() -> None:
 
 
 def test_bad_options_are_named() -> None:
-    with pytest.raises(ValueError, match="on_limit"):
+    with pytest.raises(ValueError, match=r"on_limit must be one of 'slow', 'refuse', got 'ignore'"):
         TimingOptions(on_limit="ignore")
-    with pytest.raises(ValueError, match="rate_hz"):
+    with pytest.raises(ValueError, match=r"rate_hz must be > 0, got 0\.0"):
         TimingOptions(rate_hz=0.0)
-    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got '0\.9'"):
+    with pytest.raises(ValueError, match=r"accel_mps2 must be finite, got nan"):
+        TimingOptions(accel_mps2=math.nan)
+    with pytest.raises(ValueError, match=r"margin must be a number, got '0\.9'"):
         TimingOptions(margin="0.9")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"margin must be a number in \(0, 1\], got 1\.5"):
+    with pytest.raises(ValueError, match=r"margin must be in \(0, 1\], got 1\.5"):
         TimingOptions(margin=1.5)
     with pytest.raises(ValueError, match=r"max_iterations must be an integer >= 1, got True"):
         TimingOptions(max_iterations=True)
-    with pytest.raises(ValueError, match="requested_mps"):
+    with pytest.raises(ValueError, match=r"plan_timing: requested_mps must be finite and > 0"):
         plan_timing(_line(1, 3), np.zeros((3, 1)), np.array([0.1, np.nan]),
                     np.zeros(3, dtype=bool), _free_limits())
 
@@ -207,3 +210,24 @@ def test_any_polyline_is_timed_within_limits(xy: list, gain: float, speed: float
     length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
     assert timing.distance_m[-1] == pytest.approx(length, rel=1e-9)
     assert timing.speed_mps.max() <= speed * (1 + 1e-9)
+
+
+def test_rate_check_in_chunks_equals_the_whole_array_check() -> None:
+    """RateCheck fed in uneven chunks gives check_limits of the whole array, bit for bit."""
+    from hoseprint.plan.timing import RateCheck
+
+    rng = np.random.default_rng(7)
+    values = np.cumsum(rng.normal(size=(1001, 3)), axis=0)
+    values[500, 1] += 40.0  # one spike: its speed and acceleration are the maxima
+    limits = ChannelLimits(("a", "b", "c"), np.array([5.0, 5.0, 5.0]), np.array([9.0, 9.0, 9.0]))
+    whole = check_limits(values, 2.0, limits)
+    for sizes in ([1001], [1, 1, 999], [2, 7, 992], [500, 1, 500]):
+        rc = RateCheck(limits, 2.0)
+        edges = np.cumsum([0, *sizes])
+        for a, b in itertools.pairwise(edges):
+            rc.feed(values[a:b])
+        rc.finish()
+        got = rc.check()
+        for name in ("max_speed", "max_accel", "speed_at", "accel_at"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
+    assert whole.speed_at[1] in (500, 501) and whole.accel_at[1] == 500

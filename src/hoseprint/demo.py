@@ -32,6 +32,7 @@ from hoseprint.plan.program import plan_job
 from hoseprint.robot import Robot
 from hoseprint.view.experiment_report import write_report
 from hoseprint.view.plots import backbone_figure
+from hoseprint.view.preview import preview_figures
 
 __all__ = ["DEMO_JOBS", "run_demo"]
 
@@ -87,7 +88,7 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
 
     for name, table in DEMO_JOBS.items():
         job = job_from_dict(table, source=f"demo job {name!r}")
-        result = plan_job(job, out_dir / name)
+        result = plan_job(job, out_dir / name, preview=preview_figures)
         summary[name] = result.to_dict()
         yield f"\n== {name} ==\n{result.to_text()}"
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")

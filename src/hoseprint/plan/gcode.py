@@ -1,39 +1,9 @@
-"""G-code reader for a hose printer.
+"""G-code reader for a hose printer: the slicer subset of RS-274 / RepRap G-code as a polyline
+in metres with, per segment, whether mortar is deposited, the feed rate and the source line.
 
-Reads the subset of RS-274 / RepRap G-code that slicers (PrusaSlicer, Cura, ...) emit and
-turns it into a polyline in metres with, per segment, whether mortar is being deposited,
-the feed rate and the source line. Codes that mean nothing for a hose printer
-(temperatures, fans, stepper power, tool changes, bed levelling, ...) are reported in
-:attr:`GcodeProgram.skipped` and otherwise ignored; anything that would change the path and
-is not understood raises :class:`GcodeError`.
-
-Semantics (Marlin 2 flavour where dialects differ)
---------------------------------------------------
-- Units: G21 (mm, default) or G20 (inch) apply to X Y Z E I J R and F (F per minute).
-- Positions: G90 absolute (default) / G91 relative. G90/G91 also set E to the same mode;
-  M82/M83 then set E alone (absolute/relative) until the next G90/G91, as Marlin 2 does.
-- G0 and G1 are treated alike (Marlin). A move *prints* when E increases over it: in
-  absolute E, E greater than the previous E; in relative E, E > 0. Retractions (E
-  decreasing) and moves without E are travel.
-- G2 (clockwise) / G3 (counter-clockwise), viewed from +Z, in the XY plane (G17) only;
-  centre by I J (offsets from the start; G90.1 makes them absolute, G91.1 restores the
-  default) or radius by R (R > 0 the shorter arc, R < 0 the longer one); Z moves linearly
-  along the arc (helix); P n adds n - 1 extra full turns; a full circle is an I/J arc whose
-  end equals its start. Arcs are linearised so that no chord strays from the true arc by
-  more than ``chord_tolerance_m`` (sagitta), every vertex on the arc.
-- G92 sets the logical position of the named axes (no words: all of X Y Z E to 0) without
-  moving: the path stays continuous in the machine frame, later absolute coordinates are
-  shifted accordingly.
-- G28 (home) is reported as skipped with a :class:`GcodeWarning`; the position is not
-  changed (the reader does not know where "home" is).
-- Modal motion: a line with axis words but no G code repeats the last motion code.
-- Comments ``; ...`` and ``( ... )``, line numbers ``N123``, checksums ``*71`` (verified:
-  XOR of the line's bytes before ``*``), lower-case letters, blank lines and ``%`` lines are
-  accepted. An M or T code takes the rest of its line as its own arguments (so
-  ``M117 Printing...`` and ``M862.3 P "MK3S"`` need no quoting).
-
-The start position is the origin of the machine frame, with E = 0 and no feed rate set:
-segments before the first F have a NaN feed rate.
+Codes that mean nothing for a hose printer are reported in :attr:`GcodeProgram.skipped`;
+anything that would change the path and is not understood raises :class:`GcodeError`. The
+dialect (units, modes, arcs, G92, G28, comments) is in ``docs/planning.md``, "G-code dialect".
 """
 
 from __future__ import annotations
@@ -49,9 +19,12 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hoseprint._checks import positive
+
 __all__ = [
     "DEFAULT_CHORD_TOLERANCE_M",
     "GcodeError",
+    "GcodeFileError",
     "GcodeProgram",
     "GcodeWarning",
     "SkippedCode",
@@ -73,6 +46,10 @@ _ARC_RADIUS_ABS_TOL_M = 5e-6
 _ARC_RADIUS_REL_TOL = 1e-3
 # XY chords shorter than this (m) count as "end == start" (full circle for I/J arcs).
 _FULL_CIRCLE_EPS_M = 1e-12
+
+
+class GcodeFileError(ValueError):
+    """A G-code file that cannot be opened (missing, a folder, unreadable); names the file."""
 
 
 class GcodeError(ValueError):
@@ -234,9 +211,12 @@ def _code_name(letter: str, value: str) -> str:
 class _Reader:
     """State machine over the lines of one program."""
 
-    def __init__(self, source: str, chord_tolerance_m: float) -> None:
+    def __init__(self, source: str, chord_tolerance_m: float, max_points: float = math.inf
+                 ) -> None:
         self.source = source
         self.tol = chord_tolerance_m
+        self.max_points = max_points
+        self.n_points = 0
         self.unit = _MM
         self.unit_name = "mm"
         self.abs_xyz = True
@@ -588,6 +568,13 @@ class _Reader:
             step = math.pi
         step = min(step, math.pi / 2.0)
         n = max(1, math.ceil(abs(sweep) / step))
+        if self.n_points + n > self.max_points:
+            raise self.error(
+                f"the arc needs {n:.3g} chords at chord_tolerance_m = {self.tol:g} m, more than "
+                f"the {self.max_points:.3g} points allowed (max_points); raise "
+                "chord_tolerance_m or check the arc's words"
+            )
+        self.n_points += n
         t = np.arange(1, n + 1, dtype=np.float64) / n
         angle = a0 + sweep * t
         radius = r0 + (r1 - r0) * t
@@ -623,6 +610,7 @@ def parse_gcode(
     *,
     source: str = "<string>",
     chord_tolerance_m: float = DEFAULT_CHORD_TOLERANCE_M,
+    max_points: float = math.inf,
 ) -> GcodeProgram:
     """Read G-code text into a :class:`GcodeProgram` (metres, machine frame).
 
@@ -635,6 +623,9 @@ def parse_gcode(
     chord_tolerance_m : float
         Largest distance between an arc and the chords that replace it, m (> 0).
         Default 1e-4 (0.1 mm).
+    max_points : float
+        Largest number of arc points to create (an arc that would need more is an error,
+        before it is built); default unlimited. The planner passes ``[plan] max_setpoints``.
 
     Returns
     -------
@@ -657,18 +648,15 @@ def parse_gcode(
 
     See the module docstring for the dialect.
     """
-    return _parse(text, source, chord_tolerance_m, stacklevel=3)
+    return _parse(text, source, chord_tolerance_m, max_points, stacklevel=3)
 
 
-def _parse(text: str, source: str, chord_tolerance_m: float, *, stacklevel: int) -> GcodeProgram:
+def _parse(text: str, source: str, chord_tolerance_m: float, max_points: float, *,
+           stacklevel: int) -> GcodeProgram:
     if not isinstance(text, str):
         raise ValueError(f"text must be a str, got {type(text).__name__}")
-    tol = chord_tolerance_m
-    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol):
-        raise ValueError(f"chord_tolerance_m must be a finite number > 0, got {tol!r}")
-    if tol <= 0:
-        raise ValueError(f"chord_tolerance_m must be > 0, got {tol!r}")
-    reader = _Reader(source, float(tol))
+    tol = positive("chord_tolerance_m", chord_tolerance_m)
+    reader = _Reader(source, tol, max_points)
     if text.startswith("\ufeff"):
         text = text[1:]
     for number, raw in enumerate(_LINE_BREAK_RE.split(text), start=1):
@@ -688,6 +676,7 @@ def read_gcode(
     path: str | os.PathLike[str],
     *,
     chord_tolerance_m: float = DEFAULT_CHORD_TOLERANCE_M,
+    max_points: float = math.inf,
 ) -> GcodeProgram:
     """Read a G-code file; see :func:`parse_gcode`.
 
@@ -697,12 +686,28 @@ def read_gcode(
         The file (UTF-8; undecodable bytes, which can only matter in comments, are replaced).
     chord_tolerance_m : float
         Largest distance between an arc and its chords, m. Default 1e-4 (0.1 mm).
+    max_points : float
+        Largest number of arc points to create; see :func:`parse_gcode`.
 
     Returns
     -------
     GcodeProgram
         With ``source`` set to ``str(path)``.
+
+    Raises
+    ------
+    GcodeFileError
+        A missing file, a folder, or a file that cannot be read (names the file).
+    GcodeError
+        As :func:`parse_gcode`.
     """
     p = Path(path)
-    text = p.read_text(encoding="utf-8", errors="replace")
-    return _parse(text, str(path), chord_tolerance_m, stacklevel=3)
+    if p.is_dir():
+        raise GcodeFileError(f"{path}: is a folder, not a G-code file")
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise GcodeFileError(f"{path}: no such G-code file") from None
+    except OSError as exc:
+        raise GcodeFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    return _parse(text, str(path), chord_tolerance_m, max_points, stacklevel=3)

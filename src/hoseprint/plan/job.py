@@ -12,15 +12,17 @@ given as ``*_rad`` or ``*_deg`` (one of the two). Inside, everything is SI.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hoseprint import _checks
 from hoseprint._toml import read_toml
 from hoseprint.models import known_models
 from hoseprint.plan.layers import LayerSpec
 from hoseprint.plan.mount import Mount, mount_from_table
-from hoseprint.plan.paths import PATH_KINDS
+from hoseprint.plan.paths import PATH_KINDS, PathError, PathWarning, check_radius_for_bead
 from hoseprint.plan.timing import ON_LIMIT
 from hoseprint.process import BEAD_SHAPES, PAPER_MIX, Bead, MixDesign, Pump, speed_mps
 from hoseprint.robot import Robot, RobotFileError
@@ -31,6 +33,7 @@ __all__ = [
     "JobError",
     "MaterialSpec",
     "PathSpec",
+    "PlanLimits",
     "ProcessSpec",
     "job_from_dict",
     "load_job",
@@ -40,7 +43,8 @@ _SECONDARY = ("least-bending", "travel-margin", "vertical")
 _MIX_KEYS = tuple(f.name for f in fields(MixDesign))
 _PRESETS = {"paper": PAPER_MIX}
 
-_TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik")
+_TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik",
+        "plan")
 _COMMON_PATH = ("kind", "direction_w", "step_m", "corner_stop_rad", "corner_stop_deg")
 _PATH_KEYS: dict[str, tuple[str, ...]] = {
     "shape-sweep": (
@@ -64,6 +68,7 @@ _PROCESS_KEYS = (
 _MATERIAL_KEYS = ("preset", "open_time_s", "strict_open_time", "waste_fraction", *_MIX_KEYS)
 _PUMP_KEYS = ("min_flow_lpm", "max_flow_lpm", "max_pressure_bar")
 _IK_KEYS = ("secondary", "step_m", "max_deviation_m")
+_PLAN_KEYS = ("max_setpoints",)
 
 
 class JobError(ValueError):
@@ -105,16 +110,12 @@ class _Table:
                 raise JobError(f"{self.where}: missing key {key!r}")
             return default
         v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.err(key, "a number", v)
-        v = float(v)
-        if not math.isfinite(v):
-            raise self.err(key, "finite", v)
-        if positive and v <= 0:
-            raise self.err(key, "> 0", v)
-        if nonneg and v < 0:
-            raise self.err(key, ">= 0", v)
-        return v
+        name = f"{self.where}: {key}"
+        if positive:
+            return _checks.positive(name, v, error=JobError)
+        if nonneg:
+            return _checks.nonnegative(name, v, error=JobError)
+        return _checks.number(name, v, error=JobError)
 
     def angle(self, base: str, default: float | None = None, *, required: bool = False) -> Any:
         rad, deg = f"{base}_rad", f"{base}_deg"
@@ -239,6 +240,17 @@ class IKSpec:
 
 
 @dataclass(frozen=True)
+class PlanLimits:
+    """The optional ``[plan]`` table: the largest job the planner takes on.
+
+    ``max_setpoints``: a job whose estimated set-points (or waypoints) exceed it is refused
+    before anything is allocated (``docs/planning.md``, "Limits on a job's size").
+    """
+
+    max_setpoints: float = 5e7
+
+
+@dataclass(frozen=True)
 class Job:
     """A validated job.
 
@@ -259,6 +271,8 @@ class Job:
         G-code).
     warnings
         Things that are allowed but probably unintended.
+    limits
+        The ``[plan]`` table (size limit).
     """
 
     source: str
@@ -274,6 +288,7 @@ class Job:
     pump: Pump
     ik: IKSpec
     warnings: tuple[str, ...] = field(default=())
+    limits: PlanLimits = field(default_factory=PlanLimits)
 
 
 def _robot(value: Any, source: str, base_dir: Path) -> tuple[Robot, str]:
@@ -395,8 +410,7 @@ def _layers(data: Any, source: str) -> LayerSpec:
     count = data.get("count")
     if count is None:
         raise JobError(f"{t.where}: missing key 'count'")
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise t.err("count", "an integer >= 1", count)
+    _checks.integer(f"{t.where}: count", count, 1, error=JobError)
     return LayerSpec(
         count=count,
         height_m=t.number("height_m", positive=True, required=True),  # type: ignore[arg-type]
@@ -498,6 +512,34 @@ def _ik(data: Any, source: str) -> IKSpec:
     )
 
 
+def _plan(data: Any, source: str) -> PlanLimits:
+    t = _Table(source, "plan", data, _PLAN_KEYS)
+    limit = t.number("max_setpoints", PlanLimits().max_setpoints, positive=True)
+    if limit is not None and limit < 1:
+        raise t.err("max_setpoints", ">= 1", limit)
+    return PlanLimits(max_setpoints=float(limit))  # type: ignore[arg-type]
+
+
+def _physical(path: PathSpec, layers: LayerSpec | None, process: ProcessSpec, source: str
+              ) -> None:
+    """Refuse jobs that cannot be printed as beads, at load time (the reason in the message).
+
+    The rules are the path's and the layers' own (:func:`~hoseprint.plan.paths.
+    check_radius_for_bead`, :meth:`LayerSpec.check_bead`); a circle merely narrower than
+    two beads is warned about when the toolpath is built, in the plan's notes.
+    """
+    width = process.bead.width_m
+    try:
+        if path.kind == "circle":
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PathWarning)
+                check_radius_for_bead("[path] radius_m", path.params["radius_m"], width)
+        if layers is not None:
+            layers.check_bead(width)
+    except PathError as exc:
+        raise JobError(f"{source}: {exc}") from None
+
+
 def job_from_dict(
     data: dict[str, Any], *, source: str = "<dict>", base_dir: str | Path = "."
 ) -> Job:
@@ -556,6 +598,8 @@ def job_from_dict(
     material = _material(data.get("material", {}), source)
     pump = _pump(data.get("pump", {}), source)
     ik = _ik(data.get("ik", {}), source)
+    limits = _plan(data.get("plan", {}), source)
+    _physical(path, layers, process, source)
     return Job(
         source=source,
         name=name,
@@ -570,6 +614,7 @@ def job_from_dict(
         pump=pump,
         ik=ik,
         warnings=tuple(warnings),
+        limits=limits,
     )
 
 

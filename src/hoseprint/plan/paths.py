@@ -30,6 +30,7 @@ __all__ = [
     "PathWarning",
     "ShapeSweep",
     "Toolpath",
+    "check_radius_for_bead",
     "circle",
     "densify",
     "gcode_toolpath",
@@ -128,7 +129,7 @@ class Contour:
             return
         pts = self.points_xy_m
         radius = float(np.linalg.norm(pts - pts.mean(axis=0), axis=1).mean())
-        _check_radius_for_bead("circle: radius_m", radius, bead_width_m)
+        check_radius_for_bead("circle: radius_m", radius, bead_width_m)
 
     def reversed(self) -> Contour:
         """The same path travelled the other way (a closed contour keeps its start vertex)."""
@@ -202,13 +203,15 @@ def circle(
     step = _checks.positive("step_m", step_m, error=PathError)
     a0 = _checks.number("start_angle_rad", start_angle_rad, error=PathError)
     if bead_width_m is not None:
-        _check_radius_for_bead("circle: radius_m", r, bead_width_m)
+        check_radius_for_bead("circle: radius_m", r, bead_width_m)
     n = max(16, math.ceil(2.0 * math.pi * r / step))
     a = a0 + (-1.0 if clockwise else 1.0) * 2.0 * math.pi * np.arange(n) / n
     return Contour(c + r * np.stack([np.cos(a), np.sin(a)], axis=-1), True, "circle")
 
 
-def _check_radius_for_bead(name: str, radius_m: float, bead_width_m: float) -> None:
+def check_radius_for_bead(name: str, radius_m: float, bead_width_m: float) -> None:
+    """Refuse a circle of radius below half the bead (the bead would overlap itself across the
+    centre, :class:`PathError`); warn below the full width (:class:`PathWarning`)."""
     w = _checks.positive("bead_width_m", bead_width_m, error=PathError)
     if radius_m < 0.5 * w:
         raise PathError(

@@ -1,44 +1,32 @@
-"""Time parametrisation of a toolpath and the drive-limit checks.
+"""Time parametrisation of a toolpath within the drive's limits.
 
-The nozzle moves at the requested speed along printing moves, measured along the *tip path*
-(the arc length of the model's forward kinematics of the planned shapes, not a distance in
-shape space), with trapezoidal ramps of a stated acceleration where it starts and stops. The
-drive's channels (the tendon lengths; any other actuator given as a channel) must stay within
-their speed and acceleration limits; where the requested speed would break one, that stretch
-is slowed (and reported as a :class:`SlowDown`), or the plan is refused with a
-:class:`LimitError` naming the limit, the value and the set-point.
-
-How (``docs/planning.md``, "Timing and drive limits")
------------------------------------------------------
-Waypoints ``i = 0..N-1`` with arc length ``s_i``; between waypoints every channel is linear in
-``s`` (tendon lengths are linear in the bending vectors, which are interpolated linearly), with
-slope ``c'_j``. Then on segment ``j``:
-
-- channel speed ``|c'_j| v`` must stay below ``margin * max_speed``: a speed cap per segment;
-- channel acceleration ``|c'_j| a + |c''| v^2``: the ramp acceleration of a segment is at most
-  ``margin * max_accel / (2 |c'_j|)`` (half the budget), and the kink ``c''`` at a waypoint
-  caps the speed through it at ``sqrt(margin * max_accel / |c''|)``;
-- the nozzle's own path acceleration (``accel_mps2``) bounds the ramps and, through the
-  discrete curvature of the tip path, the speed through bends.
-
-Speeds at the waypoints come from one forward and one backward pass (``v_{i+1}^2 <= v_i^2 +
-2 a_j ds_j``), each a cumulative minimum (no Python loop). Inside each segment the speed rises
-to a peak and falls (trapezoid), so every segment has an exact time and the set-points follow
-by evaluating that profile at ``t = k / rate_hz``. The sampled channels are then re-checked by
-finite differences (``|dc| rate`` and ``|d^2 c| rate^2``, at rest before the first and after
-the last set-point); any violation tightens the caps around it and the plan is redone, until
-none is left.
+The nozzle moves at the requested speed along the tip path with trapezoidal ramps; stretches
+that would break a channel's speed or acceleration limit (:mod:`~hoseprint.plan.limits`) are
+slowed (:class:`SlowDown`) or refused (:class:`LimitError`). The set-points are sampled and
+checked in chunks (:meth:`Timing.sample`), never held whole. The method is in
+``docs/planning.md``, "Timing and drive limits".
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import in_range, integer, positive
+from hoseprint._types import F64
+from hoseprint.plan.limits import (
+    ChannelLimits,
+    LimitCheck,
+    LimitError,
+    RateCheck,
+    channel_rates,
+    check_limits,
+)
 from hoseprint.plan.paths import turning_angles
 
 __all__ = [
@@ -46,6 +34,7 @@ __all__ = [
     "ChannelLimits",
     "LimitCheck",
     "LimitError",
+    "RateCheck",
     "SlowDown",
     "Timing",
     "TimingOptions",
@@ -55,10 +44,12 @@ __all__ = [
     "plan_timing",
 ]
 
-F64 = NDArray[np.float64]
 
 #: What to do where the requested speed would break a drive limit.
 ON_LIMIT: tuple[str, ...] = ("slow", "refuse")
+
+#: Set-points per chunk when a timing is sampled and checked (memory, not results).
+SAMPLE_CHUNK = 32_768
 
 _EPS_DS = 1e-9  # floor of a segment's tip-path length, m
 _MIN_ACCEL = 1e-9  # floor of a segment's ramp acceleration, m/s^2
@@ -72,92 +63,6 @@ _REASON_NAMES = {
     _VSPEED: "speed",
     _VACCEL: "acceleration",
 }
-
-
-class LimitError(ValueError):
-    """A plan that would break a drive limit (or could not be brought within it).
-
-    Attributes
-    ----------
-    limit
-        E.g. ``"tendon speed"``.
-    channel
-        The channel, e.g. ``"l_4_m"``.
-    value, allowed
-        The value the plan would need and the limit, in SI units (m/s or m/s^2).
-    setpoint
-        0-based index of the first set-point concerned, or -1 when not known.
-    t_s
-        Its time, s.
-    """
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        limit: str,
-        channel: str,
-        value: float,
-        allowed: float,
-        setpoint: int,
-        t_s: float,
-    ) -> None:
-        super().__init__(message)
-        self.limit = limit
-        self.channel = channel
-        self.value = value
-        self.allowed = allowed
-        self.setpoint = setpoint
-        self.t_s = t_s
-
-
-@dataclass(frozen=True)
-class ChannelLimits:
-    """Speed and acceleration limits of the channels a program commands.
-
-    Parameters
-    ----------
-    names
-        Column name of each channel, e.g. ``("l_1_m", ...)``.
-    max_speed
-        ``(C,)`` largest speed, channel units per s (``inf``: unlimited).
-    max_accel
-        ``(C,)`` largest acceleration, channel units per s^2.
-    kind
-        What the channels are, for messages (``"tendon"``).
-    source
-        Where the limits come from, for messages.
-    """
-
-    names: tuple[str, ...]
-    max_speed: F64
-    max_accel: F64
-    kind: str = "tendon"
-    source: str = "robot.drive"
-
-    def __post_init__(self) -> None:
-        c = len(self.names)
-        for name in ("max_speed", "max_accel"):
-            arr = np.broadcast_to(np.asarray(getattr(self, name), dtype=np.float64), (c,)).copy()
-            if np.isnan(arr).any() or (arr <= 0).any():
-                raise ValueError(f"ChannelLimits: {name} must be > 0 (inf allowed), got {arr}")
-            object.__setattr__(self, name, arr)
-
-    @classmethod
-    def tendons(cls, robot: Any) -> ChannelLimits:
-        """The tendon limits of ``robot.drive`` (the same for every tendon).
-
-        Speed: ``motor_speed_rpm / 60 / gear_ratio * 2 pi * capstan_radius_m``
-        (``Drive.max_tendon_speed_mps``); acceleration: ``max_accel_mps2``.
-        """
-        n = robot.n_tendons
-        return cls(
-            names=tuple(f"l_{i + 1}_m" for i in range(n)),
-            max_speed=np.full(n, robot.drive.max_tendon_speed_mps),
-            max_accel=np.full(n, robot.drive.max_accel_mps2),
-            kind="tendon",
-            source="robot.drive (max_tendon_speed_mps, max_accel_mps2)",
-        )
 
 
 @dataclass(frozen=True)
@@ -188,27 +93,15 @@ class TimingOptions:
     max_iterations: int = 60
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "accel_mps2"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v > 0
-            ):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        positive("rate_hz", self.rate_hz)
+        positive("accel_mps2", self.accel_mps2)
         if self.on_limit not in ON_LIMIT:
             raise ValueError(
                 f"on_limit must be one of {', '.join(repr(x) for x in ON_LIMIT)}, "
                 f"got {self.on_limit!r}"
             )
-        if (
-            isinstance(self.margin, bool)
-            or not isinstance(self.margin, (int, float))
-            or not (0.0 < self.margin <= 1.0)
-        ):
-            raise ValueError(f"margin must be a number in (0, 1], got {self.margin!r}")
-        if isinstance(self.max_iterations, bool) or not (
-            isinstance(self.max_iterations, int) and self.max_iterations >= 1
-        ):
-            raise ValueError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        in_range("margin", self.margin, 0.0, 1.0, low_open=True)
+        integer("max_iterations", self.max_iterations, 1)
 
 
 @dataclass(frozen=True)
@@ -278,49 +171,18 @@ class SlowDown:
 
 
 @dataclass(frozen=True)
-class LimitCheck:
-    """Finite-difference speeds and accelerations of sampled channels against their limits.
-
-    Attributes
-    ----------
-    max_speed, max_accel
-        ``(C,)`` largest ``|dc| rate`` and ``|d^2 c| rate^2`` per channel.
-    speed_ratio, accel_ratio
-        ``(C,)`` those over the limits (<= 1 is within).
-    speed_at, accel_at
-        ``(C,)`` set-point index where each maximum occurs (for speed: the later set-point of
-        the pair).
-    """
-
-    max_speed: F64
-    max_accel: F64
-    speed_ratio: F64
-    accel_ratio: F64
-    speed_at: NDArray[np.intp]
-    accel_at: NDArray[np.intp]
-
-    @property
-    def ok(self) -> bool:
-        """True when no channel exceeds a limit (1e-9 relative rounding allowed)."""
-        return bool((self.speed_ratio <= 1 + 1e-9).all() and (self.accel_ratio <= 1 + 1e-9).all())
-
-
-@dataclass(frozen=True)
 class Timing:
     """A time parametrisation of a toolpath, sampled at ``rate_hz``.
 
+    The set-points are not stored: :meth:`sample` evaluates any range of them from the
+    per-segment speed profile (so a long program is sampled chunk by chunk, see
+    :meth:`chunks`); the ``(M,)`` properties evaluate all of them at once.
+
     Attributes
     ----------
-    t_s
-        ``(M,)`` set-point times ``k / rate_hz``, s. The last one is at rest at the end.
-    segment
-        ``(M,)`` waypoint segment each set-point lies on (``0..N-2``).
-    fraction
-        ``(M,)`` position along that segment, 0..1 (of its tip-path length).
-    speed_mps
-        ``(M,)`` planned nozzle speed, m/s.
-    distance_m
-        ``(M,)`` tip-path arc length from the start, m.
+    n_setpoints
+        Number of set-points ``M``; set-point ``k`` is at ``t = k / rate_hz``, the last one
+        at rest at the end.
     point_speed_mps
         ``(N,)`` planned speed at the waypoints, m/s.
     segment_time_s
@@ -335,28 +197,68 @@ class Timing:
         Set-point rate, Hz.
     """
 
-    t_s: F64
-    segment: NDArray[np.intp]
-    fraction: F64
-    speed_mps: F64
-    distance_m: F64
+    n_setpoints: int
     point_speed_mps: F64
     segment_time_s: F64
     slowdowns: tuple[SlowDown, ...]
     iterations: int
     check: LimitCheck
     rate_hz: float
+    profile: _Profile = field(repr=False)
+    ds_m: F64 = field(repr=False)
+    tip_distance_m: F64 = field(repr=False)
+    tip_ds_m: F64 = field(repr=False)
     notes: tuple[str, ...] = field(default=())
+
+    def sample(self, start: int, stop: int) -> tuple[F64, NDArray[np.intp], F64, F64]:
+        """Set-points ``start .. stop - 1``: time (s), segment, fraction along it, speed (m/s).
+
+        The values are those of the whole program's arrays at these indices, bit for bit.
+        """
+        k = np.arange(max(start, 0), min(stop, self.n_setpoints))
+        return _sample_at(self.profile, self.ds_m, self.rate_hz, k)
+
+    def chunks(self, size: int | None = None) -> Iterator[tuple[int, int]]:
+        """``(start, stop)`` set-point ranges of at most ``size`` rows (default
+        :data:`SAMPLE_CHUNK`) covering the program."""
+        size = SAMPLE_CHUNK if size is None else size
+        for k0 in range(0, self.n_setpoints, size):
+            yield k0, min(k0 + size, self.n_setpoints)
+
+    def distance_at(self, segment: NDArray[np.intp], fraction: F64) -> F64:
+        """Tip-path arc length from the start at ``(segment, fraction)``, m."""
+        return self.tip_distance_m[segment] + fraction * self.tip_ds_m[segment]
+
+    @property
+    def t_s(self) -> F64:
+        """``(M,)`` set-point times ``k / rate_hz``, s."""
+        return self.sample(0, self.n_setpoints)[0]
+
+    @property
+    def segment(self) -> NDArray[np.intp]:
+        """``(M,)`` waypoint segment each set-point lies on (``0..N-2``)."""
+        return self.sample(0, self.n_setpoints)[1]
+
+    @property
+    def fraction(self) -> F64:
+        """``(M,)`` position along that segment, 0..1 (of its tip-path length)."""
+        return self.sample(0, self.n_setpoints)[2]
+
+    @property
+    def speed_mps(self) -> F64:
+        """``(M,)`` planned nozzle speed, m/s."""
+        return self.sample(0, self.n_setpoints)[3]
+
+    @property
+    def distance_m(self) -> F64:
+        """``(M,)`` tip-path arc length from the start, m."""
+        _, seg, frac, _ = self.sample(0, self.n_setpoints)
+        return self.distance_at(seg, frac)
 
     @property
     def duration_s(self) -> float:
         """Time of the last set-point, s."""
-        return float(self.t_s[-1])
-
-    @property
-    def n_setpoints(self) -> int:
-        """Number of set-points ``M``."""
-        return int(self.t_s.shape[0])
+        return float(np.int64(self.n_setpoints - 1) / self.rate_hz)
 
 
 def interpolate_channels(values: ArrayLike, segment: ArrayLike, fraction: ArrayLike) -> F64:
@@ -365,38 +267,6 @@ def interpolate_channels(values: ArrayLike, segment: ArrayLike, fraction: ArrayL
     seg = np.asarray(segment)
     f = np.asarray(fraction, dtype=np.float64).reshape(seg.shape + (1,) * (v.ndim - 1))
     return v[seg] + f * (v[seg + 1] - v[seg])
-
-
-def channel_rates(values: ArrayLike, rate_hz: float) -> tuple[F64, F64]:
-    """Finite-difference speed ``(M - 1, C)`` and acceleration ``(M, C)`` of sampled channels.
-
-    The channels are at rest before the first and after the last set-point (the drive holds
-    them), so the accelerations at both ends include starting and stopping.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    speed = np.abs(np.diff(v, axis=0)) * rate_hz
-    padded = np.concatenate([v[:1], v, v[-1:]], axis=0)
-    accel = np.abs(padded[2:] - 2.0 * padded[1:-1] + padded[:-2]) * rate_hz * rate_hz
-    return speed, accel
-
-
-def check_limits(values: ArrayLike, rate_hz: float, limits: ChannelLimits) -> LimitCheck:
-    """Check sampled channels ``(M, C)`` against ``limits`` by finite differences."""
-    speed, accel = channel_rates(values, rate_hz)
-    c = len(limits.names)
-    if speed.shape[0]:
-        max_speed = speed.max(axis=0)
-        speed_at = speed.argmax(axis=0) + 1
-    else:
-        max_speed, speed_at = np.zeros(c), np.zeros(c, dtype=np.intp)
-    return LimitCheck(
-        max_speed=max_speed,
-        max_accel=accel.max(axis=0),
-        speed_ratio=max_speed / limits.max_speed,
-        accel_ratio=accel.max(axis=0) / limits.max_accel,
-        speed_at=speed_at.astype(np.intp),
-        accel_at=accel.argmax(axis=0).astype(np.intp),
-    )
 
 
 def _passes(vlim2: F64, a: F64, ds: F64) -> F64:
@@ -408,6 +278,67 @@ def _passes(vlim2: F64, a: F64, ds: F64) -> F64:
     suf = np.concatenate([np.cumsum(step[::-1])[::-1], [0.0]])  # B_i = sum_{j>=i} 2 a_j ds_j
     bwd = np.minimum.accumulate((v2 - suf)[::-1])[::-1] + suf
     return np.maximum(np.minimum(v2, bwd), 0.0)
+
+
+_CAP_BLOCK = 65_536  # segments per block of the (S, C) cap computations
+
+
+def _channel_caps(
+    c: F64, ds: F64, speed_budget: F64, ramp_budget: F64, kink_budget: F64
+) -> tuple[F64, NDArray[np.intp], F64, F64, NDArray[np.intp]]:
+    """Per-segment and per-waypoint caps from the channels, in blocks of segments.
+
+    Returns the speed cap ``min_c budget / |c'|`` per segment and its channel, the smallest
+    ramp acceleration ``min_c ramp_budget / |c'|`` per segment, and the kink cap
+    ``min_c sqrt(kink_budget / |c''|)`` per interior waypoint and its channel. The ``(S, C)``
+    intermediates exist one block at a time; the values are the whole-array ones.
+    """
+    s_count = ds.size
+    cap_t = np.empty(s_count)
+    chan_t = np.empty(s_count, dtype=np.intp)
+    ramp_min = np.empty(s_count)
+    n_int = max(s_count - 1, 0)
+    pa = np.empty(n_int)
+    pa_chan = np.empty(n_int, dtype=np.intp)
+    for j0 in range(0, s_count, _CAP_BLOCK):
+        j1 = min(j0 + _CAP_BLOCK, s_count)
+        hi = min(j1 + 1, s_count)  # one more segment for the kinks at the block's end
+        slope = np.diff(c[j0 : hi + 1], axis=0) / ds[j0:hi, None]
+        aslope = np.abs(slope[: j1 - j0])
+        with np.errstate(divide="ignore"):
+            ratio = speed_budget / aslope  # inf where a channel does not move
+            cap_t[j0:j1] = ratio.min(axis=1)
+            chan_t[j0:j1] = ratio.argmin(axis=1)
+            ramp_min[j0:j1] = (ramp_budget / aslope).min(axis=1)
+        k1 = min(j1, n_int)
+        if k1 > j0:
+            h = 0.5 * (ds[j0:k1] + ds[j0 + 1 : k1 + 1])
+            kink = np.abs(np.diff(slope[: k1 - j0 + 1], axis=0)) / h[:, None]
+            with np.errstate(divide="ignore"):
+                pc = np.sqrt(kink_budget / kink)
+            pa[j0:k1] = pc.min(axis=1)
+            pa_chan[j0:k1] = pc.argmin(axis=1)
+    return cap_t, chan_t, ramp_min, pa, pa_chan
+
+
+class _Slopes:
+    """Channel slopes ``|c'|`` per segment and kinks ``|c''|`` per interior waypoint, evaluated
+    where asked (the same operations as the whole ``(S, C)`` arrays, without holding them)."""
+
+    def __init__(self, c: F64, ds: F64) -> None:
+        self.c, self.ds = c, ds
+
+    def abs_slope(self, j: NDArray[np.intp], ch: NDArray[np.intp]) -> F64:
+        """``|diff(c)[j, ch] / ds[j]|``."""
+        return np.abs((self.c[j + 1, ch] - self.c[j, ch]) / self.ds[j])
+
+    def kink(self, i: int, ch: int) -> float:
+        """``|slope[i + 1, ch] - slope[i, ch]| / h[i]``, ``h = (ds[i] + ds[i + 1]) / 2``."""
+        c, ds = self.c, self.ds
+        s0 = (c[i + 1, ch] - c[i, ch]) / ds[i]
+        s1 = (c[i + 2, ch] - c[i + 1, ch]) / ds[i + 1]
+        h = 0.5 * (ds[i] + ds[i + 1])
+        return float(np.abs(s1 - s0) / h)
 
 
 @dataclass
@@ -439,10 +370,22 @@ def _profile(ds: F64, v: F64, cap: F64, a: F64) -> _Profile:
     return _Profile(v0, v1, vp, a, t1, t2, t3, d1, d2, start)
 
 
-def _sample(pr: _Profile, ds: F64, rate_hz: float) -> tuple[F64, NDArray[np.intp], F64, F64]:
-    total = float(pr.start[-1])
-    m = math.ceil(total * rate_hz - 1e-9) + 1
-    t = np.arange(m) / rate_hz
+def _count(pr: _Profile, rate_hz: float) -> int:
+    """Number of set-points of a profile: ``t = k / rate_hz`` up to and including its end."""
+    return math.ceil(float(pr.start[-1]) * rate_hz - 1e-9) + 1
+
+
+def _seg_at(pr: _Profile, rate_hz: float, k: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Segment of the set-points ``k``."""
+    t = k / rate_hz
+    return np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, pr.v0.size - 1)
+
+
+def _sample_at(
+    pr: _Profile, ds: F64, rate_hz: float, k: NDArray[np.int64]
+) -> tuple[F64, NDArray[np.intp], F64, F64]:
+    """Time, segment, fraction and speed of the set-points ``k`` (any indices, elementwise)."""
+    t = k / rate_hz
     s_count = ds.size
     seg = np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, s_count - 1)
     seg_t = pr.t1 + pr.t2 + pr.t3
@@ -463,16 +406,61 @@ def _sample(pr: _Profile, ds: F64, rate_hz: float) -> tuple[F64, NDArray[np.intp
     return t, seg, frac, np.maximum(speed, 0.0)
 
 
-def _windows(idx: NDArray[np.intp], seg: NDArray[np.intp], lo_off: int, hi_off: int) -> tuple:
-    """Segment ranges touched by samples ``idx + lo_off .. idx + hi_off``."""
-    m = seg.size
-    lo = seg[np.clip(idx + lo_off, 0, m - 1)]
-    hi = seg[np.clip(idx + hi_off, 0, m - 1)]
+def _windows(lo: NDArray[np.intp], hi: NDArray[np.intp]) -> tuple:
+    """Segment ranges ``lo .. hi`` (inclusive), flattened: (owner index, segment)."""
     n = hi - lo + 1
-    rep = np.repeat(np.arange(idx.size), n)
+    rep = np.repeat(np.arange(lo.size), n)
     start = np.cumsum(n) - n
     segs = lo[rep] + (np.arange(n.sum()) - start[rep])
     return rep, segs
+
+
+@dataclass
+class _Violations:
+    """Set-points where the sampled channels break a limit, gathered over the chunks."""
+
+    speed_k: list[NDArray[np.int64]] = field(default_factory=list)
+    speed: list[F64] = field(default_factory=list)
+    accel_k: list[NDArray[np.int64]] = field(default_factory=list)
+    accel: list[F64] = field(default_factory=list)
+
+    def add(self, sp: F64, i0: int, ac: F64, j0: int, vmax: F64, amax: F64) -> None:
+        bad_s = (sp > vmax * (1 + 1e-9)).any(axis=1)
+        bad_a = (ac > amax * (1 + 1e-9)).any(axis=1)
+        if bad_s.any():
+            k = np.flatnonzero(bad_s)
+            self.speed_k.append(k + i0)
+            self.speed.append(sp[k])
+        if bad_a.any():
+            k = np.flatnonzero(bad_a)
+            self.accel_k.append(k + j0)
+            self.accel.append(ac[k])
+
+    def arrays(self, c: int) -> tuple[NDArray[np.int64], F64, NDArray[np.int64], F64]:
+        def cat(ks: list, vs: list) -> tuple:
+            if not ks:
+                return np.zeros(0, dtype=np.int64), np.zeros((0, c))
+            return np.concatenate(ks), np.concatenate(vs)
+
+        return (*cat(self.speed_k, self.speed), *cat(self.accel_k, self.accel))
+
+
+def _check_profile(
+    prof: _Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float
+) -> tuple[int, _Violations, LimitCheck]:
+    """Sample a profile chunk by chunk and check the channels; nothing ``(M, ...)`` is kept."""
+    m = _count(prof, rate_hz)
+    check = RateCheck(limits, rate_hz)
+    found = _Violations()
+    vmax, amax = limits.max_speed, limits.max_accel
+    for k0 in range(0, m, SAMPLE_CHUNK):
+        k = np.arange(k0, min(k0 + SAMPLE_CHUNK, m))
+        _, seg, frac, _ = _sample_at(prof, ds, rate_hz, k)
+        sp, i0, ac, j0 = check.feed(interpolate_channels(c, seg, frac))
+        found.add(sp, i0, ac, j0, vmax, amax)
+    ac, j = check.finish()
+    found.add(np.zeros((0, c.shape[1])), 0, ac, j, vmax, amax)
+    return m, found, check.check()
 
 
 def plan_timing(
@@ -540,39 +528,33 @@ def plan_timing(
     a_noz = float(opt.accel_mps2)
 
     ds = np.maximum(np.linalg.norm(np.diff(p, axis=0), axis=1), _EPS_DS)
-    slope = np.diff(c, axis=0) / ds[:, None]  # (S, C)
-    aslope = np.abs(slope)
-    with np.errstate(divide="ignore"):
-        ratio = (m * vmax) / aslope  # inf where a channel does not move
-        ramp = (0.5 * m * amax) / aslope
-    cap_t = ratio.min(axis=1)
-    chan_t = ratio.argmin(axis=1)
-    a_seg = np.maximum(np.minimum(a_noz, ramp.min(axis=1)), _MIN_ACCEL)
+    slopes = _Slopes(c, ds)
+    cap_t, chan_t, ramp_min, pa, pa_chan = _channel_caps(c, ds, m * vmax, 0.5 * m * amax,
+                                                         m * amax)
+    a_seg = np.maximum(np.minimum(a_noz, ramp_min), _MIN_ACCEL)
+    del ramp_min
 
     cap = req.copy()
     reason = np.full(n - 1, _REQ)
     chan = np.zeros(n - 1, dtype=np.intp)
     lower = cap_t < cap
     cap[lower], reason[lower], chan[lower] = cap_t[lower], _SPEED, chan_t[lower]
+    del cap_t, chan_t, lower
 
     pcap = np.full(n, np.inf)
     preason = np.full(n, _REQ)
     pchan = np.zeros(n, dtype=np.intp)
-    kink = np.zeros((max(n - 2, 0), c.shape[1]))
     kappa = np.zeros(max(n - 2, 0))
     if n > 2:
         h = 0.5 * (ds[:-1] + ds[1:])
-        kink = np.abs(np.diff(slope, axis=0)) / h[:, None]  # |c''| at interior waypoints
-        with np.errstate(divide="ignore"):
-            pc = np.sqrt((m * amax) / kink)
         kappa = turning_angles(p) / h
         with np.errstate(divide="ignore"):
             pk = np.sqrt(a_noz / kappa)
-        pa = pc.min(axis=1)
         use_k = pk < pa
         pcap[1:-1] = np.where(use_k, pk, pa)
         preason[1:-1] = np.where(use_k, _CURV, _ACCEL)
-        pchan[1:-1] = pc.argmin(axis=1)
+        pchan[1:-1] = pa_chan
+        del pk, pa, pa_chan, use_k, h
 
     ds_true = np.linalg.norm(np.diff(p, axis=0), axis=1)
     for iteration in range(1, opt.max_iterations + 1):
@@ -582,72 +564,76 @@ def plan_timing(
         vlim[1:] = np.minimum(vlim[1:], cap)
         v = np.sqrt(_passes(vlim * vlim, a_seg, ds))
         prof = _profile(ds, v, cap, a_seg)
-        t, seg, frac, speed = _sample(prof, ds, opt.rate_hz)
-        values = interpolate_channels(c, seg, frac)
-        sp, ac = channel_rates(values, opt.rate_hz)
-        bad_s = (sp > vmax * (1 + 1e-9)).any(axis=1)
-        bad_a = (ac > amax * (1 + 1e-9)).any(axis=1)
-        if not (bad_s.any() or bad_a.any()):
+        n_set, found, check = _check_profile(prof, ds, c, limits, opt.rate_hz)
+        ks, sp_k, ka, ac_k = found.arrays(c.shape[1])
+        if not (ks.size or ka.size):
             break
         if iteration == opt.max_iterations:
-            if bad_s.any():
-                k = int(np.flatnonzero(bad_s)[0])
-                ch = int(np.argmax(sp[k] / vmax))
-                what, value, allowed, k = "speed", float(sp[k, ch]), float(vmax[ch]), k + 1
+            if ks.size:
+                k = int(ks[0])
+                ch = int(np.argmax(sp_k[0] / vmax))
+                what, value, allowed, k = "speed", float(sp_k[0, ch]), float(vmax[ch]), k + 1
             else:
-                k = int(np.flatnonzero(bad_a)[0])
-                ch = int(np.argmax(ac[k] / amax))
-                what, value, allowed = "acceleration", float(ac[k, ch]), float(amax[ch])
+                k = int(ka[0])
+                ch = int(np.argmax(ac_k[0] / amax))
+                what, value, allowed = "acceleration", float(ac_k[0, ch]), float(amax[ch])
+            t_k = k / opt.rate_hz
             raise LimitError(
                 f"could not bring the plan within the {limits.kind} limits of {limits.source} "
                 f"after {opt.max_iterations} rounds: {limits.kind} {what} {value:.6g} on "
-                f"{limits.names[ch]} at set-point {k} (t = {t[k]:.3f} s) exceeds {allowed:.6g}",
+                f"{limits.names[ch]} at set-point {k} (t = {t_k:.3f} s) exceeds {allowed:.6g}",
                 limit=f"{limits.kind} {what}",
                 channel=limits.names[ch],
                 value=value,
                 allowed=allowed,
                 setpoint=k,
-                t_s=float(t[k]),
+                t_s=float(t_k),
             )
+        last = n_set - 1
         # speed violations: between samples k and k+1
-        ks = np.flatnonzero(bad_s)
         if ks.size:
-            r = (sp[ks] / vmax).max(axis=1)
-            ch = (sp[ks] / vmax).argmax(axis=1)
-            rep, segs = _windows(ks, seg, 0, 1)
-            local = np.maximum(speed[ks], speed[np.minimum(ks + 1, speed.size - 1)])
+            r = (sp_k / vmax).max(axis=1)
+            ch = (sp_k / vmax).argmax(axis=1)
+            nxt = np.minimum(ks + 1, last)
+            _, seg_k, _, speed_k = _sample_at(prof, ds, opt.rate_hz, ks)
+            _, seg_n, _, speed_n = _sample_at(prof, ds, opt.rate_hz, nxt)
+            rep, segs = _windows(seg_k, seg_n)
+            local = np.maximum(speed_k, speed_n)
             new = 0.97 * local / r
             tight = new[rep] < cap[segs]
             np.minimum.at(cap, segs, new[rep])
             reason[segs[tight]] = _VSPEED
             chan[segs[tight]] = ch[rep[tight]]
-        ka = np.flatnonzero(bad_a)
         if ka.size:
-            r = (ac[ka] / amax).max(axis=1)
-            ch = (ac[ka] / amax).argmax(axis=1)
+            r = (ac_k / amax).max(axis=1)
+            ch = (ac_k / amax).argmax(axis=1)
             # share of the acceleration due to the ramp: |c'| |s''| at that sample
-            dist = np.concatenate([[0.0], np.cumsum(ds)])[seg] + frac * ds[seg]
-            padded = np.concatenate([dist[:1], dist, dist[-1:]])
-            s_acc = np.abs(padded[2:] - 2 * padded[1:-1] + padded[:-2]) * opt.rate_hz**2
-            ramp_part = aslope[seg[ka], ch] * s_acc[ka]
-            ramp_driven = ramp_part > 0.5 * ac[ka, ch]
-            rep, segs = _windows(ka, seg, -1, 1)
+            cum = np.concatenate([[0.0], np.cumsum(ds)])
+            lo = np.maximum(ka - 1, 0)
+            hi = np.minimum(ka + 1, last)
+            _, seg_l, frac_l, speed_l = _sample_at(prof, ds, opt.rate_hz, lo)
+            _, seg_c, frac_c, speed_c = _sample_at(prof, ds, opt.rate_hz, ka)
+            _, seg_h, frac_h, speed_h = _sample_at(prof, ds, opt.rate_hz, hi)
+            d_l = cum[seg_l] + frac_l * ds[seg_l]
+            d_c = cum[seg_c] + frac_c * ds[seg_c]
+            d_h = cum[seg_h] + frac_h * ds[seg_h]
+            s_acc = np.abs(d_h - 2 * d_c + d_l) * opt.rate_hz**2
+            ramp_part = slopes.abs_slope(seg_c, ch) * s_acc
+            ramp_driven = ramp_part > 0.5 * ac_k[np.arange(ka.size), ch]
+            rep, segs = _windows(seg_l, seg_h)
             fac = 0.97 / r
             a_new = a_seg[segs] * np.where(ramp_driven[rep], fac[rep], 1.0)
             np.minimum.at(a_seg, segs, np.maximum(a_new, _MIN_ACCEL))
-            lo = np.maximum(ka - 1, 0)
-            hi = np.minimum(ka + 1, speed.size - 1)
-            local = np.maximum(np.maximum(speed[lo], speed[ka]), speed[hi])
+            local = np.maximum(np.maximum(speed_l, speed_c), speed_h)
             new = np.where(ramp_driven, np.inf, np.sqrt(fac) * local)
             tight = new[rep] < cap[segs]
             np.minimum.at(cap, segs, new[rep])
             reason[segs[tight]] = _VACCEL
             chan[segs[tight]] = ch[rep[tight]]
-    check = check_limits(values, opt.rate_hz, limits)
 
     slowdowns = _slowdowns(
-        req, cap, reason, chan, pcap, preason, pchan, stp, aslope, kink, kappa, seg, t,
-        lay, limits, a_noz,
+        req, cap, reason, chan, pcap, preason, pchan, stp, slopes, kappa, prof,
+        n_set, opt.rate_hz, lay, limits, a_noz,
     )
     if opt.on_limit == "refuse":
         for sd in slowdowns:
@@ -667,20 +653,18 @@ def plan_timing(
                     setpoint=sd.first_setpoint,
                     t_s=sd.start_s,
                 )
-    dist = np.concatenate([[0.0], np.cumsum(ds_true)])
-    distance = dist[seg] + frac * ds_true[seg]
     return Timing(
-        t_s=t,
-        segment=seg,
-        fraction=frac,
-        speed_mps=speed,
-        distance_m=distance,
+        n_setpoints=n_set,
         point_speed_mps=v,
         segment_time_s=np.diff(prof.start),
         slowdowns=tuple(slowdowns),
         iterations=iteration,
         check=check,
         rate_hz=float(opt.rate_hz),
+        profile=prof,
+        ds_m=ds,
+        tip_distance_m=np.concatenate([[0.0], np.cumsum(ds_true)]),
+        tip_ds_m=ds_true,
     )
 
 
@@ -693,11 +677,11 @@ def _slowdowns(
     preason: NDArray[np.int64],
     pchan: NDArray[np.intp],
     stop: NDArray[np.bool_],
-    aslope: F64,
-    kink: F64,
+    slopes: _Slopes,
     kappa: F64,
-    seg: NDArray[np.intp],
-    t: F64,
+    prof: _Profile,
+    n_set: int,
+    rate_hz: float,
     layer: NDArray[np.int64],
     limits: ChannelLimits,
     a_noz: float,
@@ -717,8 +701,8 @@ def _slowdowns(
     breaks = np.flatnonzero(np.diff(idx) > 1)
     starts = np.concatenate([[0], breaks + 1])
     ends = np.concatenate([breaks, [idx.size - 1]])
-    first_sample = np.searchsorted(seg, idx[starts], side="left")
-    last_sample = np.searchsorted(seg, idx[ends], side="right") - 1
+    first_sample = _search_segment(prof, rate_hz, n_set, idx[starts], right=False)
+    last_sample = _search_segment(prof, rate_hz, n_set, idx[ends], right=True) - 1
     out = []
     names = limits.names
     for a, b, fs, ls in zip(starts, ends, first_sample, last_sample, strict=True):
@@ -727,8 +711,8 @@ def _slowdowns(
         why = int(src_reason[j])
         ch = int(src_chan[j])
         r = float(req[j])
-        fs = int(min(fs, t.size - 1))
-        ls = int(max(min(ls, t.size - 1), fs))
+        fs = int(min(fs, n_set - 1))
+        ls = int(max(min(ls, n_set - 1), fs))
         if why == _CURV:
             point = int(src_point[j])
             value = r * r * float(kappa[point - 1])
@@ -739,10 +723,10 @@ def _slowdowns(
             channel = names[ch]
             allowed = float(limits.max_speed[ch] if kind == "speed" else limits.max_accel[ch])
             if why == _SPEED:
-                value = r * float(aslope[j, ch])
+                value = r * float(slopes.abs_slope(np.array([j]), np.array([ch]))[0])
             elif why == _ACCEL:
                 point = int(src_point[j])
-                value = r * r * float(kink[point - 1, ch])
+                value = r * r * float(slopes.kink(point - 1, ch))
             elif why == _VSPEED:
                 value = allowed * r / float(eff[j])
             else:
@@ -754,8 +738,8 @@ def _slowdowns(
                 channel=channel,
                 first_setpoint=fs,
                 last_setpoint=ls,
-                start_s=float(t[fs]),
-                end_s=float(t[ls]),
+                start_s=float(np.int64(fs) / rate_hz),
+                end_s=float(np.int64(ls) / rate_hz),
                 layer=int(layer[segs[0]]),
                 requested_mps=r,
                 planned_mps=float(eff[j]),
@@ -765,3 +749,21 @@ def _slowdowns(
             )
         )
     return out
+
+
+def _search_segment(
+    prof: _Profile, rate_hz: float, n_set: int, x: NDArray[np.intp], *, right: bool
+) -> NDArray[np.int64]:
+    """``np.searchsorted(segment, x, side)`` over the set-points' segments (non-decreasing),
+    by bisection on the profile instead of an ``(M,)`` array."""
+    lo = np.zeros(x.size, dtype=np.int64)
+    hi = np.full(x.size, n_set, dtype=np.int64)
+    while True:
+        active = lo < hi
+        if not active.any():
+            return lo
+        mid = (lo + hi) // 2
+        s = _seg_at(prof, rate_hz, np.minimum(mid, n_set - 1))
+        go_left = (s > x) if right else (s >= x)
+        hi = np.where(active & go_left, mid, hi)
+        lo = np.where(active & ~go_left, mid + 1, lo)
