@@ -664,3 +664,14 @@ def test_plan_job_does_not_hold_the_program(tmp_path: Path,
     program_bytes = summary.n_setpoints * 21 * 8
     assert summary.n_setpoints > 50_000 and summary.waypoints < 300
     assert peak < program_bytes / 2  # holding the rows whole would take at least all of it
+
+
+def test_a_circle_narrower_than_two_beads_plans_with_a_note() -> None:
+    # radius 0.04 m, bead 0.05 m: the hole inside the wall is 2 * 0.04 - 0.05 = 0.03 m across
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.04},
+               layers={"count": 1, "height_m": H})
+    result = plan(job)
+    (note,) = [n for n in result.summary.notes if "narrower than one bead" in n]
+    assert "0.03 m across" in note
+    r = np.hypot(*result.program.nozzle_w[result.program.printing, :2].T)
+    np.testing.assert_allclose(r, 0.04, atol=1e-4)  # planned as asked, not changed
