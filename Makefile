@@ -17,7 +17,8 @@ demo: $(STAMP)
 	$(BIN)/hoseprint demo -o out/demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff check src tests bench examples
+	$(BIN)/lint-imports --no-cache
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q
