@@ -172,3 +172,27 @@ def test_every_module_is_in_a_layer() -> None:
 def test_layers_are_ordered_as_documented(low: str, high: str) -> None:
     pos = {m: i for i, line in enumerate(_layers()) for m in line}
     assert pos[high] < pos[low], f"{high} must be listed above {low}"
+
+
+def _tracked_text_files() -> list[Path]:
+    suffixes = {".py", ".md", ".toml", ".txt", ".cfg", ".gcode", ".csv", ""}
+    skip = {".git", ".venv", "out", "build", "dist", "__pycache__", ".pytest_cache"}
+    files = []
+    for path in ROOT.rglob("*"):
+        rel = path.relative_to(ROOT)
+        if any(part in skip or part.endswith(".egg-info") for part in rel.parts):
+            continue
+        if path.is_file() and path.suffix in suffixes and path.stat().st_size < 2_000_000:
+            files.append(path)
+    return files
+
+
+def test_nothing_cites_files_outside_the_repository() -> None:
+    # the brief the project started from is not part of it: docs/ are the references
+    outside = ("DESIGN" + ".md", "shared" + "/", "../" + "shared")
+    hits = []
+    for path in _tracked_text_files():
+        if path.name == "Makefile" or path.suffix:
+            text = path.read_text(encoding="utf-8", errors="replace")
+            hits += [f"{path.relative_to(ROOT)}: {s}" for s in outside if s in text]
+    assert hits == []
