@@ -592,9 +592,9 @@ def test_the_robot_itself_refuses_non_physical_stiffness(robot: hp.Robot) -> Non
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"gravity_mps2": (0.0, math.nan, 9.81)}, r"gravity_mps2 must be finite, got \[0\.0, nan"),
+        ({"gravity_mps2": (0.0, math.nan, 9.81)}, r"gravity_mps2\[1\] must be finite, got nan"),
         ({"gravity_mps2": (0.0, 9.81)}, r"gravity_mps2 must be a 3-vector"),
-        ({"gravity_mps2": "down"}, r"gravity_mps2 must be a 3-vector"),
+        ({"gravity_mps2": "down"}, r"gravity_mps2 must be numbers, got 'down'"),
         ({"fill_density_kg_m3": -2100.0}, r"fill_density_kg_m3 must be >= 0, got -2100\.0"),
         ({"fill_density_kg_m3": math.inf}, r"fill_density_kg_m3 must be finite"),
         ({"elements_per_span": 0}, r"elements_per_span must be an integer >= 1, got 0"),

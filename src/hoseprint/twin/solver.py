@@ -12,10 +12,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hoseprint._checks import finite_array as _finite_array
 from hoseprint._checks import integer as _integer
 from hoseprint._checks import nonnegative as _nonnegative
 from hoseprint._checks import number as _number
 from hoseprint._checks import positive as _positive
+from hoseprint._checks import vector as _vector
 from hoseprint._types import F64
 from hoseprint.robot import Robot
 from hoseprint.twin import rod
@@ -130,16 +132,7 @@ class Twin:
         tol_nm: float = 1e-8,
     ) -> None:
         _check_robot(robot)
-        try:
-            g = np.array(gravity_mps2, dtype=np.float64)
-        except (TypeError, ValueError):
-            g = np.empty(0)
-        if g.shape != (3,):
-            raise ValueError(
-                f"gravity_mps2 must be a 3-vector in the base frame, m/s², got {gravity_mps2!r}"
-            )
-        if not np.isfinite(g).all():
-            raise ValueError(f"gravity_mps2 must be finite, got {g.tolist()!r}")
+        g = _vector("gravity_mps2", gravity_mps2, frame="the base frame B, m/s²")
         self.robot = robot
         self.gravity_mps2 = g
         self.fill_density_kg_m3 = _nonnegative("fill_density_kg_m3", fill_density_kg_m3)
@@ -295,19 +288,19 @@ class Twin:
         ``tensions_n`` or ``lengths_m`` of shape ``(n_tendons,)``. Exposed for tests and for
         users who embed the twin in their own optimiser.
         """
-        q = np.ascontiguousarray(curvature_per_m, dtype=np.float64)
-        if q.shape != (self.n_elements, 3) or not np.isfinite(q).all():
+        q = np.ascontiguousarray(_finite_array("curvature_per_m", curvature_per_m))
+        if q.shape != (self.n_elements, 3):
             raise ValueError(
-                f"curvature_per_m must be a finite ({self.n_elements}, 3) array, "
-                f"got shape {q.shape}"
+                f"curvature_per_m must have shape ({self.n_elements}, 3) (elements, "
+                f"(kx, ky, tau)), got {q.shape}"
             )
         if self._ndof == 4:
-            eps = np.zeros(self.n_elements) if axial_strain is None else np.asarray(
-                axial_strain, dtype=np.float64
+            eps = np.zeros(self.n_elements) if axial_strain is None else _finite_array(
+                "axial_strain", axial_strain
             )
-            if eps.shape != (self.n_elements,) or not np.isfinite(eps).all():
+            if eps.shape != (self.n_elements,):
                 raise ValueError(
-                    f"axial_strain must be a finite ({self.n_elements},) array, got {eps!r}"
+                    f"axial_strain must have shape ({self.n_elements},), got {eps.shape}"
                 )
             q = np.ascontiguousarray(np.column_stack([q, eps]))
         mode, tension, free = self._command(tensions_n, lengths_m)
