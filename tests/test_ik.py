@@ -581,7 +581,8 @@ def test_bad_initial_shape():
     ik = TaskIK(hp.model("euler"), mounts()["vertical-axis"])
     with pytest.raises(ValueError, match=r"theta of section 1 must be >= 0"):
         ik.solve([0.0, 0.0, 0.5], DOWN_W, warm_start=[[-0.1, 0.0], [0.0, 0.0]])
-    with pytest.raises(ValueError, match=r"does not broadcast"):
+    broadcast = r"warm_start shape \(3, 2, 2\) does not broadcast to the targets' batch \(2,\)"
+    with pytest.raises(ValueError, match=broadcast):
         ik.solve([[0.0, 0.0, 0.5]] * 2, DOWN_W, warm_start=np.zeros((3, 2, 2)))
 
 

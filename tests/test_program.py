@@ -455,7 +455,7 @@ def test_malformed_gcode_names_the_line(tmp_path: Path) -> None:
 
     bad = tmp_path / "bad.gcode"
     bad.write_text("G21\nG90\nG1 X10 Y10 E1\nG1 X20 Q5 E2\n", encoding="utf-8")
-    with pytest.raises(GcodeError, match="line 4"):
+    with pytest.raises(GcodeError, match=r"bad\.gcode, line 4: word Q is not allowed with G1"):
         plan(_job({"kind": "gcode", "file": str(bad)}))
 
 
@@ -515,7 +515,8 @@ def test_path_deviation_is_measured_after_the_last_bisection_and_warned() -> Non
 def test_unreachable_path_raises_workspace_error() -> None:
     job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 1.6},
                layers={"count": 2, "height_m": H})
-    with pytest.raises(WorkspaceError, match="layer 0") as info:
+    where = r"test\.toml: layer 0: nozzle target position_w \[1\.6, 0, "
+    with pytest.raises(WorkspaceError, match=where) as info:
         plan(job)
     assert np.hypot(*info.value.target_position_w[:2]) == pytest.approx(1.6, rel=1e-6)
 

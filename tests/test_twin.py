@@ -532,7 +532,9 @@ def test_warm_start_converges_in_fewer_iterations(robot: hp.Robot) -> None:
 
 def test_iteration_limit_reports_non_convergence(robot: hp.Robot) -> None:
     twin = Twin(robot, HORIZONTAL)
-    with pytest.raises(TwinConvergenceError, match="did not converge") as info:
+    message = (r"did not converge: iteration limit reached after 1 iterations, "
+               r"residual [0-9.]+ N·m \(tolerance 1e-08 N·m\)")
+    with pytest.raises(TwinConvergenceError, match=message) as info:
         twin.solve(tensions_n=np.zeros(6), max_iterations=1)
     flagged = info.value.result
     assert not flagged.converged and flagged.iterations == 1

@@ -252,7 +252,8 @@ def test_a_position_3_m_away_is_unreachable_with_the_closest_equilibrium(
     robot: Robot, ik: TwinIK
 ) -> None:
     axis, position = np.array([0.0, 0.0, 1.0]), np.array([3.0, 0.0, 0.5])
-    with pytest.raises(TwinIKUnreachableError, match="position error") as info:
+    message = r"nozzle position error [0-9.]+ m > tol_m = 1e-05"
+    with pytest.raises(TwinIKUnreachableError, match=message) as info:
         ik.solve(axis, position)
     res = info.value.result
     assert not res.reachable and "tol_m" in info.value.reason
@@ -294,7 +295,8 @@ def test_axis_back_up_past_a_rated_bend_radius_is_unreachable(
     twin = Twin(robot, gravity_mps2=VERTICAL, min_bend_radius_m=rated)
     ik = TwinIK(twin, redundancy=redundancy)
     up = np.array([0.0, 0.0, -1.0])
-    with pytest.raises(TwinIKUnreachableError, match="axis error") as info:
+    message = r"nozzle axis error [0-9.]+ rad > tol_rad = 1e-06"
+    with pytest.raises(TwinIKUnreachableError, match=message) as info:
         ik.solve(up)
     res = info.value.result
     assert res.axis_error_rad >= math.pi - robot.total_length_m / rated
