@@ -1,36 +1,10 @@
 """A calibrated model family: curvature ∝ sⁿ per section and a gain on the tendon displacement.
 
-Each section ``k`` bends with a power-law curvature profile: with ``sigma = s / L`` the tangent
-angle along the section is ``theta(sigma) = theta * sigma**(n_k + 1)``, so the curvature
-``d theta / ds`` grows like ``s**n_k`` and the end tangent angle is ``theta``. The backbone in
-the bending plane is::
-
-    x(sigma) / L = int_0^sigma sin(theta u**p) du = sigma * X_p(theta sigma**p)
-    z(sigma) / L = int_0^sigma cos(theta u**p) du = sigma * Z_p(theta sigma**p),   p = n + 1
-
-with ``X_p(a) = int_0^1 sin(a v**p) dv`` and ``Z_p(a) = int_0^1 cos(a v**p) dv``. The tendon
-lengths are the shared linear form of :mod:`hoseprint.models.base`::
-
-    l_i = sum_k r_ik [ L_k - g_k d_k theta_k cos(beta_i - phi_k) ]
-
-with a gain ``g_k`` and an effective offset ``d_k`` per section. ``(n, g) = (0, 1)`` is constant
-curvature and ``(n, g) = (1, 2)`` is the paper's Euler-curve model. Only the product
-``g_k d_k`` enters the tendon lengths, so gain and offset are one kinematic parameter; the
-model keeps both because the robot file does (``docs/calibration.md``).
-
-Quadrature
-----------
-``v**p`` is not smooth at ``v = 0`` for non-integer ``n``, which would make Gauss–Legendre
-converge only algebraically. The substitution ``w = v**p`` gives::
-
-    X_p(a) = (1/p) int_0^1 w**(1/p - 1) sin(a w) dw
-
-an entire integrand times the weight ``w**beta``, ``beta = 1/p - 1`` in ``(-1, 0]``. That
-weight is integrated exactly by Gauss–Jacobi nodes (``scipy.special.roots_jacobi``), which
-are the Gauss–Legendre nodes when ``n = 0``. With :data:`QUADRATURE_NODES` = 12 nodes the
-relative error is below 1e-12 for ``theta <= 3`` rad and ``n`` in ``[0, 6]`` (tested against
-``scipy.integrate.quad``). ``Z`` is evaluated as ``1 - 2 sum w_j sin²(a w_j / 2)`` with weights
-normalised to sum to 1, so ``theta = 0`` gives the straight section exactly.
+``(n, g) = (0, 1)`` per section is constant curvature and ``(1, 2)`` the paper's Euler curve;
+tendon lengths are the shared linear form of :mod:`hoseprint.models.base`, the backbone is
+computed by Gauss–Jacobi quadrature (:data:`QUADRATURE_NODES` nodes, relative error below
+1e-12 for ``theta <= 3`` rad and ``n`` in ``[0, 6]``). The profile, the gain/offset product
+and the quadrature are derived in ``docs/calibration.md`` ("The model family").
 """
 
 from __future__ import annotations

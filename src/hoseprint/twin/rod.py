@@ -1,33 +1,10 @@
 """Compiled kernels of the mechanics twin: a Kirchhoff rod in curvature coordinates.
 
-The rod is cut into ``N`` elements of constant material curvature and twist
-``k_e = (kx, ky, tau)`` (1/m, in the element's own frame, ``z`` along the tangent). Element
-``e`` maps node frame ``(R_e, p_e)`` to ``(R_{e+1}, p_{e+1})`` by the exponential map::
-
-    R_{e+1} = R_e expm([w]x),   p_{e+1} = p_e + (1 + eps_e) h_e R_e J_l(w) z,   w = h_e k_e,
-
-with ``J_l`` the left Jacobian of SO(3). Unshearability is exact; so is inextensibility
-(``eps = 0``) unless an axial stiffness adds the strain ``eps_e`` as a fourth unknown per
-element, with energy ``h_e EA eps_e^2 / 2``.
-
-Loads are point forces at points rigidly attached to nodes: the lumped weight of the hose
-(half of each adjacent element's mass), the collars, the tip mass, and the tendon forces at
-the collar bearings (tension along the straight chords between consecutive bearings). The
-total potential is::
-
-    V(q) = sum_e h_e/2 (EI kx^2 + EI ky^2 + GJ tau^2) - sum_n m_n g . p_n + V_tendon,
-    V_tendon = sum_i T_i P_i                              (tension control)
-             = sum_i EA/(2 L_i) max(P_i - L_i, 0)^2       (length control)
-
-with ``P_i`` the chord path of tendon ``i``. Its gradient is assembled tip to base from the
-resultant force ``F`` and moment ``M`` of all loads distal to each element (an O(N)
-recursion, exact); the Hessian is the forward difference of that gradient. The Newton
-driver (energy line search, step limit, Levenberg shift when the Hessian is indefinite,
-reuse of the factored Hessian while convergence stays fast) runs here too, so a warm
-solve costs a few gradient evaluations and two triangular solves.
-
-Everything here is SI and in the base frame B unless said otherwise. Nothing here
-validates input: :mod:`hoseprint.twin.solver` does.
+Energy, gradient (an exact O(N) tip-to-base recursion), forward-difference Hessian and the
+Newton driver for ``N`` elements of constant curvature and twist ``(kx, ky, tau)``, with the
+hose weight, collars, tip mass and tendon chords as loads, in tension or length control.
+The model and the solver are derived in ``docs/twin.md``. Everything here is SI and in the
+base frame B; nothing here validates input (:mod:`hoseprint.twin.solver` does).
 """
 
 from __future__ import annotations
