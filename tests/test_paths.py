@@ -427,3 +427,39 @@ def test_toolpath_arrays_are_checked() -> None:
     with pytest.raises(PathError, match=r"toolpath speed_mps\[2\] must be finite and > 0, "
                                         r"got -0\.05"):
         replace(tp, speed_mps=speed)
+
+
+def test_layer_windows_are_the_rows_of_the_whole_stack() -> None:
+    """contour_layers(first, stop) is the stretch of stack_contour's toolpath from the end of
+    layer first - 1 (a stop) to the end of layer stop - 1, bit for bit; split_at_stops cuts
+    any toolpath into windows that meet at stops and join back into it."""
+    from hoseprint.plan.layers import contour_layers
+    from hoseprint.plan.waypoints import concatenate, split_at_stops
+
+    spec = LayerSpec(count=5, height_m=0.015, seam_rotation_rad=math.radians(40.0))
+    for contour in (polygon([[0, 0], [0.3, 0], [0.15, 0.26]]), line([-0.2, 0.0], [0.2, 0.1]),
+                    circle([0.0, 0.0], 0.2, step_m=0.01)):
+        opts = {"step_m": 0.01, "print_speed_mps": 0.05, "travel_speed_mps": 0.08}
+        whole = stack_contour(contour, spec, **opts)
+        ends = [0, *(int(np.flatnonzero(whole.layer == k)[-1]) + 1 for k in range(5))]
+        pieces = []
+        for a, b in ((0, 2), (2, 3), (3, 5)):
+            piece = contour_layers(contour, spec, a, b, **opts)
+            i, j = ends[a], ends[b]
+            np.testing.assert_array_equal(piece.points_w, whole.points_w[i : j + 1])
+            np.testing.assert_array_equal(piece.stop, whole.stop[i : j + 1])
+            for name in ("printing", "speed_mps", "layer"):
+                np.testing.assert_array_equal(getattr(piece, name), getattr(whole, name)[i:j])
+            assert piece.stop[0] and piece.stop[-1]
+            pieces.append(piece)
+        np.testing.assert_array_equal(concatenate(pieces).points_w, whole.points_w)
+        for size in (1, 7, 100, 10_000):
+            windows = list(split_at_stops(whole, size))
+            assert all(w.stop[0] and w.stop[-1] for w in windows[1:-1])
+            assert all(w.n_points >= size for w in windows[:-1])
+            joined = concatenate(windows)
+            np.testing.assert_array_equal(joined.points_w, whole.points_w)
+            np.testing.assert_array_equal(joined.stop, whole.stop)
+            np.testing.assert_array_equal(joined.layer, whole.layer)
+    with pytest.raises(PathError, match=r"a piece needs 0 <= first < stop <= 5, got 3, 3"):
+        contour_layers(line([0, 0], [1, 0]), spec, 3, 3, **opts)

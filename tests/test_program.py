@@ -11,6 +11,7 @@ hand arithmetic on G-code fixtures, and the absolute-volume closure of the morta
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 from dataclasses import replace
@@ -675,3 +676,124 @@ def test_a_circle_narrower_than_two_beads_plans_with_a_note() -> None:
     assert "0.03 m across" in note
     r = np.hypot(*result.program.nozzle_w[result.program.printing, :2].T)
     np.testing.assert_allclose(r, 0.04, atol=1e-4)  # planned as asked, not changed
+
+
+# -- windows (docs/planning.md, "Windows") ---------------------------------------------------
+_WINDOW_JOBS = {
+    "circle, seam": ({"kind": "circle", "center_m": [0.05, 0.0], "radius_m": 0.2},
+                     {"count": 4, "height_m": H, "seam_rotation_deg": 50.0}, {}),
+    "wall": ({"kind": "line", "start_m": [-0.25, 0.0], "end_m": [0.25, 0.1]},
+             {"count": 4, "height_m": H}, {}),
+    "polygon, corners": ({"kind": "polygon", "vertices_m": [[-0.2, -0.15], [0.2, -0.15],
+                                                            [0.0, 0.2]]},
+                         {"count": 3, "height_m": H}, {"rate_hz": 37.0}),
+    "G-code": ({"kind": "gcode", "file": str(EXAMPLES / "tower.gcode")}, None, {}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_WINDOW_JOBS))
+def test_a_job_planned_in_small_windows_is_the_job_planned_whole(
+        name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One window per layer (or per stretch between stops, G-code) against one window for
+    the whole job: the same rows, printing and layer columns; every number within 1e-9 (the
+    acceleration passes restart at the window edges: rounding, ~1e-13 here)."""
+    import hoseprint.plan.waypoints as waypoints
+
+    path, layers, process = _WINDOW_JOBS[name]
+    job = _job(path, layers=layers, process=process)
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 10**9)
+    whole = plan(job)
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 1)
+    split = plan(job)
+    assert len(whole.timings) == 1 and len(split.timings) > 2
+    a, b = whole.program, split.program
+    assert a.n_setpoints == b.n_setpoints == split.summary.n_setpoints
+    np.testing.assert_array_equal(a.printing, b.printing)
+    np.testing.assert_array_equal(a.layer, b.layer)
+    for col in ("t_s", "shape", "lengths_m", "nozzle_w", "platform_w", "flow_lpm",
+                "speed_mps"):
+        np.testing.assert_allclose(getattr(b, col), getattr(a, col), rtol=0, atol=1e-9,
+                                   err_msg=col)
+    np.testing.assert_array_equal(a.t_s, np.arange(a.n_setpoints) / a.rate_hz)
+    assert split.summary.waypoints == whole.summary.waypoints
+    assert split.toolpath.n_points == whole.toolpath.n_points
+    for key in ("printed_length_m", "volume_m3", "duration_s"):
+        assert getattr(split.summary, key) == pytest.approx(getattr(whole.summary, key),
+                                                            rel=1e-12)
+    # the windows hold consecutive set-points
+    ends = [(t.first_setpoint, t.end_setpoint) for t in split.timings]
+    assert ends[0][0] == 0 and ends[-1][1] == a.n_setpoints
+    assert all(e[1] == f[0] for e, f in itertools.pairwise(ends))
+
+
+def test_a_slowed_stretch_across_windows_is_reported_once(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    """On the slow drive every layer is slowed; with a window per layer the slow-downs are
+    those of the whole job (a stretch reaching across a window edge is joined)."""
+    import hoseprint.plan.waypoints as waypoints
+
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 3, "height_m": H}, robot=str(_slow_robot(tmp_path)))
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 10**9)
+    whole = plan(job).summary.slowdowns
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 1)
+    split = plan(job).summary.slowdowns
+    assert len(whole) >= 3 and len(split) == len(whole)
+    for a, b in zip(whole, split, strict=True):
+        assert (a["first_setpoint"], a["last_setpoint"], a["layer"], a["channel"]) == (
+            b["first_setpoint"], b["last_setpoint"], b["layer"], b["channel"])
+        assert b["planned_mps"] == pytest.approx(a["planned_mps"], rel=1e-9)
+
+
+def test_plan_job_memory_does_not_grow_with_the_layers(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Windows of 2 layers, chunks of 2000 rows: the traced peak of a 24-layer cylinder is
+    within 20 % of a 6-layer one's (the whole-path planner's grew about 4x)."""
+    import tracemalloc
+
+    import hoseprint.plan.timing as timing_module
+    import hoseprint.plan.waypoints as waypoints
+
+    monkeypatch.setattr(timing_module, "SAMPLE_CHUNK", 2000)
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 500)
+    peaks = []
+    for count in (6, 24):
+        job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+                   layers={"count": count, "height_m": H})
+        plan_job(job, tmp_path / "warm", preview=None)  # compiled kernels, caches
+        tracemalloc.start()
+        try:
+            summary = plan_job(job, tmp_path / f"out{count}", preview=None)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+        assert summary.n_layers == count
+    assert peaks[1] < 1.2 * peaks[0]
+
+
+def test_preview_rows_are_bounded_and_evenly_spread() -> None:
+    """ProgramStats keeps every 2^j-th row (the fewest that fit) and the last one."""
+    from hoseprint.plan.programfile import Program
+    from hoseprint.plan.summary import ProgramStats
+
+    robot = Robot.prototype()
+    n = 12_345
+    stats = ProgramStats(1, RATE, 0.0, robot.straight_tendon_lengths_m, (-1.0, 1.0), {},
+                         preview_rows=1000)
+    t = np.arange(n) / RATE
+    for a in range(0, n, 777):
+        b = min(a + 777, n)
+        m = b - a
+        k = robot.n_sections
+        stats.add(Program(
+            t_s=t[a:b], shape=np.zeros((m, k, 2)),
+            lengths_m=np.broadcast_to(robot.straight_tendon_lengths_m, (m, robot.n_tendons)),
+            nozzle_w=np.zeros((m, 3)), platform_w=np.zeros((m, 3)), flow_lpm=np.zeros(m),
+            printing=np.zeros(m, dtype=bool), layer=np.zeros(m, dtype=np.int64),
+            speed_mps=np.zeros(m), axes=np.zeros((m, 0)), axis_names=(), meta={}))
+    rows = stats.preview()
+    k = np.rint(rows.t_s * RATE).astype(int)
+    assert rows.n_setpoints <= 1000
+    assert k[0] == 0 and k[-1] == n - 1
+    assert np.all(np.diff(k[:-1]) == 16)  # 12345 / 16 = 772 rows fit, / 8 = 1544 do not

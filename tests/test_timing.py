@@ -231,3 +231,51 @@ def test_rate_check_in_chunks_equals_the_whole_array_check() -> None:
         for name in ("max_speed", "max_accel", "speed_at", "accel_at"):
             np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
     assert whole.speed_at[1] in (500, 501) and whole.accel_at[1] == 500
+
+
+def test_a_path_timed_in_windows_between_stops_is_the_whole_path_timed() -> None:
+    """Cut at stops, each window timed from where the one before ended (TimingStart): the
+    same set-points on the global grid t_k = k / rate, the same positions, as one timing of
+    the whole path; the channel checks see across the window edges."""
+    from hoseprint.plan.timing import TimingStart
+
+    # an L-shaped path with a corner stop and a stop on the straight: three windows
+    pts = np.concatenate([_line(0.6, 121), np.column_stack([np.full(80, 0.6),
+                                                            np.linspace(0.005, 0.4, 80),
+                                                            np.zeros(80)])])
+    n = pts.shape[0]
+    stop = np.zeros(n, dtype=bool)
+    stop[[57, 120]] = True  # a stop on the straight, and the corner
+    chan = np.column_stack([0.02 * np.sin(4 * pts[:, 0]), 0.03 * pts[:, 1] ** 2])
+    limits = ChannelLimits(("l_1_m", "l_2_m"), np.array([0.05, 0.05]), np.array([0.2, 0.2]))
+    opt = TimingOptions(rate_hz=40.0, accel_mps2=0.3)
+    req = np.full(n - 1, 0.08)
+    whole = plan_timing(pts, chan, req, stop, limits, opt)
+    edges = [0, 57, 120, n - 1]
+    start = TimingStart()
+    positions, speeds = [], []
+    for i, (a, b) in enumerate(itertools.pairwise(edges)):
+        w = plan_timing(pts[a : b + 1], chan[a : b + 1], req[a:b], stop[a : b + 1], limits,
+                        opt, start=TimingStart(start.t_s, start.setpoint, start.tail,
+                                               last=i == len(edges) - 2))
+        assert w.first_setpoint == start.setpoint
+        assert w.first_setpoint / opt.rate_hz >= start.t_s  # the first at or after its start
+        positions.append(_position(pts[a : b + 1], w))
+        speeds.append(w.speed_mps)
+        assert w.next_start is not None
+        start = w.next_start
+    assert w.end_setpoint == whole.n_setpoints
+    assert w.end_s == pytest.approx(whole.end_s, rel=1e-14)
+    np.testing.assert_allclose(np.concatenate(positions), _position(pts, whole), rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(np.concatenate(speeds), whole.speed_mps, rtol=0, atol=1e-12)
+
+
+def test_first_setpoint_at_is_the_grid_point_at_or_after() -> None:
+    from hoseprint.plan.timing import first_setpoint_at
+
+    for t, rate, k in ((0.0, 50.0, 0), (0.02, 50.0, 1), (0.0200001, 50.0, 2),
+                       (0.1, 30.0, 3), (7.0 / 3.0, 3.0, 7)):
+        got = first_setpoint_at(t, rate)
+        assert got == k
+        assert np.int64(got) / rate >= t and (got == 0 or np.int64(got - 1) / rate < t)

@@ -30,6 +30,7 @@ from hoseprint.plan.paths import (
 __all__ = [
     "LayerReport",
     "LayerSpec",
+    "contour_layers",
     "layer_reports",
     "stack_contour",
     "stack_shape_sweep",
@@ -158,21 +159,57 @@ def stack_contour(
     if bead_width_m is not None:
         spec.check_bead(bead_width_m)
         contour.check_bead(bead_width_m)
+    return contour_layers(contour, spec, 0, spec.count, step_m=step_m,
+                          print_speed_mps=print_speed_mps, travel_speed_mps=travel_speed_mps,
+                          corner_stop_rad=corner_stop_rad)
+
+
+def _layer_points(contour: Contour, spec: LayerSpec, n: int, z: float) -> F64:
+    """Layer ``n``'s contour polyline at height ``z`` (seam advanced, or reversed), ``(P, 3)``."""
+    c = contour
+    turn = spec.seam_rotation_rad / (2.0 * math.pi)
+    if contour.closed and turn != 0.0:
+        c = contour.start_at(n * turn)
+    elif not contour.closed and spec.alternate and n % 2 == 1:
+        c = contour.reversed()
+    xy = c.polyline_xy()
+    return np.column_stack([xy, np.full(xy.shape[0], z)])
+
+
+def contour_layers(
+    contour: Contour,
+    spec: LayerSpec,
+    first: int,
+    stop: int,
+    *,
+    step_m: float,
+    print_speed_mps: float,
+    travel_speed_mps: float,
+    corner_stop_rad: float = math.radians(30.0),
+) -> Toolpath:
+    """Layers ``first .. stop - 1`` of :func:`stack_contour` (its checks not repeated).
+
+    After the first layer the piece begins at the end of layer ``first - 1`` (a stop) with
+    the travel move to layer ``first``: consecutive pieces share that waypoint, and their
+    points, flags and stops are exactly those of the whole toolpath's rows (``densify``
+    works segment by segment). The planner builds a long print this way, a window of
+    layers at a time (``docs/planning.md``, "Windows").
+    """
+    if not 0 <= first < stop <= spec.count:
+        raise PathError(f"layers: a piece needs 0 <= first < stop <= {spec.count}, got "
+                        f"{first}, {stop}")
     z = spec.z_m
     pieces: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
     layer: list[NDArray[np.int64]] = []
     stops: list[NDArray[np.bool_]] = []
     prev_end: F64 | None = None
-    turn = spec.seam_rotation_rad / (2.0 * math.pi)
-    for n in range(spec.count):
-        c = contour
-        if contour.closed and turn != 0.0:
-            c = contour.start_at(n * turn)
-        elif not contour.closed and spec.alternate and n % 2 == 1:
-            c = contour.reversed()
-        xy = c.polyline_xy()
-        pts = np.column_stack([xy, np.full(xy.shape[0], z[n])])
+    if first > 0:
+        prev_end = _layer_points(contour, spec, first - 1, float(z[first - 1]))[-1]
+        pieces.append(prev_end[None])
+        stops.append(np.ones(1, dtype=bool))
+    for n in range(first, stop):
+        pts = _layer_points(contour, spec, n, float(z[n]))
         if prev_end is not None:
             travel = _travel_points(prev_end, pts[0], spec)
             pieces.append(travel[1:])

@@ -4,14 +4,16 @@ The steps (``docs/planning.md``, "Planning steps"): size the job and build its w
 (:mod:`~hoseprint.plan.waypoints`), solve the IK (:mod:`~hoseprint.plan.solve`), time them
 within the drive's limits (:mod:`~hoseprint.plan.timing`), then sample the set-points chunk by
 chunk, check the drive limits on them, gather the statistics (:mod:`~hoseprint.plan.summary`)
-and write ``program.csv`` (:mod:`~hoseprint.plan.programfile`) without holding the program.
+and write ``program.csv`` (:mod:`~hoseprint.plan.programfile`). All of it runs window by
+window (whole layers, or stretches between stops; ``docs/planning.md``, "Windows"), so that
+neither the program nor the waypoints are held whole.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,11 +28,17 @@ from hoseprint.plan.layers import LayerReport
 from hoseprint.plan.limits import ChannelLimits, LimitCheck, LimitError, RateCheck
 from hoseprint.plan.paths import Toolpath
 from hoseprint.plan.programfile import FORMAT_VERSION, Program, ProgramWriter
-from hoseprint.plan.sizing import SizeEstimate
 from hoseprint.plan.solve import MAX_REFINE, check_shape_path, solve_toolpath
 from hoseprint.plan.summary import PlanSummary, ProgramStats
-from hoseprint.plan.timing import Timing, TimingOptions, interpolate_channels, plan_timing
-from hoseprint.plan.waypoints import job_toolpath
+from hoseprint.plan.timing import (
+    SlowDown,
+    Timing,
+    TimingOptions,
+    TimingStart,
+    interpolate_channels,
+    plan_timing,
+)
+from hoseprint.plan.waypoints import Waypoints, concatenate, job_waypoints
 from hoseprint.process import LPM_PER_M3S
 
 __all__ = ["OpenTimeError", "Plan", "PreviewWriter", "plan", "plan_job"]
@@ -60,9 +68,12 @@ class Plan:
     summary
         The summary.
     toolpath
-        The waypoints the program was timed on (shapes and platforms solved).
-    timing
-        The time parametrisation.
+        The waypoints the program was timed on (task-space targets refined where the IK
+        bisected them; the windows joined).
+    timings
+        The time parametrisation of each window (``docs/planning.md``, "Windows"), in order;
+        window ``i`` holds the set-points ``timings[i].first_setpoint ..
+        timings[i].end_setpoint - 1``.
     layers
         Per-layer report.
     """
@@ -70,26 +81,77 @@ class Plan:
     program: Program
     summary: PlanSummary
     toolpath: Toolpath
-    timing: Timing
+    timings: tuple[Timing, ...]
     layers: tuple[LayerReport, ...]
 
 
 @dataclass(frozen=True)
-class _Solved:
-    """Everything the set-point stream needs: waypoints, their shapes, the timing."""
+class _Setup:
+    """What every window needs: the job, the models, the limits, the waypoint windows."""
 
     job: Job
     kin: KinematicModel
     ik: TaskIK
+    waypoints: Waypoints
+    limits: ChannelLimits
+    options: TimingOptions
+    t_start: float
+
+
+@dataclass(frozen=True)
+class _Window:
+    """One window solved and timed: what its set-points are sampled from."""
+
     toolpath: Toolpath
     uv: F64  # (N, K, 2) bending vectors at the waypoints
     platforms: F64  # (N, 3)
     timing: Timing
-    limits: ChannelLimits
-    notes: list[str]
-    ik_info: dict[str, Any]
-    estimate: SizeEstimate
-    t_start: float
+
+
+@dataclass
+class _Totals:
+    """What the summary needs of the windows, gathered as they pass (bounded: numbers, and
+    the slow-downs, one per slowed stretch)."""
+
+    n_setpoints: int = 0
+    duration_s: float = 0.0
+    waypoints: int = 1
+    windows: int = 0
+    iterations: int = 0
+    slowdowns: list[SlowDown] = field(default_factory=list)
+    open_end: bool = False  # the last slow-down reaches the end of its window
+    ik_info: dict[str, Any] = field(default_factory=dict)
+
+    def add(self, w: _Window, info: dict[str, Any]) -> None:
+        tm = w.timing
+        self.n_setpoints = tm.end_setpoint
+        self.duration_s = tm.duration_s
+        self.waypoints += w.toolpath.n_points - 1
+        self.windows += 1
+        self.iterations = max(self.iterations, tm.iterations)
+        sds = list(tm.slowdowns)
+        if sds and self.open_end and tm.stretches[0][0] == 0:
+            # one stretch across the stop between the windows, as the whole path has it
+            sds[0] = _join(self.slowdowns.pop(), sds[0])
+        self.slowdowns.extend(sds)
+        self.open_end = bool(sds) and tm.stretches[-1][1] == w.toolpath.n_points - 2
+        if info:
+            acc = self.ik_info
+            if not acc:
+                acc.update(info)
+            else:
+                for key in ("max_position_residual_m", "max_direction_residual_rad",
+                            "max_path_deviation_m"):
+                    acc[key] = max(acc[key], info[key])
+                acc["targets"] += info["targets"] - 1  # the shared first waypoint
+
+
+def _join(a: SlowDown, b: SlowDown) -> SlowDown:
+    """The slow-down of one stretch reported as ``a`` then ``b`` by two windows: its slowest
+    point's values (the first on a tie), its first and last set-points."""
+    keep = a if a.planned_mps <= b.planned_mps else b
+    return replace(keep, first_setpoint=a.first_setpoint, start_s=a.start_s, layer=a.layer,
+                   last_setpoint=b.last_setpoint, end_s=b.end_s)
 
 
 # -- steps --------------------------------------------------------------------------------
@@ -118,33 +180,49 @@ def _check_move_flows(job: Job, tp: Toolpath) -> None:
             ) from None
 
 
-def _solve(job: Job | str | Path) -> _Solved:
-    """Load, size, build the waypoints, solve the IK and time them."""
+def _setup(job: Job | str | Path) -> _Setup:
+    """Load, check the flow, size the job and prepare its waypoint windows."""
     t_start = time.perf_counter()
     if not isinstance(job, Job):
         job = load_job(job)
     _check_flow(job)
     kin = model(job.model, job.robot)
     ik = TaskIK(kin, job.mount, secondary=job.ik.secondary)
-    tp, notes, estimate = job_toolpath(job, kin)
-    _check_move_flows(job, tp)
-    ik_info: dict[str, Any] = {}
-    if tp.is_task_space:
-        tp, shapes, plats, ik_info = solve_toolpath(job, tp, ik)
-    else:
-        check_shape_path(job, kin, ik, tp)
-        shapes, plats = np.asarray(tp.shapes), np.asarray(tp.platform_w)
-    nozzle_way, _ = ik.forward(shapes, plats)
-    lengths_way = kin.tendon_lengths(shapes)
-    limits = ChannelLimits.tendons(kin.robot)
+    waypoints = job_waypoints(job, kin)
     proc = job.process
     options = TimingOptions(rate_hz=proc.rate_hz, accel_mps2=proc.accel_mps2,
                             on_limit=proc.on_limit)
-    timing = plan_timing(nozzle_way, lengths_way, tp.speed_mps, tp.stop, limits, options,
-                         layer=tp.layer)
-    del nozzle_way, lengths_way
-    return _Solved(job, kin, ik, tp, bending_from_shape(shapes), plats, timing, limits, notes,
-                   ik_info, estimate, t_start)
+    return _Setup(job, kin, ik, waypoints, ChannelLimits.tendons(kin.robot), options, t_start)
+
+
+def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
+    """Each window solved (IK, bisection) and timed from where the one before ended."""
+    job, kin, ik = s.job, s.kin, s.ik
+    start = TimingStart()
+    first_waypoint = 0
+    pieces = s.waypoints.windows()
+    tp = next(pieces)
+    while tp is not None:
+        nxt = next(pieces, None)
+        _check_move_flows(job, tp)
+        info: dict[str, Any] = {}
+        if tp.is_task_space:
+            tp, shapes, plats, info = solve_toolpath(job, tp, ik, first_waypoint=first_waypoint)
+        else:
+            check_shape_path(job, kin, ik, tp, first_waypoint=first_waypoint)
+            shapes, plats = np.asarray(tp.shapes), np.asarray(tp.platform_w)
+        nozzle_way, _ = ik.forward(shapes, plats)
+        timing = plan_timing(nozzle_way, kin.tendon_lengths(shapes), tp.speed_mps, tp.stop,
+                             s.limits, s.options, layer=tp.layer,
+                             start=replace(start, last=nxt is None))
+        del nozzle_way
+        window = _Window(tp, bending_from_shape(shapes), plats, timing)
+        totals.add(window, info)
+        yield window
+        assert timing.next_start is not None
+        start = timing.next_start
+        first_waypoint += tp.n_points - 1
+        tp = nxt
 
 
 def _meta(job: Job) -> dict[str, str]:
@@ -157,38 +235,41 @@ def _meta(job: Job) -> dict[str, str]:
     }
 
 
-def _setpoints(s: _Solved) -> Iterator[Program]:
-    """The program in chunks of rows: shapes, tendon lengths, nozzle, flow (bit for bit the
-    rows of the whole-array computation; ``phi`` is unwrapped across chunks)."""
-    job, kin, tp = s.job, s.kin, s.toolpath
+def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
+    """The program in chunks of rows, window after window: shapes, tendon lengths, nozzle,
+    flow (bit for bit the rows of the whole-array computation on the windows' timing;
+    ``phi`` is unwrapped across chunks and windows)."""
+    job, kin = s.job, s.kin
     area = job.process.bead.area_m2
     cable = job.mount.kind == "cable"
     axis_names = job.mount.axis_names if cable else ()
     meta = _meta(job)
     prev_phi: F64 | None = None  # last raw phi row of the chunk before
     carry: F64 | None = None  # its cumulative unwrap correction
-    for k0, k1 in s.timing.chunks():
-        t, seg, frac, speed = s.timing.sample(k0, k1)
-        shape = shape_from_bending(interpolate_channels(s.uv, seg, frac))
-        shape[..., 1], prev_phi, carry = _unwrap(shape[..., 1], prev_phi, carry)
-        platform = interpolate_channels(s.platforms, seg, frac)
-        lengths = kin.tendon_lengths(shape)
-        nozzle, _ = s.ik.forward(shape, platform)
-        printing = tp.printing[seg]
-        yield Program(
-            t_s=t,
-            shape=shape,
-            lengths_m=lengths,
-            nozzle_w=nozzle,
-            platform_w=platform,
-            flow_lpm=np.where(printing, speed * area * LPM_PER_M3S, 0.0),
-            printing=printing,
-            layer=tp.layer[seg].astype(np.int64),
-            speed_mps=speed,
-            axes=job.mount.axes(platform) if cable else np.zeros((t.size, 0)),
-            axis_names=axis_names,
-            meta=meta,
-        )
+    for w in windows:
+        tp = w.toolpath
+        for k0, k1 in w.timing.chunks():
+            t, seg, frac, speed = w.timing.sample(k0, k1)
+            shape = shape_from_bending(interpolate_channels(w.uv, seg, frac))
+            shape[..., 1], prev_phi, carry = _unwrap(shape[..., 1], prev_phi, carry)
+            platform = interpolate_channels(w.platforms, seg, frac)
+            lengths = kin.tendon_lengths(shape)
+            nozzle, _ = s.ik.forward(shape, platform)
+            printing = tp.printing[seg]
+            yield Program(
+                t_s=t,
+                shape=shape,
+                lengths_m=lengths,
+                nozzle_w=nozzle,
+                platform_w=platform,
+                flow_lpm=np.where(printing, speed * area * LPM_PER_M3S, 0.0),
+                printing=printing,
+                layer=tp.layer[seg].astype(np.int64),
+                speed_mps=speed,
+                axes=job.mount.axes(platform) if cable else np.zeros((t.size, 0)),
+                axis_names=axis_names,
+                meta=meta,
+            )
 
 
 def _unwrap(phi: F64, prev: F64 | None, carry: F64 | None) -> tuple[F64, F64, F64]:
@@ -244,19 +325,24 @@ def _mix_dict(props: Any) -> dict[str, float]:
     return out
 
 
-def _stream(s: _Solved, sink: Callable[[Program], None], preview_rows: int = 0
+def _stream(s: _Setup, totals: _Totals, sink: Callable[[Program], None],
+            preview_rows: int = 0, keep: Callable[[_Window], None] | None = None
             ) -> tuple[LimitCheck, ProgramStats]:
-    """Sample every set-point chunk, check the drive limits, gather statistics, hand the rows
-    to ``sink``; raises the final check's :class:`LimitError` at the end."""
+    """Solve and time the windows, sample every set-point chunk, check the drive limits
+    across the windows, gather statistics, hand the rows to ``sink`` (and each window to
+    ``keep``); raises the final check's :class:`LimitError` at the end."""
     job, kin = s.job, s.kin
     drive = kin.robot.drive
     check = RateCheck(s.limits, job.process.rate_hz)
     stats = ProgramStats(
-        s.timing.n_setpoints, int(s.toolpath.n_layers), job.process.rate_hz,
+        int(s.waypoints.layer_z_m.size), job.process.rate_hz,
         job.pump.min_flow_lpm, kin.robot.straight_tendon_lengths_m,
         (drive.travel_min_m, drive.travel_max_m), job.mount.to_table(), preview_rows,
     )
-    for chunk in _setpoints(s):
+    windows = _windows(s, totals)
+    if keep is not None:
+        windows = _tee(windows, keep)
+    for chunk in _setpoints(s, windows):
         check.feed(chunk.lengths_m)
         stats.add(chunk)
         sink(chunk)
@@ -267,20 +353,27 @@ def _stream(s: _Solved, sink: Callable[[Program], None], preview_rows: int = 0
     return final, stats
 
 
-def _summary(s: _Solved, final: LimitCheck, stats: ProgramStats
+def _tee(windows: Iterator[_Window], keep: Callable[[_Window], None]) -> Iterator[_Window]:
+    for w in windows:
+        keep(w)
+        yield w
+
+
+def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
              ) -> tuple[PlanSummary, list[LayerReport]]:
     """The summary from the streamed statistics; raises :class:`OpenTimeError` if strict."""
-    job, tp, timing, limits = s.job, s.toolpath, s.timing, s.limits
+    job, limits = s.job, s.limits
+    layer_z = s.waypoints.layer_z_m
     proc = job.process
     warn = list(job.warnings)
-    info = s.ik_info
+    info = totals.ik_info
     if info and info["max_path_deviation_m"] > info["path_deviation_tolerance_m"]:
         warn.append(
             f"the interpolated tip path strays up to {info['max_path_deviation_m']:.3g} m "
             f"from the target path after {MAX_REFINE} rounds of bisection, more than [ik] "
             f"max_deviation_m = {info['path_deviation_tolerance_m']:g} m"
         )
-    reports = stats.layer_reports(tp.layer_z_m, job.material.open_time_s)
+    reports = stats.layer_reports(layer_z, job.material.open_time_s)
     late = [r for r in reports if not r.within_open_time]
     if late:
         worst = max(late, key=lambda r: r.duration_s)
@@ -296,8 +389,8 @@ def _summary(s: _Solved, final: LimitCheck, stats: ProgramStats
     area = proc.bead.area_m2
     volume = printed_length * area
     dt = 1.0 / proc.rate_hz
-    if any(sd.drive_limit for sd in timing.slowdowns):
-        n_drive = sum(sd.drive_limit for sd in timing.slowdowns)
+    if any(sd.drive_limit for sd in totals.slowdowns):
+        n_drive = sum(sd.drive_limit for sd in totals.slowdowns)
         warn.append(
             f"{n_drive} stretch(es) slowed below the requested speed by a drive limit "
             "(see slowdowns)"
@@ -322,11 +415,11 @@ def _summary(s: _Solved, final: LimitCheck, stats: ProgramStats
         path_kind=job.path.kind,
         program_format=FORMAT_VERSION,
         rate_hz=proc.rate_hz,
-        n_setpoints=timing.n_setpoints,
-        duration_s=timing.duration_s,
+        n_setpoints=totals.n_setpoints,
+        duration_s=totals.duration_s,
         print_time_s=float(stats.print_rows * dt),
-        n_layers=int(tp.n_layers),
-        layer_z_m=[float(z) for z in tp.layer_z_m],
+        n_layers=int(layer_z.size),
+        layer_z_m=[float(z) for z in layer_z],
         printed_length_m=printed_length,
         volume_m3=volume,
         volume_from_flow_m3=stats.volume_from_flow_m3,
@@ -368,17 +461,17 @@ def _summary(s: _Solved, final: LimitCheck, stats: ProgramStats
                 "setpoint": int(final.accel_at[int(np.argmax(final.max_accel))]),
             },
             "on_limit": proc.on_limit,
-            "timing_iterations": timing.iterations,
+            "timing_iterations": totals.iterations,
             "max_setpoints": job.limits.max_setpoints,
         },
-        slowdowns=[sd.to_dict() for sd in timing.slowdowns],
+        slowdowns=[sd.to_dict() for sd in totals.slowdowns],
         workspace={**stats.workspace(), **info},
         open_time_s=job.material.open_time_s,
         layers=[r.to_dict() for r in reports],
         warnings=warn,
-        notes=s.notes,
-        waypoints=int(tp.n_points),
-        estimated_setpoints=float(s.estimate.setpoints),
+        notes=s.waypoints.notes,
+        waypoints=totals.waypoints,
+        estimated_setpoints=float(s.waypoints.estimate.setpoints),
         planning_time_s=time.perf_counter() - s.t_start,
     )
     return summary, reports
@@ -413,11 +506,14 @@ def plan(job: Job | str | Path) -> Plan:
     OpenTimeError
         A layer longer than the open time with ``strict_open_time = true``.
     """
-    s = _solve(job)
+    s = _setup(job)
+    totals = _Totals()
     parts: list[Program] = []
-    final, stats = _stream(s, parts.append)
-    summary, reports = _summary(s, final, stats)
-    return Plan(Program.concatenate(parts), summary, s.toolpath, s.timing, tuple(reports))
+    kept: list[_Window] = []
+    final, stats = _stream(s, totals, parts.append, keep=kept.append)
+    summary, reports = _summary(s, totals, final, stats)
+    return Plan(Program.concatenate(parts), summary, concatenate([w.toolpath for w in kept]),
+                tuple(w.timing for w in kept), tuple(reports))
 
 
 def plan_job(
@@ -425,8 +521,9 @@ def plan_job(
 ) -> PlanSummary:
     """Plan a job and stream ``DIR/program.csv``, then write ``DIR/summary.json``.
 
-    The program is written chunk by chunk as it is sampled: memory does not grow with the
-    number of set-points (``docs/planning.md``, "Streaming").
+    The job is planned window by window and the program written chunk by chunk as it is
+    sampled: memory does not grow with the number of set-points or layers
+    (``docs/planning.md``, "Windows" and "Streaming").
 
     Parameters
     ----------
@@ -453,14 +550,22 @@ def plan_job(
             "preview must be a function drawing the figures (e.g. "
             f"hoseprint.view.preview.preview_figures) or None, got {preview!r}"
         )
-    s = _solve(job)
+    s = _setup(job)
     out = Path(out_dir)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     k, n = s.kin.robot.n_sections, s.kin.robot.n_tendons
     axis_names = s.job.mount.axis_names if s.job.mount.kind == "cable" else ()
-    with ProgramWriter(out / "program.csv", _meta(s.job), k, n, axis_names) as writer:
-        final, stats = _stream(s, writer.write, PREVIEW_ROWS if preview is not None else 0)
-        summary, _ = _summary(s, final, stats)
+    totals = _Totals()
+    try:
+        with ProgramWriter(out / "program.csv", _meta(s.job), k, n, axis_names) as writer:
+            final, stats = _stream(s, totals, writer.write,
+                                   PREVIEW_ROWS if preview is not None else 0)
+            summary, _ = _summary(s, totals, final, stats)
+    except BaseException:
+        if created and not any(out.iterdir()):
+            out.rmdir()  # nothing is left of a failed plan
+        raise
     files: list[str] = [str(writer.path)]
     if preview is not None:
         pump = summary.flow["pump_range_lpm"]

@@ -26,7 +26,7 @@ IK_CHUNK = 4096  # targets per IK call (keeps the batch in cache; same result as
 MAX_REFINE = 8  # rounds of target bisection where the tip path strays from the target path
 
 
-def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None
+def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None, first: int = 0
                    ) -> tuple[F64, F64, float, float]:
     """:meth:`TaskIK.solve` over ``(N, 3)`` targets in chunks: shapes, platforms and the
     largest position and direction residuals (the rest of each result is dropped)."""
@@ -36,7 +36,7 @@ def _solve_chunked(ik: TaskIK, points: F64, direction: F64 | None
         try:
             r = ik.solve(points[i : i + IK_CHUNK], direction)
         except WorkspaceError as exc:
-            index = (exc.index[0] + i,) if exc.index else (i,)
+            index = (exc.index[0] + i + first,) if exc.index else (i + first,)
             raise WorkspaceError(
                 str(exc).replace(f"batch index {exc.index}", f"waypoint {index[0]}"),
                 target_position_w=exc.target_position_w,
@@ -98,9 +98,14 @@ def _split(tp: Toolpath, points: F64, mask: NDArray[np.bool_]) -> tuple[Toolpath
 
 
 def solve_toolpath(
-    job: Job, tp: Toolpath, ik: TaskIK
+    job: Job, tp: Toolpath, ik: TaskIK, *, first_waypoint: int = 0
 ) -> tuple[Toolpath, F64, F64, dict[str, Any]]:
     """IK for every target, bisecting segments whose interpolated tip path strays too far.
+
+    Every target is solved on its own (no warm start from its neighbours) and a segment's
+    bisection depends only on its two ends, so a window of a longer path is solved exactly
+    as that stretch of the whole path (``docs/planning.md``, "Windows"); ``first_waypoint``
+    is the window's first waypoint in the job, for the messages.
 
     Returns
     -------
@@ -116,9 +121,9 @@ def solve_toolpath(
     direction = None if job.path.direction_w is None else np.asarray(job.path.direction_w)
     pts = np.asarray(tp.points_w, dtype=np.float64)
     try:
-        shapes, plats, pos, dirr = _solve_chunked(ik, pts, direction)
+        shapes, plats, pos, dirr = _solve_chunked(ik, pts, direction, first_waypoint)
     except WorkspaceError as exc:
-        _raise_with_layer(exc, tp, job)
+        _raise_with_layer(exc, tp, job, first=first_waypoint)
     pos_res, dir_res = [pos], [dirr]
     tol = job.ik.max_deviation_m
     deviation = 0.0
@@ -152,9 +157,10 @@ def solve_toolpath(
 
 
 def _raise_with_layer(
-    exc: WorkspaceError, tp: Toolpath, job: Job, mask: NDArray[np.bool_] | None = None
+    exc: WorkspaceError, tp: Toolpath, job: Job, mask: NDArray[np.bool_] | None = None,
+    first: int = 0,
 ) -> None:
-    i = exc.index[0] if exc.index else 0
+    i = exc.index[0] - first if exc.index else 0
     if mask is not None:
         i = int(np.flatnonzero(mask)[i])
     seg = min(max(i - 1, 0), tp.layer.size - 1)
@@ -165,7 +171,7 @@ def _raise_with_layer(
         f"{job.source}: {where}: {exc}",
         target_position_w=exc.target_position_w,
         target_axis_w=exc.target_axis_w,
-        index=(i,),
+        index=(i + first,),
         closest_position_w=exc.closest_position_w,
         closest_axis_w=exc.closest_axis_w,
         reason=exc.reason,
@@ -173,8 +179,10 @@ def _raise_with_layer(
     ) from None
 
 
-def check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath) -> None:
-    """Tendon travel and mount workspace of a shape path (no IK checks them).
+def check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath, *,
+                     first_waypoint: int = 0) -> None:
+    """Tendon travel and mount workspace of a shape path (no IK checks them);
+    ``first_waypoint``: the index of ``tp``'s first waypoint in the job, for the message.
 
     Raises
     ------
@@ -212,7 +220,7 @@ def check_shape_path(job: Job, kin: KinematicModel, ik: TaskIK, tp: Toolpath) ->
     )
     seg = min(max(i - 1, 0), tp.layer.size - 1)
     raise WorkspaceError(
-        f"{job.source}: layer {int(tp.layer[seg])}, waypoint {i}: shape "
+        f"{job.source}: layer {int(tp.layer[seg])}, waypoint {i + first_waypoint}: shape "
         f"{np.round(shapes[i], 6).tolist()} rad under platform {np.round(plats[i], 6).tolist()} m "
         f"is outside the workspace: {reason}",
         target_position_w=pos[i], target_axis_w=None, index=(i,),

@@ -146,8 +146,6 @@ class ProgramStats:
 
     Parameters
     ----------
-    n_setpoints
-        Rows that will be fed (for the decimated preview rows).
     n_layers
         Number of layers.
     rate_hz
@@ -159,10 +157,11 @@ class ProgramStats:
     mount_table
         The mount's table (its ranges give the mount margins).
     preview_rows
-        Rows kept for the previews at most (evenly spread); 0: none.
+        Rows kept for the previews at most (every ``2^j``-th row, ``j`` the smallest that
+        keeps at most ``preview_rows - 1`` of those fed, and the last row); 0: none.
     """
 
-    def __init__(self, n_setpoints: int, n_layers: int, rate_hz: float, min_flow_lpm: float,
+    def __init__(self, n_layers: int, rate_hz: float, min_flow_lpm: float,
                  straight_lengths_m: F64, travel_range_m: tuple[float, float],
                  mount_table: dict[str, Any], preview_rows: int = 20_000) -> None:
         self.rate_hz = rate_hz
@@ -185,10 +184,12 @@ class ProgramStats:
         self.margin = (math.inf, 0, 0)
         self.disp_range = [math.inf, -math.inf]
         self.mount_margin: dict[str, float] = {}
+        self._max_preview = max(int(preview_rows) - 1, 1)
         self._keep_rows = preview_rows > 0
-        self._keep = thin_index(n_setpoints, preview_rows) if preview_rows > 0 else np.zeros(
-            0, dtype=np.int64)
+        self._stride = 1  # rows 0, stride, 2 stride, ... are kept
         self._preview: list[Program] = []
+        self._preview_index: list[np.ndarray] = []
+        self._kept = 0
 
     def add(self, chunk: Program) -> None:
         """Feed the next rows."""
@@ -242,11 +243,27 @@ class ProgramStats:
             v = float(np.minimum(chunk.axes - lo, hi - chunk.axes).min())
             self.mount_margin["cable_length_m"] = min(
                 self.mount_margin.get("cable_length_m", math.inf), v)
-        keep = self._keep[(self._keep >= self.rows) & (self._keep < self.rows + m)] - self.rows
-        if keep.size and self._keep_rows:
-            self._preview.append(chunk.rows(keep))
+        if self._keep_rows:
+            self._keep_preview(chunk)
         self.rows += m
         self._prev = chunk.rows(slice(m - 1, m))
+
+    def _keep_preview(self, chunk: Program) -> None:
+        """Keep the rows of ``chunk`` on the stride; double it while too many are kept."""
+        r0, m = self.rows, chunk.n_setpoints
+        first = -(-r0 // self._stride) * self._stride - r0
+        local = np.arange(first, m, self._stride)
+        if local.size:
+            self._preview.append(chunk.rows(local))
+            self._preview_index.append(local + r0)
+            self._kept += local.size
+        while self._kept > self._max_preview:
+            self._stride *= 2
+            rows = Program.concatenate(self._preview)
+            index = np.concatenate(self._preview_index)
+            on = index % self._stride == 0
+            self._preview, self._preview_index = [rows.rows(np.flatnonzero(on))], [index[on]]
+            self._kept = int(on.sum())
 
     @property
     def printed_length_m(self) -> float:
@@ -266,9 +283,12 @@ class ProgramStats:
         ValueError
             When no rows were kept (``preview_rows = 0``).
         """
-        if not self._preview:
+        if not self._keep_rows or self._prev is None:
             raise ValueError("ProgramStats.preview: no rows were kept (preview_rows = 0)")
-        return Program.concatenate(self._preview)
+        parts = list(self._preview)
+        if (self.rows - 1) % self._stride:
+            parts.append(self._prev)  # the last row
+        return Program.concatenate(parts)
 
     def layer_reports(self, layer_z_m: F64, open_time_s: float | None) -> list[LayerReport]:
         """Per-layer times and lengths (as :func:`hoseprint.plan.layers.layer_reports`)."""

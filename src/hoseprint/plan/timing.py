@@ -38,6 +38,7 @@ __all__ = [
     "SlowDown",
     "Timing",
     "TimingOptions",
+    "TimingStart",
     "channel_rates",
     "check_limits",
     "interpolate_channels",
@@ -171,6 +172,34 @@ class SlowDown:
 
 
 @dataclass(frozen=True)
+class TimingStart:
+    """Where a window of a longer path begins, for :func:`plan_timing` of that window.
+
+    A path is timed window by window when its windows meet at stops (the nozzle at rest), so
+    that the acceleration passes of one window do not reach into the next
+    (``docs/planning.md``, "Windows"). The set-points stay on the path's global grid
+    ``t_k = k / rate_hz``.
+
+    Attributes
+    ----------
+    t_s
+        Time of the window's first waypoint (the end of the window before), s.
+    setpoint
+        Index of the window's first set-point: the smallest ``k`` with ``k / rate_hz >= t_s``.
+    tail
+        ``(<= 2, C)`` channel values of the set-points just before it (``setpoint - 2``,
+        ``setpoint - 1``), for the finite differences across the edge; ``(0, C)`` for none.
+    last
+        The window ends the path (its last set-point is at rest at the end).
+    """
+
+    t_s: float = 0.0
+    setpoint: int = 0
+    tail: F64 | None = None
+    last: bool = True
+
+
+@dataclass(frozen=True)
 class Timing:
     """A time parametrisation of a toolpath, sampled at ``rate_hz``.
 
@@ -182,7 +211,8 @@ class Timing:
     ----------
     n_setpoints
         Number of set-points ``M``; set-point ``k`` is at ``t = k / rate_hz``, the last one
-        at rest at the end.
+        at rest at the end. For a window of a longer path (:class:`TimingStart`): the
+        set-points ``first_setpoint .. first_setpoint + M - 1`` whose times fall in it.
     point_speed_mps
         ``(N,)`` planned speed at the waypoints, m/s.
     segment_time_s
@@ -195,6 +225,10 @@ class Timing:
         The finite-difference check of the sampled channels.
     rate_hz
         Set-point rate, Hz.
+    first_setpoint
+        Index of the first set-point (0 unless a window of a longer path).
+    next_start
+        Where the next window would begin (:class:`TimingStart`, its ``last`` False).
     """
 
     n_setpoints: int
@@ -209,21 +243,34 @@ class Timing:
     tip_distance_m: F64 = field(repr=False)
     tip_ds_m: F64 = field(repr=False)
     notes: tuple[str, ...] = field(default=())
+    first_setpoint: int = 0
+    next_start: TimingStart | None = field(default=None, repr=False)
+    stretches: tuple[tuple[int, int], ...] = field(default=(), repr=False)
+
+    @property
+    def end_setpoint(self) -> int:
+        """One past the last set-point: ``first_setpoint + n_setpoints``."""
+        return self.first_setpoint + self.n_setpoints
+
+    @property
+    def end_s(self) -> float:
+        """Time of the last waypoint (the end of the path or window), s."""
+        return float(self.profile.start[-1])
 
     def sample(self, start: int, stop: int) -> tuple[F64, NDArray[np.intp], F64, F64]:
         """Set-points ``start .. stop - 1``: time (s), segment, fraction along it, speed (m/s).
 
         The values are those of the whole program's arrays at these indices, bit for bit.
         """
-        k = np.arange(max(start, 0), min(stop, self.n_setpoints))
+        k = np.arange(max(start, self.first_setpoint), min(stop, self.end_setpoint))
         return _sample_at(self.profile, self.ds_m, self.rate_hz, k)
 
     def chunks(self, size: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` set-point ranges of at most ``size`` rows (default
-        :data:`SAMPLE_CHUNK`) covering the program."""
+        :data:`SAMPLE_CHUNK`) covering the program (or window)."""
         size = SAMPLE_CHUNK if size is None else size
-        for k0 in range(0, self.n_setpoints, size):
-            yield k0, min(k0 + size, self.n_setpoints)
+        for k0 in range(self.first_setpoint, self.end_setpoint, size):
+            yield k0, min(k0 + size, self.end_setpoint)
 
     def distance_at(self, segment: NDArray[np.intp], fraction: F64) -> F64:
         """Tip-path arc length from the start at ``(segment, fraction)``, m."""
@@ -232,33 +279,33 @@ class Timing:
     @property
     def t_s(self) -> F64:
         """``(M,)`` set-point times ``k / rate_hz``, s."""
-        return self.sample(0, self.n_setpoints)[0]
+        return self.sample(self.first_setpoint, self.end_setpoint)[0]
 
     @property
     def segment(self) -> NDArray[np.intp]:
         """``(M,)`` waypoint segment each set-point lies on (``0..N-2``)."""
-        return self.sample(0, self.n_setpoints)[1]
+        return self.sample(self.first_setpoint, self.end_setpoint)[1]
 
     @property
     def fraction(self) -> F64:
         """``(M,)`` position along that segment, 0..1 (of its tip-path length)."""
-        return self.sample(0, self.n_setpoints)[2]
+        return self.sample(self.first_setpoint, self.end_setpoint)[2]
 
     @property
     def speed_mps(self) -> F64:
         """``(M,)`` planned nozzle speed, m/s."""
-        return self.sample(0, self.n_setpoints)[3]
+        return self.sample(self.first_setpoint, self.end_setpoint)[3]
 
     @property
     def distance_m(self) -> F64:
         """``(M,)`` tip-path arc length from the start, m."""
-        _, seg, frac, _ = self.sample(0, self.n_setpoints)
+        _, seg, frac, _ = self.sample(self.first_setpoint, self.end_setpoint)
         return self.distance_at(seg, frac)
 
     @property
     def duration_s(self) -> float:
         """Time of the last set-point, s."""
-        return float(np.int64(self.n_setpoints - 1) / self.rate_hz)
+        return float(np.int64(self.end_setpoint - 1) / self.rate_hz)
 
 
 def interpolate_channels(values: ArrayLike, segment: ArrayLike, fraction: ArrayLike) -> F64:
@@ -355,7 +402,7 @@ class _Profile:
     start: F64  # (S + 1,) cumulative segment start times
 
 
-def _profile(ds: F64, v: F64, cap: F64, a: F64) -> _Profile:
+def _profile(ds: F64, v: F64, cap: F64, a: F64, t0: float = 0.0) -> _Profile:
     v0, v1 = v[:-1], v[1:]
     vp = np.minimum(cap, np.sqrt(a * ds + 0.5 * (v0 * v0 + v1 * v1)))
     vp = np.maximum(vp, np.maximum(v0, v1))
@@ -366,13 +413,28 @@ def _profile(ds: F64, v: F64, cap: F64, a: F64) -> _Profile:
     d2 = np.maximum(ds - d1 - d3, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         t2 = np.where(vp > 0, d2 / vp, 0.0)
-    start = np.concatenate([[0.0], np.cumsum(t1 + t2 + t3)])
+    start = np.cumsum(np.concatenate([[t0], t1 + t2 + t3]))  # sequential: t0 carried
     return _Profile(v0, v1, vp, a, t1, t2, t3, d1, d2, start)
 
 
-def _count(pr: _Profile, rate_hz: float) -> int:
-    """Number of set-points of a profile: ``t = k / rate_hz`` up to and including its end."""
-    return math.ceil(float(pr.start[-1]) * rate_hz - 1e-9) + 1
+def _count(pr: _Profile, rate_hz: float, last: bool = True) -> int:
+    """One past the last set-point of a profile. At the path's end: ``t = k / rate_hz`` up
+    to and including its end; a window before it: the set-points with ``t`` before its end
+    (the first at or after it belongs to the next window)."""
+    end = float(pr.start[-1])
+    if last:
+        return math.ceil(end * rate_hz - 1e-9) + 1
+    return first_setpoint_at(end, rate_hz)
+
+
+def first_setpoint_at(t_s: float, rate_hz: float) -> int:
+    """The smallest ``k`` with ``k / rate_hz >= t_s`` (as the sampling computes ``k / rate``)."""
+    k = max(math.ceil(t_s * rate_hz), 0)
+    while np.int64(k) / rate_hz < t_s:
+        k += 1
+    while k > 0 and np.int64(k - 1) / rate_hz >= t_s:
+        k -= 1
+    return k
 
 
 def _seg_at(pr: _Profile, rate_hz: float, k: NDArray[np.int64]) -> NDArray[np.intp]:
@@ -424,9 +486,16 @@ class _Violations:
     accel_k: list[NDArray[np.int64]] = field(default_factory=list)
     accel: list[F64] = field(default_factory=list)
 
-    def add(self, sp: F64, i0: int, ac: F64, j0: int, vmax: F64, amax: F64) -> None:
+    def add(self, sp: F64, i0: int, ac: F64, j0: int, vmax: F64, amax: F64,
+            first: int = 0) -> None:
+        """Rows ``i0, ...`` of speeds and ``j0, ...`` of accelerations; those before
+        ``first`` (set-points of the window before, seen for the differences) are ignored."""
         bad_s = (sp > vmax * (1 + 1e-9)).any(axis=1)
         bad_a = (ac > amax * (1 + 1e-9)).any(axis=1)
+        if first > i0:
+            bad_s[: first - i0] = False
+        if first > j0:
+            bad_a[: first - j0] = False
         if bad_s.any():
             k = np.flatnonzero(bad_s)
             self.speed_k.append(k + i0)
@@ -446,21 +515,37 @@ class _Violations:
 
 
 def _check_profile(
-    prof: _Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float
-) -> tuple[int, _Violations, LimitCheck]:
-    """Sample a profile chunk by chunk and check the channels; nothing ``(M, ...)`` is kept."""
-    m = _count(prof, rate_hz)
+    prof: _Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float,
+    start: TimingStart,
+) -> tuple[int, _Violations, LimitCheck, F64]:
+    """Sample a profile chunk by chunk and check the channels; nothing ``(M, ...)`` is kept.
+
+    Returns one past the last set-point, the violations (global set-point indices), the
+    check and the channel values of the last two set-points (the next window's tail). A
+    window after the first is checked with the set-points before it (``start.tail``): the
+    speed and acceleration at its edge are those of the whole path's rows; the acceleration
+    of a window's last row, which needs the next window, is checked there.
+    """
+    k_first = start.setpoint
+    m = _count(prof, rate_hz, start.last)
     check = RateCheck(limits, rate_hz)
     found = _Violations()
     vmax, amax = limits.max_speed, limits.max_accel
-    for k0 in range(0, m, SAMPLE_CHUNK):
+    tail = np.zeros((0, c.shape[1])) if start.tail is None else np.asarray(start.tail)
+    base = k_first - tail.shape[0]  # set-point of the first row fed
+    if tail.shape[0]:
+        check.feed(tail)
+    for k0 in range(k_first, m, SAMPLE_CHUNK):
         k = np.arange(k0, min(k0 + SAMPLE_CHUNK, m))
         _, seg, frac, _ = _sample_at(prof, ds, rate_hz, k)
-        sp, i0, ac, j0 = check.feed(interpolate_channels(c, seg, frac))
-        found.add(sp, i0, ac, j0, vmax, amax)
-    ac, j = check.finish()
-    found.add(np.zeros((0, c.shape[1])), 0, ac, j, vmax, amax)
-    return m, found, check.check()
+        rows = interpolate_channels(c, seg, frac)
+        sp, i0, ac, j0 = check.feed(rows)
+        found.add(sp, i0 + base, ac, j0 + base, vmax, amax, k_first - 1)
+        tail = np.concatenate([tail, rows[-2:]])[-2:]
+    if start.last:
+        ac, j = check.finish()
+        found.add(np.zeros((0, c.shape[1])), 0, ac, j + base, vmax, amax, k_first - 1)
+    return m, found, check.check(), tail
 
 
 def plan_timing(
@@ -472,6 +557,7 @@ def plan_timing(
     options: TimingOptions | None = None,
     *,
     layer: ArrayLike | None = None,
+    start: TimingStart | None = None,
 ) -> Timing:
     """Time a toolpath at constant nozzle speed within the drive's limits.
 
@@ -493,6 +579,10 @@ def plan_timing(
         Rate, ramp acceleration, what to do at a limit.
     layer
         ``(N - 1,)`` layer of each segment, for the slow-down report.
+    start
+        Where this window of a longer path begins (its first and last waypoints must be
+        stops); None: the path is whole, from ``t = 0``. The next window's start is the
+        result's ``next_start``.
 
     Returns
     -------
@@ -522,6 +612,10 @@ def plan_timing(
     if not (np.isfinite(req).all() and (req > 0).all()):
         raise ValueError("plan_timing: requested_mps must be finite and > 0")
     lay = np.zeros(n - 1, dtype=np.int64) if layer is None else np.asarray(layer)
+    st0 = TimingStart() if start is None else start
+    if st0.tail is not None and np.shape(st0.tail)[1:] != c.shape[1:]:
+        raise ValueError(f"plan_timing: start.tail must be (<= 2, {c.shape[1]}), got "
+                         f"{np.shape(st0.tail)}")
     stp[[0, -1]] = True
     vmax, amax = limits.max_speed, limits.max_accel
     m = opt.margin
@@ -563,8 +657,8 @@ def plan_timing(
         vlim[:-1] = np.minimum(vlim[:-1], cap)
         vlim[1:] = np.minimum(vlim[1:], cap)
         v = np.sqrt(_passes(vlim * vlim, a_seg, ds))
-        prof = _profile(ds, v, cap, a_seg)
-        n_set, found, check = _check_profile(prof, ds, c, limits, opt.rate_hz)
+        prof = _profile(ds, v, cap, a_seg, st0.t_s)
+        n_set, found, check, tail = _check_profile(prof, ds, c, limits, opt.rate_hz, st0)
         ks, sp_k, ka, ac_k = found.arrays(c.shape[1])
         if not (ks.size or ka.size):
             break
@@ -631,9 +725,9 @@ def plan_timing(
             reason[segs[tight]] = _VACCEL
             chan[segs[tight]] = ch[rep[tight]]
 
-    slowdowns = _slowdowns(
+    slowdowns, stretches = _slowdowns(
         req, cap, reason, chan, pcap, preason, pchan, stp, slopes, kappa, prof,
-        n_set, opt.rate_hz, lay, limits, a_noz,
+        st0.setpoint, n_set, opt.rate_hz, lay, limits, a_noz,
     )
     if opt.on_limit == "refuse":
         for sd in slowdowns:
@@ -654,7 +748,7 @@ def plan_timing(
                     t_s=sd.start_s,
                 )
     return Timing(
-        n_setpoints=n_set,
+        n_setpoints=n_set - st0.setpoint,
         point_speed_mps=v,
         segment_time_s=np.diff(prof.start),
         slowdowns=tuple(slowdowns),
@@ -665,6 +759,9 @@ def plan_timing(
         ds_m=ds,
         tip_distance_m=np.concatenate([[0.0], np.cumsum(ds_true)]),
         tip_ds_m=ds_true,
+        first_setpoint=st0.setpoint,
+        next_start=TimingStart(float(prof.start[-1]), n_set, tail, last=False),
+        stretches=tuple(stretches),
     )
 
 
@@ -680,13 +777,15 @@ def _slowdowns(
     slopes: _Slopes,
     kappa: F64,
     prof: _Profile,
+    k_first: int,
     n_set: int,
     rate_hz: float,
     layer: NDArray[np.int64],
     limits: ChannelLimits,
     a_noz: float,
-) -> list[SlowDown]:
-    """Group segments whose effective cap is below the request into reported stretches."""
+) -> tuple[list[SlowDown], list[tuple[int, int]]]:
+    """Group segments whose effective cap is below the request into reported stretches
+    (set-points ``k_first .. n_set - 1``); also their first and last segments."""
     pc = np.where(stop, np.inf, pcap)
     cand = np.stack([cap, pc[:-1], pc[1:]])  # (3, S)
     which = cand.argmin(axis=0)
@@ -696,13 +795,13 @@ def _slowdowns(
     src_point = np.where(which == 1, np.arange(cap.size), np.arange(cap.size) + 1)
     limited = eff < req * (1.0 - 1e-6)
     if not limited.any():
-        return []
+        return [], []
     idx = np.flatnonzero(limited)
     breaks = np.flatnonzero(np.diff(idx) > 1)
     starts = np.concatenate([[0], breaks + 1])
     ends = np.concatenate([breaks, [idx.size - 1]])
-    first_sample = _search_segment(prof, rate_hz, n_set, idx[starts], right=False)
-    last_sample = _search_segment(prof, rate_hz, n_set, idx[ends], right=True) - 1
+    first_sample = _search_segment(prof, rate_hz, k_first, n_set, idx[starts], right=False)
+    last_sample = _search_segment(prof, rate_hz, k_first, n_set, idx[ends], right=True) - 1
     out = []
     names = limits.names
     for a, b, fs, ls in zip(starts, ends, first_sample, last_sample, strict=True):
@@ -711,7 +810,7 @@ def _slowdowns(
         why = int(src_reason[j])
         ch = int(src_chan[j])
         r = float(req[j])
-        fs = int(min(fs, n_set - 1))
+        fs = int(max(min(fs, n_set - 1), k_first))
         ls = int(max(min(ls, n_set - 1), fs))
         if why == _CURV:
             point = int(src_point[j])
@@ -748,15 +847,17 @@ def _slowdowns(
                 drive_limit=drive,
             )
         )
-    return out
+    return out, [(int(idx[a]), int(idx[b])) for a, b in zip(starts, ends, strict=True)]
 
 
 def _search_segment(
-    prof: _Profile, rate_hz: float, n_set: int, x: NDArray[np.intp], *, right: bool
+    prof: _Profile, rate_hz: float, k_first: int, n_set: int, x: NDArray[np.intp], *,
+    right: bool
 ) -> NDArray[np.int64]:
-    """``np.searchsorted(segment, x, side)`` over the set-points' segments (non-decreasing),
-    by bisection on the profile instead of an ``(M,)`` array."""
-    lo = np.zeros(x.size, dtype=np.int64)
+    """``np.searchsorted(segment, x, side)`` over the segments of the set-points
+    ``k_first .. n_set - 1`` (non-decreasing), by bisection on the profile instead of an
+    ``(M,)`` array; global set-point indices."""
+    lo = np.full(x.size, k_first, dtype=np.int64)
     hi = np.full(x.size, n_set, dtype=np.int64)
     while True:
         active = lo < hi

@@ -1,22 +1,26 @@
 """The first step of planning: a job's path as waypoints, sized before it is built.
 
-:func:`job_toolpath` turns the ``[path]`` and ``[layers]`` tables into a
+:func:`job_waypoints` turns the ``[path]`` and ``[layers]`` tables into windows of
 :class:`~hoseprint.plan.paths.Toolpath` (task-space targets, or shapes with platforms for a
-shape sweep); it estimates the job's size from the parameters first and refuses one above
-``[plan] max_setpoints`` (:mod:`~hoseprint.plan.sizing`), and a G-code move outside the
-reachable box before the G-code is densified (``docs/planning.md``, "Planning steps").
+shape sweep) that meet at stops, built one at a time; it estimates the job's size from the
+parameters first and refuses one above ``[plan] max_setpoints``
+(:mod:`~hoseprint.plan.sizing`), and a G-code move outside the reachable box before the
+G-code is densified (``docs/planning.md``, "Planning steps" and "Windows").
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
+from hoseprint._types import F64
 from hoseprint.models import KinematicModel
 from hoseprint.plan.gcode import GcodeProgram, GcodeWarning, read_gcode
 from hoseprint.plan.job import Job, JobError
-from hoseprint.plan.layers import stack_contour, stack_shape_sweep
+from hoseprint.plan.layers import contour_layers, stack_shape_sweep
 from hoseprint.plan.paths import (
     PathWarning,
     Toolpath,
@@ -37,11 +41,51 @@ from hoseprint.plan.sizing import (
     reachable_box_w,
 )
 
-__all__ = ["job_toolpath"]
+__all__ = ["WINDOW_WAYPOINTS", "Waypoints", "concatenate", "job_toolpath", "job_waypoints",
+           "split_at_stops"]
+
+#: Waypoints per window at least (a window ends at the first stop past this many; a layered
+#: job's windows are whole layers, as many as fit). Memory, not results: see
+#: ``docs/planning.md``, "Windows".
+WINDOW_WAYPOINTS = 20_000
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """A job's waypoints, as windows built on demand.
+
+    Attributes
+    ----------
+    windows
+        Called once: yields the windows in order. Each is a
+        :class:`~hoseprint.plan.paths.Toolpath` whose first and last waypoints are stops; a
+        window begins with the last waypoint of the one before.
+    notes
+        Planning notes (what was assumed or dropped).
+    estimate
+        The size estimate the job was checked against.
+    layer_z_m
+        ``(n_layers,)`` bead-top height of every layer in W, m.
+    is_task_space
+        Nozzle targets (True) or shapes with platforms (False).
+    """
+
+    windows: Callable[[], Iterator[Toolpath]]
+    notes: list[str]
+    estimate: SizeEstimate
+    layer_z_m: F64
+    is_task_space: bool
 
 
 def job_toolpath(job: Job, kin: KinematicModel) -> tuple[Toolpath, list[str], SizeEstimate]:
-    """Waypoints of the whole job, its planning notes and its size estimate.
+    """Waypoints of the whole job (its windows joined), its planning notes and its size
+    estimate; see :func:`job_waypoints`."""
+    w = job_waypoints(job, kin)
+    return concatenate(list(w.windows())), w.notes, w.estimate
+
+
+def job_waypoints(job: Job, kin: KinematicModel) -> Waypoints:
+    """The job's waypoints in windows, its planning notes and its size estimate.
 
     Raises
     ------
@@ -53,12 +97,68 @@ def job_toolpath(job: Job, kin: KinematicModel) -> tuple[Toolpath, list[str], Si
     """
     step = job.path.step_m if job.path.step_m is not None else job.ik.step_m
     if job.path.kind == "gcode":
-        return _gcode(job, kin, step)
+        return _whole(*_gcode(job, kin, step))
     if job.layers is None:
         raise JobError(f"{job.source}: missing table [layers] (needed by kind {job.path.kind!r})")
     if job.path.kind == "shape-sweep":
-        return _shape_sweep(job, kin, step)
+        return _whole(*_shape_sweep(job, kin, step))
     return _contour(job, step)
+
+
+def _whole(tp: Toolpath, notes: list[str], estimate: SizeEstimate) -> Waypoints:
+    """A toolpath built whole (G-code, shape sweeps), cut into windows at stops."""
+    return Waypoints(lambda: split_at_stops(tp, WINDOW_WAYPOINTS), notes, estimate,
+                     np.asarray(tp.layer_z_m), tp.is_task_space)
+
+
+def _piece(tp: Toolpath, i: int, j: int) -> Toolpath:
+    """Waypoints ``i .. j`` of ``tp`` (both included) as a toolpath."""
+    def pts(a: F64 | None) -> F64 | None:
+        return None if a is None else a[i : j + 1]
+
+    return Toolpath(
+        points_w=pts(tp.points_w), shapes=pts(tp.shapes), platform_w=pts(tp.platform_w),
+        printing=tp.printing[i:j], speed_mps=tp.speed_mps[i:j], layer=tp.layer[i:j],
+        stop=tp.stop[i : j + 1], source_line=tp.source_line[i:j], layer_z_m=tp.layer_z_m,
+    )
+
+
+def split_at_stops(tp: Toolpath, min_points: int) -> Iterator[Toolpath]:
+    """Windows of ``tp`` that meet at stops, each (but the last) of at least ``min_points``
+    waypoints; consecutive windows share their boundary waypoint. The ends count as stops."""
+    n = tp.n_points
+    stops = np.flatnonzero(tp.stop)
+    i = 0
+    while i < n - 1:
+        k = int(np.searchsorted(stops, i + max(int(min_points) - 1, 1)))
+        j = int(stops[k]) if k < stops.size else n - 1
+        if n - 1 - j < max(int(min_points), 1) // 4:  # no short window at the end
+            j = n - 1
+        yield _piece(tp, i, j)
+        i = j
+
+
+def concatenate(windows: list[Toolpath]) -> Toolpath:
+    """The toolpath of consecutive windows (each beginning with the last waypoint of the one
+    before), as one."""
+    if len(windows) == 1:
+        return windows[0]
+
+    def pts(name: str) -> F64 | None:
+        arrs = [getattr(w, name) for w in windows]
+        if arrs[0] is None:
+            return None
+        return np.concatenate([arrs[0], *(a[1:] for a in arrs[1:])])
+
+    def segs(name: str) -> np.ndarray:
+        return np.concatenate([getattr(w, name) for w in windows])
+
+    return Toolpath(
+        points_w=pts("points_w"), shapes=pts("shapes"), platform_w=pts("platform_w"),
+        printing=segs("printing"), speed_mps=segs("speed_mps"), layer=segs("layer"),
+        stop=pts("stop"), source_line=segs("source_line"), layer_z_m=windows[0].layer_z_m,
+        notes=windows[0].notes,
+    )
 
 
 def _notes(caught: list[warnings.WarningMessage], kind: type[Warning]) -> list[str]:
@@ -219,7 +319,7 @@ def _shape_sweep(job: Job, kin: KinematicModel, step: float
     return tp, notes, estimate
 
 
-def _contour(job: Job, step: float) -> tuple[Toolpath, list[str], SizeEstimate]:
+def _contour(job: Job, step: float) -> Waypoints:
     p = job.path.params
     proc = job.process
     spec = job.layers
@@ -243,16 +343,19 @@ def _contour(job: Job, step: float) -> tuple[Toolpath, list[str], SizeEstimate]:
         contour = polygon(p["vertices_m"])
     elif "file" not in p:
         contour = polyline(p["points_m"], closed=p["closed"])
+    options = {"step_m": step, "print_speed_mps": proc.speed_mps,
+               "travel_speed_mps": proc.travel_speed_mps,
+               "corner_stop_rad": job.path.corner_stop_rad}
+    per_window = max(1, int(WINDOW_WAYPOINTS / max(estimate.waypoints / spec.count, 1.0)))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PathWarning)
-        tp = stack_contour(
-            contour,
-            spec,
-            step_m=step,
-            print_speed_mps=proc.speed_mps,
-            travel_speed_mps=proc.travel_speed_mps,
-            corner_stop_rad=job.path.corner_stop_rad,
-            bead_width_m=proc.bead.width_m,
-        )
-    return tp, _notes(caught, PathWarning), estimate
+        spec.check_bead(proc.bead.width_m)  # as stack_contour checks them
+        contour.check_bead(proc.bead.width_m)
+    notes = _notes(caught, PathWarning)
+
+    def windows() -> Iterator[Toolpath]:
+        for a in range(0, spec.count, per_window):
+            yield contour_layers(contour, spec, a, min(a + per_window, spec.count), **options)
+
+    return Waypoints(windows, notes, estimate, spec.z_m, True)
 
