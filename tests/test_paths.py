@@ -463,3 +463,25 @@ def test_layer_windows_are_the_rows_of_the_whole_stack() -> None:
             np.testing.assert_array_equal(joined.layer, whole.layer)
     with pytest.raises(PathError, match=r"a piece needs 0 <= first < stop <= 5, got 3, 3"):
         contour_layers(line([0, 0], [1, 0]), spec, 3, 3, **opts)
+
+
+def test_shape_sweep_layer_windows_are_the_rows_of_the_whole_stack() -> None:
+    from hoseprint.plan.layers import shape_sweep_layers
+
+    for sweep, rot in ((shape_sweep(2, math.pi / 2, (2,), step_rad=math.radians(3)), 0.4),
+                       (shape_sweep(2, 1.0, (1, 2), phi_end_rad=math.pi,
+                                    step_rad=math.radians(3)), 0.0)):
+        spec = LayerSpec(count=4, height_m=0.01, seam_rotation_rad=rot)
+        plat = np.column_stack([np.full(4, 0.1), np.zeros(4), 1.5 + 0.01 * np.arange(4)])
+        opts = {"step_m": 0.002, "step_rad": math.radians(3), "print_speed_mps": 0.05,
+                "travel_speed_mps": 0.05}
+        whole = stack_shape_sweep(sweep, spec, plat, lift_w=[0, 0, 0.02], **opts)
+        ends = [0, *(int(np.flatnonzero(whole.layer == k)[-1]) + 1 for k in range(4))]
+        for a, b in ((0, 1), (1, 3), (3, 4)):
+            piece = shape_sweep_layers(sweep, spec, plat, np.array([0, 0, 0.02]), a, b, **opts)
+            i, j = ends[a], ends[b]
+            np.testing.assert_array_equal(piece.shapes, whole.shapes[i : j + 1])
+            np.testing.assert_array_equal(piece.platform_w, whole.platform_w[i : j + 1])
+            np.testing.assert_array_equal(piece.stop, whole.stop[i : j + 1])
+            for name in ("printing", "speed_mps", "layer"):
+                np.testing.assert_array_equal(getattr(piece, name), getattr(whole, name)[i:j])

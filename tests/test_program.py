@@ -688,6 +688,9 @@ _WINDOW_JOBS = {
                                                             [0.0, 0.2]]},
                          {"count": 3, "height_m": H}, {"rate_hz": 37.0}),
     "G-code": ({"kind": "gcode", "file": str(EXAMPLES / "tower.gcode")}, None, {}),
+    "shape sweep": ({"kind": "shape-sweep", "theta_rad": math.pi / 2, "section": 2,
+                     "step_deg": 1.0, "platform_xy_m": [0.1, 0.0]},
+                    {"count": 3, "height_m": H, "seam_rotation_deg": 20.0}, None),
 }
 
 
@@ -700,7 +703,11 @@ def test_a_job_planned_in_small_windows_is_the_job_planned_whole(
     import hoseprint.plan.waypoints as waypoints
 
     path, layers, process = _WINDOW_JOBS[name]
-    job = _job(path, layers=layers, process=process)
+    mount = None
+    if process is None:  # a shape sweep: the hose hangs from a gantry
+        process, mount = {}, {"kind": "gantry", "x_range_m": [-1.0, 1.0],
+                              "y_range_m": [-1.0, 1.0], "z_range_m": [1.0, 2.5]}
+    job = _job(path, layers=layers, process=process, mount=mount)
     monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 10**9)
     whole = plan(job)
     monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 1)

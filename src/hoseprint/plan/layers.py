@@ -32,6 +32,7 @@ __all__ = [
     "LayerSpec",
     "contour_layers",
     "layer_reports",
+    "shape_sweep_layers",
     "stack_contour",
     "stack_shape_sweep",
 ]
@@ -341,18 +342,57 @@ def stack_shape_sweep(
             f"layer), got {plat.shape}"
         )
     lift = _checks.vector("layers: lift_w", lift_w, 3, frame="W", error=PathError)
+    return shape_sweep_layers(sweep, spec, plat, lift, 0, spec.count, step_m=step_m,
+                              step_rad=step_rad, print_speed_mps=print_speed_mps,
+                              travel_speed_mps=travel_speed_mps)
+
+
+def _layer_sweep(sweep: ShapeSweep, spec: LayerSpec, n: int) -> ShapeSweep:
+    """Layer ``n``'s sweep (bending planes turned, or reversed)."""
+    if sweep.closed and spec.seam_rotation_rad != 0.0:
+        return sweep.rotated(n * spec.seam_rotation_rad)
+    if not sweep.closed and spec.alternate and n % 2 == 1:
+        return sweep.reversed()
+    return sweep
+
+
+def shape_sweep_layers(
+    sweep: ShapeSweep,
+    spec: LayerSpec,
+    plat: F64,
+    lift: F64,
+    first: int,
+    stop: int,
+    *,
+    step_m: float,
+    step_rad: float,
+    print_speed_mps: float,
+    travel_speed_mps: float,
+) -> Toolpath:
+    """Layers ``first .. stop - 1`` of :func:`stack_shape_sweep` (its checks not repeated;
+    ``plat`` ``(count, 3)`` and ``lift`` ``(3,)`` as it checked them).
+
+    After the first layer the piece begins at the end of layer ``first - 1`` (a stop), as
+    :func:`contour_layers` does: the rows are exactly those of the whole toolpath.
+    """
+    if not 0 <= first < stop <= spec.count:
+        raise PathError(f"layers: a piece needs 0 <= first < stop <= {spec.count}, got "
+                        f"{first}, {stop}")
     shapes_l: list[F64] = []
     plat_l: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
     layer: list[NDArray[np.int64]] = []
     stops: list[NDArray[np.bool_]] = []
     prev: tuple[F64, F64] | None = None
-    for n in range(spec.count):
-        sw = sweep
-        if sweep.closed and spec.seam_rotation_rad != 0.0:
-            sw = sweep.rotated(n * spec.seam_rotation_rad)
-        elif not sweep.closed and spec.alternate and n % 2 == 1:
-            sw = sweep.reversed()
+    if first > 0:
+        prev = (_layer_sweep(sweep, spec, first - 1).shapes[-1], plat[first - 1])
+        shapes_l.append(prev[0][None])
+        plat_l.append(prev[1][None])
+        printing.append(np.ones(1, dtype=bool))  # the flag of a first point is not used
+        layer.append(np.full(1, first - 1, dtype=np.int64))
+        stops.append(np.ones(1, dtype=bool))
+    for n in range(first, stop):
+        sw = _layer_sweep(sweep, spec, n)
         body = sw.shapes
         if prev is not None:
             end_shape, end_plat = prev
@@ -379,7 +419,7 @@ def stack_shape_sweep(
         layer.append(np.full(body.shape[0], n, dtype=np.int64))
         s = np.zeros(body.shape[0], dtype=bool)
         s[-1] = True
-        if prev is None:
+        if n == 0:
             s[0] = True
         stops.append(s)
         prev = (sw.shapes[-1], plat[n])

@@ -16,6 +16,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +34,8 @@ __all__ = [
     "check_radius_for_bead",
     "circle",
     "densify",
+    "densify_toolpath",
+    "gcode_moves",
     "gcode_toolpath",
     "line",
     "polygon",
@@ -545,6 +548,43 @@ def gcode_toolpath(
     print_speed_mps: float,
     travel_speed_mps: float,
     step_m: float,
+    **options: Any,
+) -> Toolpath:
+    """A G-code program (:class:`hoseprint.plan.gcode.GcodeProgram`) as a task-space toolpath:
+    :func:`gcode_moves` densified to ``step_m`` (:func:`densify_toolpath`); the options are
+    those of :func:`gcode_moves`."""
+    moves = gcode_moves(program, print_speed_mps=print_speed_mps,
+                        travel_speed_mps=travel_speed_mps, **options)
+    return densify_toolpath(moves, step_m)
+
+
+def densify_toolpath(tp: Toolpath, step_m: float) -> Toolpath:
+    """A task-space toolpath with points inserted so that no segment is longer than
+    ``step_m`` (:func:`densify`); each new segment keeps its move's flags, speed, layer and
+    line, the moves' stops stay stops. Densifying a stretch of moves gives exactly those rows
+    of the whole (:func:`densify` works move by move)."""
+    dense, seg = densify(np.asarray(tp.points_w), step_m)
+    dense_stop = np.zeros(dense.shape[0], dtype=bool)
+    dense_stop[vertex_index(seg)] = tp.stop
+    return Toolpath(
+        points_w=dense,
+        shapes=None,
+        platform_w=None,
+        printing=tp.printing[seg],
+        speed_mps=tp.speed_mps[seg],
+        layer=tp.layer[seg],
+        stop=dense_stop,
+        source_line=tp.source_line[seg],
+        layer_z_m=tp.layer_z_m,
+        notes=tp.notes,
+    )
+
+
+def gcode_moves(
+    program: object,
+    *,
+    print_speed_mps: float,
+    travel_speed_mps: float,
     offset_m: ArrayLike = (0.0, 0.0, 0.0),
     scale: float = 1.0,
     center_xy_m: ArrayLike | None = None,
@@ -552,7 +592,8 @@ def gcode_toolpath(
     corner_stop_rad: float = math.radians(30.0),
     layer_tol_m: float = 1e-6,
 ) -> Toolpath:
-    """A G-code program (:class:`hoseprint.plan.gcode.GcodeProgram`) as a task-space toolpath.
+    """A G-code program (:class:`hoseprint.plan.gcode.GcodeProgram`) as a toolpath of its
+    moves, one waypoint per move end (not densified: :func:`densify_toolpath`).
 
     The G-code frame maps to W by ``p_W = scale * p_gcode + offset_m``, then, when
     ``center_xy_m`` is given, shifted in ``xy`` so that the middle of the printing moves'
@@ -625,18 +666,15 @@ def gcode_toolpath(
     seg_layer = np.where(seg_layer >= 0, seg_layer, layer_z.size - 1)
 
     stop = _mark_stops(pts, printing, corner_stop_rad)
-    dense, seg = densify(pts, step_m)
-    dense_stop = np.zeros(dense.shape[0], dtype=bool)
-    dense_stop[vertex_index(seg)] = stop
     return Toolpath(
-        points_w=dense,
+        points_w=pts,
         shapes=None,
         platform_w=None,
-        printing=printing[seg],
-        speed_mps=speed[seg],
-        layer=seg_layer[seg],
-        stop=dense_stop,
-        source_line=lines[seg],
+        printing=printing,
+        speed_mps=np.asarray(speed, dtype=np.float64),
+        layer=seg_layer,
+        stop=stop,
+        source_line=lines,
         layer_z_m=layer_z,
         notes=tuple(notes),
     )

@@ -20,12 +20,14 @@ from hoseprint._types import F64
 from hoseprint.models import KinematicModel
 from hoseprint.plan.gcode import GcodeProgram, GcodeWarning, read_gcode
 from hoseprint.plan.job import Job, JobError
-from hoseprint.plan.layers import contour_layers, stack_shape_sweep
+from hoseprint.plan.layers import contour_layers, shape_sweep_layers
 from hoseprint.plan.paths import (
     PathWarning,
     Toolpath,
     circle,
-    gcode_toolpath,
+    densify,
+    densify_toolpath,
+    gcode_moves,
     line,
     polygon,
     polyline,
@@ -47,7 +49,7 @@ __all__ = ["WINDOW_WAYPOINTS", "Waypoints", "concatenate", "job_toolpath", "job_
 #: Waypoints per window at least (a window ends at the first stop past this many; a layered
 #: job's windows are whole layers, as many as fit). Memory, not results: see
 #: ``docs/planning.md``, "Windows".
-WINDOW_WAYPOINTS = 20_000
+WINDOW_WAYPOINTS = 32_768
 
 
 @dataclass(frozen=True)
@@ -97,18 +99,12 @@ def job_waypoints(job: Job, kin: KinematicModel) -> Waypoints:
     """
     step = job.path.step_m if job.path.step_m is not None else job.ik.step_m
     if job.path.kind == "gcode":
-        return _whole(*_gcode(job, kin, step))
+        return _gcode(job, kin, step)
     if job.layers is None:
         raise JobError(f"{job.source}: missing table [layers] (needed by kind {job.path.kind!r})")
     if job.path.kind == "shape-sweep":
-        return _whole(*_shape_sweep(job, kin, step))
+        return _shape_sweep(job, kin, step)
     return _contour(job, step)
-
-
-def _whole(tp: Toolpath, notes: list[str], estimate: SizeEstimate) -> Waypoints:
-    """A toolpath built whole (G-code, shape sweeps), cut into windows at stops."""
-    return Waypoints(lambda: split_at_stops(tp, WINDOW_WAYPOINTS), notes, estimate,
-                     np.asarray(tp.layer_z_m), tp.is_task_space)
 
 
 def _piece(tp: Toolpath, i: int, j: int) -> Toolpath:
@@ -172,8 +168,7 @@ def _notes(caught: list[warnings.WarningMessage], kind: type[Warning]) -> list[s
     return notes
 
 
-def _gcode(job: Job, kin: KinematicModel, step: float
-           ) -> tuple[Toolpath, list[str], SizeEstimate]:
+def _gcode(job: Job, kin: KinematicModel, step: float) -> Waypoints:
     p = job.path.params
     proc = job.process
     notes: list[str] = []
@@ -189,18 +184,46 @@ def _gcode(job: Job, kin: KinematicModel, step: float
             f"printer: {', '.join(codes)}"
         )
     estimate = _gcode_size(job, kin, prog, step)
-    tp = gcode_toolpath(
+    moves = gcode_moves(
         prog,
         print_speed_mps=proc.speed_mps,
         travel_speed_mps=proc.travel_speed_mps,
-        step_m=step,
         offset_m=p["offset_m"],
         scale=p["scale"],
         center_xy_m=p["center_xy_m"],
         use_feed=p["use_feed"],
         corner_stop_rad=job.path.corner_stop_rad,
     )
-    return tp, notes + list(tp.notes), estimate
+    del prog  # the moves are what is kept (the user's file, one waypoint per move)
+    densify(moves.points_w[:2], step)  # the step's check, before any window is built
+
+    def windows() -> Iterator[Toolpath]:
+        for piece in _move_windows(moves, step, WINDOW_WAYPOINTS):
+            yield densify_toolpath(piece, step)
+
+    return Waypoints(windows, notes + list(moves.notes), estimate, np.asarray(moves.layer_z_m),
+                     True)
+
+
+def _move_windows(moves: Toolpath, step: float, min_points: int) -> Iterator[Toolpath]:
+    """Stretches of G-code moves that meet at stops, each (but the last) densifying to at
+    least ``min_points`` waypoints."""
+    pts = np.asarray(moves.points_w)
+    length = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    per_move = np.maximum(1, np.ceil(length / step * (1.0 - 1e-12)).astype(np.int64))
+    dense_at = np.concatenate([[0], np.cumsum(per_move)])  # dense index of each move end
+    stops = np.flatnonzero(moves.stop)
+    n = pts.shape[0]
+    i = 0
+    while i < n - 1:
+        # the first stop whose dense index is min_points - 1 past the window's start
+        target = dense_at[i] + max(int(min_points) - 1, 1)
+        k = int(np.searchsorted(dense_at[stops], target))
+        j = int(stops[k]) if k < stops.size else n - 1
+        if dense_at[n - 1] - dense_at[j] < max(int(min_points), 1) // 4:
+            j = n - 1
+        yield _piece(moves, i, j)
+        i = j
 
 
 def _gcode_size(job: Job, kin: KinematicModel, prog: GcodeProgram, step: float) -> SizeEstimate:
@@ -253,8 +276,7 @@ def _gcode_size(job: Job, kin: KinematicModel, prog: GcodeProgram, step: float) 
     return estimate
 
 
-def _shape_sweep(job: Job, kin: KinematicModel, step: float
-                 ) -> tuple[Toolpath, list[str], SizeEstimate]:
+def _shape_sweep(job: Job, kin: KinematicModel, step: float) -> Waypoints:
     p = job.path.params
     proc = job.process
     spec = job.layers
@@ -306,17 +328,20 @@ def _shape_sweep(job: Job, kin: KinematicModel, step: float
             xy = np.asarray(p["platform_xy_m"])
         plat = np.column_stack([np.broadcast_to(xy, (spec.count, 2)), z])
         lift = np.array([0.0, 0.0, spec.travel_lift_m])
-    tp = stack_shape_sweep(
-        sweep,
-        spec,
-        plat,
-        lift_w=lift,
-        step_m=step,
-        step_rad=p["step_rad"],
-        print_speed_mps=proc.speed_mps,
-        travel_speed_mps=proc.travel_speed_mps,
-    )
-    return tp, notes, estimate
+    options = {"step_m": step, "step_rad": p["step_rad"], "print_speed_mps": proc.speed_mps,
+               "travel_speed_mps": proc.travel_speed_mps}
+    plat = np.asarray(plat, dtype=np.float64)
+    lift = np.asarray(lift, dtype=np.float64)
+    # a layer: its shapes and the travel to the next (a few legs of up to 0.1 m)
+    per_layer = sweep.shapes.shape[0] + 4 * (1 + (spec.travel_lift_m + 0.1) / step)
+    per_window = max(1, int(WINDOW_WAYPOINTS / per_layer))
+
+    def windows() -> Iterator[Toolpath]:
+        for a in range(0, spec.count, per_window):
+            yield shape_sweep_layers(sweep, spec, plat, lift, a,
+                                     min(a + per_window, spec.count), **options)
+
+    return Waypoints(windows, notes, estimate, spec.z_m, False)
 
 
 def _contour(job: Job, step: float) -> Waypoints:
