@@ -1,8 +1,9 @@
 """Benchmark: planning a cylinder (circle R = 0.2 m, 0.05 m/s, 50 Hz) against its size.
 
-For each layer count, a fresh Python process runs ``plan_job`` (waypoints, batched task-space
-IK, timing within the drive's limits, set-points sampled, checked and streamed to
-``program.csv``, summary) and reports its wall time and its peak resident memory
+For each layer count, a fresh Python process runs ``plan_job`` (window by window of whole
+layers: waypoints, batched task-space IK, timing within the drive's limits, set-points
+sampled, checked and streamed to ``program.csv``; then the summary) and reports its wall
+time and its peak resident memory
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; the imports and compiled kernels included).
 Sizes run from 1e4 to 1e7 set-points (the largest takes minutes: it is run once). A
 least-squares line through the times shows how the cost grows.

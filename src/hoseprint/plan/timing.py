@@ -3,8 +3,9 @@
 The nozzle moves at the requested speed along the tip path with trapezoidal ramps; stretches
 that would break a channel's speed or acceleration limit (:mod:`~hoseprint.plan.limits`) are
 slowed (:class:`SlowDown`) or refused (:class:`LimitError`). The set-points are sampled and
-checked in chunks (:meth:`Timing.sample`), never held whole. The method is in
-``docs/planning.md``, "Timing and drive limits".
+checked in chunks (:meth:`Timing.sample`), never held whole; a long path is timed window by
+window between stops (:class:`TimingStart`). The method is in ``docs/planning.md``, "Timing
+and drive limits" and "Windows".
 """
 
 from __future__ import annotations
@@ -229,6 +230,12 @@ class Timing:
         Index of the first set-point (0 unless a window of a longer path).
     next_start
         Where the next window would begin (:class:`TimingStart`, its ``last`` False).
+    stretches
+        First and last segment of each slow-down's stretch (for joining a stretch that runs
+        across a window edge).
+
+    For a window, ``check`` is that of the rows it fed (the two rows before it included;
+    indices from the first of those).
     """
 
     n_setpoints: int
