@@ -204,6 +204,7 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
     tp = next(pieces)
     while tp is not None:
         nxt = next(pieces, None)
+        built = tp.n_points  # the window's waypoints as built (before any bisection)
         _check_move_flows(job, tp)
         info: dict[str, Any] = {}
         if tp.is_task_space:
@@ -221,7 +222,7 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
         yield window
         assert timing.next_start is not None
         start = timing.next_start
-        first_waypoint += tp.n_points - 1
+        first_waypoint += built - 1
         tp = nxt
 
 
