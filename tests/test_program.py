@@ -804,3 +804,21 @@ def test_preview_rows_are_bounded_and_evenly_spread() -> None:
     assert rows.n_setpoints <= 1000
     assert k[0] == 0 and k[-1] == n - 1
     assert np.all(np.diff(k[:-1]) == 16)  # 12345 / 16 = 772 rows fit, / 8 = 1544 do not
+
+
+def test_a_later_window_out_of_reach_leaves_nothing(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a window per layer, layer 2 (the platform up to z = 1.424 m) is out of the
+    mount's z range [1.2, 1.42] m, found after layers 0 and 1 were written: the error names
+    layer 2, and no program (nor the folder plan_job made) is left."""
+    import hoseprint.plan.waypoints as waypoints
+
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 1)
+    job = _job({"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+               layers={"count": 4, "height_m": H},
+               mount={"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.4],
+                      "z_range_m": [1.2, 1.42]})
+    out = tmp_path / "out"
+    with pytest.raises(WorkspaceError, match=r"test\.toml: layer 2: "):
+        plan_job(job, out, preview=None)
+    assert not out.exists()
