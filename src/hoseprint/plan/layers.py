@@ -30,7 +30,9 @@ from hoseprint.plan.paths import (
 __all__ = [
     "LayerReport",
     "LayerSpec",
+    "contour_layers",
     "layer_reports",
+    "shape_sweep_layers",
     "stack_contour",
     "stack_shape_sweep",
 ]
@@ -158,21 +160,57 @@ def stack_contour(
     if bead_width_m is not None:
         spec.check_bead(bead_width_m)
         contour.check_bead(bead_width_m)
+    return contour_layers(contour, spec, 0, spec.count, step_m=step_m,
+                          print_speed_mps=print_speed_mps, travel_speed_mps=travel_speed_mps,
+                          corner_stop_rad=corner_stop_rad)
+
+
+def _layer_points(contour: Contour, spec: LayerSpec, n: int, z: float) -> F64:
+    """Layer ``n``'s contour polyline at height ``z`` (seam advanced, or reversed), ``(P, 3)``."""
+    c = contour
+    turn = spec.seam_rotation_rad / (2.0 * math.pi)
+    if contour.closed and turn != 0.0:
+        c = contour.start_at(n * turn)
+    elif not contour.closed and spec.alternate and n % 2 == 1:
+        c = contour.reversed()
+    xy = c.polyline_xy()
+    return np.column_stack([xy, np.full(xy.shape[0], z)])
+
+
+def contour_layers(
+    contour: Contour,
+    spec: LayerSpec,
+    first: int,
+    stop: int,
+    *,
+    step_m: float,
+    print_speed_mps: float,
+    travel_speed_mps: float,
+    corner_stop_rad: float = math.radians(30.0),
+) -> Toolpath:
+    """Layers ``first .. stop - 1`` of :func:`stack_contour` (its checks not repeated).
+
+    After the first layer the piece begins at the end of layer ``first - 1`` (a stop) with
+    the travel move to layer ``first``: consecutive pieces share that waypoint, and their
+    points, flags and stops are exactly those of the whole toolpath's rows (``densify``
+    works segment by segment). The planner builds a long print this way, a window of
+    layers at a time (``docs/planning.md``, "Windows").
+    """
+    if not 0 <= first < stop <= spec.count:
+        raise PathError(f"layers: a piece needs 0 <= first < stop <= {spec.count}, got "
+                        f"{first}, {stop}")
     z = spec.z_m
     pieces: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
     layer: list[NDArray[np.int64]] = []
     stops: list[NDArray[np.bool_]] = []
     prev_end: F64 | None = None
-    turn = spec.seam_rotation_rad / (2.0 * math.pi)
-    for n in range(spec.count):
-        c = contour
-        if contour.closed and turn != 0.0:
-            c = contour.start_at(n * turn)
-        elif not contour.closed and spec.alternate and n % 2 == 1:
-            c = contour.reversed()
-        xy = c.polyline_xy()
-        pts = np.column_stack([xy, np.full(xy.shape[0], z[n])])
+    if first > 0:
+        prev_end = _layer_points(contour, spec, first - 1, float(z[first - 1]))[-1]
+        pieces.append(prev_end[None])
+        stops.append(np.ones(1, dtype=bool))
+    for n in range(first, stop):
+        pts = _layer_points(contour, spec, n, float(z[n]))
         if prev_end is not None:
             travel = _travel_points(prev_end, pts[0], spec)
             pieces.append(travel[1:])
@@ -304,18 +342,57 @@ def stack_shape_sweep(
             f"layer), got {plat.shape}"
         )
     lift = _checks.vector("layers: lift_w", lift_w, 3, frame="W", error=PathError)
+    return shape_sweep_layers(sweep, spec, plat, lift, 0, spec.count, step_m=step_m,
+                              step_rad=step_rad, print_speed_mps=print_speed_mps,
+                              travel_speed_mps=travel_speed_mps)
+
+
+def _layer_sweep(sweep: ShapeSweep, spec: LayerSpec, n: int) -> ShapeSweep:
+    """Layer ``n``'s sweep (bending planes turned, or reversed)."""
+    if sweep.closed and spec.seam_rotation_rad != 0.0:
+        return sweep.rotated(n * spec.seam_rotation_rad)
+    if not sweep.closed and spec.alternate and n % 2 == 1:
+        return sweep.reversed()
+    return sweep
+
+
+def shape_sweep_layers(
+    sweep: ShapeSweep,
+    spec: LayerSpec,
+    plat: F64,
+    lift: F64,
+    first: int,
+    stop: int,
+    *,
+    step_m: float,
+    step_rad: float,
+    print_speed_mps: float,
+    travel_speed_mps: float,
+) -> Toolpath:
+    """Layers ``first .. stop - 1`` of :func:`stack_shape_sweep` (its checks not repeated;
+    ``plat`` ``(count, 3)`` and ``lift`` ``(3,)`` as it checked them).
+
+    After the first layer the piece begins at the end of layer ``first - 1`` (a stop), as
+    :func:`contour_layers` does: the rows are exactly those of the whole toolpath.
+    """
+    if not 0 <= first < stop <= spec.count:
+        raise PathError(f"layers: a piece needs 0 <= first < stop <= {spec.count}, got "
+                        f"{first}, {stop}")
     shapes_l: list[F64] = []
     plat_l: list[F64] = []
     printing: list[NDArray[np.bool_]] = []
     layer: list[NDArray[np.int64]] = []
     stops: list[NDArray[np.bool_]] = []
     prev: tuple[F64, F64] | None = None
-    for n in range(spec.count):
-        sw = sweep
-        if sweep.closed and spec.seam_rotation_rad != 0.0:
-            sw = sweep.rotated(n * spec.seam_rotation_rad)
-        elif not sweep.closed and spec.alternate and n % 2 == 1:
-            sw = sweep.reversed()
+    if first > 0:
+        prev = (_layer_sweep(sweep, spec, first - 1).shapes[-1], plat[first - 1])
+        shapes_l.append(prev[0][None])
+        plat_l.append(prev[1][None])
+        printing.append(np.ones(1, dtype=bool))  # the flag of a first point is not used
+        layer.append(np.full(1, first - 1, dtype=np.int64))
+        stops.append(np.ones(1, dtype=bool))
+    for n in range(first, stop):
+        sw = _layer_sweep(sweep, spec, n)
         body = sw.shapes
         if prev is not None:
             end_shape, end_plat = prev
@@ -342,7 +419,7 @@ def stack_shape_sweep(
         layer.append(np.full(body.shape[0], n, dtype=np.int64))
         s = np.zeros(body.shape[0], dtype=bool)
         s[-1] = True
-        if prev is None:
+        if n == 0:
             s[0] = True
         stops.append(s)
         prev = (sw.shapes[-1], plat[n])
