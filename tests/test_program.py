@@ -265,8 +265,8 @@ def test_iter_program_chunks_are_the_file_in_order(cylinder) -> None:
     assert [c.n_setpoints for c in chunks] == [1000] * (m // 1000) + [m % 1000]
     whole = read_program(out / "program.csv")
     np.testing.assert_array_equal(np.concatenate([c.t_s for c in chunks]), cols["t_s"])
-    np.testing.assert_array_equal(np.concatenate([c.lengths_m for c in chunks]),
-                                  whole.lengths_m)
+    np.testing.assert_array_equal(np.concatenate([c.tendon_lengths_m for c in chunks]),
+                                  whole.tendon_lengths_m)
     with pytest.raises(ValueError, match="chunk_rows must be an integer >= 1, got 0"):
         next(iter_program(out / "program.csv", chunk_rows=0))
 
@@ -294,7 +294,7 @@ def test_streamed_program_is_the_in_memory_program(cylinder, tmp_path: Path,
 def test_read_program_round_trip(cylinder) -> None:
     out, _, cols, _ = cylinder
     prog = read_program(out / "program.csv")
-    np.testing.assert_allclose(prog.lengths_m[:, 3], cols["l_4_m"])
+    np.testing.assert_allclose(prog.tendon_lengths_m[:, 3], cols["l_4_m"])
     np.testing.assert_allclose(prog.shape[:, 1, 1], cols["phi_2_rad"])
     np.testing.assert_array_equal(prog.printing, cols["printing"] == 1)
     assert prog.rate_hz == RATE and prog.columns[:5] == (
@@ -718,7 +718,7 @@ def test_a_job_planned_in_small_windows_is_the_job_planned_whole(
     assert a.n_setpoints == b.n_setpoints == split.summary.n_setpoints
     np.testing.assert_array_equal(a.printing, b.printing)
     np.testing.assert_array_equal(a.layer, b.layer)
-    for col in ("t_s", "shape", "lengths_m", "nozzle_w", "platform_w", "flow_lpm",
+    for col in ("t_s", "shape", "tendon_lengths_m", "nozzle_w", "platform_w", "flow_lpm",
                 "speed_mps"):
         np.testing.assert_allclose(getattr(b, col), getattr(a, col), rtol=0, atol=1e-9,
                                    err_msg=col)
@@ -796,7 +796,7 @@ def test_preview_rows_are_bounded_and_evenly_spread() -> None:
         k = robot.n_sections
         stats.add(Program(
             t_s=t[a:b], shape=np.zeros((m, k, 2)),
-            lengths_m=np.broadcast_to(robot.straight_tendon_lengths_m, (m, robot.n_tendons)),
+            tendon_lengths_m=np.broadcast_to(robot.straight_tendon_lengths_m, (m, robot.n_tendons)),
             nozzle_w=np.zeros((m, 3)), platform_w=np.zeros((m, 3)), flow_lpm=np.zeros(m),
             printing=np.zeros(m, dtype=bool), layer=np.zeros(m, dtype=np.int64),
             speed_mps=np.zeros(m), axes=np.zeros((m, 0)), axis_names=(), meta={}))

@@ -140,7 +140,7 @@ class _Totals:
             if not acc:
                 acc.update(info)
             else:
-                for key in ("max_position_residual_m", "max_direction_residual_rad",
+                for key in ("max_position_error_m", "max_axis_error_rad",
                             "max_path_deviation_m"):
                     acc[key] = max(acc[key], info[key])
                 acc["targets"] += info["targets"] - 1  # the shared first waypoint
@@ -260,7 +260,7 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
             yield Program(
                 t_s=t,
                 shape=shape,
-                lengths_m=lengths,
+                tendon_lengths_m=lengths,
                 nozzle_w=nozzle,
                 platform_w=platform,
                 flow_lpm=np.where(printing, speed * area * LPM_PER_M3S, 0.0),
@@ -344,7 +344,7 @@ def _stream(s: _Setup, totals: _Totals, sink: Callable[[Program], None],
     if keep is not None:
         windows = _tee(windows, keep)
     for chunk in _setpoints(s, windows):
-        check.feed(chunk.lengths_m)
+        check.feed(chunk.tendon_lengths_m)
         stats.add(chunk)
         sink(chunk)
     check.finish()

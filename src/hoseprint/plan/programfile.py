@@ -74,7 +74,7 @@ class Program:
         ``(M,)`` times ``k / rate_hz``, s.
     shape
         ``(M, K, 2)`` of ``(theta, phi)`` per section, rad (``phi`` unwrapped over time).
-    lengths_m
+    tendon_lengths_m
         ``(M, n_tendons)`` tendon lengths, m (the model applied to ``shape``).
     nozzle_w, platform_w
         ``(M, 3)`` nozzle and platform positions in W, m.
@@ -96,7 +96,7 @@ class Program:
 
     t_s: F64
     shape: F64
-    lengths_m: F64
+    tendon_lengths_m: F64
     nozzle_w: F64
     platform_w: F64
     flow_lpm: F64
@@ -120,7 +120,7 @@ class Program:
     @property
     def columns(self) -> tuple[str, ...]:
         """Column names in file order."""
-        return program_columns(self.shape.shape[1], self.lengths_m.shape[1], self.axis_names)
+        return program_columns(self.shape.shape[1], self.tendon_lengths_m.shape[1], self.axis_names)
 
     def table(self) -> F64:
         """All columns as one ``(M, C)`` float array, in :attr:`columns` order."""
@@ -129,7 +129,7 @@ class Program:
             [
                 self.t_s,
                 self.shape.reshape(m, -1),
-                self.lengths_m,
+                self.tendon_lengths_m,
                 self.nozzle_w,
                 self.platform_w,
                 self.flow_lpm,
@@ -156,7 +156,8 @@ class Program:
     def rows(self, index: NDArray[np.intp] | slice) -> Program:
         """The program restricted to some rows (same header)."""
         return Program(
-            t_s=self.t_s[index], shape=self.shape[index], lengths_m=self.lengths_m[index],
+            t_s=self.t_s[index], shape=self.shape[index],
+            tendon_lengths_m=self.tendon_lengths_m[index],
             nozzle_w=self.nozzle_w[index], platform_w=self.platform_w[index],
             flow_lpm=self.flow_lpm[index], printing=self.printing[index],
             layer=self.layer[index], speed_mps=self.speed_mps[index], axes=self.axes[index],
@@ -175,8 +176,8 @@ class Program:
         if not parts:
             raise ValueError("Program.concatenate: parts must not be empty, got []")
         first = parts[0]
-        names = ("t_s", "shape", "lengths_m", "nozzle_w", "platform_w", "flow_lpm", "printing",
-                 "layer", "speed_mps", "axes")
+        names = ("t_s", "shape", "tendon_lengths_m", "nozzle_w", "platform_w", "flow_lpm",
+                 "printing", "layer", "speed_mps", "axes")
         return Program(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names},
                        axis_names=first.axis_names, meta=dict(first.meta))
 
@@ -285,7 +286,7 @@ def write_program(program: Program, path: str | Path) -> Path:
     Floats are written with 10 significant digits, ``printing`` and ``layer`` as integers
     (``docs/planning.md``, "Program format").
     """
-    k, n = program.shape.shape[1], program.lengths_m.shape[1]
+    k, n = program.shape.shape[1], program.tendon_lengths_m.shape[1]
     with ProgramWriter(path, program.meta, k, n, program.axis_names) as out:
         for i in range(0, program.n_setpoints, CHUNK_ROWS):
             out.write(program.rows(slice(i, i + CHUNK_ROWS)))
@@ -396,7 +397,7 @@ def _program(layout: _Layout, data: F64) -> Program:
     return Program(
         t_s=col["t_s"].copy(),
         shape=shape,
-        lengths_m=np.column_stack([col[f"l_{i + 1}_m"] for i in range(n)]).reshape(m, n),
+        tendon_lengths_m=np.column_stack([col[f"l_{i + 1}_m"] for i in range(n)]).reshape(m, n),
         nozzle_w=np.column_stack([col[f"nozzle_{a}_m"] for a in "xyz"]).reshape(m, 3),
         platform_w=np.column_stack([col[f"platform_{a}_m"] for a in "xyz"]).reshape(m, 3),
         flow_lpm=col["flow_lpm"].copy(),

@@ -147,8 +147,8 @@ def solve_toolpath(
         pos_res.append(pos)
         dir_res.append(dirr)
     info = {
-        "max_position_residual_m": max(pos_res),
-        "max_direction_residual_rad": max(dir_res),
+        "max_position_error_m": max(pos_res),
+        "max_axis_error_rad": max(dir_res),
         "max_path_deviation_m": deviation,
         "path_deviation_tolerance_m": tol,
         "targets": int(shapes.shape[0]),

@@ -223,7 +223,7 @@ class ProgramStats:
         self.layer_print_s += np.bincount(lay, weights=dt_rows * pr, minlength=n)[:n]
         self.layer_length += np.bincount(lay, weights=dp_rows * pr, minlength=n)[:n]
         # tendon travel and mount margins
-        disp = chunk.lengths_m - self.straight
+        disp = chunk.tendon_lengths_m - self.straight
         margin = np.minimum(disp - self.travel[0], self.travel[1] - disp)
         i, k = np.unravel_index(int(np.argmin(margin)), margin.shape)
         if margin[i, k] < self.margin[0]:

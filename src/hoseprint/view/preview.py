@@ -65,8 +65,8 @@ def _tendon_figure(program: Any, path: Path, idx: np.ndarray) -> Path:
     t = program.t_s[idx]
     fig = Figure(figsize=(7.0, 4.0))
     ax = fig.subplots()
-    for i in range(program.lengths_m.shape[1]):
-        ax.plot(t, program.lengths_m[idx, i], lw=1.0, label=f"l_{i + 1}")
+    for i in range(program.tendon_lengths_m.shape[1]):
+        ax.plot(t, program.tendon_lengths_m[idx, i], lw=1.0, label=f"l_{i + 1}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("tendon length (m)")
     ax.set_title("tendon lengths")
