@@ -45,7 +45,7 @@ def test_defaults_and_derived_values() -> None:
     assert job.process.flow_lpm == pytest.approx(0.05 * 0.05 * 0.015 * 60_000)  # 2.25 L/min
     assert job.process.rate_hz == 50.0 and job.process.on_limit == "slow"
     assert job.layers.z_m.tolist() == pytest.approx([0.015, 0.03, 0.045])
-    assert job.path.direction_w == (0.0, 0.0, -1.0)
+    assert job.path.axis_w == (0.0, 0.0, -1.0)
     assert job.material.preset == "paper" and job.material.waste_fraction == 0.1
 
 
@@ -115,9 +115,9 @@ def test_unknown_keys_are_errors_naming_the_key(tables: dict, message: str) -> N
         ({"path": {"kind": "shape-sweep", "theta_rad": 1.0, "section": 3}}, "section must be"),
         ({"path": {"kind": "polyline", "points_m": [[0, 0], [1, 0]], "file": "x.csv"}},
          "exactly one of file and points_m"),
-        ({"path": {"direction_w": "down"}},
-         r"\[path\]: direction_w must be a list of 3 finite numbers or \"free\", got 'down'"),
-        ({"path": {"direction_w": [0, 0, 0]}}, r"direction_w must be a non-zero vector"),
+        ({"path": {"axis_w": "down"}},
+         r"\[path\]: axis_w must be a list of 3 finite numbers or \"free\", got 'down'"),
+        ({"path": {"axis_w": [0, 0, 0]}}, r"axis_w must be a non-zero vector"),
     ],
 )
 def test_bad_values_are_errors_naming_the_key(tables: dict, message: str) -> None:

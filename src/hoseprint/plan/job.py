@@ -45,7 +45,7 @@ _PRESETS = {"paper": PAPER_MIX}
 
 _TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik",
         "plan")
-_COMMON_PATH = ("kind", "direction_w", "step_m", "corner_stop_rad", "corner_stop_deg")
+_COMMON_PATH = ("kind", "axis_w", "step_m", "corner_stop_rad", "corner_stop_deg")
 _PATH_KEYS: dict[str, tuple[str, ...]] = {
     "shape-sweep": (
         "theta_rad", "theta_deg", "section", "phi_start_rad", "phi_start_deg", "phi_end_rad",
@@ -188,7 +188,7 @@ class PathSpec:
         One of :data:`hoseprint.plan.paths.PATH_KINDS`.
     params
         The kind's parameters in SI (angles in rad, files as absolute paths).
-    direction_w
+    axis_w
         Nozzle axis in W for task-space paths (unit), or None for "free"; default straight
         down ``(0, 0, -1)``.
     step_m
@@ -200,7 +200,7 @@ class PathSpec:
 
     kind: str
     params: dict[str, Any]
-    direction_w: tuple[float, float, float] | None
+    axis_w: tuple[float, float, float] | None
     step_m: float | None
     corner_stop_rad: float
 
@@ -325,17 +325,17 @@ def _path(data: Any, source: str, base_dir: Path, n_sections: int) -> PathSpec:
         )
     t = _Table(source, "path", data, _COMMON_PATH + _PATH_KEYS[kind])
     direction: Any = (0.0, 0.0, -1.0)
-    if t.has("direction_w"):
-        if data["direction_w"] == "free":
+    if t.has("axis_w"):
+        if data["axis_w"] == "free":
             direction = None
-        elif isinstance(data["direction_w"], str):
-            raise t.err("direction_w", "a list of 3 finite numbers or \"free\"",
-                        data["direction_w"])
+        elif isinstance(data["axis_w"], str):
+            raise t.err("axis_w", "a list of 3 finite numbers or \"free\"",
+                        data["axis_w"])
         else:
-            direction = t.vector("direction_w", 3)
+            direction = t.vector("axis_w", 3)
             norm = math.sqrt(sum(x * x for x in direction))
             if norm == 0.0:
-                raise t.err("direction_w", "a non-zero vector or \"free\"", data["direction_w"])
+                raise t.err("axis_w", "a non-zero vector or \"free\"", data["axis_w"])
             direction = tuple(x / norm for x in direction)
     step = t.number("step_m", None, positive=True)
     corner = t.angle("corner_stop", math.radians(30.0))

@@ -118,7 +118,7 @@ def solve_toolpath(
     WorkspaceError
         A target out of reach (names the layer, the G-code line where known, the waypoint).
     """
-    direction = None if job.path.direction_w is None else np.asarray(job.path.direction_w)
+    direction = None if job.path.axis_w is None else np.asarray(job.path.axis_w)
     pts = np.asarray(tp.points_w, dtype=np.float64)
     try:
         shapes, plats, pos, dirr = _solve_chunked(ik, pts, direction, first_waypoint)
