@@ -1,10 +1,10 @@
 """Robot description: sections, tendons, collars, masses and drive.
 
 The description is a set of frozen dataclasses loaded from (and written back to) the TOML
-format of ``docs/robot.md``. Every value is SI; degrees appear only in the file key
-``tendon_angles_deg``. :meth:`Robot.prototype` is the paper's two-section,
-six-tendon hose; values the paper does not publish are marked *assumed* below and in
-``docs/robot.md``.
+format of ``docs/robot.md``. Every value is SI except where the key names another unit
+(``_deg``, ``_rpm``, the drive's ``_bar``, ``_mA``, ``_ms``, ``_hz``, ``_permille``).
+:meth:`Robot.prototype` is the paper's two-section, six-tendon hose; values the paper does
+not publish are marked *assumed* below and in ``docs/robot.md``.
 
 Tendons are numbered in section order: the tendons listed in section 1's
 ``tendon_angles_deg`` come first (ending at section 1's end), then section 2's, and so on.
@@ -27,7 +27,7 @@ from hoseprint import _checks
 from hoseprint._toml import read_toml
 from hoseprint._types import F64
 
-__all__ = ["Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
+__all__ = ["ENCODER_KINDS", "Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
 
 
 class RobotFileError(ValueError):
@@ -170,9 +170,20 @@ class TendonSpec:
         _checks.positive(_where("tendon", "stiffness_N"), self.stiffness_N, error=_E)
 
 
+#: Encoder kinds the drive knows (the firmware's board layer reads them).
+ENCODER_KINDS = ("amt22",)
+
+
 @dataclass(frozen=True)
 class Drive:
-    """Tendon drive: motor, gearbox, capstan, encoder and travel limits (one per tendon).
+    """Tendon drive: motor, gearbox, capstan, encoder, limits, controller and pump safety.
+
+    One drive per tendon, all alike; only ``zero_counts`` is per tendon. The first seven
+    fields are required in a robot file; the others are optional with the defaults below (a
+    file that omits them loads unchanged, and :meth:`Robot.to_dict` omits a value equal to
+    its default). The mapping that uses them is :mod:`hoseprint.drive.mapping`
+    (``docs/hardware.md``); the board receives them in the ``CONFIG`` frame
+    (``docs/protocol.md``).
 
     Parameters
     ----------
@@ -181,13 +192,51 @@ class Drive:
     gear_ratio
         Motor revolutions per capstan revolution.
     encoder_counts_per_rev
-        Counts of the absolute encoder per capstan-shaft revolution.
+        Counts of the absolute encoder per capstan-shaft revolution (the encoder sits on the
+        capstan shaft, after the gearbox; an AMT22 gives 2^12 or 2^14).
     motor_speed_rpm
         Motor no-load speed, rev/min.
     travel_min_m, travel_max_m
         Allowed tendon displacement from its straight-hose length, m (negative: hauled in).
     max_accel_mps2
         Largest tendon acceleration the drive may be commanded, m/s².
+    encoder_kind
+        The absolute encoder's kind, one of :data:`ENCODER_KINDS` (default ``"amt22"``: an
+        AMT22-class multi-turn encoder read over SPI).
+    encoder_turn_bits
+        Bits of the encoder's turn counter (default 14; 0 for a single-turn encoder). The
+        counts run over ``[0, encoder_counts_per_rev · 2^encoder_turn_bits)``, at most 2^31.
+    encoder_direction
+        +1 (default): the counts grow when the tendon is paid out (lengthens); -1: they grow
+        when it is hauled in.
+    zero_counts
+        Per tendon (paper order), the absolute counts at the straight, pretensioned hose, as
+        written by zeroing (``hoseprint.drive.mapping.zero``). ``None`` (default): not zeroed,
+        and the straight length maps to the middle of the encoder's range (:attr:`zeroed`
+        tells; a real hose is zeroed before it moves).
+    kp_permille_per_count, ki_permille_per_count_s, kd_permille_s_per_count
+        Board PID gains on the error ``target − encoder`` in counts: motor duty in per mille
+        per count, per count·s and per count/s (defaults 2.0, 10.0, 0.0; assumed, to be tuned
+        on the rig). Each in ``[0, 32768)`` (sent as Q16.16).
+    output_limit_permille
+        Largest motor duty, 1 … 1000 ‰ (default 1000).
+    control_hz
+        Position-loop rate, 1000 … 65535 Hz (default 1000).
+    watchdog_ms
+        No valid frame for this long stops the motors and the pump, 1 … 65535 ms (default
+        200).
+    pressure_full_scale_bar
+        Pressure transducer range: 4 mA = 0 bar, 20 mA = full scale, bar (default 25.0;
+        assumed), at most 65.535 bar.
+    over_pressure_bar
+        Line pressure that stops the pump, bar, at most the full scale (default 15.0: the
+        paper's pump maximum).
+    pressure_runaway_bar_per_s
+        A pressure rise faster than this stops the pump, bar/s, at most 65.535 (default 5.0;
+        assumed).
+    signal_loss_mA
+        A loop current below this is a lost sensor signal, mA, in ``(0, 4)`` (default 3.6, the
+        NAMUR NE 43 limit).
     """
 
     capstan_radius_m: float
@@ -197,22 +246,91 @@ class Drive:
     travel_min_m: float
     travel_max_m: float
     max_accel_mps2: float
+    encoder_kind: str = "amt22"
+    encoder_turn_bits: int = 14
+    encoder_direction: int = 1
+    zero_counts: tuple[int, ...] | None = None
+    kp_permille_per_count: float = 2.0
+    ki_permille_per_count_s: float = 10.0
+    kd_permille_s_per_count: float = 0.0
+    output_limit_permille: int = 1000
+    control_hz: int = 1000
+    watchdog_ms: int = 200
+    pressure_full_scale_bar: float = 25.0
+    over_pressure_bar: float = 15.0
+    pressure_runaway_bar_per_s: float = 5.0
+    signal_loss_mA: float = 3.6
 
     def __post_init__(self) -> None:
-        _checks.positive(_where("drive", "capstan_radius_m"), self.capstan_radius_m, error=_E)
-        _checks.positive(_where("drive", "gear_ratio"), self.gear_ratio, error=_E)
-        _checks.integer(
-            "drive: encoder_counts_per_rev", self.encoder_counts_per_rev, 1, error=RobotFileError
-        )
-        _checks.positive(_where("drive", "motor_speed_rpm"), self.motor_speed_rpm, error=_E)
-        lo = _checks.number(_where("drive", "travel_min_m"), self.travel_min_m, error=_E)
-        hi = _checks.number(_where("drive", "travel_max_m"), self.travel_max_m, error=_E)
+        def at(key: str) -> str:
+            return _where("drive", key)
+
+        _checks.positive(at("capstan_radius_m"), self.capstan_radius_m, error=_E)
+        _checks.positive(at("gear_ratio"), self.gear_ratio, error=_E)
+        _checks.integer(at("encoder_counts_per_rev"), self.encoder_counts_per_rev, 1, error=_E)
+        _checks.positive(at("motor_speed_rpm"), self.motor_speed_rpm, error=_E)
+        lo = _checks.number(at("travel_min_m"), self.travel_min_m, error=_E)
+        hi = _checks.number(at("travel_max_m"), self.travel_max_m, error=_E)
         if not lo < 0.0 < hi:
             raise RobotFileError(
                 f"drive: travel_min_m < 0 < travel_max_m is required, got "
                 f"travel_min_m={lo!r}, travel_max_m={hi!r}"
             )
-        _checks.positive(_where("drive", "max_accel_mps2"), self.max_accel_mps2, error=_E)
+        _checks.positive(at("max_accel_mps2"), self.max_accel_mps2, error=_E)
+        # the encoder
+        _checks.one_of(at("encoder_kind"), self.encoder_kind, ENCODER_KINDS, error=_E)
+        _checks.integer(at("encoder_turn_bits"), self.encoder_turn_bits, 0, error=_E)
+        if self.encoder_counts_range > 2**31:
+            raise RobotFileError(
+                f"drive: encoder_counts_per_rev · 2^encoder_turn_bits must be <= 2^31 (the "
+                f"counts are i32 on the wire), got {self.encoder_counts_per_rev} · "
+                f"2^{self.encoder_turn_bits} = {self.encoder_counts_range}"
+            )
+        direction = self.encoder_direction
+        if isinstance(direction, bool) or not isinstance(direction, int) or direction not in (
+            1, -1
+        ):
+            raise RobotFileError(f"{at('encoder_direction')} must be 1 or -1, got {direction!r}")
+        if self.zero_counts is not None:
+            zeros = self.zero_counts
+            if not isinstance(zeros, (tuple, list)) or not zeros:
+                raise RobotFileError(
+                    f"drive: zero_counts must be a list of integer counts (one per tendon), "
+                    f"got {zeros!r}"
+                )
+            top = self.encoder_counts_range - 1
+            for i, z in enumerate(zeros):
+                name = at(f"zero_counts[{i}] (tendon {i + 1})")
+                _checks.integer(name, z, 0, error=_E)
+                if z > top:
+                    raise RobotFileError(
+                        f"{name} must be in [0, {top}] (the encoder's counts), got {z!r}"
+                    )
+            object.__setattr__(self, "zero_counts", tuple(int(z) for z in zeros))
+        # the board's controller
+        for key in ("kp_permille_per_count", "ki_permille_per_count_s",
+                    "kd_permille_s_per_count"):
+            v = _checks.in_range(at(key), getattr(self, key), 0.0, 32768.0, high_open=True,
+                                 error=_E)
+            object.__setattr__(self, key, v)
+        for key, low, high in (("output_limit_permille", 1, 1000), ("control_hz", 1000, 65535),
+                               ("watchdog_ms", 1, 65535)):
+            v = _checks.integer(at(key), getattr(self, key), low, error=_E)
+            if v > high:
+                raise RobotFileError(f"{at(key)} must be an integer in [{low}, {high}], got {v!r}")
+        # the pump's pressure safety
+        fs = _checks.in_range(at("pressure_full_scale_bar"), self.pressure_full_scale_bar,
+                              0.0, 65.535, low_open=True, unit="bar", error=_E)
+        over = _checks.in_range(at("over_pressure_bar"), self.over_pressure_bar, 0.0, fs,
+                                low_open=True, unit="bar", error=_E)
+        rate = _checks.in_range(at("pressure_runaway_bar_per_s"),
+                                self.pressure_runaway_bar_per_s, 0.0, 65.535, low_open=True,
+                                unit="bar/s", error=_E)
+        loss = _checks.in_range(at("signal_loss_mA"), self.signal_loss_mA, 0.0, 4.0,
+                                low_open=True, high_open=True, unit="mA", error=_E)
+        for key, v in (("pressure_full_scale_bar", fs), ("over_pressure_bar", over),
+                       ("pressure_runaway_bar_per_s", rate), ("signal_loss_mA", loss)):
+            object.__setattr__(self, key, v)
 
     @property
     def max_tendon_speed_mps(self) -> float:
@@ -224,10 +342,28 @@ class Drive:
         """Tendon length per encoder count, m."""
         return 2.0 * math.pi * self.capstan_radius_m / self.encoder_counts_per_rev
 
+    @property
+    def encoder_counts_range(self) -> int:
+        """Number of distinct absolute counts: ``encoder_counts_per_rev · 2^encoder_turn_bits``."""
+        return int(self.encoder_counts_per_rev) << int(self.encoder_turn_bits)
+
+    @property
+    def zeroed(self) -> bool:
+        """True when the robot file records measured ``zero_counts``."""
+        return self.zero_counts is not None
+
+    def zero_counts_for(self, n_tendons: int) -> tuple[int, ...]:
+        """The zero counts of ``n_tendons`` tendons: ``zero_counts``, or mid-range when unset."""
+        if self.zero_counts is None:
+            return (self.encoder_counts_range // 2,) * n_tendons
+        return self.zero_counts
+
 
 _SECTION_KEYS = tuple(f.name for f in fields(Section))
 _TENDON_KEYS = tuple(f.name for f in fields(TendonSpec))
 _DRIVE_KEYS = tuple(f.name for f in fields(Drive))
+#: Drive keys a robot file may omit, with their defaults (docs/robot.md).
+_DRIVE_DEFAULTS = {f.name: f.default for f in fields(Drive) if f.name not in _DRIVE_KEYS[:7]}
 _TOP_KEYS = ("name", "tip_mass_kg", "section", "tendon", "drive")
 
 
@@ -293,6 +429,12 @@ class Robot:
             raise RobotFileError(f"tendon must be a TendonSpec, got {self.tendon!r}")
         if not isinstance(self.drive, Drive):
             raise RobotFileError(f"drive must be a Drive, got {self.drive!r}")
+        zeros = self.drive.zero_counts
+        if zeros is not None and len(zeros) != self.n_tendons:
+            raise RobotFileError(
+                f"drive: zero_counts must list one count per tendon ({self.n_tendons}), got "
+                f"{len(zeros)}: {list(zeros)!r}"
+            )
 
     # -- derived quantities -------------------------------------------------------------
     @property
@@ -422,7 +564,7 @@ class Robot:
             values["tendon_angles_deg"] = tuple(float(a) for a in angles)
             sections.append(Section(**values))
         _check_keys(f"{source}: tendon", data["tendon"], _TENDON_KEYS, ())
-        _check_keys(f"{source}: drive", data["drive"], _DRIVE_KEYS, ())
+        _check_keys(f"{source}: drive", data["drive"], _DRIVE_KEYS, tuple(_DRIVE_DEFAULTS))
         try:
             tendon = TendonSpec(**data["tendon"])
             drive = Drive(**data["drive"])
@@ -459,8 +601,18 @@ class Robot:
             "tip_mass_kg": self.tip_mass_kg,
             "section": sections,
             "tendon": {k: getattr(self.tendon, k) for k in _TENDON_KEYS},
-            "drive": {k: getattr(self.drive, k) for k in _DRIVE_KEYS},
+            "drive": self._drive_table(),
         }
+
+    def _drive_table(self) -> dict[str, Any]:
+        """The ``[drive]`` table: the required keys, and the optional ones not at default."""
+        table: dict[str, Any] = {}
+        for k in _DRIVE_KEYS:
+            value = getattr(self.drive, k)
+            if k in _DRIVE_DEFAULTS and value == _DRIVE_DEFAULTS[k]:
+                continue
+            table[k] = list(value) if k == "zero_counts" else value
+        return table
 
     def to_file(self, path: str | Path) -> None:
         """Write this robot as TOML; :meth:`from_file` reads back an equal robot."""

@@ -1,0 +1,414 @@
+"""Actuator mapping: tendon length ↔ capstan-shaft angle ↔ absolute encoder counts.
+
+The absolute encoder sits on the capstan shaft, so a tendon's length is a linear transform
+of the shaft angle (``docs/hardware.md``, "Actuator mapping")::
+
+    l = l_straight + (counts − zero_counts) · metres_per_count · encoder_direction
+
+with ``metres_per_count = 2π · capstan_radius_m / encoder_counts_per_rev``. Every function is
+batched over leading axes (``(..., n_tendons)`` in, the same shape out) and refuses a length
+outside a tendon's travel, or counts outside the encoder's range, with a :class:`LimitError`
+naming the tendon (1-based, paper order), the value and the limit, before any frame exists.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hoseprint._types import F64
+from hoseprint.robot import Robot
+
+__all__ = ["DriveMap", "LimitError", "zero"]
+
+I64 = NDArray[np.int64]
+
+
+class LimitError(ValueError):
+    """A tendon length, count, speed or acceleration outside the drive's limits.
+
+    Attributes
+    ----------
+    tendon
+        The tendon, 1-based in paper order.
+    value
+        The offending value (in ``unit``).
+    limit
+        The limit it breaks, ``(low, high)`` or the largest magnitude (in ``unit``).
+    setpoint
+        Index of the set-point in a batch (``None`` for a single set of lengths).
+    """
+
+    def __init__(self, message: str, *, tendon: int, value: float, limit: Any,
+                 setpoint: int | None = None) -> None:
+        super().__init__(message)
+        self.tendon = tendon
+        self.value = value
+        self.limit = limit
+        self.setpoint = setpoint
+
+
+def _where(index: tuple[int, ...], tendon: int) -> tuple[str, int | None]:
+    """``"set-point 4, tendon 2"`` for a batch element, and the set-point's flat index."""
+    if not index:
+        return f"tendon {tendon}", None
+    flat = index[0] if len(index) == 1 else None
+    at = ", ".join(str(i) for i in index)
+    return f"set-point {at}, tendon {tendon}", flat
+
+
+def _first_bad(mask: NDArray[np.bool_]) -> tuple[tuple[int, ...], int]:
+    idx = tuple(int(i) for i in np.argwhere(mask)[0])
+    return idx[:-1], idx[-1]
+
+
+@dataclass(frozen=True)
+class DriveMap:
+    """The mapping of one robot's drive, precomputed per tendon.
+
+    Build it with :meth:`from_robot`. All arrays are ``(n_tendons,)`` in paper order.
+
+    Attributes
+    ----------
+    straight_m
+        Tendon length at the straight hose, m (``Robot.straight_tendon_lengths_m``).
+    zero_counts
+        Absolute counts at the straight hose (the robot file's, or mid-range when unzeroed).
+    direction
+        +1: counts grow as the tendon pays out; -1: as it is hauled in.
+    metres_per_count
+        Tendon length per count, m.
+    counts_per_rev
+        Counts per capstan-shaft revolution.
+    counts_range
+        Number of absolute counts; valid counts are ``[0, counts_range)``.
+    travel_min_m, travel_max_m
+        Allowed displacement from the straight length, m.
+    min_counts, max_counts
+        The travel in counts, rounded inward to whole counts (what the board enforces).
+    max_speed_mps, max_accel_mps2
+        Tendon speed and acceleration limits, m/s and m/s².
+    max_speed_cps, max_accel_cps2
+        The same in counts/s and counts/s², rounded down.
+    """
+
+    straight_m: F64
+    zero_counts: I64
+    direction: int
+    metres_per_count: float
+    counts_per_rev: int
+    counts_range: int
+    travel_min_m: float
+    travel_max_m: float
+    min_counts: I64
+    max_counts: I64
+    max_speed_mps: float
+    max_accel_mps2: float
+    max_speed_cps: int
+    max_accel_cps2: int
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> DriveMap:
+        """The mapping of ``robot.drive``; refuses a travel that leaves the encoder's range.
+
+        Raises
+        ------
+        LimitError
+            When a tendon's travel, mapped through its zero counts, needs counts outside
+            ``[0, counts_range)`` (the zero is too close to an end of the encoder's range:
+            move the encoder's own zero, then zero the robot again).
+        """
+        d = robot.drive
+        n = robot.n_tendons
+        mpc = d.metres_per_count
+        zeros = np.asarray(d.zero_counts_for(n), dtype=np.int64)
+        travel = np.array([d.travel_min_m, d.travel_max_m])
+        ends = zeros[:, None] + d.encoder_direction * travel / mpc
+        lo = np.ceil(ends.min(axis=1) - 1e-9).astype(np.int64)
+        hi = np.floor(ends.max(axis=1) + 1e-9).astype(np.int64)
+        top = d.encoder_counts_range - 1
+        for i in range(n):
+            if lo[i] < 0 or hi[i] > top:
+                raise LimitError(
+                    f"tendon {i + 1}: zero_counts {int(zeros[i])} puts its travel "
+                    f"[{d.travel_min_m:g}, {d.travel_max_m:g}] m at counts "
+                    f"[{int(lo[i])}, {int(hi[i])}], outside the encoder's [0, {top}]",
+                    tendon=i + 1, value=float(zeros[i]), limit=(0, top),
+                )
+        straight = robot.straight_tendon_lengths_m.copy()
+        for a in (straight, zeros, lo, hi):
+            a.setflags(write=False)
+        return cls(
+            straight_m=straight,
+            zero_counts=zeros,
+            direction=d.encoder_direction,
+            metres_per_count=mpc,
+            counts_per_rev=d.encoder_counts_per_rev,
+            counts_range=d.encoder_counts_range,
+            travel_min_m=d.travel_min_m,
+            travel_max_m=d.travel_max_m,
+            min_counts=lo,
+            max_counts=hi,
+            max_speed_mps=d.max_tendon_speed_mps,
+            max_accel_mps2=d.max_accel_mps2,
+            max_speed_cps=math.floor(d.max_tendon_speed_mps / mpc),
+            max_accel_cps2=math.floor(d.max_accel_mps2 / mpc),
+        )
+
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons."""
+        return int(self.straight_m.shape[0])
+
+    # -- checks ------------------------------------------------------------------------
+    def _array(self, name: str, values: ArrayLike) -> F64:
+        a = np.asarray(values, dtype=np.float64)
+        if a.ndim < 1 or a.shape[-1] != self.n_tendons:
+            raise ValueError(
+                f"{name} must have shape (..., {self.n_tendons}) (one per tendon), got "
+                f"shape {a.shape}"
+            )
+        bad = ~np.isfinite(a)
+        if bad.any():
+            index, t = _first_bad(bad)
+            where, flat = _where(index, t + 1)
+            raise LimitError(f"{where}: {name} must be finite, got {a[(*index, t)]!r}",
+                             tendon=t + 1, value=float(a[(*index, t)]), limit=None,
+                             setpoint=flat)
+        return a
+
+    def check_lengths(self, lengths_m: ArrayLike) -> F64:
+        """Refuse lengths outside the travel; returns them as a float array.
+
+        A length is refused when its displacement ``l − l_straight`` is outside
+        ``[travel_min_m, travel_max_m]``, or when its nearest count is outside the board's
+        inward-rounded ``[min_counts, max_counts]`` (within half a count of a travel end).
+
+        Raises
+        ------
+        LimitError
+            Naming the set-point (in a batch), the tendon, the length and the limit.
+        """
+        a = self._array("length", lengths_m)
+        disp = a - self.straight_m
+        low, high = self.straight_m + self.travel_min_m, self.straight_m + self.travel_max_m
+        bad = (disp < self.travel_min_m) | (disp > self.travel_max_m)
+        if bad.any():
+            index, t = _first_bad(bad)
+            where, flat = _where(index, t + 1)
+            v = float(a[(*index, t)])
+            raise LimitError(
+                f"{where}: length {v!r} m is outside its travel [{low[t]!r}, {high[t]!r}] m "
+                f"(straight {self.straight_m[t]!r} m, travel_min_m {self.travel_min_m!r}, "
+                f"travel_max_m {self.travel_max_m!r})",
+                tendon=t + 1, value=v, limit=(float(low[t]), float(high[t])), setpoint=flat,
+            )
+        counts = self._raw_counts(a)
+        bad = (counts < self.min_counts) | (counts > self.max_counts)
+        if bad.any():
+            index, t = _first_bad(bad)
+            where, flat = _where(index, t + 1)
+            v = float(a[(*index, t)])
+            c = int(counts[(*index, t)])
+            raise LimitError(
+                f"{where}: length {v!r} m is {c} counts, outside the board's travel "
+                f"[{int(self.min_counts[t])}, {int(self.max_counts[t])}] counts (the travel "
+                f"rounded inward to whole counts)",
+                tendon=t + 1, value=v, limit=(int(self.min_counts[t]), int(self.max_counts[t])),
+                setpoint=flat,
+            )
+        return a
+
+    def check_counts(self, counts: ArrayLike, *, travel: bool = False) -> I64:
+        """Refuse counts outside the encoder's range (and, with ``travel``, the travel).
+
+        Raises
+        ------
+        LimitError
+            Naming the set-point (in a batch), the tendon, the count and the range.
+        """
+        raw = np.asarray(counts)
+        if raw.dtype.kind not in "iu":
+            a = self._array("counts", raw)
+            if (a != np.round(a)).any():
+                index, t = _first_bad(a != np.round(a))
+                where, flat = _where(index, t + 1)
+                raise LimitError(f"{where}: counts must be whole, got {a[(*index, t)]!r}",
+                                 tendon=t + 1, value=float(a[(*index, t)]), limit=None,
+                                 setpoint=flat)
+        else:
+            self._array("counts", raw)
+        c = np.asarray(raw, dtype=np.int64)
+        if travel:
+            lo, hi, what = self.min_counts, self.max_counts, "travel"
+        else:
+            lo = np.zeros(self.n_tendons, dtype=np.int64)
+            hi = np.full(self.n_tendons, self.counts_range - 1, dtype=np.int64)
+            what = "encoder's range"
+        bad = (c < lo) | (c > hi)
+        if bad.any():
+            index, t = _first_bad(bad)
+            where, flat = _where(index, t + 1)
+            v = int(c[(*index, t)])
+            raise LimitError(
+                f"{where}: counts {v} are outside the {what} [{int(lo[t])}, {int(hi[t])}]",
+                tendon=t + 1, value=float(v), limit=(int(lo[t]), int(hi[t])), setpoint=flat,
+            )
+        return c
+
+    def check_motion(self, lengths_m: ArrayLike, t_s: ArrayLike) -> None:
+        """Refuse set-points ``(M, n)`` at times ``t_s`` ``(M,)`` that move too fast.
+
+        Speed between consecutive set-points, ``|Δl| / Δt``, must not exceed
+        ``max_speed_mps``; acceleration by the second difference on the non-uniform grid,
+        ``|2 (v_k − v_{k−1}) / (t_{k+1} − t_{k−1})|``, must not exceed ``max_accel_mps2``
+        (1e-9 relative rounding allowed, as the planner's check). ``t_s`` must be strictly
+        increasing.
+
+        Raises
+        ------
+        LimitError
+            Naming the set-point (the later of the pair), the tendon, the rate and the limit.
+        """
+        a = self._array("length", lengths_m)
+        if a.ndim != 2:
+            raise ValueError(f"lengths_m must have shape (M, {self.n_tendons}), got {a.shape}")
+        t = np.asarray(t_s, dtype=np.float64)
+        if t.shape != (a.shape[0],) or not np.isfinite(t).all():
+            raise ValueError(f"t_s must be {a.shape[0]} finite times, got shape {t.shape}")
+        dt = np.diff(t)
+        if (dt <= 0).any():
+            k = int(np.argmax(dt <= 0)) + 1
+            raise ValueError(
+                f"set-point {k}: t_s {t[k]!r} s does not increase (the one before is "
+                f"{t[k - 1]!r} s); t_s must be strictly increasing"
+            )
+        v = np.diff(a, axis=0) / dt[:, None]
+        tol = 1.0 + 1e-9
+        bad = np.abs(v) > self.max_speed_mps * tol
+        if bad.any():
+            (k,), i = _first_bad(bad)
+            s = float(abs(v[k, i]))
+            raise LimitError(
+                f"set-point {k + 1}, tendon {i + 1}: speed {s!r} m/s exceeds the limit "
+                f"{self.max_speed_mps!r} m/s (max_tendon_speed_mps)",
+                tendon=i + 1, value=s, limit=self.max_speed_mps, setpoint=k + 1,
+            )
+        if a.shape[0] >= 3:
+            acc = 2.0 * np.diff(v, axis=0) / (t[2:] - t[:-2])[:, None]
+            bad = np.abs(acc) > self.max_accel_mps2 * tol
+            if bad.any():
+                (k,), i = _first_bad(bad)
+                s = float(abs(acc[k, i]))
+                raise LimitError(
+                    f"set-point {k + 1}, tendon {i + 1}: acceleration {s!r} m/s² exceeds the "
+                    f"limit {self.max_accel_mps2!r} m/s² (max_accel_mps2)",
+                    tendon=i + 1, value=s, limit=self.max_accel_mps2, setpoint=k + 1,
+                )
+
+    # -- conversions -------------------------------------------------------------------
+    def _raw_counts(self, lengths: F64) -> I64:
+        disp = lengths - self.straight_m
+        return (self.zero_counts + np.rint(self.direction * disp / self.metres_per_count)).astype(
+            np.int64
+        )
+
+    def lengths_to_counts(self, lengths_m: ArrayLike) -> I64:
+        """Absolute encoder counts of tendon lengths, nearest count, shape kept.
+
+        Parameters
+        ----------
+        lengths_m
+            ``(..., n_tendons)`` tendon lengths, m.
+
+        Returns
+        -------
+        ``(..., n_tendons)`` int64 counts (within half a count of the exact transform).
+
+        Raises
+        ------
+        LimitError
+            A length outside its tendon's travel (:meth:`check_lengths`).
+        """
+        return self._raw_counts(self.check_lengths(lengths_m))
+
+    def counts_to_lengths(self, counts: ArrayLike) -> F64:
+        """Tendon lengths, m, of absolute counts ``(..., n_tendons)``, shape kept.
+
+        Counts outside the encoder's range are refused (:class:`LimitError`); counts outside
+        the travel are converted (a measured position is reported, not judged).
+        """
+        c = self.check_counts(counts)
+        return self.straight_m + (c - self.zero_counts) * (self.direction * self.metres_per_count)
+
+    def counts_to_angles(self, counts: ArrayLike) -> F64:
+        """Capstan-shaft angle from the zero, rad, in the encoder's counting sense.
+
+        ``angle = 2π (counts − zero_counts) / counts_per_rev``; the tendon displacement is
+        ``direction · capstan_radius · angle``.
+        """
+        c = self.check_counts(counts)
+        return (c - self.zero_counts) * (2.0 * math.pi / self.counts_per_rev)
+
+    def angles_to_counts(self, angles_rad: ArrayLike) -> I64:
+        """Absolute counts of capstan-shaft angles from the zero (nearest count).
+
+        Raises
+        ------
+        LimitError
+            When the counts leave the encoder's range.
+        """
+        a = self._array("angle", angles_rad)
+        raw = self.zero_counts + np.rint(a * (self.counts_per_rev / (2.0 * math.pi)))
+        return self.check_counts(raw)
+
+    def lengths_to_angles(self, lengths_m: ArrayLike) -> F64:
+        """Capstan-shaft angle from the zero, rad, of tendon lengths (exact, no rounding)."""
+        a = self.check_lengths(lengths_m)
+        return self.direction * (a - self.straight_m) / (self.metres_per_count
+                                                          * self.counts_per_rev) * 2.0 * math.pi
+
+    def angles_to_lengths(self, angles_rad: ArrayLike) -> F64:
+        """Tendon lengths, m, of capstan-shaft angles from the zero (exact, no rounding)."""
+        a = self._array("angle", angles_rad)
+        return self.straight_m + self.direction * a * (self.metres_per_count
+                                                       * self.counts_per_rev) / (2.0 * math.pi)
+
+
+def zero(robot: Robot, measured_counts: ArrayLike) -> Robot:
+    """Zeroing: the robot with the counts measured at the straight, pretensioned hose.
+
+    Parameters
+    ----------
+    robot
+        The robot whose drive is zeroed.
+    measured_counts
+        ``(n_tendons,)`` absolute encoder counts read with the hose straight and the tendons
+        pretensioned (paper order).
+
+    Returns
+    -------
+    A copy of ``robot`` whose ``drive.zero_counts`` are the measured counts;
+    :meth:`Robot.to_file` writes them and :meth:`Robot.from_file` reads them back.
+
+    Raises
+    ------
+    LimitError
+        A count outside the encoder's range, or a zero from which a tendon's travel would
+        leave it.
+    """
+    current = DriveMap.from_robot(robot)
+    raw = np.asarray(measured_counts)
+    if raw.shape != (robot.n_tendons,):
+        raise ValueError(
+            f"measured_counts must be {robot.n_tendons} counts (one per tendon), got shape "
+            f"{raw.shape}"
+        )
+    counts = current.check_counts(raw)
+    zeroed = replace(robot, drive=replace(robot.drive, zero_counts=tuple(int(c) for c in counts)))
+    DriveMap.from_robot(zeroed)  # the travel must stay inside the encoder's range
+    return zeroed
