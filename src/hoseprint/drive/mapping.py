@@ -176,7 +176,7 @@ class DriveMap:
         if bad.any():
             index, t = _first_bad(bad)
             where, flat = _where(index, t + 1)
-            raise LimitError(f"{where}: {name} must be finite, got {a[(*index, t)]!r}",
+            raise LimitError(f"{where}: {name} must be finite, got {float(a[(*index, t)])!r}",
                              tendon=t + 1, value=float(a[(*index, t)]), limit=None,
                              setpoint=flat)
         return a
@@ -202,8 +202,8 @@ class DriveMap:
             where, flat = _where(index, t + 1)
             v = float(a[(*index, t)])
             raise LimitError(
-                f"{where}: length {v!r} m is outside its travel [{low[t]!r}, {high[t]!r}] m "
-                f"(straight {self.straight_m[t]!r} m, travel_min_m {self.travel_min_m!r}, "
+                f"{where}: length {v!r} m is outside its travel [{low[t]:.9g}, {high[t]:.9g}] m "
+                f"(straight {self.straight_m[t]:.9g} m, travel_min_m {self.travel_min_m!r}, "
                 f"travel_max_m {self.travel_max_m!r})",
                 tendon=t + 1, value=v, limit=(float(low[t]), float(high[t])), setpoint=flat,
             )
@@ -237,7 +237,7 @@ class DriveMap:
             if (a != np.round(a)).any():
                 index, t = _first_bad(a != np.round(a))
                 where, flat = _where(index, t + 1)
-                raise LimitError(f"{where}: counts must be whole, got {a[(*index, t)]!r}",
+                raise LimitError(f"{where}: counts must be whole, got {float(a[(*index, t)])!r}",
                                  tendon=t + 1, value=float(a[(*index, t)]), limit=None,
                                  setpoint=flat)
         else:
@@ -284,8 +284,8 @@ class DriveMap:
         if (dt <= 0).any():
             k = int(np.argmax(dt <= 0)) + 1
             raise ValueError(
-                f"set-point {k}: t_s {t[k]!r} s does not increase (the one before is "
-                f"{t[k - 1]!r} s); t_s must be strictly increasing"
+                f"set-point {k}: t_s {float(t[k])!r} s does not increase (the one before is "
+                f"{float(t[k - 1])!r} s); t_s must be strictly increasing"
             )
         v = np.diff(a, axis=0) / dt[:, None]
         tol = 1.0 + 1e-9

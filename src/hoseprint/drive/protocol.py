@@ -23,7 +23,10 @@ from hoseprint.drive.mapping import DriveMap
 from hoseprint.robot import Robot
 
 __all__ = [
+    "BOARD_REPLIES",
+    "HOST_COMMANDS",
     "MAX_PAYLOAD",
+    "MAX_TENDONS",
     "PROTOCOL_VERSION",
     "SYNC",
     "Abort",
@@ -56,6 +59,7 @@ __all__ = [
     "Status",
     "StatusReply",
     "WindowFullError",
+    "WindowStats",
     "config_crc",
     "config_from_robot",
     "crc16",
@@ -949,7 +953,7 @@ class SendWindow:
                 # are resent after timeout_s, the board's answers show the link is alive
                 self.stats.queue_full += 1
                 f.refused_full = True
-                f.unanswered = 0
+                f.unanswered = 1  # answered: its resends count afresh
                 return (self._complete(k - 1, None) if k else []), []
             if answer.code == AckCode.DUPLICATE:
                 self.stats.duplicates += 1
