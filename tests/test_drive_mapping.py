@@ -279,3 +279,20 @@ def test_non_default_drive_keys_round_trip(tmp_path: Path, prototype: Robot) -> 
     written = set(robot.to_dict()["drive"])
     assert {"encoder_direction", "kp_permille_per_count", "watchdog_ms", "over_pressure_bar",
             "signal_loss_mA"} <= written and "control_hz" not in written
+
+
+def test_counts_motion_is_the_boards_integer_speed_test(dmap: DriveMap) -> None:
+    assert dmap.max_speed_cps == 3618
+    t_ms = np.array([0, 20, 40])
+    counts = np.full((3, 6), MID, dtype=np.int64)
+    counts[1, 3] += 72  # 72 counts in 20 ms = 3600 counts/s: allowed
+    counts[2, 3] += 72 + 73  # 73 in 20 ms = 3650 counts/s > 3618
+    dmap.check_counts_motion(counts[:2], t_ms[:2])
+    with pytest.raises(LimitError, match=r"set-point 2, tendon 4: 73 counts in 20 ms \(3650 "
+                       r"counts/s\) exceed the board's limit 3618 counts/s") as info:
+        dmap.check_counts_motion(counts, t_ms)
+    assert info.value.setpoint == 2 and info.value.limit == 3618
+    with pytest.raises(ValueError, match=r"set-point 1: t_ms 0 does not increase"):
+        dmap.check_counts_motion(counts[:2], [0, 0])
+    with pytest.raises(LimitError, match=r"tendon 1: counts must be whole, got 1e\+30"):
+        dmap.counts_to_lengths([1e30] + [MID] * 5)

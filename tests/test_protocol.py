@@ -35,6 +35,7 @@ from hoseprint.drive.protocol import (
     NakReason,
     Parser,
     PayloadError,
+    ProtocolError,
     Run,
     SendWindow,
     Setpoint,
@@ -618,3 +619,16 @@ def test_window_over_a_lossy_link_applies_every_setpoint_exactly_once_in_order()
     assert all(w.stats.resent > 0 for w, _ in runs)  # the losses were real
     assert sum(b.duplicates for _, b in runs) > 0  # resent frames the board already had
     assert sum(b.parser.stats.crc_errors for _, b in runs) > 0
+
+
+def test_window_sends_host_commands_only_and_hello_on_an_empty_window() -> None:
+    w = SendWindow()
+    with pytest.raises(ProtocolError, match=r"Ack is not a host command \(ACK\)"):
+        w.send(Ack(0, 0), now=0.0)
+    w.send(Heartbeat(), now=0.0)
+    with pytest.raises(ProtocolError, match=r"a HELLO starts a session: call restart\(\) first "
+                       r"\(1 unacknowledged frame\)"):
+        w.send(Hello(), now=0.0)
+    dropped = w.restart()
+    assert [(o.seq, o.cmd) for o in dropped] == [(0, Cmd.HEARTBEAT)]
+    assert w.send(Hello(), now=0.0)[2] == 1 and w.in_flight == 1

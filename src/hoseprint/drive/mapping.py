@@ -66,7 +66,7 @@ def _first_bad(mask: NDArray[np.bool_]) -> tuple[tuple[int, ...], int]:
     return idx[:-1], idx[-1]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DriveMap:
     """The mapping of one robot's drive, precomputed per tendon.
 
@@ -234,8 +234,9 @@ class DriveMap:
         raw = np.asarray(counts)
         if raw.dtype.kind not in "iu":
             a = self._array("counts", raw)
-            if (a != np.round(a)).any():
-                index, t = _first_bad(a != np.round(a))
+            bad = (a != np.round(a)) | (np.abs(a) > 2.0**62)
+            if bad.any():
+                index, t = _first_bad(bad)
                 where, flat = _where(index, t + 1)
                 raise LimitError(f"{where}: counts must be whole, got {float(a[(*index, t)])!r}",
                                  tendon=t + 1, value=float(a[(*index, t)]), limit=None,
@@ -309,6 +310,44 @@ class DriveMap:
                     f"limit {self.max_accel_mps2!r} m/s² (max_accel_mps2)",
                     tendon=i + 1, value=s, limit=self.max_accel_mps2, setpoint=k + 1,
                 )
+
+    def check_counts_motion(self, counts: ArrayLike, t_ms: ArrayLike) -> None:
+        """Refuse set-points in counts ``(M, n)`` at ``t_ms`` ``(M,)`` as the board would.
+
+        The board's second line of defence (``docs/protocol.md``, ``SETPOINT``) refuses a
+        set-point that needs more than ``max_speed_cps`` from the one before it; this is the
+        same test in whole numbers, ``|Δcounts| · 1000 <= max_speed_cps · Δt_ms``, so that
+        a sequence the host sends is never refused for speed.
+
+        Raises
+        ------
+        LimitError
+            Naming the set-point (the later of the pair), the tendon, the speed and the limit
+            in counts/s.
+        """
+        c = self.check_counts(counts)
+        if c.ndim != 2:
+            raise ValueError(f"counts must have shape (M, {self.n_tendons}), got {c.shape}")
+        t = np.asarray(t_ms)
+        if t.shape != (c.shape[0],) or t.dtype.kind not in "iu":
+            raise ValueError(f"t_ms must be {c.shape[0]} integer milliseconds, got {t!r}")
+        dt = np.diff(t.astype(np.int64))
+        if (dt <= 0).any():
+            k = int(np.argmax(dt <= 0)) + 1
+            raise ValueError(
+                f"set-point {k}: t_ms {int(t[k])} does not increase (the one before is "
+                f"{int(t[k - 1])}); t_ms must be strictly increasing"
+            )
+        dc = np.abs(np.diff(c, axis=0))
+        bad = dc * 1000 > self.max_speed_cps * dt[:, None]
+        if bad.any():
+            (k,), i = _first_bad(bad)
+            cps = float(dc[k, i]) * 1000.0 / float(dt[k])
+            raise LimitError(
+                f"set-point {k + 1}, tendon {i + 1}: {int(dc[k, i])} counts in {int(dt[k])} ms "
+                f"({cps:.6g} counts/s) exceed the board's limit {self.max_speed_cps} counts/s",
+                tendon=i + 1, value=cps, limit=self.max_speed_cps, setpoint=k + 1,
+            )
 
     # -- conversions -------------------------------------------------------------------
     def _raw_counts(self, lengths: F64) -> I64:

@@ -864,6 +864,13 @@ class SendWindow:
                    else f"{len(self._q)} frames are unacknowledged (the window is {self.size})")
             raise WindowFullError(f"cannot send {type(payload).__name__}: {why}")
         cmd = payload.CMD
+        if cmd not in HOST_COMMANDS:
+            raise ProtocolError(f"{type(payload).__name__} is not a host command ({cmd.name})")
+        if cmd == Cmd.HELLO and self._q:
+            raise ProtocolError(
+                f"a HELLO starts a session: call restart() first ({len(self._q)} "
+                f"unacknowledged frame{'s' if len(self._q) != 1 else ''})"
+            )
         data = payload.pack()
         seq = self.next_seq
         frame = encode(seq, cmd, data)
