@@ -78,15 +78,12 @@ def test_batches_keep_their_shape_and_match_row_by_row(dmap: DriveMap) -> None:
         dmap.lengths_to_counts(straight[:5])
 
 
-@given(st.lists(st.floats(-0.6, 0.3), min_size=6, max_size=6))
+# 0.1 mm inside the travel (a count is 46 µm): no length here is refused
+@given(st.lists(st.floats(-0.5999, 0.2999), min_size=6, max_size=6))
 def test_length_to_counts_to_length_within_half_a_count(disp: list[float]) -> None:
     dmap = DriveMap.from_robot(Robot.prototype())
     lengths = dmap.straight_m + np.array(disp)
-    try:
-        counts = dmap.lengths_to_counts(lengths)
-    except LimitError as exc:  # only within half a count of a travel end
-        assert "rounded inward" in str(exc)
-        return
+    counts = dmap.lengths_to_counts(lengths)
     back = dmap.counts_to_lengths(counts)
     assert np.abs(back - lengths).max() <= 0.5 * dmap.metres_per_count * (1 + 1e-9)
     np.testing.assert_array_equal(dmap.lengths_to_counts(back), counts)  # counts are exact
@@ -129,6 +126,23 @@ def test_a_length_within_half_a_count_past_the_inward_rounded_end_is_refused(
         dmap.lengths_to_counts(lengths)
     lengths[1] = 0.7 + 1000.4 * mpc  # nearest count 1000: allowed
     assert dmap.lengths_to_counts(lengths)[1] == MID + 1000
+
+
+def test_a_length_at_a_travel_end_is_judged_by_its_count(dmap: DriveMap) -> None:
+    # 1.4 + 0.3 - 1.4 = 0.30000000000000004 in floats: the count test decides, not rounding
+    lengths = dmap.straight_m.copy()
+    lengths[5] = 1.4 + 0.3
+    mpc = 2 * math.pi * R / CPR
+    assert round(0.3 / mpc) > math.floor(0.3 / mpc)  # 6518.98 counts: the end rounds up
+    with pytest.raises(LimitError, match=rf"tendon 6: length 1\.7 m is {MID + 6519} counts, "
+                       rf"outside the board's travel \[{MID - 13037}, {MID + 6518}\] counts"):
+        dmap.lengths_to_counts(lengths)
+    lengths[5] = 1.4 + 0.3 - 0.5 * mpc
+    assert dmap.lengths_to_counts(lengths)[5] == MID + 6518
+    lengths[5] = 1.4 + 0.3 + 2e-9
+    with pytest.raises(LimitError, match=r"tendon 6: length 1\.700000002 m is outside its "
+                       r"travel \[0\.8, 1\.7\] m"):
+        dmap.lengths_to_counts(lengths)
 
 
 def test_counts_outside_the_encoder_range_are_refused(dmap: DriveMap) -> None:

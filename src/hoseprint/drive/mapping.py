@@ -185,8 +185,9 @@ class DriveMap:
         """Refuse lengths outside the travel; returns them as a float array.
 
         A length is refused when its displacement ``l − l_straight`` is outside
-        ``[travel_min_m, travel_max_m]``, or when its nearest count is outside the board's
-        inward-rounded ``[min_counts, max_counts]`` (within half a count of a travel end).
+        ``[travel_min_m, travel_max_m]`` (by more than 1 nm of rounding), or when its nearest
+        count is outside the board's inward-rounded ``[min_counts, max_counts]`` (within half
+        a count of a travel end).
 
         Raises
         ------
@@ -196,7 +197,9 @@ class DriveMap:
         a = self._array("length", lengths_m)
         disp = a - self.straight_m
         low, high = self.straight_m + self.travel_min_m, self.straight_m + self.travel_max_m
-        bad = (disp < self.travel_min_m) | (disp > self.travel_max_m)
+        # 1 nm of float rounding in l − l_straight is let through to the count test, which
+        # holds the board's inward-rounded limits
+        bad = (disp < self.travel_min_m - 1e-9) | (disp > self.travel_max_m + 1e-9)
         if bad.any():
             index, t = _first_bad(bad)
             where, flat = _where(index, t + 1)
