@@ -1,0 +1,31 @@
+/* Shared between the core's own files (link.c, commands.c, control.c); not
+ * part of the board's interface. */
+#ifndef HP_CORE_INTERNAL_H
+#define HP_CORE_INTERNAL_H
+
+#include "hp_core.h"
+
+/* link.c: queue one reply frame (dropped whole if the tx buffer is full). */
+void hpi_send(hp_core_t *c, uint8_t cmd, const uint8_t *payload, uint8_t len);
+void hpi_ack(hp_core_t *c, uint8_t seq, uint8_t code);
+void hpi_nak(hp_core_t *c, uint8_t seq, uint8_t reason);
+uint16_t hpi_watchdog_ms(const hp_core_t *c);
+
+/* commands.c */
+/* 0: the payload length fits the command; -1 unknown command; -2 bad length. */
+int hpi_check_frame(const hp_core_t *c, const hp_frame_t *f);
+/* Carry out a frame that passed the window check; duplicate = 1 for a
+ * resend of one of the last 16. */
+void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate);
+
+/* control.c */
+uint8_t hpi_n(const hp_core_t *c); /* channels in use: configured n, else the board's */
+/* Latch fault bits: the job ends, motors, pump and vibrators off at once. */
+void hpi_latch_fault(hp_core_t *c, uint32_t bits);
+/* End the job: queue emptied, state idle, outputs off. */
+void hpi_end_job(hp_core_t *c);
+/* Fault conditions present right now (what CLEAR must not clear). */
+uint32_t hpi_conditions(hp_core_t *c);
+void hpi_outputs_off(hp_core_t *c);
+
+#endif

@@ -1,0 +1,103 @@
+/* The portable core of the hoseprint board: protocol, set-point execution,
+ * six position loops and the safety stops. docs/protocol.md is the contract.
+ *
+ * Use: one statically allocated hp_core_t; hp_core_init once; then, from one
+ * context (the main loop, never an interrupt):
+ *   hp_core_rx_byte   for every byte the UART received,
+ *   hp_core_control_step  at control_hz (hp_core_control_hz),
+ *   hp_core_poll      often, to hand queued reply bytes to the UART. */
+#ifndef HP_CORE_H
+#define HP_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "config.h"
+#include "frame.h"
+#include "hal.h"
+#include "hp_limits.h"
+#include "hp_proto.h"
+#include "pid.h"
+#include "pressure.h"
+#include "queue.h"
+
+#if HP_QUEUE_CAPACITY > 255u || HP_QUEUE_CAPACITY < 2u
+#error "HP_QUEUE_CAPACITY must be 2 .. 255"
+#endif
+#if HP_TX_BUFFER > 65535u || HP_TX_BUFFER < 2u * HP_FRAME_MAX
+#error "HP_TX_BUFFER must hold two largest frames"
+#endif
+
+typedef enum { HP_MODE_IDLE = 0, HP_MODE_RUNNING = 1, HP_MODE_HOLDING = 2 } hp_mode_t;
+
+typedef struct {
+    uint32_t frames_ok, crc_errors, length_errors, unknown_commands;
+    uint32_t bad_payloads, out_of_window, duplicates;
+    uint32_t tx_dropped; /* reply frames that found the tx buffer full (not on the wire) */
+} hp_stats_t;
+
+typedef struct {
+    const hp_hal_t *hal;
+    hp_parser_t parser;
+
+    /* reply bytes waiting for the UART */
+    uint8_t tx[HP_TX_BUFFER];
+    uint16_t tx_head, tx_count;
+    uint8_t board_seq;
+    uint32_t tx_dropped;
+
+    /* link */
+    uint8_t expected; /* next host SEQ to apply */
+    uint32_t unknown_commands, bad_payloads, out_of_window, duplicates;
+    uint8_t wd_armed; /* set by the first good frame */
+    uint32_t wd_last_ms;
+
+    /* configuration */
+    uint8_t configured;
+    hp_config_t cfg;
+    uint32_t config_crc;
+
+    /* job */
+    uint8_t mode; /* hp_mode_t */
+    uint32_t faults;
+    hp_queue_t queue;
+    hp_setpoint_t prev;   /* last applied set-point of this job */
+    uint8_t have_prev;
+    uint8_t job_started;  /* job_ms valid */
+    uint32_t job_ms;
+    uint32_t last_applied_index;
+    uint8_t have_last_index; /* index rule armed: next must exceed last_index */
+    uint32_t last_index;
+    uint8_t refusing;     /* a QUEUE_FULL is outstanding for refused_index */
+    uint32_t refused_index;
+
+    /* control */
+    uint32_t last_step_ms;
+    uint8_t stepped;
+    hp_pid_t pid[HP_MAX_TENDONS];
+    int32_t target[HP_MAX_TENDONS];
+    int32_t enc[HP_MAX_TENDONS];
+    uint8_t enc_ok[HP_MAX_TENDONS];
+    int16_t motor[HP_MAX_TENDONS];
+    uint8_t pump_on;
+    uint16_t pump_permille;
+    uint8_t vibrators;
+    uint8_t estop_in;
+    hp_pressure_t pressure;
+} hp_core_t;
+
+void hp_core_init(hp_core_t *c, const hp_hal_t *hal);
+void hp_core_rx_byte(hp_core_t *c, uint8_t byte);
+void hp_core_control_step(hp_core_t *c);
+void hp_core_poll(hp_core_t *c);
+/* For an interrupt-driven UART: take the next reply byte; returns 0 if none. */
+int hp_core_tx_pop(hp_core_t *c, uint8_t *byte);
+
+/* Read-only views for the board layer, the sim and the tests. */
+uint16_t hp_core_control_hz(const hp_core_t *c);
+uint8_t hp_core_state(const hp_core_t *c);
+uint32_t hp_core_faults(const hp_core_t *c);
+void hp_core_stats(const hp_core_t *c, hp_stats_t *out);
+size_t hp_core_sizeof(void); /* for ctypes/cffi, which cannot see the struct */
+
+#endif

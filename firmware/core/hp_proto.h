@@ -1,0 +1,78 @@
+/* Wire constants of the host <-> board protocol, version 1.
+ * docs/protocol.md is the contract; every number here is copied from it. */
+#ifndef HP_PROTO_H
+#define HP_PROTO_H
+
+#define HP_PROTOCOL_VERSION 1u
+
+/* Firmware version reported in HELLO_REPLY. */
+#define HP_FW_MAJOR 0u
+#define HP_FW_MINOR 1u
+#define HP_FW_PATCH 0u
+
+#define HP_SYNC 0xA5u
+#define HP_MAX_PAYLOAD 200u
+#define HP_FRAME_OVERHEAD 6u /* SYNC LEN SEQ CMD ... CRC(2) */
+#define HP_FRAME_MAX (HP_MAX_PAYLOAD + HP_FRAME_OVERHEAD)
+#define HP_WINDOW 16u /* frames the host may keep unacknowledged */
+
+/* host -> board */
+#define HP_CMD_HELLO 0x01u
+#define HP_CMD_CONFIG 0x02u
+#define HP_CMD_SETPOINT 0x03u
+#define HP_CMD_RUN 0x04u
+#define HP_CMD_HOLD 0x05u
+#define HP_CMD_ABORT 0x06u
+#define HP_CMD_CLEAR 0x07u
+#define HP_CMD_ESTOP 0x08u
+#define HP_CMD_HEARTBEAT 0x09u
+#define HP_CMD_STATUS 0x0Au
+#define HP_CMD_STATS 0x0Bu
+
+/* board -> host */
+#define HP_REPLY_ACK 0x80u
+#define HP_REPLY_HELLO 0x81u
+#define HP_REPLY_STATUS 0x8Au
+#define HP_REPLY_STATS 0x8Bu
+#define HP_REPLY_NAK 0xFFu
+
+/* ACK codes */
+#define HP_ACK_APPLIED 0u
+#define HP_ACK_DUPLICATE 1u
+#define HP_ACK_QUEUE_FULL 2u
+
+/* NAK reasons */
+#define HP_NAK_CRC 1u
+#define HP_NAK_LENGTH 2u
+#define HP_NAK_UNKNOWN_COMMAND 3u
+#define HP_NAK_OUT_OF_WINDOW 4u
+#define HP_NAK_BAD_PAYLOAD 5u
+#define HP_NAK_NOT_CONFIGURED 6u
+#define HP_NAK_LIMIT 7u
+#define HP_NAK_FAULTED 8u
+
+/* STATUS state byte */
+#define HP_STATE_IDLE 0u
+#define HP_STATE_RUNNING 1u
+#define HP_STATE_HOLDING 2u
+#define HP_STATE_FAULTED 3u
+
+/* fault bits (latched until CLEAR) */
+#define HP_FAULT_WATCHDOG (1ul << 0)
+#define HP_FAULT_ESTOP (1ul << 1)
+#define HP_FAULT_LIMIT (1ul << 2)
+#define HP_FAULT_SPEED (1ul << 3)
+#define HP_FAULT_OVER_PRESSURE (1ul << 4)
+#define HP_FAULT_PRESSURE_RUNAWAY (1ul << 5)
+#define HP_FAULT_PRESSURE_SIGNAL (1ul << 6)
+#define HP_FAULT_ENCODER (1ul << 7)
+
+/* SETPOINT flags */
+#define HP_FLAG_PUMP (1u << 0)
+#define HP_FLAG_VIB1 (1u << 1)
+#define HP_FLAG_VIB2 (1u << 2)
+#define HP_FLAGS_KNOWN (HP_FLAG_PUMP | HP_FLAG_VIB1 | HP_FLAG_VIB2)
+
+#define HP_LAST_INDEX_NONE 0xFFFFFFFFul
+
+#endif

@@ -1,0 +1,70 @@
+#include "pressure.h"
+
+#include "hp_proto.h"
+
+uint16_t hp_pressure_mbar(uint16_t loop_ua, uint16_t full_scale_mbar)
+{
+    uint32_t m;
+    if (loop_ua <= 4000u)
+        return 0;
+    m = ((uint32_t)(loop_ua - 4000u) * full_scale_mbar + 8000u) / 16000u;
+    return m > 0xFFFFu ? 0xFFFFu : (uint16_t)m;
+}
+
+void hp_pressure_reset(hp_pressure_t *p)
+{
+    uint8_t i;
+    for (i = 0; i < HP_PRESSURE_SLOTS; i++)
+        p->ring[i] = 0;
+    p->head = 0;
+    p->filled = 0;
+    p->last_sample_ms = 0;
+    p->loop_ua = 0;
+    p->mbar = 0;
+    p->rate_mbar_per_s = 0;
+}
+
+void hp_pressure_read(hp_pressure_t *p, uint16_t loop_ua, uint16_t full_scale_mbar)
+{
+    p->loop_ua = loop_ua;
+    p->mbar = hp_pressure_mbar(loop_ua, full_scale_mbar);
+}
+
+void hp_pressure_update(hp_pressure_t *p, uint32_t now_ms, uint16_t loop_ua,
+                        uint16_t full_scale_mbar)
+{
+    hp_pressure_read(p, loop_ua, full_scale_mbar);
+    if (p->filled && (uint32_t)(now_ms - p->last_sample_ms) < HP_PRESSURE_SAMPLE_MS)
+        return;
+    if (p->filled && (uint32_t)(now_ms - p->last_sample_ms) >= 2u * HP_PRESSURE_SAMPLE_MS) {
+        /* the control loop stalled: the old samples no longer span the window */
+        p->filled = 0;
+        p->head = 0;
+    }
+    p->last_sample_ms = now_ms;
+    p->ring[p->head] = p->mbar;
+    p->head = (uint8_t)((p->head + 1u) % HP_PRESSURE_SLOTS);
+    if (p->filled < HP_PRESSURE_SLOTS)
+        p->filled++;
+    if (p->filled == HP_PRESSURE_SLOTS) {
+        /* after the write, head is the oldest slot, head - 1 the newest */
+        int32_t oldest = p->ring[p->head];
+        int32_t newest = p->mbar;
+        p->rate_mbar_per_s = (newest - oldest) * (int32_t)(1000u / HP_PRESSURE_WINDOW_MS);
+    } else {
+        p->rate_mbar_per_s = 0;
+    }
+}
+
+uint32_t hp_pressure_faults(const hp_pressure_t *p, uint16_t over_mbar,
+                            uint16_t runaway_mbar_per_s, uint16_t signal_loss_ua)
+{
+    uint32_t f = 0;
+    if (p->loop_ua < signal_loss_ua)
+        f |= HP_FAULT_PRESSURE_SIGNAL;
+    if (p->mbar > over_mbar)
+        f |= HP_FAULT_OVER_PRESSURE;
+    if (p->rate_mbar_per_s > (int32_t)runaway_mbar_per_s)
+        f |= HP_FAULT_PRESSURE_RUNAWAY;
+    return f;
+}

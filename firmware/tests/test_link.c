@@ -1,0 +1,257 @@
+/* The link as the host sees it: replies to malformed frames, the sequence
+ * window (in order, duplicates, out of window, wrap), HELLO, STATS, CONFIG. */
+#include <string.h>
+
+#include "crc.h"
+#include "fake_board.h"
+#include "harness.h"
+#include "hp_wire.h"
+
+static void stats(hp_stats_t *s)
+{
+    hp_core_stats(&core, s);
+}
+
+static void test_hello_reply(void)
+{
+    uint8_t v = 1, p[HP_MAX_PAYLOAD], len;
+    test_cfg_t cfg = default_cfg();
+    reply_t r;
+    fb_reset();
+    fb_send(77, HP_CMD_HELLO, &v, 1);
+    CHECK(fb_reply(&r));
+    CHECK_EQ(r.cmd, HP_REPLY_HELLO);
+    CHECK_EQ(r.seq, 0); /* the board's first frame */
+    CHECK_EQ(r.len, 11);
+    CHECK_EQ(r.payload[0], 1);
+    CHECK_EQ(r.payload[1], HP_FW_MAJOR);
+    CHECK_EQ(r.payload[2], HP_FW_MINOR);
+    CHECK_EQ(r.payload[3], HP_FW_PATCH);
+    CHECK_EQ(r.payload[4], 6); /* unconfigured: the board's channels */
+    CHECK_EQ(hp_get_u16(r.payload + 5), HP_QUEUE_CAPACITY);
+    CHECK_EQ(hp_get_u32(r.payload + 7), 0); /* not configured */
+
+    /* HELLO set expected = 78 */
+    len = config_payload(p, &cfg);
+    CHECK_EQ(len, 27 + 16 * 6);
+    fb_send(78, HP_CMD_CONFIG, p, len);
+    EXPECT_ACK(78, HP_ACK_APPLIED);
+    fb_send(200, HP_CMD_HELLO, &v, 1);
+    CHECK(fb_reply(&r));
+    CHECK_EQ(r.seq, 2);
+    CHECK_EQ(hp_get_u32(r.payload + 7), hp_crc32(p, len));
+    CHECK(hp_crc32(p, len) != 0);
+    fb_send(201, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_ACK(201, HP_ACK_APPLIED);
+}
+
+static void test_replies_to_malformed(void)
+{
+    hp_stats_t s;
+    uint8_t bad[8] = {0xa5, 0x00, 0x05, 0x09, 0x00, 0x00};
+    const uint8_t too_long[] = {0xa5, 0xf0};
+    uint8_t one = 1;
+    fb_reset();
+    fb_send(0, HP_CMD_HELLO, &one, 1);
+    fb_discard();
+    fb_feed(bad, 6); /* heartbeat with a zero CRC */
+    EXPECT_NAK(0, HP_NAK_CRC);
+    fb_feed(too_long, 2);
+    EXPECT_NAK(0, HP_NAK_LENGTH);
+    fb_send(1, 0x55, NULL, 0);
+    EXPECT_NAK(1, HP_NAK_UNKNOWN_COMMAND);
+    fb_send(1, 0x80, NULL, 0); /* a board->host command sent to the board */
+    EXPECT_NAK(1, HP_NAK_UNKNOWN_COMMAND);
+    fb_send(1, HP_CMD_HEARTBEAT, &one, 1); /* HEARTBEAT has no payload */
+    EXPECT_NAK(1, HP_NAK_BAD_PAYLOAD);
+    fb_send(1, HP_CMD_HELLO, NULL, 0);
+    EXPECT_NAK(1, HP_NAK_BAD_PAYLOAD);
+    /* none of them consumed SEQ 1 */
+    fb_send(1, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_ACK(1, HP_ACK_APPLIED);
+    stats(&s);
+    CHECK_EQ(s.crc_errors, 1);
+    CHECK_EQ(s.length_errors, 1);
+    CHECK_EQ(s.unknown_commands, 2);
+    CHECK_EQ(s.bad_payloads, 2);
+    CHECK_EQ(s.frames_ok, 6); /* HELLO, 2 unknown, 2 bad payload, HEARTBEAT */
+    CHECK_EQ(s.out_of_window, 0);
+    CHECK_EQ(s.duplicates, 0);
+}
+
+static uint8_t queue_depth(void)
+{
+    return hp_queue_count(&core.queue);
+}
+
+static void test_window(void)
+{
+    uint8_t p[64], len;
+    hp_stats_t s;
+    reply_t r;
+    uint32_t k;
+    fb_reset();
+    fb_configure(); /* next SEQ 2 */
+    len = setpoint_payload(p, 0, 100, 6, NULL, 0, 0, 0);
+    fb_send(2, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(2, HP_ACK_APPLIED);
+    CHECK_EQ(queue_depth(), 1);
+    /* the same frame again (its ACK was lost): acknowledged, not queued */
+    fb_send(2, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(2, HP_ACK_DUPLICATE);
+    CHECK_EQ(queue_depth(), 1);
+    /* ahead of expected (3): a frame in between was lost */
+    fb_send(4, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_NAK(4, HP_NAK_OUT_OF_WINDOW);
+    /* 16 more in order: 3 .. 18, expected becomes 19 */
+    for (k = 3; k <= 18; k++) {
+        len = setpoint_payload(p, k, 100 + 10 * k, 6, NULL, 0, 0, 0);
+        fb_send((uint8_t)k, HP_CMD_SETPOINT, p, len);
+        EXPECT_ACK((uint8_t)k, HP_ACK_APPLIED);
+    }
+    CHECK_EQ(queue_depth(), 17);
+    /* d = 256 - 16 (SEQ 3) is still a duplicate, d = 256 - 17 (SEQ 2) is not */
+    fb_send(3, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(3, HP_ACK_DUPLICATE);
+    fb_send(2, HP_CMD_SETPOINT, p, len);
+    EXPECT_NAK(2, HP_NAK_OUT_OF_WINDOW);
+    CHECK_EQ(queue_depth(), 17);
+    /* a duplicate STATUS is answered with a status */
+    fb_send(18, HP_CMD_STATUS, NULL, 0);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS);
+    fb_send(10, HP_CMD_ESTOP, NULL, 0); /* a duplicate ESTOP is not applied */
+    EXPECT_ACK(10, HP_ACK_DUPLICATE);
+    CHECK_EQ(hp_core_faults(&core), 0);
+    stats(&s);
+    CHECK_EQ(s.duplicates, 4);
+    CHECK_EQ(s.out_of_window, 2);
+    fb_send(19, HP_CMD_STATS, NULL, 0);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATS && r.len == 28);
+    CHECK_EQ(hp_get_u32(r.payload + 0), s.frames_ok + 1);
+    CHECK_EQ(hp_get_u32(r.payload + 20), 2);
+    CHECK_EQ(hp_get_u32(r.payload + 24), 4);
+}
+
+static void test_wrap(void)
+{
+    uint8_t v = 1;
+    fb_reset();
+    fb_send(254, HP_CMD_HELLO, &v, 1);
+    fb_discard();
+    fb_send(255, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_ACK(255, HP_ACK_APPLIED);
+    fb_send(0, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_ACK(0, HP_ACK_APPLIED);
+    fb_send(255, HP_CMD_ABORT, NULL, 0);
+    EXPECT_ACK(255, HP_ACK_DUPLICATE);
+    fb_send(1, HP_CMD_HEARTBEAT, NULL, 0);
+    EXPECT_ACK(1, HP_ACK_APPLIED);
+    fb_send(18, HP_CMD_HEARTBEAT, NULL, 0); /* expected 2: d = 16 */
+    EXPECT_NAK(18, HP_NAK_OUT_OF_WINDOW);
+}
+
+static void test_hello_keeps_session_state(void)
+{
+    uint8_t p[64], len, v = 1;
+    fb_reset();
+    fb_configure();
+    len = setpoint_payload(p, 5, 100, 6, NULL, 0, 0, 0);
+    fb_send(2, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(2, HP_ACK_APPLIED);
+    fb_send(9, HP_CMD_ESTOP, NULL, 0);
+    EXPECT_NAK(9, HP_NAK_OUT_OF_WINDOW);
+    /* a reconnect: HELLO with any SEQ, queue and configuration kept */
+    fb_send(9, HP_CMD_HELLO, &v, 1);
+    fb_discard();
+    CHECK_EQ(queue_depth(), 1);
+    /* a resent set-point after a resent HELLO is still not queued twice */
+    fb_send(10, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(10, HP_ACK_DUPLICATE);
+    CHECK_EQ(queue_depth(), 1);
+}
+
+static void test_config_validation(void)
+{
+    uint8_t p[HP_MAX_PAYLOAD], len, seq = 1, v = 1;
+    test_cfg_t c;
+    hp_stats_t s;
+    int k;
+    fb_reset();
+    fb_send(0, HP_CMD_HELLO, &v, 1);
+    fb_discard();
+    len = setpoint_payload(p, 0, 0, 6, NULL, 0, 0, 0);
+    fb_send(seq, HP_CMD_SETPOINT, p, len);
+    EXPECT_NAK(seq, HP_NAK_NOT_CONFIGURED);
+    seq++;
+    fb_send(seq, HP_CMD_RUN, NULL, 0);
+    EXPECT_NAK(seq, HP_NAK_NOT_CONFIGURED);
+    seq++;
+    for (k = 0; k < 9; k++) {
+        c = default_cfg();
+        switch (k) {
+        case 0: c.min_counts = c.max_counts; break;
+        case 1: c.control_hz = 999; break;
+        case 2: c.output_limit = 1001; break;
+        case 3: c.n = 7; break; /* the board has 6 channels */
+        case 4: c.kp_q16 = -1; break;
+        case 5: c.max_speed_cps = 0; break;
+        case 6: c.watchdog_ms = 0; break;
+        case 7: c.signal_loss = 4001; break;
+        case 8: c.n = 0; break;
+        }
+        len = config_payload(p, &c);
+        fb_send(seq, HP_CMD_CONFIG, p, len);
+        EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+        seq++; /* a CONFIG with bad values was processed: it used its SEQ */
+    }
+    CHECK(!core.configured);
+    c = default_cfg();
+    len = config_payload(p, &c);
+    fb_send(seq, HP_CMD_CONFIG, p, (uint8_t)(len - 1)); /* length does not match n */
+    EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+    fb_send(seq, HP_CMD_CONFIG, p, len); /* same SEQ: the short one did not use it */
+    EXPECT_ACK(seq, HP_ACK_APPLIED);
+    seq++;
+    CHECK(core.configured);
+    stats(&s);
+    CHECK_EQ(s.bad_payloads, 10);
+    /* a SETPOINT for 5 tendons to a 6-tendon board */
+    len = setpoint_payload(p, 0, 0, 5, NULL, 0, 0, 0);
+    fb_send(seq, HP_CMD_SETPOINT, p, len);
+    EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+    /* not idle: no new configuration while running */
+    fb_send(seq, HP_CMD_RUN, NULL, 0);
+    EXPECT_ACK(seq, HP_ACK_APPLIED);
+    seq++;
+    len = config_payload(p, &c);
+    fb_send(seq, HP_CMD_CONFIG, p, len);
+    EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+}
+
+static void test_tx_pop_matches_golden(void)
+{
+    /* the first two replies of a fresh board through the pop interface */
+    static const uint8_t want_nak[] = {0xa5, 0x02, 0x00, 0xff, 0x00, 0x01};
+    uint8_t b, got[8], bad[6] = {0xa5, 0x00, 0x05, 0x09, 0x00, 0x00};
+    size_t i, n = 0;
+    fb_reset();
+    for (i = 0; i < 6; i++)
+        hp_core_rx_byte(&core, bad[i]);
+    while (n < sizeof got && hp_core_tx_pop(&core, &b))
+        got[n++] = b;
+    CHECK_EQ(n, 8);
+    CHECK(memcmp(got, want_nak, 6) == 0);
+    CHECK_EQ(hp_get_u16(got + 6), hp_crc16(got + 1, 5));
+    CHECK(!hp_core_tx_pop(&core, &b));
+}
+
+void suite_link(void)
+{
+    RUN(test_hello_reply);
+    RUN(test_replies_to_malformed);
+    RUN(test_window);
+    RUN(test_wrap);
+    RUN(test_hello_keeps_session_state);
+    RUN(test_config_validation);
+    RUN(test_tx_pop_matches_golden);
+}

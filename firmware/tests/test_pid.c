@@ -1,0 +1,156 @@
+/* The position loop against closed-form responses on a discrete integrator
+ * plant, and its anti-windup. */
+#include <math.h>
+#include <stdlib.h>
+
+#include "harness.h"
+#include "pid.h"
+
+/* Plant: x[k+1] = x[k] + b u[k] (counts, u in per mille), target constant,
+ * e[k] = target - x[k], so e[k+1] = e[k] - b u[k]. The plant is integer and
+ * exact; the only deviation from the linear closed forms is the loop's
+ * rounding of u to whole per mille, |r| <= 1/2 (+ 2^-16 from the integral's
+ * division). A disturbance r at step j moves e[j+1] by -b r and then decays
+ * like the loop's own response h (h[0] = 1), so
+ *     |e[k] - e_closed[k]| <= (b/2) sum_m |h[m]|.                          */
+
+static hp_pid_gains_t gains(int32_t kp, int32_t ki, int32_t kd, uint16_t limit)
+{
+    hp_pid_gains_t g;
+    g.kp_q16 = kp;
+    g.ki_q16 = ki;
+    g.kd_q16 = kd;
+    g.control_hz = 1000;
+    g.limit_permille = limit;
+    return g;
+}
+
+/* P only: u = kp e, so e[k+1] = (1 - kp b) e[k] and e[k] = e0 (1 - kp b)^k;
+ * h[m] = (1 - kp b)^m, sum |h| = 1 / (1 - |1 - kp b|). */
+static void test_p_step_response(void)
+{
+    const int32_t kp_q16 = 19661; /* 0.300003 */
+    const double kp = kp_q16 / 65536.0, b = 2.0, a = 1.0 - kp * b;
+    const long e0 = 3000, target = 3000;
+    const double tol = (b / 2.0) / (1.0 - fabs(a)) + 1e-9;
+    hp_pid_gains_t g = gains(kp_q16, 0, 0, 1000);
+    hp_pid_t pid;
+    long x = 0;
+    int k;
+    hp_pid_reset(&pid);
+    for (k = 0; k <= 40; k++) {
+        long e = target - x;
+        int16_t u;
+        CHECK_NEAR(e, e0 * pow(a, k), tol);
+        u = hp_pid_step(&pid, &g, (int32_t)e);
+        CHECK(u < 1000 && u > -1000); /* never saturated: the linear form holds */
+        x += (long)(b * u);
+    }
+    CHECK_EQ(target - x, 0);
+}
+
+/* PI: u[k] = kp e[k] + kI S[k], S[k] = S[k-1] + e[k], kI = ki / f. Taking
+ * the difference of e[k+2] - e[k+1] and e[k+1] - e[k]:
+ *     e[k+2] = (2 - b kp - b kI) e[k+1] - (1 - b kp) e[k],
+ *     e[0] = e0, e[1] = e0 (1 - b kp - b kI).
+ * With b = 1, kp = 0.5, kI = 0.1: z^2 - 1.4 z + 0.5 = 0, roots
+ * z = 0.7 +- 0.1 i = rho e^{+-i theta}, rho = sqrt(0.5), theta = atan(1/7):
+ *     e[k] = rho^k (C cos k theta + D sin k theta),
+ *     C = e0, D = (e[1] / rho - C cos theta) / sin theta = -3 e0. */
+static double pi_closed(double e0, int k)
+{
+    const double rho = sqrt(0.5), th = atan2(0.1, 0.7);
+    const double C = e0, D = (e0 * 0.4 / rho - C * cos(th)) / sin(th);
+    return pow(rho, k) * (C * cos(k * th) + D * sin(k * th));
+}
+
+static void test_pi_step_response(void)
+{
+    const double e0 = 1000.0;
+    hp_pid_gains_t g = gains(32768, 100 * 65536, 0, 1000); /* kp 0.5, ki 100/s */
+    hp_pid_t pid;
+    double sum_h = 0.0, tol;
+    long x = 0;
+    int k, sign_changes = 0;
+    long prev_e = 1000;
+    CHECK_NEAR(pi_closed(1.0, 1), 0.4, 1e-12); /* the formula meets e[1] */
+    CHECK_NEAR((sin(atan2(0.1, 0.7)) * sqrt(0.5)), 0.1, 1e-12);
+    for (k = 0; k < 400; k++)
+        sum_h += fabs(pi_closed(1.0, k));
+    tol = 0.5 * (1.0 + 1e-4) * sum_h;
+    hp_pid_reset(&pid);
+    for (k = 0; k <= 60; k++) {
+        long e = 1000 - x;
+        int16_t u;
+        CHECK_NEAR(e, pi_closed(e0, k), tol);
+        if ((e < 0) != (prev_e < 0))
+            sign_changes++;
+        prev_e = e;
+        u = hp_pid_step(&pid, &g, (int32_t)e);
+        CHECK(u < 1000 && u > -1000);
+        x += u;
+    }
+    CHECK(sign_changes >= 2); /* complex roots: it overshoots and comes back */
+    CHECK(labs(1000 - x) <= 1);
+}
+
+static void test_d_term(void)
+{
+    /* kd only, f = 1000: u = round(kd f (e[k] - e[k-1])); no kick on the first
+     * step after a reset */
+    hp_pid_gains_t g = gains(0, 0, 131, 1000);
+    hp_pid_t pid;
+    hp_pid_reset(&pid);
+    CHECK_EQ(hp_pid_step(&pid, &g, 500), 0);
+    CHECK_EQ(hp_pid_step(&pid, &g, 550), lround(131.0 / 65536.0 * 1000.0 * 50.0));
+    CHECK_EQ(hp_pid_step(&pid, &g, 450), lround(-131.0 / 65536.0 * 1000.0 * 100.0));
+}
+
+static void test_clamp_and_anti_windup(void)
+{
+    /* kp 1, ki 10/s (0.01 per step), limit 500: an error of 2000 saturates */
+    hp_pid_gains_t g = gains(65536, 10 * 65536, 0, 500);
+    hp_pid_t pid;
+    int k;
+    hp_pid_reset(&pid);
+    for (k = 0; k < 100; k++) {
+        CHECK_EQ(hp_pid_step(&pid, &g, 2000), 500);
+        CHECK_EQ(pid.integral, 0); /* would be 2000 (k + 1) without anti-windup */
+    }
+    /* the error reverses: the output follows at once, no wound-up integral */
+    CHECK_EQ(hp_pid_step(&pid, &g, -100), -101); /* -100 - 0.01 x 100 */
+    CHECK_EQ(pid.integral, -100);
+    for (k = 0; k < 10; k++)
+        CHECK_EQ(hp_pid_step(&pid, &g, -5000), -500);
+    CHECK_EQ(pid.integral, -100);
+
+    /* saturated but the error pulls back: the integral may unwind */
+    g = gains(0, 20 * 65536, 0, 500); /* 0.02 per step */
+    hp_pid_reset(&pid);
+    pid.integral = 100000; /* I = 2000 per mille */
+    CHECK_EQ(hp_pid_step(&pid, &g, -10), 500);
+    CHECK_EQ(pid.integral, 99990);
+    /* and a small error in the saturated direction is not integrated */
+    CHECK_EQ(hp_pid_step(&pid, &g, 10), 500);
+    CHECK_EQ(pid.integral, 99990);
+}
+
+static void test_extreme_inputs(void)
+{
+    /* no overflow whatever the encoders say: the output just saturates */
+    hp_pid_gains_t g = gains(0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF, 1000);
+    hp_pid_t pid;
+    hp_pid_reset(&pid);
+    CHECK_EQ(hp_pid_step(&pid, &g, INT32_MAX), 1000);
+    CHECK_EQ(hp_pid_step(&pid, &g, INT32_MIN), -1000);
+    CHECK_EQ(hp_pid_step(&pid, &g, INT32_MAX), 1000);
+}
+
+void suite_pid(void)
+{
+    RUN(test_p_step_response);
+    RUN(test_pi_step_response);
+    RUN(test_d_term);
+    RUN(test_clamp_and_anti_windup);
+    RUN(test_extreme_inputs);
+}

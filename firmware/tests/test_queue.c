@@ -1,0 +1,181 @@
+/* The set-point queue and the job clock: interpolation, application at
+ * t_ms, underrun, overflow. */
+#include <math.h>
+#include <string.h>
+
+#include "fake_board.h"
+#include "harness.h"
+#include "hp_wire.h"
+
+#define seq fb.seq
+
+static void send_sp(uint32_t index, uint32_t t_ms, const int32_t *counts, int32_t all,
+                    uint8_t code)
+{
+    uint8_t p[64];
+    uint8_t len = setpoint_payload(p, index, t_ms, 6, counts, all, 0, 0);
+    fb_send(seq, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(seq, code);
+    seq++;
+}
+
+static void send_cmd(uint8_t cmd)
+{
+    fb_send(seq, cmd, NULL, 0);
+    EXPECT_ACK(seq, HP_ACK_APPLIED);
+    seq++;
+}
+
+/* The reference: a + (b - a)(t - ta)/(tb - ta) in double, the step from a
+ * rounded half away from zero (C's lround). */
+static long ref_lerp(double a, double b, double ta, double tb, double t)
+{
+    return (long)a + lround((b - a) * (t - ta) / (tb - ta));
+}
+
+static void test_lerp(void)
+{
+    static const int32_t a[] = {0, 7, -3, 100000, -2000000, 5};
+    static const int32_t b[] = {7, 0, 3, -100000, 2000000, 5};
+    uint32_t t;
+    unsigned i;
+    for (i = 0; i < sizeof a / sizeof a[0]; i++)
+        for (t = 1000; t <= 1100; t++)
+            CHECK_EQ(hp_lerp_counts(a[i], b[i], 1000, 1100, t),
+                     ref_lerp(a[i], b[i], 1000, 1100, t));
+    for (t = 0; t <= 7; t++) /* an odd span */
+        CHECK_NEAR(hp_lerp_counts(0, 10, 0, 7, t), 10.0 * t / 7.0, 0.5);
+}
+
+static void test_interpolation_and_application(void)
+{
+    static const int32_t c1[6] = {1000, -1000, 500, 0, 7, -3};
+    static const int32_t c0[6] = {0, 0, 0, 0, 0, 0};
+    reply_t r;
+    uint32_t job;
+    int i, applied_at = -1;
+    fb_reset();
+    fb_configure();
+    send_sp(10, 1000, NULL, 0, HP_ACK_APPLIED);
+    send_sp(11, 1100, c1, 0, HP_ACK_APPLIED);
+    send_sp(12, 1300, NULL, 2000, HP_ACK_APPLIED);
+    CHECK_EQ(core.last_applied_index, HP_LAST_INDEX_NONE);
+    send_cmd(HP_CMD_RUN);
+    fb_step(1); /* the job clock starts at the first set-point's t_ms */
+    CHECK_EQ(core.job_ms, 1000);
+    CHECK_EQ(core.last_applied_index, 10);
+    for (job = 1001; job <= 1300; job++) {
+        fb_step(1);
+        CHECK_EQ(core.job_ms, job);
+        if (core.last_applied_index == 11 && applied_at < 0)
+            applied_at = (int)job;
+        for (i = 0; i < 6; i++) {
+            long want = job <= 1100 ? ref_lerp(c0[i], c1[i], 1000, 1100, job)
+                                    : ref_lerp(c1[i], 2000, 1100, 1300, job);
+            CHECK_EQ(core.target[i], want);
+        }
+    }
+    CHECK_EQ(applied_at, 1100); /* applied when job_ms reaches t_ms, not before */
+    CHECK_EQ(core.last_applied_index, 12);
+    CHECK_EQ(hp_queue_count(&core.queue), 0);
+
+    /* underrun: the clock freezes at the last set-point, the target holds */
+    fb_step(50);
+    CHECK_EQ(core.job_ms, 1300);
+    CHECK_EQ(core.target[1], 2000);
+    CHECK_EQ(hp_core_state(&core), HP_STATE_RUNNING); /* not a fault */
+    fb_send(seq++, HP_CMD_STATUS, NULL, 0);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS && r.len == 22 + 6 * 6);
+    CHECK_EQ(hp_get_u32(r.payload + 0), fb.now);
+    CHECK_EQ(hp_get_u32(r.payload + 4), 1300);
+    CHECK_EQ(r.payload[8], HP_STATE_RUNNING);
+    CHECK_EQ(hp_get_u32(r.payload + 9), 0);
+    CHECK_EQ(hp_get_u32(r.payload + 13), 12);
+    CHECK_EQ(hp_get_u16(r.payload + 17), 0);
+    CHECK_EQ(r.payload[21], 6);
+    /* the encoders sit at 0, the target at 2000: kp 0.25 -> 500 per mille */
+    CHECK_EQ((int16_t)hp_get_u16(r.payload + 22 + 24 + 2), 500);
+
+    /* more set-points: the clock resumes from where it froze, no jump */
+    send_sp(13, 1400, NULL, 2500, HP_ACK_APPLIED);
+    fb_step(1);
+    CHECK_EQ(core.job_ms, 1301);
+    CHECK_EQ(core.target[0], 2005);
+
+    /* HOLD freezes the clock with set-points still queued */
+    send_cmd(HP_CMD_HOLD);
+    fb_step(20);
+    CHECK_EQ(core.job_ms, 1301);
+    CHECK_EQ(hp_core_state(&core), HP_STATE_HOLDING);
+    CHECK_EQ(fb.motor[0], 501); /* the loop holds 2005: 0.25 x 2005 = 501.25 */
+    send_cmd(HP_CMD_RUN);
+    fb_step(1);
+    CHECK_EQ(core.job_ms, 1302);
+}
+
+static void test_queue_overflow(void)
+{
+    uint32_t k, expect_next = 0;
+    int lost = 0, twice = 0;
+    fb_reset();
+    fb_configure();
+    for (k = 0; k < HP_QUEUE_CAPACITY; k++)
+        send_sp(k, 100 + 10 * k, NULL, 0, HP_ACK_APPLIED);
+    send_sp(HP_QUEUE_CAPACITY, 100 + 10 * HP_QUEUE_CAPACITY, NULL, 0, HP_ACK_QUEUE_FULL);
+    /* the one after the refused one may not overtake it */
+    send_sp(HP_QUEUE_CAPACITY + 1, 110 + 10 * HP_QUEUE_CAPACITY, NULL, 0, HP_ACK_QUEUE_FULL);
+    CHECK_EQ(hp_queue_count(&core.queue), HP_QUEUE_CAPACITY);
+    send_cmd(HP_CMD_RUN);
+    fb_step(1); /* applies index 0: one slot free */
+    CHECK_EQ(hp_queue_count(&core.queue), HP_QUEUE_CAPACITY - 1);
+    send_sp(HP_QUEUE_CAPACITY + 1, 110 + 10 * HP_QUEUE_CAPACITY, NULL, 0, HP_ACK_QUEUE_FULL);
+    send_sp(HP_QUEUE_CAPACITY, 100 + 10 * HP_QUEUE_CAPACITY, NULL, 0, HP_ACK_APPLIED);
+    fb_step(10);
+    send_sp(HP_QUEUE_CAPACITY + 1, 110 + 10 * HP_QUEUE_CAPACITY, NULL, 0, HP_ACK_APPLIED);
+    /* run the job out, watching each set-point get applied */
+    CHECK_EQ(core.last_applied_index, 1);
+    expect_next = 2;
+    for (k = 0; k < 10 * (HP_QUEUE_CAPACITY + 5); k++) {
+        uint32_t before = core.last_applied_index;
+        fb_step(1);
+        if (core.last_applied_index != before) {
+            if (core.last_applied_index == expect_next)
+                expect_next++;
+            else if (core.last_applied_index < expect_next)
+                twice++;
+            else
+                lost++;
+        }
+    }
+    CHECK_EQ(lost, 0);
+    CHECK_EQ(twice, 0);
+    CHECK_EQ(expect_next, HP_QUEUE_CAPACITY + 2);
+    CHECK_EQ(core.last_applied_index, HP_QUEUE_CAPACITY + 1);
+}
+
+static void test_abort(void)
+{
+    fb_reset();
+    fb_configure();
+    send_sp(5, 100, NULL, 0, HP_ACK_APPLIED);
+    send_sp(6, 200, NULL, 100, HP_ACK_APPLIED);
+    send_cmd(HP_CMD_RUN);
+    fb_step(30);
+    CHECK(fb.motor[0] > 0);
+    send_cmd(HP_CMD_ABORT);
+    CHECK_EQ(hp_queue_count(&core.queue), 0);
+    CHECK_EQ(hp_core_state(&core), HP_STATE_IDLE);
+    CHECK_EQ(fb.motor[0], 0);
+    fb_step(5);
+    CHECK_EQ(fb.motor[0], 0);
+    /* after ABORT the first index may be any, lower included */
+    send_sp(0, 50, NULL, 0, HP_ACK_APPLIED);
+}
+
+void suite_queue(void)
+{
+    RUN(test_lerp);
+    RUN(test_interpolation_and_application);
+    RUN(test_queue_overflow);
+    RUN(test_abort);
+}
