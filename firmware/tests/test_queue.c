@@ -113,6 +113,26 @@ static void test_interpolation_and_application(void)
     CHECK_EQ(core.job_ms, 1302);
 }
 
+static void test_underrun_after_a_late_step(void)
+{
+    fb_reset();
+    fb_configure();
+    send_sp(0, 100, NULL, 0, HP_ACK_APPLIED);
+    send_sp(1, 110, NULL, 100, HP_ACK_APPLIED);
+    send_cmd(HP_CMD_RUN);
+    fb_step(1);
+    /* the board stalls for 15 ms: the clock stops at the last set-point
+     * instead of running ahead of the queue */
+    fb.now += 14;
+    fb_step(1);
+    CHECK_EQ(core.last_applied_index, 1);
+    CHECK_EQ(core.job_ms, 110);
+    send_sp(2, 120, NULL, 200, HP_ACK_APPLIED);
+    fb_step(1);
+    CHECK_EQ(core.job_ms, 111);
+    CHECK_EQ(core.target[5], 110);
+}
+
 static void test_queue_overflow(void)
 {
     uint32_t k, expect_next = 0;
@@ -176,6 +196,7 @@ void suite_queue(void)
 {
     RUN(test_lerp);
     RUN(test_interpolation_and_application);
+    RUN(test_underrun_after_a_late_step);
     RUN(test_queue_overflow);
     RUN(test_abort);
 }
