@@ -103,6 +103,8 @@ static void cmd_config(hp_core_t *c, const hp_frame_t *f)
     c->cfg = cfg;
     c->config_crc = hp_crc32(f->payload, f->len);
     c->configured = 1;
+    hp_pid_gains(&c->gains, cfg.kp_q16, cfg.ki_q16, cfg.kd_q16, cfg.control_hz,
+                 cfg.output_limit_permille);
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
     hp_pressure_reset(&c->pressure);

@@ -28,6 +28,7 @@ void hpi_end_job(hp_core_t *c)
     c->mode = HP_MODE_IDLE;
     c->have_prev = 0;
     c->job_started = 0;
+    c->ramp_valid = 0;
     c->refusing = 0;
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
@@ -95,6 +96,27 @@ uint32_t hpi_conditions(hp_core_t *c)
     return f;
 }
 
+/* Targets on the segment prev -> next at job_ms: a step of the ramps in the
+ * usual case (1 ms later on the same segment), a fresh start otherwise. */
+static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
+{
+    uint8_t i, n = c->cfg.n_tendons;
+    uint32_t span = next->t_ms - c->prev.t_ms;
+    uint32_t tau = c->job_ms - c->prev.t_ms;
+    if (c->ramp_valid && c->ramp_to == next->index && tau == c->ramp_tau + 1u) {
+        for (i = 0; i < n; i++)
+            hp_ramp_step(&c->ramp[i], span);
+    } else if (!c->ramp_valid || c->ramp_to != next->index || tau != c->ramp_tau) {
+        for (i = 0; i < n; i++)
+            hp_ramp_start(&c->ramp[i], c->prev.counts[i], next->counts[i], span, tau);
+        c->ramp_valid = 1;
+        c->ramp_to = next->index;
+    }
+    c->ramp_tau = tau;
+    for (i = 0; i < n; i++)
+        c->target[i] = hp_ramp_value(&c->ramp[i]);
+}
+
 /* Advance the job clock by dt and apply every set-point it reaches. */
 static void advance_job(hp_core_t *c, uint32_t dt)
 {
@@ -122,9 +144,7 @@ static void advance_job(hp_core_t *c, uint32_t dt)
             c->target[i] = c->prev.counts[i];
         return;
     }
-    for (i = 0; i < n; i++)
-        c->target[i] = hp_lerp_counts(c->prev.counts[i], next->counts[i], c->prev.t_ms,
-                                      next->t_ms, c->job_ms);
+    follow_segment(c, next);
 }
 
 /* target - encoder without int32 overflow (the loop clamps it anyway) */
@@ -138,15 +158,10 @@ static void write_outputs(hp_core_t *c)
 {
     uint8_t i, n = c->cfg.n_tendons;
     int moving = c->mode != HP_MODE_IDLE && !c->faults;
-    hp_pid_gains_t g;
 
-    g.kp_q16 = c->cfg.kp_q16;
-    g.ki_q16 = c->cfg.ki_q16;
-    g.kd_q16 = c->cfg.kd_q16;
-    g.control_hz = c->cfg.control_hz;
-    g.limit_permille = c->cfg.output_limit_permille;
     for (i = 0; i < HP_MAX_TENDONS; i++)
-        c->motor[i] = (moving && i < n) ? hp_pid_step(&c->pid[i], &g, error_of(c, i)) : 0;
+        c->motor[i] =
+            (moving && i < n) ? hp_pid_step(&c->pid[i], &c->gains, error_of(c, i)) : 0;
     /* The pump runs only while the job clock runs: concrete pumped into a
      * hose that holds still (HOLD, underrun) piles up at the nozzle. */
     c->pump_on = moving && c->mode == HP_MODE_RUNNING && c->have_prev &&

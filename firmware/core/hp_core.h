@@ -20,6 +20,7 @@
 #include "pid.h"
 #include "pressure.h"
 #include "queue.h"
+#include "ramp.h"
 
 #if HP_QUEUE_CAPACITY > 255u || HP_QUEUE_CAPACITY < 2u
 #error "HP_QUEUE_CAPACITY must be 2 .. 255"
@@ -68,12 +69,17 @@ typedef struct {
     uint32_t last_applied_index;
     uint8_t have_last_index; /* index rule armed: next must exceed last_index */
     uint32_t last_index;
+    hp_ramp_t ramp[HP_MAX_TENDONS]; /* the targets along prev -> front of queue */
+    uint8_t ramp_valid;
+    uint32_t ramp_to;  /* index of the set-point the ramps lead to */
+    uint32_t ramp_tau; /* ms into the segment they stand at */
     uint8_t refusing;     /* a QUEUE_FULL is outstanding for refused_index */
     uint32_t refused_index;
 
     /* control */
     uint32_t last_step_ms;
     uint8_t stepped;
+    hp_pid_gains_t gains;
     hp_pid_t pid[HP_MAX_TENDONS];
     int32_t target[HP_MAX_TENDONS];
     int32_t enc[HP_MAX_TENDONS];

@@ -45,6 +45,21 @@ void hp_queue_pop(hp_queue_t *q)
 
 int32_t hp_lerp_counts(int32_t a, int32_t b, uint32_t ta, uint32_t tb, uint32_t t)
 {
+    /* The usual segment (a few hundred counts over tens of ms) fits 32 bits;
+     * a 64-bit division would cost the AVR several thousand cycles per tendon
+     * per control step. Both paths give the same result. */
+    int64_t diff = (int64_t)b - (int64_t)a;
+    if (tb > ta && t >= ta && t <= tb && tb - ta < 0x10000ul && diff > -0x8000 && diff < 0x8000) {
+        uint32_t span32 = tb - ta;
+        uint32_t m = (uint32_t)(diff < 0 ? -diff : diff) * (t - ta); /* < 2^31 */
+        uint32_t q = (m + span32 / 2u) / span32;
+        return diff < 0 ? a - (int32_t)q : a + (int32_t)q;
+    }
+    return hp_lerp_counts_wide(a, b, ta, tb, t);
+}
+
+int32_t hp_lerp_counts_wide(int32_t a, int32_t b, uint32_t ta, uint32_t tb, uint32_t t)
+{
     int64_t span = (int64_t)tb - (int64_t)ta;
     int64_t num = ((int64_t)b - (int64_t)a) * ((int64_t)t - (int64_t)ta);
     int64_t q;

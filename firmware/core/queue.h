@@ -36,5 +36,7 @@ void hp_queue_pop(hp_queue_t *q);
  * from a rounded to the nearest count (halves away from zero). Exact
  * integer arithmetic, no float. */
 int32_t hp_lerp_counts(int32_t a, int32_t b, uint32_t ta, uint32_t tb, uint32_t t);
+/* The same in 64-bit arithmetic throughout (the slow path, exposed for tests). */
+int32_t hp_lerp_counts_wide(int32_t a, int32_t b, uint32_t ta, uint32_t tb, uint32_t t);
 
 #endif

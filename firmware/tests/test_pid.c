@@ -8,20 +8,18 @@
 
 /* Plant: x[k+1] = x[k] + b u[k] (counts, u in per mille), target constant,
  * e[k] = target - x[k], so e[k+1] = e[k] - b u[k]. The plant is integer and
- * exact; the only deviation from the linear closed forms is the loop's
- * rounding of u to whole per mille, |r| <= 1/2 (+ 2^-16 from the integral's
- * division). A disturbance r at step j moves e[j+1] by -b r and then decays
- * like the loop's own response h (h[0] = 1), so
- *     |e[k] - e_closed[k]| <= (b/2) sum_m |h[m]|.                          */
+ * exact; the only deviations from the linear closed forms are the loop's
+ * rounding of u to whole per mille, |r| <= 1/2, and the integral's rounding
+ * of each increment to 2^-16 per mille (at most 2^-17 a step) plus the
+ * truncation of ki / f to Q24 (below 2^-24 |e| a step, |e| <= 1000 here). A
+ * disturbance r at step j moves e[j+1] by -b r and then decays like the
+ * loop's own response h (h[0] = 1), so over K steps
+ *     |e[k] - e_closed[k]| <= b (1/2 + K (2^-17 + 1000 2^-24)) sum_m |h[m]|. */
 
 static hp_pid_gains_t gains(int32_t kp, int32_t ki, int32_t kd, uint16_t limit)
 {
     hp_pid_gains_t g;
-    g.kp_q16 = kp;
-    g.ki_q16 = ki;
-    g.kd_q16 = kd;
-    g.control_hz = 1000;
-    g.limit_permille = limit;
+    hp_pid_gains(&g, kp, ki, kd, 1000, limit);
     return g;
 }
 
@@ -77,7 +75,7 @@ static void test_pi_step_response(void)
     CHECK_NEAR((sin(atan2(0.1, 0.7)) * sqrt(0.5)), 0.1, 1e-12);
     for (k = 0; k < 400; k++)
         sum_h += fabs(pi_closed(1.0, k));
-    tol = 0.5 * (1.0 + 1e-4) * sum_h;
+    tol = (0.5 + 61.0 * (1.0 / 131072.0 + 1000.0 / 16777216.0)) * sum_h;
     hp_pid_reset(&pid);
     for (k = 0; k <= 60; k++) {
         long e = 1000 - x;
@@ -113,26 +111,27 @@ static void test_clamp_and_anti_windup(void)
     hp_pid_t pid;
     int k;
     hp_pid_reset(&pid);
+    /* the integral term is kept in Q16.16 per mille: I = i_q16 / 2^16 */
     for (k = 0; k < 100; k++) {
         CHECK_EQ(hp_pid_step(&pid, &g, 2000), 500);
-        CHECK_EQ(pid.integral, 0); /* would be 2000 (k + 1) without anti-windup */
+        CHECK_EQ(pid.i_q16, 0); /* would be 20 (k + 1) per mille without anti-windup */
     }
     /* the error reverses: the output follows at once, no wound-up integral */
     CHECK_EQ(hp_pid_step(&pid, &g, -100), -101); /* -100 - 0.01 x 100 */
-    CHECK_EQ(pid.integral, -100);
+    CHECK_NEAR(pid.i_q16 / 65536.0, -1.0, 1.0 / 65536.0);
     for (k = 0; k < 10; k++)
         CHECK_EQ(hp_pid_step(&pid, &g, -5000), -500);
-    CHECK_EQ(pid.integral, -100);
+    CHECK_NEAR(pid.i_q16 / 65536.0, -1.0, 1.0 / 65536.0);
 
     /* saturated but the error pulls back: the integral may unwind */
-    g = gains(0, 20 * 65536, 0, 500); /* 0.02 per step */
+    g = gains(0, 20 * 65536, 0, 500); /* 0.02 per mille per count*step */
     hp_pid_reset(&pid);
-    pid.integral = 100000; /* I = 2000 per mille */
+    pid.i_q16 = (int64_t)2000 * 65536; /* I = 2000 per mille */
     CHECK_EQ(hp_pid_step(&pid, &g, -10), 500);
-    CHECK_EQ(pid.integral, 99990);
+    CHECK_NEAR(pid.i_q16 / 65536.0, 2000.0 - 0.2, 1.0 / 65536.0);
     /* and a small error in the saturated direction is not integrated */
     CHECK_EQ(hp_pid_step(&pid, &g, 10), 500);
-    CHECK_EQ(pid.integral, 99990);
+    CHECK_NEAR(pid.i_q16 / 65536.0, 2000.0 - 0.2, 1.0 / 65536.0);
 }
 
 static void test_extreme_inputs(void)

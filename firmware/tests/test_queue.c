@@ -43,8 +43,41 @@ static void test_lerp(void)
         for (t = 1000; t <= 1100; t++)
             CHECK_EQ(hp_lerp_counts(a[i], b[i], 1000, 1100, t),
                      ref_lerp(a[i], b[i], 1000, 1100, t));
-    for (t = 0; t <= 7; t++) /* an odd span */
+    for (t = 0; t <= 7; t++) { /* an odd span, both paths */
         CHECK_NEAR(hp_lerp_counts(0, 10, 0, 7, t), 10.0 * t / 7.0, 0.5);
+        CHECK_EQ(hp_lerp_counts(-3, 10, 0, 7, t), hp_lerp_counts_wide(-3, 10, 0, 7, t));
+        CHECK_EQ(hp_lerp_counts(10, -3, 0, 7, t), hp_lerp_counts_wide(10, -3, 0, 7, t));
+    }
+    for (i = 0; i < 4; i++) /* the wide path on its own against the reference */
+        for (t = 1000; t <= 1100; t += 7)
+            CHECK_EQ(hp_lerp_counts_wide(a[i], b[i], 1000, 1100, t),
+                     ref_lerp(a[i], b[i], 1000, 1100, t));
+}
+
+static void test_ramp_matches_lerp(void)
+{
+    /* the additions-only ramp against the divided interpolation at every ms */
+    static const int32_t a[] = {0, 7, -3, 100000, -2000000, 5, 0};
+    static const int32_t b[] = {7, 0, 3, -100000, 2000000, 5, 2147483647};
+    static const uint32_t span[] = {1, 3, 7, 20, 100, 999};
+    unsigned i, j;
+    for (i = 0; i < sizeof a / sizeof a[0]; i++)
+        for (j = 0; j < sizeof span / sizeof span[0]; j++) {
+            hp_ramp_t r;
+            uint32_t tau;
+            int bad = 0;
+            hp_ramp_start(&r, a[i], b[i], span[j], 0);
+            for (tau = 0; tau <= span[j]; tau++) {
+                if (tau)
+                    hp_ramp_step(&r, span[j]);
+                if (hp_ramp_value(&r) != hp_lerp_counts(a[i], b[i], 0, span[j], tau))
+                    bad++;
+            }
+            CHECK_EQ(bad, 0);
+            CHECK_EQ(hp_ramp_value(&r), b[i]);
+            hp_ramp_start(&r, a[i], b[i], span[j], span[j] / 2u); /* a late start */
+            CHECK_EQ(hp_ramp_value(&r), hp_lerp_counts(a[i], b[i], 0, span[j], span[j] / 2u));
+        }
 }
 
 static void test_interpolation_and_application(void)
@@ -195,6 +228,7 @@ static void test_abort(void)
 void suite_queue(void)
 {
     RUN(test_lerp);
+    RUN(test_ramp_matches_lerp);
     RUN(test_interpolation_and_application);
     RUN(test_underrun_after_a_late_step);
     RUN(test_queue_overflow);

@@ -1,0 +1,35 @@
+#include "ramp.h"
+
+void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t tau)
+{
+    int64_t diff = (int64_t)b - (int64_t)a;
+    uint32_t mag = (uint32_t)(diff < 0 ? -diff : diff);
+    r->a = a;
+    r->neg = diff < 0;
+    r->qd = mag / span;
+    r->rd = mag % span;
+    if (tau == 0) { /* the usual start, right at the set-point: no wide division */
+        r->q = 0;
+        r->r = span / 2u;
+    } else {
+        uint64_t num = (uint64_t)mag * tau + span / 2u;
+        r->q = (uint32_t)(num / span);
+        r->r = (uint32_t)(num % span);
+    }
+}
+
+void hp_ramp_step(hp_ramp_t *r, uint32_t span)
+{
+    r->q += r->qd;
+    r->r += r->rd; /* both below span: one carry at most */
+    if (r->r >= span) {
+        r->q++;
+        r->r -= span;
+    }
+}
+
+int32_t hp_ramp_value(const hp_ramp_t *r)
+{
+    int64_t v = r->neg ? (int64_t)r->a - r->q : (int64_t)r->a + r->q;
+    return (int32_t)v;
+}

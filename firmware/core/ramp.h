@@ -1,0 +1,26 @@
+/* One tendon's interpolated target along a segment between two set-points,
+ * advanced a millisecond at a time by additions only (a digital differential
+ * analyser, as line drawing does): the same value as hp_lerp_counts at every
+ * step, without its division, which the AVR would pay six times a step.
+ *
+ * value(tau) = a + sign(b - a) floor((|b - a| tau + floor(span / 2)) / span),
+ * kept as the quotient q and remainder r of that division. */
+#ifndef HP_RAMP_H
+#define HP_RAMP_H
+
+#include <stdint.h>
+
+typedef struct {
+    int32_t a;
+    uint32_t q, r;   /* quotient and remainder at the present tau */
+    uint32_t qd, rd; /* |b - a| / span and |b - a| % span: the per-ms step */
+    uint8_t neg;     /* b < a */
+} hp_ramp_t;
+
+/* Start at tau ms into a segment of span ms (0 <= tau <= span, span >= 1). */
+void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t tau);
+/* One millisecond on. */
+void hp_ramp_step(hp_ramp_t *r, uint32_t span);
+int32_t hp_ramp_value(const hp_ramp_t *r);
+
+#endif
