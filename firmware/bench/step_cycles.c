@@ -1,0 +1,116 @@
+/* Cycle cost of the core on the ATmega2560, measured in simavr (not a test;
+ * see firmware/README.md, "Cost on the AVR"). A configured six-tendon job
+ * runs 500 control steps; Timer 1 at clk/1 counts the cycles of each.
+ * Results land in bench_out[], which sim_run.c reads after the program
+ * sleeps with interrupts off. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/sleep.h>
+
+#include "frame.h"
+#include "hp_core.h"
+#include "hp_wire.h"
+
+/* 0 mean step, 1 worst step, 2 state, 3 last applied index, 4 STATUS
+ * round trip, 5 one PID step, 6 one interpolation (divided), 7 done marker */
+volatile uint32_t bench_out[8];
+
+static volatile uint8_t sink;
+static uint32_t now_ms = 1000;
+static int32_t encs[6];
+
+static uint32_t b_millis(void *c) { (void)c; return now_ms; }
+static void b_enc(void *c, int32_t *x, uint8_t *ok, uint8_t n)
+{
+    (void)c;
+    while (n--) { x[n] = encs[n]; ok[n] = 1; }
+}
+static void b_motors(void *c, const int16_t *p, uint8_t n) { (void)c; while (n--) sink = (uint8_t)p[n]; }
+static void b_pump(void *c, uint8_t e, uint16_t p) { (void)c; sink = e ^ (uint8_t)p; }
+static void b_vib(void *c, uint8_t v) { (void)c; sink = v; }
+static uint16_t b_ua(void *c) { (void)c; return 6000; }
+static uint8_t b_estop(void *c) { (void)c; return 0; }
+static uint8_t b_tx(void *c, uint8_t b) { (void)c; sink = b; return 1; }
+static const hp_hal_t hal = {0, 6, b_millis, b_enc, b_motors, b_pump, b_vib, b_ua, b_estop, b_tx};
+static hp_core_t core;
+static uint8_t seq;
+
+static void send(uint8_t cmd, const uint8_t *p, uint8_t len)
+{
+    static uint8_t f[HP_FRAME_MAX];
+    size_t n = hp_frame_encode(f, sizeof f, seq++, cmd, p, len), i;
+    for (i = 0; i < n; i++)
+        hp_core_rx_byte(&core, f[i]);
+    hp_core_poll(&core);
+}
+
+int main(void)
+{
+    static uint8_t p[200];
+    uint8_t *w = p, i, v = 1;
+    uint16_t t0, dt, worst = 0;
+    uint32_t sum = 0, k;
+    volatile int32_t r;
+    hp_pid_t pid;
+
+    hp_core_init(&core, &hal);
+    send(HP_CMD_HELLO, &v, 1);
+    seq = 1;
+    w = hp_put_u8(w, 6);
+    for (i = 0; i < 6; i++) {
+        w = hp_put_i32(w, -100000); w = hp_put_i32(w, 100000);
+        w = hp_put_i32(w, 20000); w = hp_put_i32(w, 100000);
+    }
+    w = hp_put_i32(w, 3 * 65536); w = hp_put_i32(w, 50 * 65536); w = hp_put_i32(w, 2 * 65536);
+    w = hp_put_u16(w, 1000); w = hp_put_u16(w, 1000); w = hp_put_u16(w, 200);
+    w = hp_put_u16(w, 16000); w = hp_put_u16(w, 15000); w = hp_put_u16(w, 5000);
+    w = hp_put_u16(w, 3600);
+    send(HP_CMD_CONFIG, p, (uint8_t)(w - p));
+    for (k = 0; k < 40; k++) { /* 50 set-points per second, 15000 counts/s */
+        w = p;
+        w = hp_put_u32(w, k);
+        w = hp_put_u32(w, 1000 + 20 * k);
+        for (i = 0; i < 6; i++)
+            w = hp_put_i32(w, (int32_t)(k * 300 + i) * (i & 1 ? -1 : 1));
+        w = hp_put_u16(w, 500);
+        w = hp_put_u8(w, 1);
+        send(HP_CMD_SETPOINT, p, (uint8_t)(w - p));
+    }
+    send(HP_CMD_RUN, 0, 0);
+    TCCR1A = 0;
+    TCCR1B = 1; /* clk/1 */
+    for (k = 0; k < 500; k++) {
+        now_ms++;
+        for (i = 0; i < 6; i++)
+            encs[i] += (int32_t)(k % 7) - 2;
+        t0 = TCNT1;
+        hp_core_control_step(&core);
+        dt = TCNT1 - t0;
+        sum += dt;
+        if (dt > worst)
+            worst = dt;
+        if (k % 50 == 0)
+            send(HP_CMD_HEARTBEAT, 0, 0);
+    }
+    bench_out[0] = sum / 500;
+    bench_out[1] = worst;
+    bench_out[2] = hp_core_state(&core);
+    bench_out[3] = core.last_applied_index;
+    t0 = TCNT1;
+    send(HP_CMD_STATUS, 0, 0);
+    bench_out[4] = (uint16_t)(TCNT1 - t0);
+    hp_pid_reset(&pid);
+    t0 = TCNT1;
+    r = hp_pid_step(&pid, &core.gains, 1234);
+    bench_out[5] = (uint16_t)(TCNT1 - t0);
+    t0 = TCNT1;
+    r = hp_lerp_counts(100, 400, 1000, 1020, 1011);
+    bench_out[6] = (uint16_t)(TCNT1 - t0);
+    (void)r;
+    bench_out[7] = 0xC0FFEEul;
+    cli();
+    sleep_enable();
+    sleep_cpu();
+    for (;;)
+        ;
+}
