@@ -8,13 +8,11 @@
 
 /* Plant: x[k+1] = x[k] + b u[k] (counts, u in per mille), target constant,
  * e[k] = target - x[k], so e[k+1] = e[k] - b u[k]. The plant is integer and
- * exact; the only deviations from the linear closed forms are the loop's
- * rounding of u to whole per mille, |r| <= 1/2, and the integral's rounding
- * of each increment to 2^-16 per mille (at most 2^-17 a step) plus the
- * truncation of ki / f to Q24 (below 2^-24 |e| a step, |e| <= 1000 here). A
- * disturbance r at step j moves e[j+1] by -b r and then decays like the
- * loop's own response h (h[0] = 1), so over K steps
- *     |e[k] - e_closed[k]| <= b (1/2 + K (2^-17 + 1000 2^-24)) sum_m |h[m]|. */
+ * exact, and so are the loop's products (integer gains in Q16 times integer
+ * errors); the only deviation from the linear closed forms is the rounding
+ * of u to whole per mille, |r| <= 1/2. A disturbance r at step j moves
+ * e[j+1] by -b r and then decays like the loop's own response h (h[0] = 1),
+ * so  |e[k] - e_closed[k]| <= (b/2) sum_m |h[m]|.                           */
 
 static hp_pid_gains_t gains(int32_t kp, int32_t ki, int32_t kd, uint16_t limit)
 {
@@ -47,35 +45,47 @@ static void test_p_step_response(void)
     CHECK_EQ(target - x, 0);
 }
 
-/* PI: u[k] = kp e[k] + kI S[k], S[k] = S[k-1] + e[k], kI = ki / f. Taking
- * the difference of e[k+2] - e[k+1] and e[k+1] - e[k]:
+/* PI: u[k] = kp e[k] + kI S[k], S[k] = S[k-1] + e[k], kI = ki / f (the loop
+ * keeps kI S[k] itself). Taking the difference of e[k+2] - e[k+1] and
+ * e[k+1] - e[k]:
  *     e[k+2] = (2 - b kp - b kI) e[k+1] - (1 - b kp) e[k],
  *     e[0] = e0, e[1] = e0 (1 - b kp - b kI).
- * With b = 1, kp = 0.5, kI = 0.1: z^2 - 1.4 z + 0.5 = 0, roots
- * z = 0.7 +- 0.1 i = rho e^{+-i theta}, rho = sqrt(0.5), theta = atan(1/7):
+ * For complex roots z = rho e^{+-i theta} of z^2 - (2 - b kp - b kI) z +
+ * (1 - b kp) = 0:
  *     e[k] = rho^k (C cos k theta + D sin k theta),
- *     C = e0, D = (e[1] / rho - C cos theta) / sin theta = -3 e0. */
+ *     C = e0, D = (e[1] / rho - C cos theta) / sin theta.
+ * kp = 0.5, kI = 6554 / 65536 (~0.1, what ki = 100 / count s gives at
+ * 1 kHz in Q16) and b = 1: z ~ 0.7 +- 0.1 i, an overshooting response. */
+static const double PI_KP = 0.5, PI_KI = 6554.0 / 65536.0;
+
 static double pi_closed(double e0, int k)
 {
-    const double rho = sqrt(0.5), th = atan2(0.1, 0.7);
-    const double C = e0, D = (e0 * 0.4 / rho - C * cos(th)) / sin(th);
+    const double s1 = 2.0 - PI_KP - PI_KI, s0 = 1.0 - PI_KP; /* z^2 - s1 z + s0 */
+    const double re = s1 / 2.0, im = sqrt(s0 - re * re);
+    const double rho = sqrt(s0), th = atan2(im, re);
+    const double e1 = e0 * (1.0 - PI_KP - PI_KI);
+    const double C = e0, D = (e1 / rho - C * cos(th)) / sin(th);
     return pow(rho, k) * (C * cos(k * th) + D * sin(k * th));
 }
 
 static void test_pi_step_response(void)
 {
     const double e0 = 1000.0;
-    hp_pid_gains_t g = gains(32768, 100 * 65536, 0, 1000); /* kp 0.5, ki 100/s */
+    /* ki_q16 = 6554000: 6554 per step in Q16 at 1000 Hz, exactly */
+    hp_pid_gains_t g = gains(32768, 6554000, 0, 1000);
     hp_pid_t pid;
     double sum_h = 0.0, tol;
     long x = 0;
     int k, sign_changes = 0;
     long prev_e = 1000;
-    CHECK_NEAR(pi_closed(1.0, 1), 0.4, 1e-12); /* the formula meets e[1] */
-    CHECK_NEAR((sin(atan2(0.1, 0.7)) * sqrt(0.5)), 0.1, 1e-12);
+    CHECK_EQ(g.ki_step_q16, 6554);
+    /* the closed form meets the recurrence's first steps */
+    CHECK_NEAR(pi_closed(1.0, 1), 1.0 - PI_KP - PI_KI, 1e-12);
+    CHECK_NEAR(pi_closed(1.0, 2),
+               (2.0 - PI_KP - PI_KI) * pi_closed(1.0, 1) - (1.0 - PI_KP), 1e-12);
     for (k = 0; k < 400; k++)
         sum_h += fabs(pi_closed(1.0, k));
-    tol = (0.5 + 61.0 * (1.0 / 131072.0 + 1000.0 / 16777216.0)) * sum_h;
+    tol = 0.5 * sum_h + 1e-9;
     hp_pid_reset(&pid);
     for (k = 0; k <= 60; k++) {
         long e = 1000 - x;
@@ -106,7 +116,8 @@ static void test_d_term(void)
 
 static void test_clamp_and_anti_windup(void)
 {
-    /* kp 1, ki 10/s (0.01 per step), limit 500: an error of 2000 saturates */
+    /* kp 1, ki 10/s (655 / 65536 per step), limit 500: an error of 2000
+     * saturates */
     hp_pid_gains_t g = gains(65536, 10 * 65536, 0, 500);
     hp_pid_t pid;
     int k;
@@ -117,21 +128,22 @@ static void test_clamp_and_anti_windup(void)
         CHECK_EQ(pid.i_q16, 0); /* would be 20 (k + 1) per mille without anti-windup */
     }
     /* the error reverses: the output follows at once, no wound-up integral */
-    CHECK_EQ(hp_pid_step(&pid, &g, -100), -101); /* -100 - 0.01 x 100 */
-    CHECK_NEAR(pid.i_q16 / 65536.0, -1.0, 1.0 / 65536.0);
+    CHECK_EQ(g.ki_step_q16, 655);
+    CHECK_EQ(hp_pid_step(&pid, &g, -100), -101); /* -100 - 100 x 655 / 65536 */
+    CHECK_EQ(pid.i_q16, -100 * 655);
     for (k = 0; k < 10; k++)
         CHECK_EQ(hp_pid_step(&pid, &g, -5000), -500);
-    CHECK_NEAR(pid.i_q16 / 65536.0, -1.0, 1.0 / 65536.0);
+    CHECK_EQ(pid.i_q16, -100 * 655);
 
     /* saturated but the error pulls back: the integral may unwind */
-    g = gains(0, 20 * 65536, 0, 500); /* 0.02 per mille per count*step */
+    g = gains(0, 20 * 65536, 0, 500); /* 1310 / 65536 per mille per count*step */
     hp_pid_reset(&pid);
-    pid.i_q16 = (int64_t)2000 * 65536; /* I = 2000 per mille */
+    pid.i_q16 = 2000l * 65536; /* I = 2000 per mille */
     CHECK_EQ(hp_pid_step(&pid, &g, -10), 500);
-    CHECK_NEAR(pid.i_q16 / 65536.0, 2000.0 - 0.2, 1.0 / 65536.0);
+    CHECK_EQ(pid.i_q16, 2000l * 65536 - 10 * 1310);
     /* and a small error in the saturated direction is not integrated */
     CHECK_EQ(hp_pid_step(&pid, &g, 10), 500);
-    CHECK_NEAR(pid.i_q16 / 65536.0, 2000.0 - 0.2, 1.0 / 65536.0);
+    CHECK_EQ(pid.i_q16, 2000l * 65536 - 10 * 1310);
 }
 
 static void test_extreme_inputs(void)
