@@ -245,6 +245,43 @@ static void test_tx_pop_matches_golden(void)
     CHECK(!hp_core_tx_pop(&core, &b));
 }
 
+static void test_tx_overflow_drops_whole_frames(void)
+{
+    /* HELLO and 80 heartbeats while the UART takes nothing: the 17-byte
+     * HELLO_REPLY and 61 ACKs (505 bytes) fit in 512, the 19 others are
+     * dropped whole (7 bytes are left, an ACK needs 8), and the board SEQ
+     * shows the gap */
+    uint8_t buf[8], v = 1;
+    size_t n, k, i;
+    reply_t r;
+    int acks = 0, last_seq = -1;
+    hp_stats_t s;
+    fb_reset();
+    n = hp_frame_encode(buf, sizeof buf, 0, HP_CMD_HELLO, &v, 1);
+    for (i = 0; i < n; i++)
+        hp_core_rx_byte(&core, buf[i]);
+    for (k = 1; k <= 80; k++) {
+        n = hp_frame_encode(buf, sizeof buf, (uint8_t)k, HP_CMD_HEARTBEAT, NULL, 0);
+        for (i = 0; i < n; i++)
+            hp_core_rx_byte(&core, buf[i]);
+    }
+    hp_core_stats(&core, &s);
+    CHECK_EQ(s.tx_dropped, 19);
+    hp_core_poll(&core);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_HELLO && r.seq == 0);
+    while (fb_reply(&r)) {
+        CHECK_EQ(r.cmd, HP_REPLY_ACK);
+        CHECK_EQ(r.payload[0], acks + 1); /* the first 61 commands */
+        last_seq = r.seq;
+        acks++;
+    }
+    CHECK_EQ(acks, 61);
+    CHECK_EQ(last_seq, 61);
+    fb_send(81, HP_CMD_HEARTBEAT, NULL, 0);
+    CHECK(fb_reply(&r));
+    CHECK_EQ(r.seq, 81); /* 19 board SEQs went to the dropped replies */
+}
+
 void suite_link(void)
 {
     RUN(test_hello_reply);
@@ -254,4 +291,5 @@ void suite_link(void)
     RUN(test_hello_keeps_session_state);
     RUN(test_config_validation);
     RUN(test_tx_pop_matches_golden);
+    RUN(test_tx_overflow_drops_whole_frames);
 }

@@ -247,13 +247,28 @@ static void test_pump_logic(void)
     CHECK(!fb.pump_on);
 }
 
+static void test_pump_follows_flags(void)
+{
+    start();
+    /* vibrator 2 only: the pump stays off whatever pump_permille says */
+    send_sp(0, 0, 0, 300, HP_FLAG_VIB2);
+    EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    send_sp(1, 1000, 0, 300, HP_FLAG_VIB2 | HP_FLAG_PUMP);
+    EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    send_cmd(HP_CMD_RUN);
+    EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    fb_step(10);
+    CHECK(!fb.pump_on);
+    CHECK_EQ(fb.pump_permille, 0);
+    CHECK_EQ(fb.vibrators, 2);
+}
+
 static void test_over_pressure(void)
 {
     start();
     running_job();
     fb.loop_ua = 4000 + 15000; /* 1 mbar per uA: 15000 mbar is the limit */
     fb_step(200);
-    fb.loop_ua = 4000 + 15000;
     CHECK_EQ(hp_core_faults(&core) & HP_FAULT_OVER_PRESSURE, 0);
     fb.loop_ua = 4000 + 15001;
     fb_step(1);
@@ -333,6 +348,7 @@ void suite_safety(void)
     RUN(test_watchdog_not_armed_before_first_frame);
     RUN(test_estop);
     RUN(test_pump_logic);
+    RUN(test_pump_follows_flags);
     RUN(test_over_pressure);
     RUN(test_signal_loss);
     RUN(test_runaway);
