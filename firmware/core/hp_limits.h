@@ -13,7 +13,7 @@
 #define HP_TX_BUFFER 512u /* > 16 ACKs + several STATUS replies */
 #endif
 #ifndef HP_CONTROL_HZ_MAX
-#define HP_CONTROL_HZ_MAX 2000u /* what six loops on a 16 MHz AVR can afford */
+#define HP_CONTROL_HZ_MAX 1000u /* six loops take ~13 000 of a 16 MHz AVR's 16 000 cycles/ms */
 #endif
 #define HP_DEFAULT_WATCHDOG_MS 200u
 
