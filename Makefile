@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean firmware-test firmware-host-lib
+.PHONY: demo test lint bench clean firmware-test firmware-host-lib firmware simavr-harness avr-toolchain simavr-dev
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests bench examples
 	$(BIN)/lint-imports --no-cache
 
-test: $(STAMP) lint firmware-test
+test: $(STAMP) lint firmware-test firmware simavr-harness
 	$(BIN)/python -m pytest -q
 
 # The board's portable C core (firmware/core) and its host tests: the system
@@ -47,6 +47,57 @@ firmware-host-lib: $(FW_HOST)/libhpcore.so
 $(FW_HOST)/libhpcore.so: $(FW_CORE) $(FW_HDRS)
 	mkdir -p $(FW_HOST)
 	$(FW_CC) $(FW_CFLAGS) -O2 -fPIC -shared -Ifirmware/core $(FW_CORE) -o $@
+
+# The ATmega2560 firmware: the core + firmware/board/avr. Installs gcc-avr and
+# avr-libc from Debian when avr-gcc is missing; fails when flash > 90 % of
+# 256 KiB or static RAM (.data + .bss) > 75 % of 8 KiB.
+AVR_CC     := avr-gcc
+AVR_FLAGS  := -mmcu=atmega2560 -DF_CPU=16000000UL -DHP_MAX_TENDONS=6 -Os -std=gnu99 \
+              -Wall -Wextra -Werror -ffunction-sections -fdata-sections -Wl,--gc-sections
+FW_BUILD   := firmware/build
+FW_BOARD   := $(wildcard firmware/board/avr/*.c)
+FW_BHDRS   := $(wildcard firmware/board/avr/*.h)
+SUDO       := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+APT_UPDATED := $(FW_BUILD)/.apt-updated
+
+$(APT_UPDATED):
+	mkdir -p $(FW_BUILD)
+	$(SUDO) apt-get update
+	touch $@
+
+avr-toolchain:
+	@command -v $(AVR_CC) >/dev/null && [ -f /usr/lib/avr/include/avr/io.h ] || { \
+	  $(MAKE) --no-print-directory $(APT_UPDATED) && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y gcc-avr avr-libc; }
+
+firmware: avr-toolchain $(FW_BUILD)/hoseprint.hex
+	@avr-size $(FW_BUILD)/hoseprint.elf | awk 'NR == 2 { \
+	  flash = $$1 + $$2; ram = $$2 + $$3; \
+	  printf "flash %d B of 262144 (%.1f %%), static RAM %d B of 8192 (%.1f %%)\n", \
+	    flash, 100 * flash / 262144, ram, 100 * ram / 8192; \
+	  if (flash > 0.90 * 262144) { print "flash over 90 %"; exit 1 } \
+	  if (ram > 0.75 * 8192) { print "static RAM over 75 %"; exit 1 } }'
+
+$(FW_BUILD)/hoseprint.elf: $(FW_CORE) $(FW_BOARD) $(FW_HDRS) $(FW_BHDRS)
+	@command -v $(AVR_CC) >/dev/null || $(MAKE) --no-print-directory avr-toolchain
+	mkdir -p $(FW_BUILD)
+	$(AVR_CC) $(AVR_FLAGS) -Ifirmware/core -Ifirmware/board/avr $(FW_CORE) $(FW_BOARD) -o $@
+
+$(FW_BUILD)/hoseprint.hex: $(FW_BUILD)/hoseprint.elf
+	avr-objcopy -O ihex -R .eeprom $< $@
+
+# The simavr harness (firmware/sim): the ELF in libsimavr, UART0 on a pty, a plant.
+simavr-dev:
+	@[ -f /usr/include/simavr/sim_avr.h ] && [ -f /usr/lib/x86_64-linux-gnu/libsimavr.a -o -n "$$(ls /usr/lib/*/libsimavr.* 2>/dev/null)" ] || { \
+	  $(MAKE) --no-print-directory $(APT_UPDATED) && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y simavr libsimavr-dev; }
+
+simavr-harness: simavr-dev $(FW_BUILD)/sim/hoseprint_sim
+
+$(FW_BUILD)/sim/hoseprint_sim: $(wildcard firmware/sim/*.c firmware/sim/*.h)
+	mkdir -p $(FW_BUILD)/sim
+	$(FW_CC) -std=gnu99 -O2 -Wall -Wextra -Werror $(filter %.c,$^) -o $@ \
+	  $$(pkg-config --cflags --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil -lm
 
 bench: $(STAMP)
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done
