@@ -97,7 +97,7 @@ simavr-harness: simavr-dev $(FW_BUILD)/sim/hoseprint_sim
 $(FW_BUILD)/sim/hoseprint_sim: $(wildcard firmware/sim/*.c firmware/sim/*.h)
 	mkdir -p $(FW_BUILD)/sim
 	$(FW_CC) -std=gnu99 -O2 -Wall -Wextra -Werror $(filter %.c,$^) -o $@ \
-	  $$(pkg-config --cflags --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil -lm
+	  -lsimavr -lutil -lm
 
 bench: $(STAMP)
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done

@@ -8,18 +8,20 @@
  * UART0   250 000 baud 8N1 (U2X, UBRR 7: exact); RX interrupt into a 256-byte
  *         ring, TX from a 128-byte ring drained by the UDRE interrupt and filled
  *         by hp_core_poll through uart_tx_byte (the core never runs in an ISR)
- * SPI     master, mode 0, 1 MHz: AMT22-class encoders, one chip select each
+ * SPI     master, mode 0, 2 MHz: AMT22-class encoders, one chip select each
  * ADC     A0, AVcc reference, one conversion started per control step */
+#ifndef F_CPU
+#define F_CPU 16000000UL
+#endif
+
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <stdint.h>
+#include <util/delay.h>
 
 #include "hp_core.h"
 #include "pins.h"
 
-#ifndef F_CPU
-#define F_CPU 16000000UL
-#endif
 
 /* AMT22 resolution: 12 (position in bits 13..2 of the word) or 14 bits. */
 #ifndef HP_ENC_BITS
@@ -169,13 +171,20 @@ static uint16_t hal_read_loop_current_ua(void *ctx)
 }
 
 /* -- encoders ------------------------------------------------------------- */
-static void delay_3us(void)
-{
-    /* AMT22: >= 3 us between bytes and after chip select; 48 cycles + the loop */
-    uint8_t i;
-    for (i = 0; i < 16u; i++)
-        __asm__ __volatile__("nop");
-}
+/* A 4-byte AMT22 read (position + turns) costs about 560 cycles at 2 MHz SCK,
+ * six of them 3 400: with the core's 12 900 that is over the 16 000 of a
+ * millisecond. So each step reads the 2-byte position of five encoders and
+ * counts their turns from the wrap of the position (at most 3.6 counts a
+ * millisecond at full speed against a wrap of 4096: unambiguous), and reads one
+ * encoder in full (round robin), which resets its turn count to the
+ * encoder's own: every encoder is re-read absolutely every 6 ms. A channel
+ * whose last read failed is read in full next time. */
+static int16_t enc_turns[HP_BOARD_CHANNELS];
+static uint16_t enc_pos[HP_BOARD_CHANNELS];
+static uint8_t enc_valid; /* bit i: enc_turns[i] / enc_pos[i] are known */
+static uint8_t enc_rr;    /* the channel read in full on this step */
+
+#define ENC_REV (1u << HP_ENC_BITS)
 
 static uint8_t spi_xfer(uint8_t b)
 {
@@ -197,39 +206,63 @@ static uint8_t amt_check(uint16_t w)
     return (uint8_t)(((w >> 15) & 1u) == (uint8_t)!odd && ((w >> 14) & 1u) == (uint8_t)!even);
 }
 
+/* One read of channel i: 0x00 0x00 (position) or 0x00 0xA0 0x00 0x00
+ * (position, turns). Returns 1 and the words if every check bit is right. */
+static uint8_t amt_read(uint8_t i, uint8_t full, uint16_t *pos, uint16_t *turns)
+{
+    uint16_t p, t = 0;
+    ENC_CS_PORT &= (uint8_t)~(1u << i);
+    _delay_us(2.5); /* CS low to the first clock */
+    p = (uint16_t)spi_xfer(0x00) << 8;
+    _delay_us(3); /* between bytes */
+    p |= spi_xfer(full ? 0xA0 : 0x00);
+    if (full) {
+        _delay_us(3);
+        t = (uint16_t)spi_xfer(0x00) << 8;
+        _delay_us(3);
+        t |= spi_xfer(0x00);
+    }
+    _delay_us(3); /* last clock to CS high */
+    ENC_CS_PORT |= (uint8_t)(1u << i);
+    *pos = p;
+    *turns = t;
+    /* a missing encoder reads 0xFFFF (MISO pulled up): fails the check bits */
+    return (uint8_t)(amt_check(p) && (!full || amt_check(t)));
+}
+
 static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n)
 {
     uint8_t i;
     (void)ctx;
     for (i = 0; i < n; i++) {
-        uint16_t pos, turns;
+        uint16_t w, tw, p;
+        uint8_t full = (uint8_t)(i == enc_rr || !(enc_valid & (1u << i)));
         if (i >= HP_BOARD_CHANNELS) {
             counts[i] = 0;
             ok[i] = 0;
             continue;
         }
-        /* AMT22 multi-turn read: 0x00 0xA0 0x00 0x00 -> position word, turns word */
-        ENC_CS_PORT &= (uint8_t)~(1u << i);
-        delay_3us();
-        pos = (uint16_t)spi_xfer(0x00) << 8;
-        delay_3us();
-        pos |= spi_xfer(0xA0);
-        delay_3us();
-        turns = (uint16_t)spi_xfer(0x00) << 8;
-        delay_3us();
-        turns |= spi_xfer(0x00);
-        ENC_CS_PORT |= (uint8_t)(1u << i);
-        if (!amt_check(pos) || !amt_check(turns)) {
-            ok[i] = 0; /* parity: a bad read (or no encoder: 0xFFFF fails it) */
+        if (!amt_read(i, full, &w, &tw)) {
+            ok[i] = 0;
+            enc_valid &= (uint8_t)~(1u << i);
             continue;
         }
-        {
-            int16_t t = (int16_t)(turns << 2) >> 2; /* 14-bit two's complement */
-            uint16_t p = (uint16_t)(pos & 0x3FFFu) >> (14 - HP_ENC_BITS);
-            counts[i] = ((int32_t)t + ENC_TURN_OFFSET) * (1L << HP_ENC_BITS) + (int32_t)p;
-            ok[i] = 1;
+        p = (uint16_t)(w & 0x3FFFu) >> (14 - HP_ENC_BITS);
+        if (full) {
+            enc_turns[i] = (int16_t)(tw << 2) >> 2; /* 14-bit two's complement */
+        } else {
+            int16_t d = (int16_t)(p - enc_pos[i]);
+            if (d > (int16_t)(ENC_REV / 2u))
+                enc_turns[i]--; /* wrapped backwards through 0 */
+            else if (d < -(int16_t)(ENC_REV / 2u))
+                enc_turns[i]++;
         }
+        enc_pos[i] = p;
+        enc_valid |= (uint8_t)(1u << i);
+        counts[i] = ((int32_t)enc_turns[i] + ENC_TURN_OFFSET) * (int32_t)ENC_REV + (int32_t)p;
+        ok[i] = 1;
     }
+    enc_rr = (uint8_t)(enc_rr + 1u >= HP_BOARD_CHANNELS ? 0u : enc_rr + 1u);
 }
 
 /* -- set-up ------------------------------------------------------------------- */
@@ -276,11 +309,12 @@ static void board_init(void)
     UCSR0C = (1u << UCSZ01) | (1u << UCSZ00);
     UCSR0B = (1u << RXEN0) | (1u << TXEN0) | (1u << RXCIE0);
 
-    /* SPI master, mode 0 (AMT22), fosc/16 = 1 MHz; chip selects high */
+    /* SPI master, mode 0 (AMT22), fosc/8 = 2 MHz (the AMT22's maximum); CS high */
     ENC_CS_PORT |= ENC_CS_MASK;
     ENC_CS_DDR |= ENC_CS_MASK;
     SPI_DDR |= (uint8_t)((1u << SPI_SS_BIT) | (1u << SPI_SCK_BIT) | (1u << SPI_MOSI_BIT));
     SPCR = (1u << SPE) | (1u << MSTR) | (1u << SPR0);
+    SPSR = (1u << SPI2X);
 
     /* ADC: AVcc reference, channel 0, prescaler 128 (125 kHz), first conversion */
     ADMUX = (1u << REFS0) | LOOP_ADC_CHANNEL;

@@ -14,7 +14,7 @@
  * vibrator 1 / 2        D41/D40  PG0/PG1   out  relay drivers, 1 = on
  * e-stop input          D38      PD7       in   NC contact to GND, pull-up: high = active
  * pressure loop         A0       PF0       in   4-20 mA across 250 ohm, AVcc ref
- * SPI SCK/MOSI/MISO     D52/D51/D50 PB1/PB2/PB3 out/out/in  encoders, 1 MHz
+ * SPI SCK/MOSI/MISO     D52/D51/D50 PB1/PB2/PB3 out/out/in  encoders, 2 MHz
  * SPI SS (unused)       D53      PB0       out  kept an output (SPI master)
  * encoder CS ch 0..5    D37..D32 PC0..PC5  out  active low
  */

@@ -1,0 +1,420 @@
+/* hoseprint_sim: the firmware ELF (firmware/build/hoseprint.elf) in libsimavr
+ * with its UART0 on a pseudo-terminal and a plant on its pins. docs/hardware.md
+ * ("simavr") says what is modelled and how time runs.
+ *
+ *   hoseprint_sim [--speed X] ELF
+ *
+ * Prints "pty PATH" on stdout once the board runs. Simulated time is paced to
+ * wall time x X (default 1: real time; it lags, never leads, when the host is
+ * too slow). Commands on stdin, one per line, each answered by one line:
+ *   current UA     loop current on A0 in uA (default 12000)
+ *   estop 0|1      1 = e-stop contact open (pin high), 0 = closed (pin low)
+ *   encfail CH 0|1 1 = encoder CH answers 0xFF bytes (fails its parity)
+ *   state          "state t_us=.. last_rx_us=.. zero_since_us=.. counts=c0,..,c5
+ *                   duty=d0,..,d5 pump=EN,OCR"
+ *   quit
+ * Plant per channel: duty d = OCR/400 signed by the DIR pin; the capstan speed
+ * follows w' = (d * W - w) / TAU (first order: motor + 100:1 gearbox), the
+ * angle integrates w, the encoder reports it as an AMT22 12-bit + 14-bit-turns
+ * word pair. W = 5300 rpm / 100 = 53 rpm at the capstan (paper), TAU = 20 ms
+ * (assumed: a small DC motor's mechanical time constant, reflected). */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <pty.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/select.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <simavr/avr_adc.h>
+#include <simavr/avr_ioport.h>
+#include <simavr/avr_uart.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_elf.h>
+#include <simavr/sim_irq.h>
+#include <simavr/sim_time.h>
+
+#define F_CPU 16000000u
+#define NCH 6
+#define COUNTS_PER_REV 4096.0
+#define W_REV_S (5300.0 / 100.0 / 60.0)
+#define TAU_S 0.020
+#define PLANT_DT_CYCLES 1600u /* 100 us */
+#define BYTE_CYCLES 640u      /* 10 bits at 250 000 baud */
+#define PWM_TOP 400.0
+
+/* ATmega2560 data-space addresses (datasheet, register summary) */
+#define A_PORTA 0x22
+#define A_PORTC 0x28
+#define A_PIND 0x29
+#define A_SPCR 0x4C
+#define A_SPSR 0x4D
+#define A_SPDR 0x4E
+#define IO_OF(a) ((a) - 32)
+#define A_PORTA_BIT(i) (1u << (i))
+#define A_OCR2B 0xB4
+static const uint16_t a_ocr[NCH] = {0xA8, 0xAA, 0xAC, 0x128, 0x12A, 0x12C};
+
+static avr_t *avr;
+static double angle_rev[NCH], speed_rev_s[NCH];
+static int enc_fail[NCH];
+static uint8_t spi_word[4];
+static int spi_idx = -1, spi_ch = -1;
+static uint64_t last_rx_cycle, zero_since_cycle;
+static int all_zero = 1;
+static int pty_master = -1;
+static uint8_t rx_q[4096];
+static size_t rx_q_head, rx_q_len;
+static uint32_t loop_ua = 12000;
+static int estop_level;
+static unsigned long enc_reads; /* chip-select 0 falling edges: control steps */
+static uint64_t cs0_cycle, cs0_last_len;
+static unsigned long spi_bytes; /* the e-stop pin's level: 1 = contact open */
+
+static double duty(int i)
+{
+    uint16_t ocr = (uint16_t)(avr->data[a_ocr[i]] | avr->data[a_ocr[i] + 1] << 8);
+    double d = ocr / PWM_TOP;
+    if (d > 1.0)
+        d = 1.0;
+    return (avr->data[A_PORTA] & A_PORTA_BIT(i)) ? d : -d;
+}
+
+static int32_t counts_of(int i)
+{
+    double c = floor(angle_rev[i] * COUNTS_PER_REV);
+    return (int32_t)c;
+}
+
+static avr_cycle_count_t plant_step(avr_t *a, avr_cycle_count_t when, void *p)
+{
+    const double dt = PLANT_DT_CYCLES / (double)F_CPU;
+    int i, zero = 1;
+    (void)a;
+    (void)p;
+    for (i = 0; i < NCH; i++) {
+        double d = duty(i);
+        if (d != 0.0)
+            zero = 0;
+        speed_rev_s[i] += (d * W_REV_S - speed_rev_s[i]) * (1.0 - exp(-dt / TAU_S));
+        angle_rev[i] += speed_rev_s[i] * dt;
+    }
+    /* the pin follows the contact whatever the firmware writes to PORTD (the
+     * pull-up): simavr keeps the last external level only until a PORT write */
+    if (((avr->data[A_PIND] >> 7) & 1u) != (unsigned)estop_level) {
+        avr_irq_t *pin = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 7);
+        avr_raise_irq(pin, !estop_level);
+        avr_raise_irq(pin, estop_level);
+    }
+    if (zero && !all_zero)
+        zero_since_cycle = when;
+    all_zero = zero;
+    return when + PLANT_DT_CYCLES;
+}
+
+/* AMT22 word: 14 data bits, K1 (bit 15) odd parity of the odd bits, K0 (bit 14)
+ * of the even bits */
+static uint16_t amt_word(uint16_t v)
+{
+    int odd = 0, even = 0, b;
+    v &= 0x3FFF;
+    for (b = 0; b < 14; b += 2) {
+        even ^= (v >> b) & 1;
+        odd ^= (v >> (b + 1)) & 1;
+    }
+    return (uint16_t)(v | (!odd) << 15 | (!even) << 14);
+}
+
+static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    int ch = (int)(intptr_t)param;
+    (void)irq;
+    if (ch == 0 && value == 0) {
+        enc_reads++;
+        cs0_cycle = avr->cycle;
+    } else if (ch == 0) {
+        cs0_last_len = avr->cycle - cs0_cycle;
+    }
+    if (value == 0) { /* selected: latch the position now */
+        int32_t c = counts_of(ch) + 8192 * 4096; /* the board's offset, inverted */
+        int32_t turns, pos;
+        uint16_t wp, wt;
+        c -= 8192 * 4096;
+        turns = (int32_t)floor(c / COUNTS_PER_REV);
+        pos = c - turns * 4096;
+        wp = amt_word((uint16_t)(pos << 2));
+        wt = amt_word((uint16_t)(turns & 0x3FFF));
+        if (enc_fail[ch])
+            wp = wt = 0xFFFF;
+        spi_word[0] = (uint8_t)(wp >> 8);
+        spi_word[1] = (uint8_t)wp;
+        spi_word[2] = (uint8_t)(wt >> 8);
+        spi_word[3] = (uint8_t)wt;
+        spi_ch = ch;
+        spi_idx = 0;
+    } else if (spi_ch == ch) {
+        spi_ch = -1;
+        spi_idx = -1;
+    }
+}
+
+/* The SPI bus. simavr 1.6 completes every SPI byte after a fixed 100 us,
+ * whatever the clock rate in SPCR/SPSR (a 2 MHz byte takes 4 us), which would
+ * make six encoder reads take 1.2 ms of a 1 ms step. So the harness replaces
+ * simavr's SPDR handlers with this model: a write starts a byte, SPIF is set
+ * and the slave's byte is in SPDR 8 SCK periods later (SPR1:0 and SPI2X give
+ * the divider). Only master mode with polled SPIF is modelled (the board's). */
+static uint8_t spi_reply;
+
+static avr_cycle_count_t spi_done(avr_t *a, avr_cycle_count_t when, void *p)
+{
+    (void)p;
+    a->data[A_SPDR] = spi_reply;
+    a->data[A_SPSR] |= 0x80u; /* SPIF */
+    return 0;
+    (void)when;
+}
+
+static void spdr_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    static const unsigned div[4] = {4, 16, 64, 128};
+    unsigned d = div[a->data[A_SPCR] & 3u];
+    (void)param;
+    (void)v;
+    if (a->data[A_SPSR] & 1u) /* SPI2X */
+        d /= 2u;
+    a->data[A_SPSR] &= (uint8_t)~0x80u;
+    a->data[addr] = v;
+    spi_reply = 0xFF; /* no device selected: MISO pulled high */
+    if (spi_ch >= 0 && spi_idx >= 0 && spi_idx < 4)
+        spi_reply = spi_word[spi_idx++];
+    spi_bytes++;
+    avr_cycle_timer_register(a, 8u * d, spi_done, 0);
+}
+
+static uint8_t spdr_read(avr_t *a, avr_io_addr_t addr, void *param)
+{
+    (void)param;
+    return a->data[addr];
+}
+
+static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    uint8_t b = (uint8_t)value;
+    (void)irq;
+    (void)param;
+    if (pty_master >= 0 && write(pty_master, &b, 1) != 1) {
+        /* the host is not reading (or gone): the byte is lost, as on a wire */
+    }
+}
+
+static avr_cycle_count_t uart_feed(avr_t *a, avr_cycle_count_t when, void *p)
+{
+    (void)a;
+    (void)p;
+    if (rx_q_len) {
+        uint8_t b = rx_q[rx_q_head];
+        rx_q_head = (rx_q_head + 1) % sizeof rx_q;
+        rx_q_len--;
+        avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), b);
+        last_rx_cycle = when;
+    }
+    return when + BYTE_CYCLES;
+}
+
+static void adc_trigger(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    /* a conversion starts: offer A0's voltage, V = I * 250 ohm */
+    (void)irq;
+    (void)value;
+    (void)param;
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0),
+                  (uint32_t)(loop_ua * 250u / 1000u));
+}
+
+static void set_estop(int active)
+{
+    estop_level = active ? 1 : 0;
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 7), active ? 1 : 0);
+}
+
+static double wall_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+static void command(char *line)
+{
+    unsigned long a, b;
+    int i;
+    if (sscanf(line, "current %lu", &a) == 1) {
+        loop_ua = (uint32_t)a;
+        printf("ok current %lu\n", a);
+    } else if (sscanf(line, "estop %lu", &a) == 1) {
+        set_estop((int)a);
+        printf("ok estop %lu\n", a);
+    } else if (sscanf(line, "encfail %lu %lu", &a, &b) == 2 && a < NCH) {
+        enc_fail[a] = (int)b;
+        printf("ok encfail %lu %lu\n", a, b);
+    } else if (strncmp(line, "state", 5) == 0) {
+        printf("state t_us=%llu last_rx_us=%llu zero_since_us=%lld counts=",
+               (unsigned long long)(avr->cycle / 16), (unsigned long long)(last_rx_cycle / 16),
+               all_zero ? (long long)(zero_since_cycle / 16) : -1LL);
+        for (i = 0; i < NCH; i++)
+            printf("%s%ld", i ? "," : "", (long)counts_of(i) + 8192L * 4096L);
+        printf(" duty=");
+        for (i = 0; i < NCH; i++)
+            printf("%s%d", i ? "," : "", (int)lround(duty(i) * 1000.0));
+        printf(" pump=%d,%d pind=%02x enc_reads=%lu cs0_cycles=%llu\n", (avr->data[A_PORTA] >> 6) & 1,
+               avr->data[A_OCR2B], avr->data[A_PIND], enc_reads, (unsigned long long)cs0_last_len);
+    } else if (strncmp(line, "quit", 4) == 0) {
+        exit(0);
+    } else {
+        printf("error unknown command: %s\n", line);
+    }
+    fflush(stdout);
+}
+
+static void poll_io(void)
+{
+    fd_set r;
+    struct timeval tv = {0, 0};
+    static char line[256];
+    static size_t n;
+    FD_ZERO(&r);
+    FD_SET(0, &r);
+    FD_SET(pty_master, &r);
+    if (select(pty_master + 1, &r, 0, 0, &tv) <= 0)
+        return;
+    if (FD_ISSET(pty_master, &r) && rx_q_len < sizeof rx_q) {
+        uint8_t buf[256];
+        size_t room = sizeof rx_q - rx_q_len, k;
+        ssize_t got = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
+        for (k = 0; got > 0 && k < (size_t)got; k++) {
+            rx_q[(rx_q_head + rx_q_len) % sizeof rx_q] = buf[k];
+            rx_q_len++;
+        }
+    }
+    if (FD_ISSET(0, &r)) {
+        char c;
+        ssize_t got = read(0, &c, 1);
+        if (got == 0)
+            exit(0); /* stdin closed: the test is gone */
+        if (got == 1) {
+            if (c == '\n' || n == sizeof line - 1) {
+                line[n] = 0;
+                n = 0;
+                command(line);
+            } else {
+                line[n++] = c;
+            }
+        }
+    }
+}
+
+int main(int argc, char **argv)
+{
+    elf_firmware_t f;
+    double speed = 1.0, t0;
+    int slave, i, state;
+    char name[128];
+    struct termios tio;
+    const char *elf;
+    uint64_t next_io = 0;
+
+    if (argc == 4 && strcmp(argv[1], "--speed") == 0) {
+        speed = atof(argv[2]);
+        elf = argv[3];
+    } else if (argc == 2) {
+        elf = argv[1];
+    } else {
+        fprintf(stderr, "usage: hoseprint_sim [--speed X] ELF\n");
+        return 2;
+    }
+    if (!(speed > 0.0)) {
+        fprintf(stderr, "hoseprint_sim: --speed must be > 0, got %s\n", argv[2]);
+        return 2;
+    }
+    memset(&f, 0, sizeof f);
+    if (elf_read_firmware(elf, &f) != 0) {
+        fprintf(stderr, "hoseprint_sim: cannot read %s\n", elf);
+        return 2;
+    }
+    avr = avr_make_mcu_by_name("atmega2560");
+    if (!avr)
+        return 2;
+    avr_init(avr);
+    avr->frequency = F_CPU;
+    avr->vcc = avr->avcc = avr->aref = 5000;
+    avr_load_firmware(avr, &f);
+    avr->log = LOG_ERROR;
+
+    if (openpty(&pty_master, &slave, name, 0, 0) != 0) {
+        perror("openpty");
+        return 2;
+    }
+    cfmakeraw(&tio);
+    tcgetattr(slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(slave, TCSANOW, &tio);
+    fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
+
+    for (i = 0; i < NCH; i++)
+        avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), i), cs_changed,
+                                (void *)(intptr_t)i);
+    avr->io[IO_OF(A_SPDR)].w.c = spdr_write;
+    avr->io[IO_OF(A_SPDR)].w.param = 0;
+    avr->io[IO_OF(A_SPDR)].r.c = spdr_read;
+    avr->io[IO_OF(A_SPDR)].r.param = 0;
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            uart_out, 0);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER),
+                            adc_trigger, 0);
+    /* the UART's own flow-control: disable the stdio echo simavr does by default */
+    {
+        uint32_t fl = 0;
+        avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &fl);
+        fl &= ~AVR_UART_FLAG_STDIO;
+        avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &fl);
+    }
+    set_estop(0);
+    avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_step, 0);
+    avr_cycle_timer_register(avr, BYTE_CYCLES, uart_feed, 0);
+
+    /* let the board boot (C start-up clears 4 KB of .bss, then the UART is set
+     * up) before anyone can talk to it: 20 ms of simulated time */
+    while (avr->cycle < F_CPU / 50u) {
+        state = avr_run(avr);
+        if (state == cpu_Done || state == cpu_Crashed) {
+            fprintf(stderr, "hoseprint_sim: the AVR stopped while booting (state %d)\n", state);
+            return 1;
+        }
+    }
+    printf("pty %s\n", name);
+    fflush(stdout);
+    t0 = wall_s() - avr->cycle / (double)F_CPU / speed;
+    for (;;) {
+        state = avr_run(avr);
+        if (state == cpu_Done || state == cpu_Crashed) {
+            fprintf(stderr, "hoseprint_sim: the AVR stopped (state %d)\n", state);
+            return 1;
+        }
+        if (avr->cycle >= next_io) {
+            double ahead;
+            next_io = avr->cycle + F_CPU / 1000u; /* every simulated ms */
+            poll_io();
+            ahead = avr->cycle / (double)F_CPU / speed - (wall_s() - t0);
+            if (ahead > 0.0) {
+                struct timespec ts = {(time_t)ahead, (long)((ahead - floor(ahead)) * 1e9)};
+                nanosleep(&ts, 0);
+            }
+        }
+    }
+}

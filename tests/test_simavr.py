@@ -1,0 +1,303 @@
+"""The firmware ELF itself in simavr: handshake, a move, watchdog, e-stop, limit, pressure.
+
+``firmware/sim/hoseprint_sim`` runs ``firmware/build/hoseprint.elf`` (``make firmware
+simavr-harness`` builds both; this module runs that make first and fails, never skips,
+when it cannot) with UART0 on a pseudo-terminal and a plant on the pins: PWM + direction →
+first-order motor/gearbox → capstan angle → AMT22 words on the SPI bus; a loop current on
+A0; the e-stop contact on D38. The host side talks to it with pyserial and
+:mod:`hoseprint.drive.protocol`. Replies are matched by their type and content, never by
+the header ``SEQ``. docs/hardware.md ("simavr") has the plant and the timing.
+"""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import serial
+
+from hoseprint.drive import protocol as P
+from hoseprint.robot import Robot
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+ELF = ROOT / "firmware/build/hoseprint.elf"
+HARNESS = ROOT / "firmware/build/sim/hoseprint_sim"
+ROBOT = Robot.prototype()
+CONFIG = P.config_from_robot(ROBOT)
+MID = 1 << 25  # the encoder's own zero: the middle of the 2^26 counts (docs/hardware.md)
+
+
+@pytest.fixture(scope="module")
+def built() -> None:
+    r = subprocess.run(["make", "-s", "firmware", "simavr-harness"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, f"make firmware simavr-harness failed:\n{r.stdout}\n{r.stderr}"
+    assert ELF.is_file() and HARNESS.is_file()
+
+
+class Board:
+    """The harness process, its pty opened with pyserial, and a host-side sequence counter."""
+
+    def __init__(self) -> None:
+        self.proc = subprocess.Popen([str(HARNESS), str(ELF)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, bufsize=1)
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            if line.startswith("pty "):
+                break
+        else:
+            raise AssertionError(f"the harness ended without a pty (rc {self.proc.wait()})")
+        self.port = serial.Serial(line.split()[1], 250000, timeout=0)
+        self.parser = P.Parser()
+        self.seq = 0
+        self.replies: list[Any] = []
+
+    def close(self) -> None:
+        self.port.close()
+        if self.proc.poll() is None:
+            assert self.proc.stdin is not None
+            self.proc.stdin.write("quit\n")
+            self.proc.stdin.flush()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def raw(self, cmd: int, payload: bytes) -> int:
+        seq = self.seq
+        self.port.write(P.encode(seq, cmd, payload))
+        self.seq = (self.seq + 1) & 0xFF
+        return seq
+
+    def send(self, msg: Any) -> int:
+        return self.raw(msg.CMD, msg.pack())
+
+    def _read(self) -> list[Any]:
+        got = [P.decode(f) for f in self.parser.feed(self.port.read(4096))]
+        self.replies += got
+        return got
+
+    def wait_for(self, match: Callable[[Any], bool], timeout_s: float = 2.0,
+                 heartbeat: bool = True) -> Any:
+        """The first reply that ``match`` accepts; HEARTBEATs every 50 ms while waiting."""
+        t0 = last = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            for r in self._read():
+                if match(r):
+                    return r
+            if heartbeat and time.monotonic() - last > 0.05:
+                self.send(P.Heartbeat())
+                last = time.monotonic()
+            time.sleep(0.002)
+        raise AssertionError(f"no matching reply in {timeout_s} s; got {self.replies[-5:]}")
+
+    def ack(self, msg: Any) -> Any:
+        """Send ``msg``; its ACK or NAK (matched by the ``seq`` field of the payload)."""
+        seq = self.send(msg)
+        return self.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
+
+    def hello(self) -> Any:
+        self.send(P.Hello())
+        return self.wait_for(lambda r: isinstance(r, P.HelloReply))
+
+    def status(self) -> Any:
+        self.replies.clear()
+        self.send(P.Status())
+        return self.wait_for(lambda r: isinstance(r, P.StatusReply))
+
+    def status_until(self, match: Callable[[Any], bool], timeout_s: float = 1.0) -> Any:
+        """STATUS until a reply ``match`` accepts (an input is sampled once per control
+        step, the pressure every 10 ms); the last reply if none did by ``timeout_s``."""
+        t0 = time.monotonic()
+        s = self.status()
+        while not match(s) and time.monotonic() - t0 < timeout_s:
+            time.sleep(0.005)
+            s = self.status()
+        return s
+
+    def sim(self, line: str) -> str:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return self.proc.stdout.readline().strip()
+
+    def state(self) -> dict[str, Any]:
+        """The harness's view: simulated µs, the plant's counts and duties (per mille)."""
+        words = self.sim("state").split()
+        assert words[0] == "state", words
+        kv = dict(w.split("=") for w in words[1:])
+        return {"t_us": int(kv["t_us"]), "last_rx_us": int(kv["last_rx_us"]),
+                "zero_since_us": int(kv["zero_since_us"]),
+                "counts": [int(v) for v in kv["counts"].split(",")],
+                "duty": [int(v) for v in kv["duty"].split(",")],
+                "pump": [int(v) for v in kv["pump"].split(",")]}
+
+    def configure(self) -> None:
+        self.hello()
+        assert self.ack(CONFIG) == P.Ack(seq=self.seq - 1, code=P.AckCode.APPLIED)
+
+
+@pytest.fixture
+def board(built: None) -> Iterator[Board]:
+    b = Board()
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+def start_move(b: Board, deltas: tuple[int, ...], duration_ms: int) -> tuple[int, ...]:
+    """Queue a move from the measured counts by ``deltas`` over ``duration_ms``, RUN it."""
+    here = b.status().encoder_counts
+    target = tuple(c + d for c, d in zip(here, deltas, strict=True))
+    assert b.ack(P.Setpoint(0, 0, here)).code == P.AckCode.APPLIED
+    assert b.ack(P.Setpoint(1, duration_ms, target)).code == P.AckCode.APPLIED
+    assert isinstance(b.ack(P.Run()), P.Ack)
+    return target
+
+
+def test_handshake_and_config_crc(board: Board) -> None:
+    h = board.hello()
+    assert (h.protocol_version, h.fw_major, h.fw_minor, h.fw_patch) == (1, 0, 1, 0)
+    assert h.n_tendons == 6 and h.queue_capacity == 64
+    assert h.config_crc == 0  # fresh board: not configured
+    assert board.ack(CONFIG) == P.Ack(seq=board.seq - 1, code=P.AckCode.APPLIED)
+    h = board.hello()
+    assert h.config_crc == P.config_crc(ROBOT) == CONFIG.crc32
+    assert h.n_tendons == ROBOT.n_tendons
+    # the encoders were read over SPI: the plant starts at the encoder's zero (turn 0,
+    # position 0), which the board maps to the middle of the range
+    s = board.status()
+    assert s.faults == 0 and s.encoder_counts == (MID,) * 6
+    assert list(s.encoder_counts) == board.state()["counts"]
+
+
+# Tolerance of the move: the plant has no friction or load, so the PI loop (kp 2 per mille
+# per count, ki 10 per mille per count-second, the prototype's) settles to the resolution
+# of its output: one OCR step is 1000/400 = 2.5 per mille, i.e. 1.25 counts of error at
+# kp 2 (below that the duty truncates to 0), plus one count of encoder quantisation.
+TOL_COUNTS = 3
+
+
+def test_short_move_reaches_targets(board: Board) -> None:
+    board.configure()
+    here = board.status().encoder_counts
+    deltas = (1000, -1000, 500, 0, 200, -50)  # at most 2500 counts/s < 3618 (speed limit)
+    plan = [(0, 0, here)] + [
+        (k, 200 * k, tuple(c + d * k // 2 for c, d in zip(here, deltas, strict=True)))
+        for k in (1, 2)
+    ]
+    for index, t_ms, counts in plan:
+        assert board.ack(P.Setpoint(index, t_ms, counts)).code == P.AckCode.APPLIED
+    assert isinstance(board.ack(P.Run()), P.Ack)
+    target = plan[-1][2]
+    settled_ms = None
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 6.0:
+        s = board.status()
+        err = max(abs(e - t) for e, t in zip(s.encoder_counts, target, strict=True))
+        if s.job_ms >= 400 and err <= TOL_COUNTS:
+            settled_ms = settled_ms if settled_ms is not None else s.board_ms
+            if s.board_ms - settled_ms >= 300:  # stays within tolerance for 300 ms
+                break
+        else:
+            settled_ms = None
+        time.sleep(0.02)
+    assert s.faults == 0 and s.last_applied_index == 2
+    assert err <= TOL_COUNTS, (s.encoder_counts, target)
+    assert settled_ms is not None and s.board_ms - settled_ms >= 300
+    # the board's SPI reading is the plant's angle (same counts when at rest)
+    st = board.state()
+    assert max(abs(a - b) for a, b in zip(st["counts"], s.encoder_counts, strict=True)) <= 1
+
+
+def test_watchdog_stops_within_200_ms_of_simulated_time(board: Board) -> None:
+    board.configure()
+    start_move(board, (3000,) * 6, 3000)  # 1000 counts/s on every tendon
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.3:  # moving, heartbeats flowing
+        board.status()
+    st = board.state()
+    assert all(d != 0 for d in st["duty"]), st  # so that "all zero" below means stopped
+    # silence: no byte from now on
+    t_end = time.monotonic() + 5.0
+    while time.monotonic() < t_end:
+        st = board.state()
+        if st["t_us"] - st["last_rx_us"] > 400_000:
+            break
+        time.sleep(0.05)
+    assert st["zero_since_us"] >= 0, st
+    silent_ms = (st["zero_since_us"] - st["last_rx_us"]) / 1000.0
+    # The core latches at the first step with now - last >= 200 on the 1 ms tick, last
+    # being read when the frame is parsed: at least 199 ms after its last byte. At most
+    # 200 ms + three step lengths + the plant's 0.1 ms sample of the PWM registers: the
+    # step running when the last byte arrives (bytes are parsed between steps), the wait
+    # for the latching step to start (a step overruns its millisecond when it applies a
+    # set-point: 1.25 ms) and that step's run up to its motor outputs. Step length
+    # 1.25 ms (19 500 cycles worst, firmware/README.md). Measured: 202.7 ms.
+    assert 199.0 <= silent_ms <= 200.0 + 3 * 1.25 + 0.1, silent_ms
+    assert st["duty"] == [0] * 6 and st["pump"][0] == 0
+    s = board.status()
+    assert s.faults & P.Fault.WATCHDOG and s.state == P.State.FAULTED
+    assert s.motor_permille == (0,) * 6
+    assert board.ack(P.Clear()) == P.Ack(seq=board.seq - 1, code=P.AckCode.APPLIED)
+    assert board.status().faults == 0
+
+
+def test_estop_pin_faults_and_stops(board: Board) -> None:
+    board.configure()
+    start_move(board, (3000,) * 6, 3000)
+    board.status()
+    assert all(d != 0 for d in board.state()["duty"])
+    assert board.sim("estop 1") == "ok estop 1"
+    s = board.status_until(lambda s: s.faults != 0)
+    assert s.faults == P.Fault.ESTOP and s.state == P.State.FAULTED
+    assert s.motor_permille == (0,) * 6 and board.state()["duty"] == [0] * 6
+    # CLEAR is refused while the contact is open, accepted once it is closed again
+    assert board.ack(P.Clear()) == P.Nak(seq=board.seq - 1, reason=P.NakReason.FAULTED)
+    board.sim("estop 0")
+    assert board.ack(P.Clear()) == P.Ack(seq=board.seq - 1, code=P.AckCode.APPLIED)
+
+
+def test_setpoint_past_travel_naks_limit_and_latches(board: Board) -> None:
+    board.configure()
+    here = board.status().encoder_counts
+    start_move(board, (2000,) * 6, 3000)
+    board.status()
+    assert any(d != 0 for d in board.state()["duty"])
+    counts = list(here)
+    counts[2] = CONFIG.max_counts[2] + 1  # tendon 3, one count past its travel
+    payload = struct.pack("<II6iHB", 2, 3500, *counts, 0, 0)  # the raw frame, no host check
+    seq = board.raw(P.Cmd.SETPOINT, payload)
+    r = board.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
+    assert r == P.Nak(seq=seq, reason=P.NakReason.LIMIT)
+    s = board.status()
+    assert s.faults == P.Fault.LIMIT and s.state == P.State.FAULTED
+    assert s.motor_permille == (0,) * 6 and board.state()["duty"] == [0] * 6
+
+
+def test_loop_current_and_encoder_faults(board: Board) -> None:
+    board.configure()
+    s = board.status()
+    # 12 mA is mid-scale: 12.5 bar of 25. One ADC step is 625/32 = 19.5 uA = 30.5 mbar; the
+    # board truncates (ADC * 625 / 32), and simavr converts with 1023 where the datasheet
+    # has 1024 (3.0 V -> 613, not 614): two steps of tolerance
+    step = 625 / 32 * 25000 / 16000
+    assert abs(s.pressure_mbar - 12500) <= 2 * step, s.pressure_mbar
+    board.sim("current 3000")  # 3 mA < 3.6 mA: a broken loop
+    s = board.status_until(lambda s: s.faults != 0)
+    assert s.faults & P.Fault.PRESSURE_SIGNAL and s.pressure_mbar == 0
+    board.sim("current 12000")
+    board.status_until(lambda s: s.pressure_mbar > 0)
+    assert board.ack(P.Clear()) == P.Ack(seq=board.seq - 1, code=P.AckCode.APPLIED)
+    board.sim("encfail 4 1")  # encoder 5 answers 0xFF: its parity check fails
+    s = board.status_until(lambda s: s.faults != 0)
+    assert s.faults == P.Fault.ENCODER
