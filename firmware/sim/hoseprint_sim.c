@@ -11,7 +11,12 @@
  *   estop 0|1      1 = e-stop contact open (pin high), 0 = closed (pin low)
  *   encfail CH 0|1 1 = encoder CH answers 0xFF bytes (fails its parity)
  *   state          "state t_us=.. last_rx_us=.. zero_since_us=.. counts=c0,..,c5
- *                   duty=d0,..,d5 pump=EN,OCR"
+ *                   duty=d0,..,d5 pump=EN,OCR2B pind=.. enc_reads=.. cs0_cycles=..
+ *                   cs_low_cycles=.. spi_bytes=..": simulated time, the time of the
+ *                   last byte fed to RX0, since when all duties are 0 (-1: not), the
+ *                   plant's counts (as the board should read them) and signed duties
+ *                   in per mille, the pump pins, chip-select 0 falls (= control
+ *                   steps), the last CS0 read's length, all CS-low time, SPI bytes
  *   quit
  * Plant per channel: duty d = OCR/400 signed by the DIR pin; the capstan speed
  * follows w' = (d * W - w) / TAU (first order: motor + 100:1 gearbox), the
@@ -74,7 +79,8 @@ static uint32_t loop_ua = 12000;
 static int estop_level;
 static unsigned long enc_reads; /* chip-select 0 falling edges: control steps */
 static uint64_t cs0_cycle, cs0_last_len;
-static unsigned long spi_bytes; /* the e-stop pin's level: 1 = contact open */
+static unsigned long spi_bytes;
+static uint64_t cs_fall[NCH], cs_low_cycles; /* chip-select low time, all channels */ /* the e-stop pin's level: 1 = contact open */
 
 static double duty(int i)
 {
@@ -140,6 +146,10 @@ static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
     } else if (ch == 0) {
         cs0_last_len = avr->cycle - cs0_cycle;
     }
+    if (value == 0)
+        cs_fall[ch] = avr->cycle;
+    else
+        cs_low_cycles += avr->cycle - cs_fall[ch];
     if (value == 0) { /* selected: latch the position now */
         int32_t c = counts_of(ch) + 8192 * 4096; /* the board's offset, inverted */
         int32_t turns, pos;
@@ -272,8 +282,10 @@ static void command(char *line)
         printf(" duty=");
         for (i = 0; i < NCH; i++)
             printf("%s%d", i ? "," : "", (int)lround(duty(i) * 1000.0));
-        printf(" pump=%d,%d pind=%02x enc_reads=%lu cs0_cycles=%llu\n", (avr->data[A_PORTA] >> 6) & 1,
-               avr->data[A_OCR2B], avr->data[A_PIND], enc_reads, (unsigned long long)cs0_last_len);
+        printf(" pump=%d,%d pind=%02x enc_reads=%lu cs0_cycles=%llu cs_low_cycles=%llu"
+               " spi_bytes=%lu\n",
+               (avr->data[A_PORTA] >> 6) & 1, avr->data[A_OCR2B], avr->data[A_PIND], enc_reads,
+               (unsigned long long)cs0_last_len, (unsigned long long)cs_low_cycles, spi_bytes);
     } else if (strncmp(line, "quit", 4) == 0) {
         exit(0);
     } else {
