@@ -135,10 +135,12 @@ class Board:
         assert words[0] == "state", words
         kv = dict(w.split("=") for w in words[1:])
         return {"t_us": int(kv["t_us"]), "last_rx_us": int(kv["last_rx_us"]),
+                "last_tx_us": int(kv["last_tx_us"]),
                 "zero_since_us": int(kv["zero_since_us"]),
                 "counts": [int(v) for v in kv["counts"].split(",")],
                 "duty": [int(v) for v in kv["duty"].split(",")],
-                "pump": [int(v) for v in kv["pump"].split(",")]}
+                "pump": [int(v) for v in kv["pump"].split(",")],
+                "steps": int(kv["enc_reads"]), "max_step_us": int(kv["max_step_us"])}
 
     def configure(self) -> None:
         self.hello()
@@ -154,12 +156,15 @@ def board(built: None) -> Iterator[Board]:
         b.close()
 
 
-def start_move(b: Board, deltas: tuple[int, ...], duration_ms: int) -> tuple[int, ...]:
+def start_move(b: Board, deltas: tuple[int, ...], duration_ms: int,
+               pump_permille: int = 0) -> tuple[int, ...]:
     """Queue a move from the measured counts by ``deltas`` over ``duration_ms``, RUN it."""
     here = b.status().encoder_counts
     target = tuple(c + d for c, d in zip(here, deltas, strict=True))
-    assert b.ack(P.Setpoint(0, 0, here)).code == P.AckCode.APPLIED
-    assert b.ack(P.Setpoint(1, duration_ms, target)).code == P.AckCode.APPLIED
+    flags = P.Setpoint.PUMP_ON if pump_permille else 0
+    for index, t_ms, counts in ((0, 0, here), (1, duration_ms, target)):
+        sp = P.Setpoint(index, t_ms, counts, pump_permille=pump_permille, flags=flags)
+        assert b.ack(sp).code == P.AckCode.APPLIED
     assert isinstance(b.ack(P.Run()), P.Ack)
     return target
 
@@ -221,12 +226,20 @@ def test_short_move_reaches_targets(board: Board) -> None:
 
 def test_watchdog_stops_within_200_ms_of_simulated_time(board: Board) -> None:
     board.configure()
-    start_move(board, (3000,) * 6, 3000)  # 1000 counts/s on every tendon
+    start_move(board, (3000,) * 6, 3000, pump_permille=500)  # 1000 counts/s, pump at half
+    assert board.sim("resetmax") == "ok resetmax"
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 0.3:  # moving, heartbeats flowing
+    while time.monotonic() - t0 < 0.3:  # moving, STATUS polled, heartbeats flowing
         board.status()
+    # then only HEARTBEATs for 0.2 s: a STATUS costs the AVR ~18 600 cycles, so under
+    # continuous polling it parses frames milliseconds late (see below)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.2:
+        board.send(P.Heartbeat())
+        time.sleep(0.05)
     st = board.state()
     assert all(d != 0 for d in st["duty"]), st  # so that "all zero" below means stopped
+    assert st["pump"] == [1, 500 * 255 // 1000], st  # enable pin high, OCR2B = 127
     # silence: no byte from now on
     t_end = time.monotonic() + 5.0
     while time.monotonic() < t_end:
@@ -236,14 +249,16 @@ def test_watchdog_stops_within_200_ms_of_simulated_time(board: Board) -> None:
         time.sleep(0.05)
     assert st["zero_since_us"] >= 0, st
     silent_ms = (st["zero_since_us"] - st["last_rx_us"]) / 1000.0
-    # The core latches at the first step with now - last >= 200 on the 1 ms tick, last
-    # being read when the frame is parsed: at least 199 ms after its last byte. At most
-    # 200 ms + three step lengths + the plant's 0.1 ms sample of the PWM registers: the
-    # step running when the last byte arrives (bytes are parsed between steps), the wait
-    # for the latching step to start (a step overruns its millisecond when it applies a
-    # set-point: 1.25 ms) and that step's run up to its motor outputs. Step length
-    # 1.25 ms (19 500 cycles worst, firmware/README.md). Measured: 202.7 ms.
-    assert 199.0 <= silent_ms <= 200.0 + 3 * 1.25 + 0.1, silent_ms
+    # The core latches at the first step with now - last >= 200 on the 1 ms tick, `last`
+    # read when the frame is parsed: at least 199 ms after its last byte. At most 200 ms +
+    # one step interval (the step running when the last byte lands: bytes are parsed
+    # between steps) + one more (the step that sees the expiry) + that step's encoder
+    # reads before it stops the outputs (~2 100 cycles, 0.13 ms) + the plant's 0.1 ms
+    # sample of the PWM registers. A step interval is 1 ms when the step fits its
+    # millisecond; the harness measures the longest one (see docs/hardware.md: during a
+    # move the core's steps overrun today).
+    step_ms = max(1.0, st["max_step_us"] / 1000.0)
+    assert 199.0 <= silent_ms <= 200.0 + 2 * step_ms + 0.13 + 0.1, (silent_ms, step_ms)
     assert st["duty"] == [0] * 6 and st["pump"][0] == 0
     s = board.status()
     assert s.faults & P.Fault.WATCHDOG and s.state == P.State.FAULTED

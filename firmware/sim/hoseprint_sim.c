@@ -10,13 +10,15 @@
  *   current UA     loop current on A0 in uA (default 12000)
  *   estop 0|1      1 = e-stop contact open (pin high), 0 = closed (pin low)
  *   encfail CH 0|1 1 = encoder CH answers 0xFF bytes (fails its parity)
- *   state          "state t_us=.. last_rx_us=.. zero_since_us=.. counts=c0,..,c5
+ *   state          "state t_us=.. last_rx_us=.. last_tx_us=.. zero_since_us=.. counts=c0,..,c5
  *                   duty=d0,..,d5 pump=EN,OCR2B pind=.. enc_reads=.. cs0_cycles=..
- *                   cs_low_cycles=.. spi_bytes=..": simulated time, the time of the
- *                   last byte fed to RX0, since when all duties are 0 (-1: not), the
+ *                   cs_low_cycles=.. spi_bytes=.. max_step_us=..": simulated time, the time of the
+ *                   last byte fed to RX0 and out of TX0, since when all duties are 0 (-1: not), the
  *                   plant's counts (as the board should read them) and signed duties
  *                   in per mille, the pump pins, chip-select 0 falls (= control
- *                   steps), the last CS0 read's length, all CS-low time, SPI bytes
+ *                   steps), the last CS0 read's length, all CS-low time, SPI bytes,
+ *                   the longest interval between two steps since resetmax
+ *   resetmax       restart that maximum
  *   quit
  * Plant per channel: duty d = OCR/400 signed by the DIR pin; the capstan speed
  * follows w' = (d * W - w) / TAU (first order: motor + 100:1 gearbox), the
@@ -70,7 +72,7 @@ static double angle_rev[NCH], speed_rev_s[NCH];
 static int enc_fail[NCH];
 static uint8_t spi_word[4];
 static int spi_idx = -1, spi_ch = -1;
-static uint64_t last_rx_cycle, zero_since_cycle;
+static uint64_t last_rx_cycle, zero_since_cycle, last_tx_cycle;
 static int all_zero = 1;
 static int pty_master = -1;
 static uint8_t rx_q[4096];
@@ -78,7 +80,7 @@ static size_t rx_q_head, rx_q_len;
 static uint32_t loop_ua = 12000;
 static int estop_level;
 static unsigned long enc_reads; /* chip-select 0 falling edges: control steps */
-static uint64_t cs0_cycle, cs0_last_len;
+static uint64_t cs0_cycle, cs0_last_len, max_step_cycles; /* longest CS0-to-CS0 gap */
 static unsigned long spi_bytes;
 static uint64_t cs_fall[NCH], cs_low_cycles; /* chip-select low time, all channels */ /* the e-stop pin's level: 1 = contact open */
 
@@ -142,6 +144,8 @@ static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
     (void)irq;
     if (ch == 0 && value == 0) {
         enc_reads++;
+        if (cs0_cycle && avr->cycle - cs0_cycle > max_step_cycles)
+            max_step_cycles = avr->cycle - cs0_cycle;
         cs0_cycle = avr->cycle;
     } else if (ch == 0) {
         cs0_last_len = avr->cycle - cs0_cycle;
@@ -218,6 +222,7 @@ static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
     uint8_t b = (uint8_t)value;
     (void)irq;
     (void)param;
+    last_tx_cycle = avr->cycle;
     if (pty_master >= 0 && write(pty_master, &b, 1) != 1) {
         /* the host is not reading (or gone): the byte is lost, as on a wire */
     }
@@ -273,9 +278,13 @@ static void command(char *line)
     } else if (sscanf(line, "encfail %lu %lu", &a, &b) == 2 && a < NCH) {
         enc_fail[a] = (int)b;
         printf("ok encfail %lu %lu\n", a, b);
+    } else if (strncmp(line, "resetmax", 8) == 0) {
+        max_step_cycles = 0;
+        printf("ok resetmax\n");
     } else if (strncmp(line, "state", 5) == 0) {
-        printf("state t_us=%llu last_rx_us=%llu zero_since_us=%lld counts=",
+        printf("state t_us=%llu last_rx_us=%llu last_tx_us=%llu zero_since_us=%lld counts=",
                (unsigned long long)(avr->cycle / 16), (unsigned long long)(last_rx_cycle / 16),
+               (unsigned long long)(last_tx_cycle / 16),
                all_zero ? (long long)(zero_since_cycle / 16) : -1LL);
         for (i = 0; i < NCH; i++)
             printf("%s%ld", i ? "," : "", (long)counts_of(i) + 8192L * 4096L);
@@ -283,9 +292,10 @@ static void command(char *line)
         for (i = 0; i < NCH; i++)
             printf("%s%d", i ? "," : "", (int)lround(duty(i) * 1000.0));
         printf(" pump=%d,%d pind=%02x enc_reads=%lu cs0_cycles=%llu cs_low_cycles=%llu"
-               " spi_bytes=%lu\n",
+               " spi_bytes=%lu max_step_us=%llu\n",
                (avr->data[A_PORTA] >> 6) & 1, avr->data[A_OCR2B], avr->data[A_PIND], enc_reads,
-               (unsigned long long)cs0_last_len, (unsigned long long)cs_low_cycles, spi_bytes);
+               (unsigned long long)cs0_last_len, (unsigned long long)cs_low_cycles, spi_bytes,
+               (unsigned long long)(max_step_cycles / 16));
     } else if (strncmp(line, "quit", 4) == 0) {
         exit(0);
     } else {

@@ -113,7 +113,10 @@ static void hal_write_motors(void *ctx, const int16_t *permille, uint8_t n)
         }
         if (mag > 1000u)
             mag = 1000u;
-        *ocr[i] = (uint16_t)((uint32_t)mag * MOTOR_PWM_TOP / 1000u);
+        /* mag * 400 / 1000 = 2 mag / 5, exactly, without a division:
+         * 13108 / 65536 exceeds 1/5 by 1.2e-5, at most 0.024 on 2 mag <= 2000,
+         * less than the 0.2 gap to the next integer */
+        *ocr[i] = (uint16_t)(((uint32_t)(uint16_t)(2u * mag) * 13108u) >> 16);
     }
     DIR_PORT = (uint8_t)((DIR_PORT & (uint8_t)~DIR_MASK) | dir);
 }
@@ -121,10 +124,16 @@ static void hal_write_motors(void *ctx, const int16_t *permille, uint8_t n)
 /* -- pump and vibrators ---------------------------------------------------- */
 static void hal_write_pump(void *ctx, uint8_t enable, uint16_t permille)
 {
+    static uint16_t last_permille = 0xFFFFu;
+    static uint8_t last_ocr;
     (void)ctx;
     if (permille > 1000u)
         permille = 1000u;
-    OCR2B = enable ? (uint8_t)((uint32_t)permille * 255u / 1000u) : 0u;
+    if (permille != last_permille) { /* one division when the speed changes */
+        last_permille = permille;
+        last_ocr = (uint8_t)((uint32_t)permille * 255u / 1000u);
+    }
+    OCR2B = enable ? last_ocr : 0u;
     if (enable)
         PUMP_EN_PORT |= (uint8_t)(1u << PUMP_EN_BIT);
     else
@@ -194,16 +203,21 @@ static uint8_t spi_xfer(uint8_t b)
     return SPDR;
 }
 
-/* AMT22 check bits: K1 (bit 15) = odd parity of bits 13,11,..,1; K0 (bit 14)
- * = odd parity of bits 12,10,..,0. Returns 1 if the word is consistent. */
+/* AMT22 check bits: K1 (bit 15) makes bits 15,13,..,1 odd, K0 (bit 14) bits
+ * 14,12,..,0. Returns 1 if the word is consistent. Byte folds, no variable
+ * shifts (the AVR has no barrel shifter): ~40 cycles. */
+static uint8_t parity16(uint16_t w)
+{
+    uint8_t x = (uint8_t)((uint8_t)w ^ (uint8_t)(w >> 8));
+    x ^= (uint8_t)(x >> 4);
+    x ^= (uint8_t)(x >> 2);
+    x ^= (uint8_t)(x >> 1);
+    return (uint8_t)(x & 1u);
+}
+
 static uint8_t amt_check(uint16_t w)
 {
-    uint8_t odd = 0, even = 0, i;
-    for (i = 0; i < 14u; i += 2u) {
-        even ^= (uint8_t)((w >> i) & 1u);
-        odd ^= (uint8_t)((w >> (i + 1u)) & 1u);
-    }
-    return (uint8_t)(((w >> 15) & 1u) == (uint8_t)!odd && ((w >> 14) & 1u) == (uint8_t)!even);
+    return (uint8_t)(parity16(w & 0xAAAAu) && parity16(w & 0x5555u));
 }
 
 /* One read of channel i: 0x00 0x00 (position) or 0x00 0xA0 0x00 0x00
