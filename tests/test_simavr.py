@@ -192,6 +192,25 @@ def test_handshake_and_config_crc(board: Board) -> None:
 TOL_COUNTS = 3
 
 
+def settle(board: Board, target: tuple[int, ...], end_ms: int,
+           timeout_s: float = 8.0) -> tuple[Any, int]:
+    """STATUS until the job clock passed ``end_ms`` and every tendon stayed within
+    TOL_COUNTS of ``target`` for 300 ms of board time; the last reply and its error."""
+    since = None
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        s = board.status()
+        err = max(abs(e - t) for e, t in zip(s.encoder_counts, target, strict=True))
+        if s.job_ms >= end_ms and err <= TOL_COUNTS:
+            since = s.board_ms if since is None else since
+            if s.board_ms - since >= 300:
+                return s, err
+        else:
+            since = None
+        time.sleep(0.02)
+    raise AssertionError(f"not settled in {timeout_s} s: {s.encoder_counts} vs {target}")
+
+
 def test_short_move_reaches_targets(board: Board) -> None:
     board.configure()
     here = board.status().encoder_counts
@@ -204,22 +223,25 @@ def test_short_move_reaches_targets(board: Board) -> None:
         assert board.ack(P.Setpoint(index, t_ms, counts)).code == P.AckCode.APPLIED
     assert isinstance(board.ack(P.Run()), P.Ack)
     target = plan[-1][2]
-    settled_ms = None
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 6.0:
-        s = board.status()
-        err = max(abs(e - t) for e, t in zip(s.encoder_counts, target, strict=True))
-        if s.job_ms >= 400 and err <= TOL_COUNTS:
-            settled_ms = settled_ms if settled_ms is not None else s.board_ms
-            if s.board_ms - settled_ms >= 300:  # stays within tolerance for 300 ms
-                break
-        else:
-            settled_ms = None
-        time.sleep(0.02)
+    s, err = settle(board, target, 400)
     assert s.faults == 0 and s.last_applied_index == 2
     assert err <= TOL_COUNTS, (s.encoder_counts, target)
-    assert settled_ms is not None and s.board_ms - settled_ms >= 300
     # the board's SPI reading is the plant's angle (same counts when at rest)
+    st = board.state()
+    assert max(abs(a - b) for a, b in zip(st["counts"], s.encoder_counts, strict=True)) <= 1
+
+
+def test_turns_counted_across_revolutions(board: Board) -> None:
+    # 4500 counts is more than a revolution (4096) each way: five of six encoders are read
+    # as a 2-byte position each step and their turns counted from its wrap, one in full
+    # (round robin), so both wraps and both kinds of read are crossed
+    board.configure()
+    deltas = (4500, -4500, 0, 0, 0, 0)  # 3000 counts/s over 1.5 s, < 3618
+    target = start_move(board, deltas, 1500)
+    s, err = settle(board, target, 1500)
+    assert s.faults == 0 and err <= TOL_COUNTS, (s.encoder_counts, target)
+    assert s.encoder_counts[0] // 4096 == MID // 4096 + 1  # one turn up (position 404)
+    assert s.encoder_counts[1] // 4096 == MID // 4096 - 2  # two turns down (position 3692)
     st = board.state()
     assert max(abs(a - b) for a, b in zip(st["counts"], s.encoder_counts, strict=True)) <= 1
 
