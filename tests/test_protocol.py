@@ -38,6 +38,7 @@ from hoseprint.drive.protocol import (
     ProtocolError,
     Run,
     SendWindow,
+    SessionError,
     Setpoint,
     Stats,
     StatsReply,
@@ -77,6 +78,7 @@ GOLDEN = {  # docs/protocol.md, "Golden frames"
                 "ff ff f4 01 00 00 a8 fd ff ff fa 00 01 e7 28",
     "ack": "a5 02 03 80 2a 00 24 1c",
     "nak": "a5 02 04 ff 00 01 3c 40",
+    "hello_reply": "a5 0c 00 81 09 01 00 01 00 06 40 00 00 00 00 00 75 e2",
 }
 
 
@@ -89,6 +91,9 @@ def test_golden_frames_byte_for_byte() -> None:
         "setpoint": sp.frame(42),
         "ack": Ack(seq=42, code=AckCode.APPLIED).frame(3),
         "nak": Nak(seq=0, reason=NakReason.CRC).frame(4),
+        "hello_reply": HelloReply(seq=9, protocol_version=1, fw_major=0, fw_minor=1,
+                                  fw_patch=0, n_tendons=6, queue_capacity=64,
+                                  config_crc=0).frame(0),
     }
     for name, hexes in GOLDEN.items():
         assert built[name] == bytes.fromhex(hexes), name
@@ -101,8 +106,9 @@ def test_golden_frames_byte_for_byte() -> None:
     assert [decode(f) for f in got] == [Hello(1), Heartbeat(), sp]
     assert [f.seq for f in got] == [0, 7, 42]
     host = Parser("replies")
-    got = host.feed(bytes.fromhex(GOLDEN["ack"] + GOLDEN["nak"]))
-    assert [(f.seq, decode(f)) for f in got] == [(3, Ack(42, 0)), (4, Nak(0, 1))]
+    got = host.feed(bytes.fromhex(GOLDEN["ack"] + GOLDEN["nak"] + GOLDEN["hello_reply"]))
+    assert [(f.seq, decode(f)) for f in got] == [(3, Ack(42, 0)), (4, Nak(0, 1)),
+                                                 (0, HelloReply(9, 1, 0, 1, 0, 6, 64, 0))]
 
 
 def test_crc_check_value_and_an_independent_bitwise_crc() -> None:
@@ -136,8 +142,8 @@ def configs(draw: st.DrawFn) -> Config:
 @st.composite
 def statuses(draw: st.DrawFn) -> StatusReply:
     n = draw(st.integers(1, 8))
-    return StatusReply(draw(u32), draw(u32), draw(st.integers(0, 3)), draw(u32), draw(u32),
-                       draw(u16), draw(u16),
+    return StatusReply(draw(u8), draw(u32), draw(u32), draw(st.integers(0, 3)), draw(u32),
+                       draw(u32), draw(u16), draw(u16),
                        tuple(draw(st.lists(i32, min_size=n, max_size=n))),
                        tuple(draw(st.lists(i16, min_size=n, max_size=n))))
 
@@ -147,9 +153,9 @@ setpoints = st.builds(Setpoint, u32, u32, st.lists(i32, min_size=1, max_size=8).
 payloads = st.one_of(
     st.builds(Hello, u8), configs(), setpoints,
     *(st.just(c()) for c in (Run, Hold, Abort, Clear, Estop, Heartbeat, Status, Stats)),
-    st.builds(Ack, u8, st.integers(0, 2)), st.builds(Nak, u8, st.integers(1, 8)),
-    st.builds(HelloReply, u8, u8, u8, u8, u8, u16, u32), statuses(),
-    st.builds(StatsReply, u32, u32, u32, u32, u32, u32, u32),
+    st.builds(Ack, u8, st.integers(0, 2)), st.builds(Nak, u8, st.integers(1, 9)),
+    st.builds(HelloReply, u8, u8, u8, u8, u8, u8, u16, u32), statuses(),
+    st.builds(StatsReply, u8, u32, u32, u32, u32, u32, u32, u32),
 )
 
 
@@ -163,10 +169,13 @@ def test_every_payload_round_trips_through_a_frame(payload: object, seq: int) ->
 
 
 def test_payload_layouts_by_hand() -> None:
-    st_ = StatusReply(1, 2, 3, 4, 5, 6, 7, (8, -9), (10, -11))
-    assert st_.pack() == struct.pack("<IIBIIHHB2i2h", 1, 2, 3, 4, 5, 6, 7, 2, 8, -9, 10, -11)
-    hr = HelloReply(1, 0, 3, 9, 6, 256, 0xDEADBEEF)
-    assert hr.pack() == bytes([1, 0, 3, 9, 6, 0, 1, 0xEF, 0xBE, 0xAD, 0xDE])
+    st_ = StatusReply(200, 1, 2, 3, 4, 5, 6, 7, (8, -9), (10, -11))
+    assert st_.pack() == struct.pack("<BIIBIIHHB2i2h", 200, 1, 2, 3, 4, 5, 6, 7, 2, 8, -9, 10,
+                                     -11)
+    hr = HelloReply(77, 1, 0, 3, 9, 6, 256, 0xDEADBEEF)
+    assert hr.pack() == bytes([77, 1, 0, 3, 9, 6, 0, 1, 0xEF, 0xBE, 0xAD, 0xDE])
+    sr = StatsReply(5, 1, 2, 3, 4, 5, 6, 7)
+    assert sr.pack() == struct.pack("<B7I", 5, 1, 2, 3, 4, 5, 6, 7)
     cfg = Config((-1, -2), (3, 4), (5, 6), (7, 8), 65536, 0, 1, 1000, 1000, 200, 25000, 15000,
                  5000, 3600)
     assert cfg.pack() == struct.pack("<B8i3i7H", 2, -1, 3, 5, 7, -2, 4, 6, 8, 65536, 0, 1,
@@ -185,10 +194,10 @@ def test_payload_layouts_by_hand() -> None:
      r"\[-2147483648, 2147483647\], got 2147483648"),
     (lambda: Setpoint(0, 0, (0,) * 9, 0, 0), r"Setpoint.counts must hold 1 … 8 values"),
     (lambda: Ack(1, 3), r"Ack.code must be one of 0, 1, 2, got 3"),
-    (lambda: Nak(1, 0), r"Nak.reason must be one of 1 … 8, got 0"),
-    (lambda: StatusReply(0, 0, 4, 0, 0, 0, 0, (1,), (1,)), r"StatusReply.state must be one of "
+    (lambda: Nak(1, 0), r"Nak.reason must be one of 1 … 9, got 0"),
+    (lambda: StatusReply(0, 0, 0, 4, 0, 0, 0, 0, (1,), (1,)), r"StatusReply.state must be one of "
      r"0 … 3, got 4"),
-    (lambda: StatusReply(0, 0, 0, 0, 0, 0, 0, (1, 2), (1,)), r"StatusReply.motor_permille "
+    (lambda: StatusReply(0, 0, 0, 0, 0, 0, 0, 0, (1, 2), (1,)), r"StatusReply.motor_permille "
      r"must hold 2 values"),
     (lambda: Config((5,), (4,), (1,), (1,), 0, 0, 0, 0, 1000, 1, 0, 0, 0, 0),
      r"Config: tendon 1: min_counts 5 must be <= max_counts 4"),
@@ -209,10 +218,10 @@ def test_wrong_payload_lengths_are_refused_on_decode() -> None:
         decode(Frame(0, Cmd.ACK, b"\x01\x00\x00"))
     with pytest.raises(PayloadError, match=r"SETPOINT payload must be 11 \+ 4 n bytes.*got 16"):
         decode(Frame(0, Cmd.SETPOINT, bytes(16)))
-    bad_n = bytearray(StatusReply(0, 0, 0, 0, 0, 0, 0, (1, 2), (3, 4)).pack())
-    bad_n[21] = 3
-    with pytest.raises(PayloadError, match=r"STATUS_REPLY payload must be 22 \+ 6 n bytes.*"
-                       r"got 34 bytes with n = 3"):
+    bad_n = bytearray(StatusReply(0, 0, 0, 0, 0, 0, 0, 0, (1, 2), (3, 4)).pack())
+    bad_n[22] = 3
+    with pytest.raises(PayloadError, match=r"STATUS_REPLY payload must be 23 \+ 6 n bytes.*"
+                       r"got 35 bytes with n = 3"):
         decode(Frame(0, Cmd.STATUS_REPLY, bytes(bad_n)))
 
 
@@ -262,8 +271,8 @@ def test_parser_rules_one_by_one() -> None:
     assert p.feed(encode(0, Cmd.HEARTBEAT) + encode(0, 0x82, b"\x00\x00")) == []
     assert p.stats.unknown_commands == 2
     # bad payload: an ACK of 3 bytes, a STATUS_REPLY whose n disagrees with its length
-    status = bytearray(StatusReply(0, 0, 0, 0, 0, 0, 0, (1,), (2,)).pack())
-    status[21] = 2
+    status = bytearray(StatusReply(0, 0, 0, 0, 0, 0, 0, 0, (1,), (2,)).pack())
+    status[22] = 2
     assert p.feed(encode(0, Cmd.ACK, b"\x00\x00\x00") + encode(1, Cmd.STATUS_REPLY,
                                                                bytes(status))) == []
     assert p.stats.bad_payloads == 2
@@ -293,10 +302,10 @@ def test_parser_byte_by_byte_equals_all_at_once_and_stays_bounded() -> None:
 ALL_EXAMPLES = [
     Hello(1), Setpoint(7, 1000, (1, -2, 3, -4, 5, -6), 500, 3), Run(), Hold(), Abort(),
     Clear(), Estop(), Heartbeat(), Status(), Stats(), Ack(200, 1), Nak(3, 4),
-    HelloReply(1, 0, 1, 0, 6, 64, 0x12345678),
-    StatusReply(1, 2, 1, 0x81, 9, 10, 15000, (0xA5A5, -1, 2, 3, 4, 5), (1000, -1000, 0, 1, 2,
+    HelloReply(9, 1, 0, 1, 0, 6, 64, 0x12345678),
+    StatusReply(33, 1, 2, 1, 0x81, 9, 10, 15000, (0xA5A5, -1, 2, 3, 4, 5), (1000, -1000, 0, 1, 2,
                                                                         3)),
-    StatsReply(1, 2, 3, 4, 5, 6, 7),
+    StatsReply(8, 1, 2, 3, 4, 5, 6, 7),
 ]
 
 
@@ -403,9 +412,13 @@ def run_stream(rng: random.Random, n_frames: int, pool: list[bytes]) -> dict[str
     collisions = [(i, f) for i, f in spans if f not in pool]
     start = {i for i, _ in spans}
     assert not start & set(damaged)  # a body flip never passes its own CRC
-    # every intact frame is found where it is, unless a collision's span covers its start
+    # every intact frame is found where it is, unless a collision's span covers its start, or
+    # a frame truncated by its last byte, a CRC high byte of 0xA5, is completed by its SYNC
+    # (the truncated frame is then whole again and found: the intact one lost its SYNC)
+    ends = {c + len(f) for c, f in spans}
     for i in intact:
-        assert i in start or any(c < i < c + len(f) for c, f in collisions), i
+        assert (i in start or any(c < i < c + len(f) for c, f in collisions)
+                or (i + 1) in ends), i
     return {"frames": n_frames, "accepted": len(got), "intact": len(intact),
             "crc_checks": crc_errors + len(spans), "collisions": len(collisions)}
 
@@ -486,9 +499,10 @@ def test_window_naks_duplicates_queue_full_and_the_hello_barrier() -> None:
     w = SendWindow(next_seq=100)
     hello = w.send(Hello(), now=0.0)
     assert hello[2] == 100 and not w.can_send  # nothing else until HELLO_REPLY
-    hr = HelloReply(1, 0, 1, 0, 6, 64, 0)
-    assert w.receive(reply(hr, board_seq=99), now=0.001) == ([], [])  # another SEQ: stale
-    outcomes, _ = w.receive(reply(hr, board_seq=100), now=0.002)
+    hr_other = HelloReply(99, 1, 0, 1, 0, 6, 64, 0)
+    assert w.receive(reply(hr_other, board_seq=100), now=0.001) == ([], [])  # another SEQ
+    hr = HelloReply(100, 1, 0, 1, 0, 6, 64, 0)
+    outcomes, _ = w.receive(reply(hr, board_seq=7), now=0.002)  # header: the board's counter
     assert [(o.cmd, o.answer) for o in outcomes] == [(Cmd.HELLO, hr)] and w.can_send
     _, b, c = (w.send(Setpoint(i, 20 * i, (0,) * 6), now=0.01) for i in range(3))
     # a applied, b lost: c arrives out of window; resend b, c at once, once per 50 ms
@@ -496,30 +510,61 @@ def test_window_naks_duplicates_queue_full_and_the_hello_barrier() -> None:
     _, resend = w.receive(reply(Nak(103, NakReason.OUT_OF_WINDOW)), now=0.012)
     assert resend == [b, c]
     assert w.receive(reply(Nak(103, NakReason.OUT_OF_WINDOW)), now=0.013) == ([], [])
-    # b applied, the resent c is a duplicate of nothing: it is applied now
+    # b applied; the resent c comes back DUPLICATE: queued, or refused with its QUEUE_FULL
+    # lost? The window cannot tell: c leaves and is sent again with a new SEQ (at once)
     w.receive(reply(Ack(102, 0)), now=0.02)
     outcomes, _ = w.receive(reply(Ack(103, AckCode.DUPLICATE)), now=0.021)
-    assert outcomes[0].seq == 103 and w.stats.duplicates == 1
-    assert w.stats.unexpected_duplicates == 0  # c was sent twice
+    assert outcomes == [] and w.stats.duplicates == 1 and w.waiting == 1 and not w.can_send
+    c2 = w.poll(0.021)
+    assert c2 == [Setpoint(2, 40, (0,) * 6).frame(104)] and w.stats.sent_again == 1
+    outcomes, _ = w.receive(reply(Ack(104, AckCode.DUPLICATE)), now=0.022)  # index rule
+    assert [(o.seq, o.answer) for o in outcomes] == [(104, Ack(104, 1))]
+    assert w.stats.unexpected_duplicates == 0 and w.idle
     # a refusal acknowledges (the board consumed the frame) and is reported
     w.send(Setpoint(9, 900, (0,) * 6), now=0.03)
-    outcomes, _ = w.receive(reply(Nak(104, NakReason.LIMIT)), now=0.031)
-    assert outcomes[0].answer == Nak(104, NakReason.LIMIT) and w.stats.refused == 1
-    # QUEUE_FULL: not taken; stays oldest, later frames' OUT_OF_WINDOW wait, resent at 50 ms
-    d = w.send(Setpoint(10, 1000, (0,) * 6), now=0.04)
-    e = w.send(Heartbeat(), now=0.04)
-    assert w.receive(reply(Ack(105, AckCode.QUEUE_FULL)), now=0.041) == ([], [])
-    assert w.receive(reply(Nak(106, NakReason.OUT_OF_WINDOW)), now=0.042) == ([], [])
-    assert w.poll(0.0899) == [] and w.poll(0.0901) == [d, e]
-    outcomes, _ = w.receive(reply(Ack(106, AckCode.APPLIED)), now=0.1)
-    assert [o.seq for o in outcomes] == [105, 106] and w.in_flight == 0
-    # a STATUS_REPLY answers the STATUS whose SEQ it carries, not a cumulative ACK
-    hb = w.send(Heartbeat(), now=0.2)
+    outcomes, _ = w.receive(reply(Nak(105, NakReason.LIMIT)), now=0.031)
+    assert outcomes[0].answer == Nak(105, NakReason.LIMIT) and w.stats.refused == 1
+    # QUEUE_FULL used the SEQ: d and the later set-point f refused after it are sent again
+    # with NEW SEQs, in order, 50 ms after the last refusal; the heartbeat between is answered
+    d = Setpoint(10, 1000, (0,) * 6)
+    f = Setpoint(11, 1020, (0,) * 6)
+    w.send(d, now=0.04)
+    w.send(Heartbeat(), now=0.04)
+    w.send(f, now=0.04)
+    assert w.receive(reply(Ack(106, AckCode.QUEUE_FULL)), now=0.041) == ([], [])
+    outcomes, _ = w.receive(reply(Ack(107, AckCode.APPLIED)), now=0.041)
+    assert [o.cmd for o in outcomes] == [Cmd.HEARTBEAT]
+    assert w.receive(reply(Ack(108, AckCode.QUEUE_FULL)), now=0.042) == ([], [])
+    assert w.stats.queue_full == 2 and w.waiting == 2 and w.in_flight == 0
+    with pytest.raises(WindowFullError, match=r"2 refused set-points wait to be sent again"):
+        w.send(Heartbeat(), now=0.05)
+    assert w.poll(0.0919) == []  # 50 ms after the last refusal
+    assert w.poll(0.0921) == [d.frame(109), f.frame(110)]
+    outcomes, _ = w.receive(reply(Ack(110, AckCode.APPLIED)), now=0.1)
+    assert [(o.seq, o.payload) for o in outcomes] == [(109, d.pack()), (110, f.pack())]
+    assert w.idle
+    # a STATUS_REPLY carries the SEQ of its STATUS: it acknowledges it and the frames before
+    w.send(Heartbeat(), now=0.2)
     w.send(Status(), now=0.2)
-    sr = StatusReply(0, 0, 0, 0, 0xFFFFFFFF, 0, 0, (1,) * 6, (0,) * 6)
-    outcomes, _ = w.receive(reply(sr, board_seq=108), now=0.21)
-    assert [(o.seq, o.answer) for o in outcomes] == [(108, sr)]
-    assert w.unacknowledged() == [(hb[2], Cmd.HEARTBEAT)]
+    hb2 = w.send(Heartbeat(), now=0.2)
+    sr = StatusReply(112, 0, 0, 0, 0, 0xFFFFFFFF, 0, 0, (1,) * 6, (0,) * 6)
+    outcomes, _ = w.receive(reply(sr, board_seq=3), now=0.21)
+    assert [(o.seq, o.answer) for o in outcomes] == [(111, None), (112, sr)]
+    assert w.unacknowledged() == [(hb2[2], Cmd.HEARTBEAT)]
+    # a reply of the wrong kind for that SEQ is stale
+    assert w.receive(reply(StatsReply(113, 0, 0, 0, 0, 0, 0, 0)), now=0.22) == ([], [])
+
+
+def test_window_stops_on_unknown_command_and_payload_length_naks() -> None:
+    for reason in (NakReason.UNKNOWN_COMMAND, NakReason.PAYLOAD_LENGTH):
+        w = SendWindow(next_seq=5)
+        w.send(Setpoint(0, 0, (0,) * 6), now=0.0)
+        w.send(Heartbeat(), now=0.0)
+        with pytest.raises(SessionError, match=rf"the board answered SEQ 5 \(SETPOINT, 35 "
+                           rf"payload bytes\) with NAK {reason.name}: host and board disagree"):
+            w.receive(reply(Nak(5, reason)), now=0.001)
+        assert [o.seq for o in w.restart()] == [5, 6]
+        assert w.send(Hello(), now=0.01)[2] == 7
 
 
 class ModelBoard:
@@ -543,14 +588,15 @@ class ModelBoard:
             cmd = decode(f)
             if isinstance(cmd, Hello):
                 self.expected = (f.seq + 1) & 0xFF
-                out.append(HelloReply(1, 0, 1, 0, 6, 64, 0).frame(f.seq))
+                out.append(self._out(HelloReply(f.seq, 1, 0, 1, 0, 6, 64, 0)))
                 continue
             assert self.expected is not None
             d = (f.seq - self.expected) & 0xFF
             if d == 0:
                 self.expected = (self.expected + 1) & 0xFF
-                if isinstance(cmd, Setpoint):
-                    self.applied.append(cmd.index)
+                if isinstance(cmd, Setpoint) and (not self.applied
+                                                  or cmd.index > self.applied[-1]):
+                    self.applied.append(cmd.index)  # the board's index rule
                 out.append(self._status(f.seq) if isinstance(cmd, Status) else self._out(
                     Ack(f.seq, AckCode.APPLIED)))
             elif d >= 256 - 16:
@@ -563,8 +609,8 @@ class ModelBoard:
         return out
 
     def _status(self, seq: int) -> bytes:
-        # a reply carries the SEQ of the STATUS it answers (the host's reading)
-        return StatusReply(0, 0, 0, 0, 0, 0, 0, (0,) * 6, (0,) * 6).frame(seq)
+        # a reply's payload carries the SEQ of the STATUS it answers
+        return self._out(StatusReply(seq, 0, 0, 0, 0, 0, 0, 0, (0,) * 6, (0,) * 6))
 
 
 def lossy(rng: random.Random, frames: list[bytes], p_drop: float, p_flip: float) -> bytes:
@@ -606,7 +652,7 @@ def run_lossy_link(seed: int) -> tuple[SendWindow, ModelBoard]:
             outcomes, resend = w.receive(f, now)
             done += len(outcomes)
             to_board[-1].extend(resend)
-        if not todo and w.in_flight == 0:
+        if not todo and w.idle:
             break
     assert done == n_todo and not todo
     assert board.applied == list(range(400))  # every set-point once, in order

@@ -42,9 +42,12 @@ static void bad_payload(hp_core_t *c, uint8_t seq)
     hpi_nak(c, seq, HP_NAK_BAD_PAYLOAD);
 }
 
-static void reply_hello(hp_core_t *c)
+/* Every reply payload starts with the SEQ of the command it answers (the
+ * header SEQ is the board's own counter), as ACK and NAK do. */
+static void reply_hello(hp_core_t *c, uint8_t seq)
 {
-    uint8_t p[11], *w = p;
+    uint8_t p[12], *w = p;
+    w = hp_put_u8(w, seq);
     w = hp_put_u8(w, HP_PROTOCOL_VERSION);
     w = hp_put_u8(w, HP_FW_MAJOR);
     w = hp_put_u8(w, HP_FW_MINOR);
@@ -55,10 +58,11 @@ static void reply_hello(hp_core_t *c)
     hpi_send(c, HP_REPLY_HELLO, p, (uint8_t)(w - p));
 }
 
-static void reply_status(hp_core_t *c)
+static void reply_status(hp_core_t *c, uint8_t seq)
 {
-    uint8_t p[22 + 6 * HP_MAX_TENDONS], *w = p;
+    uint8_t p[23 + 6 * HP_MAX_TENDONS], *w = p;
     uint8_t i, n = hpi_n(c);
+    w = hp_put_u8(w, seq);
     w = hp_put_u32(w, c->hal->millis(c->hal->ctx));
     w = hp_put_u32(w, c->job_ms);
     w = hp_put_u8(w, hp_core_state(c));
@@ -74,9 +78,10 @@ static void reply_status(hp_core_t *c)
     hpi_send(c, HP_REPLY_STATUS, p, (uint8_t)(w - p));
 }
 
-static void reply_stats(hp_core_t *c)
+static void reply_stats(hp_core_t *c, uint8_t seq)
 {
-    uint8_t p[28], *w = p;
+    uint8_t p[29], *w = p;
+    w = hp_put_u8(w, seq);
     w = hp_put_u32(w, c->parser.frames_ok);
     w = hp_put_u32(w, c->parser.crc_errors);
     w = hp_put_u32(w, c->parser.length_errors);
@@ -248,7 +253,7 @@ void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate)
     }
     switch (f->cmd) {
     case HP_CMD_HELLO:
-        reply_hello(c);
+        reply_hello(c, f->seq);
         break;
     case HP_CMD_CONFIG:
         cmd_config(c, f);
@@ -280,10 +285,10 @@ void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate)
         hpi_ack(c, f->seq, HP_ACK_APPLIED);
         break;
     case HP_CMD_STATUS:
-        reply_status(c);
+        reply_status(c, f->seq);
         break;
     case HP_CMD_STATS:
-        reply_stats(c);
+        reply_stats(c, f->seq);
         break;
     default: /* hpi_check_frame let only known commands through */
         break;

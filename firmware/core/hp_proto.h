@@ -50,6 +50,7 @@
 #define HP_NAK_NOT_CONFIGURED 6u
 #define HP_NAK_LIMIT 7u
 #define HP_NAK_FAULTED 8u
+#define HP_NAK_PAYLOAD_LENGTH 9u /* wrong length for the command: SEQ not used */
 
 /* STATUS state byte */
 #define HP_STATE_IDLE 0u

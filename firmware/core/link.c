@@ -104,9 +104,9 @@ static void on_frame(hp_core_t *c, const hp_frame_t *f)
         hpi_nak(c, f->seq, HP_NAK_UNKNOWN_COMMAND);
         return;
     }
-    if (check == -2) {
+    if (check == -2) { /* a reason of its own: BAD_PAYLOAD uses the SEQ */
         c->bad_payloads++;
-        hpi_nak(c, f->seq, HP_NAK_BAD_PAYLOAD);
+        hpi_nak(c, f->seq, HP_NAK_PAYLOAD_LENGTH);
         return;
     }
     if (f->cmd == HP_CMD_HELLO) {

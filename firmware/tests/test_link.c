@@ -22,14 +22,15 @@ static void test_hello_reply(void)
     CHECK(fb_reply(&r));
     CHECK_EQ(r.cmd, HP_REPLY_HELLO);
     CHECK_EQ(r.seq, 0); /* the board's first frame */
-    CHECK_EQ(r.len, 11);
-    CHECK_EQ(r.payload[0], 1);
-    CHECK_EQ(r.payload[1], HP_FW_MAJOR);
-    CHECK_EQ(r.payload[2], HP_FW_MINOR);
-    CHECK_EQ(r.payload[3], HP_FW_PATCH);
-    CHECK_EQ(r.payload[4], 6); /* unconfigured: the board's channels */
-    CHECK_EQ(hp_get_u16(r.payload + 5), HP_QUEUE_CAPACITY);
-    CHECK_EQ(hp_get_u32(r.payload + 7), 0); /* not configured */
+    CHECK_EQ(r.len, 12);
+    CHECK_EQ(r.payload[0], 77); /* the SEQ of the HELLO it answers */
+    CHECK_EQ(r.payload[1], 1);
+    CHECK_EQ(r.payload[2], HP_FW_MAJOR);
+    CHECK_EQ(r.payload[3], HP_FW_MINOR);
+    CHECK_EQ(r.payload[4], HP_FW_PATCH);
+    CHECK_EQ(r.payload[5], 6); /* unconfigured: the board's channels */
+    CHECK_EQ(hp_get_u16(r.payload + 6), HP_QUEUE_CAPACITY);
+    CHECK_EQ(hp_get_u32(r.payload + 8), 0); /* not configured */
 
     /* HELLO set expected = 78 */
     len = config_payload(p, &cfg);
@@ -39,7 +40,8 @@ static void test_hello_reply(void)
     fb_send(200, HP_CMD_HELLO, &v, 1);
     CHECK(fb_reply(&r));
     CHECK_EQ(r.seq, 2);
-    CHECK_EQ(hp_get_u32(r.payload + 7), hp_crc32(p, len));
+    CHECK_EQ(r.payload[0], 200);
+    CHECK_EQ(hp_get_u32(r.payload + 8), hp_crc32(p, len));
     CHECK(hp_crc32(p, len) != 0);
     fb_send(201, HP_CMD_HEARTBEAT, NULL, 0);
     EXPECT_ACK(201, HP_ACK_APPLIED);
@@ -63,9 +65,9 @@ static void test_replies_to_malformed(void)
     fb_send(1, 0x80, NULL, 0); /* a board->host command sent to the board */
     EXPECT_NAK(1, HP_NAK_UNKNOWN_COMMAND);
     fb_send(1, HP_CMD_HEARTBEAT, &one, 1); /* HEARTBEAT has no payload */
-    EXPECT_NAK(1, HP_NAK_BAD_PAYLOAD);
+    EXPECT_NAK(1, HP_NAK_PAYLOAD_LENGTH);
     fb_send(1, HP_CMD_HELLO, NULL, 0);
-    EXPECT_NAK(1, HP_NAK_BAD_PAYLOAD);
+    EXPECT_NAK(1, HP_NAK_PAYLOAD_LENGTH);
     /* none of them consumed SEQ 1 */
     fb_send(1, HP_CMD_HEARTBEAT, NULL, 0);
     EXPECT_ACK(1, HP_ACK_APPLIED);
@@ -118,7 +120,7 @@ static void test_window(void)
     CHECK_EQ(queue_depth(), 17);
     /* a duplicate STATUS is answered with a status */
     fb_send(18, HP_CMD_STATUS, NULL, 0);
-    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS && r.payload[0] == 18);
     fb_send(10, HP_CMD_ESTOP, NULL, 0); /* a duplicate ESTOP is not applied */
     EXPECT_ACK(10, HP_ACK_DUPLICATE);
     CHECK_EQ(hp_core_faults(&core), 0);
@@ -126,10 +128,11 @@ static void test_window(void)
     CHECK_EQ(s.duplicates, 4);
     CHECK_EQ(s.out_of_window, 2);
     fb_send(19, HP_CMD_STATS, NULL, 0);
-    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATS && r.len == 28);
-    CHECK_EQ(hp_get_u32(r.payload + 0), s.frames_ok + 1);
-    CHECK_EQ(hp_get_u32(r.payload + 20), 2);
-    CHECK_EQ(hp_get_u32(r.payload + 24), 4);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATS && r.len == 29);
+    CHECK_EQ(r.payload[0], 19);
+    CHECK_EQ(hp_get_u32(r.payload + 1), s.frames_ok + 1);
+    CHECK_EQ(hp_get_u32(r.payload + 21), 2);
+    CHECK_EQ(hp_get_u32(r.payload + 25), 4);
 }
 
 static void test_wrap(void)
@@ -208,7 +211,7 @@ static void test_config_validation(void)
     c = default_cfg();
     len = config_payload(p, &c);
     fb_send(seq, HP_CMD_CONFIG, p, (uint8_t)(len - 1)); /* length does not match n */
-    EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+    EXPECT_NAK(seq, HP_NAK_PAYLOAD_LENGTH);
     fb_send(seq, HP_CMD_CONFIG, p, len); /* same SEQ: the short one did not use it */
     EXPECT_ACK(seq, HP_ACK_APPLIED);
     seq++;
@@ -218,7 +221,7 @@ static void test_config_validation(void)
     /* a SETPOINT for 5 tendons to a 6-tendon board */
     len = setpoint_payload(p, 0, 0, 5, NULL, 0, 0, 0);
     fb_send(seq, HP_CMD_SETPOINT, p, len);
-    EXPECT_NAK(seq, HP_NAK_BAD_PAYLOAD);
+    EXPECT_NAK(seq, HP_NAK_PAYLOAD_LENGTH);
     /* not idle: no new configuration while running */
     fb_send(seq, HP_CMD_RUN, NULL, 0);
     EXPECT_ACK(seq, HP_ACK_APPLIED);
@@ -245,11 +248,29 @@ static void test_tx_pop_matches_golden(void)
     CHECK(!hp_core_tx_pop(&core, &b));
 }
 
+static void test_hello_reply_matches_golden(void)
+{
+    /* docs/protocol.md, golden frames: a fresh board answering HELLO SEQ 9
+     * (board SEQ 0, firmware 0.1.0, 6 channels, queue 64, not configured) */
+    static const uint8_t want[] = {0xa5, 0x0c, 0x00, 0x81, 0x09, 0x01, 0x00, 0x01, 0x00,
+                                   0x06, 0x40, 0x00, 0x00, 0x00, 0x00, 0x00, 0x75, 0xe2};
+    uint8_t b, got[sizeof want + 1], buf[8], v = 1;
+    size_t i, n = 0, len;
+    fb_reset();
+    len = hp_frame_encode(buf, sizeof buf, 9, HP_CMD_HELLO, &v, 1);
+    for (i = 0; i < len; i++)
+        hp_core_rx_byte(&core, buf[i]);
+    while (n < sizeof got && hp_core_tx_pop(&core, &b))
+        got[n++] = b;
+    CHECK_EQ(n, sizeof want);
+    CHECK(memcmp(got, want, sizeof want) == 0);
+}
+
 static void test_tx_overflow_drops_whole_frames(void)
 {
-    /* HELLO and 80 heartbeats while the UART takes nothing: the 17-byte
-     * HELLO_REPLY and 61 ACKs (505 bytes) fit in 512, the 19 others are
-     * dropped whole (7 bytes are left, an ACK needs 8), and the board SEQ
+    /* HELLO and 80 heartbeats while the UART takes nothing: the 18-byte
+     * HELLO_REPLY and 61 ACKs (506 bytes) fit in 512, the 19 others are
+     * dropped whole (6 bytes are left, an ACK needs 8), and the board SEQ
      * shows the gap */
     uint8_t buf[8], v = 1;
     size_t n, k, i;
@@ -291,5 +312,6 @@ void suite_link(void)
     RUN(test_hello_keeps_session_state);
     RUN(test_config_validation);
     RUN(test_tx_pop_matches_golden);
+    RUN(test_hello_reply_matches_golden);
     RUN(test_tx_overflow_drops_whole_frames);
 }

@@ -117,17 +117,19 @@ static void test_interpolation_and_application(void)
     CHECK_EQ(core.job_ms, 1300);
     CHECK_EQ(core.target[1], 2000);
     CHECK_EQ(hp_core_state(&core), HP_STATE_RUNNING); /* not a fault */
-    fb_send(seq++, HP_CMD_STATUS, NULL, 0);
-    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS && r.len == 22 + 6 * 6);
-    CHECK_EQ(hp_get_u32(r.payload + 0), fb.now);
-    CHECK_EQ(hp_get_u32(r.payload + 4), 1300);
-    CHECK_EQ(r.payload[8], HP_STATE_RUNNING);
-    CHECK_EQ(hp_get_u32(r.payload + 9), 0);
-    CHECK_EQ(hp_get_u32(r.payload + 13), 12);
-    CHECK_EQ(hp_get_u16(r.payload + 17), 0);
-    CHECK_EQ(r.payload[21], 6);
+    fb_send(seq, HP_CMD_STATUS, NULL, 0);
+    CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS && r.len == 23 + 6 * 6);
+    CHECK_EQ(r.payload[0], seq); /* the SEQ of the STATUS it answers */
+    seq++;
+    CHECK_EQ(hp_get_u32(r.payload + 1), fb.now);
+    CHECK_EQ(hp_get_u32(r.payload + 5), 1300);
+    CHECK_EQ(r.payload[9], HP_STATE_RUNNING);
+    CHECK_EQ(hp_get_u32(r.payload + 10), 0);
+    CHECK_EQ(hp_get_u32(r.payload + 14), 12);
+    CHECK_EQ(hp_get_u16(r.payload + 18), 0);
+    CHECK_EQ(r.payload[22], 6);
     /* the encoders sit at 0, the target at 2000: kp 0.25 -> 500 per mille */
-    CHECK_EQ((int16_t)hp_get_u16(r.payload + 22 + 24 + 2), 500);
+    CHECK_EQ((int16_t)hp_get_u16(r.payload + 23 + 24 + 2), 500);
 
     /* more set-points: the clock resumes from where it froze, no jump */
     send_sp(13, 1400, NULL, 2500, HP_ACK_APPLIED);

@@ -1,0 +1,449 @@
+"""Payload dataclasses of the host ↔ board protocol and the ``CONFIG`` of a robot file.
+
+One frozen dataclass per command and reply (``pack``/``unpack``/``frame``), :func:`decode`,
+:func:`config_from_robot` and :func:`config_crc`. Layouts: ``docs/protocol.md``.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.wire import (
+    MAX_TENDONS,
+    PROTOCOL_VERSION,
+    AckCode,
+    Cmd,
+    Frame,
+    NakReason,
+    PayloadError,
+    ProtocolError,
+    State,
+    _int,
+    encode,
+)
+from hoseprint.robot import Robot
+
+_KINDS = {"u8": ("B", 0, 0xFF), "u16": ("H", 0, 0xFFFF), "u32": ("I", 0, 0xFFFFFFFF),
+          "i16": ("h", -0x8000, 0x7FFF), "i32": ("i", -0x80000000, 0x7FFFFFFF)}
+
+
+class _Payload:
+    """Base of the payload dataclasses: ``CMD``, fixed fields ``_LAYOUT``, ``pack``/``unpack``.
+
+    ``_LAYOUT`` lists ``(field, kind)`` in wire order; per-tendon tuples are handled by the
+    subclasses that have them.
+    """
+
+    CMD: ClassVar[Cmd]
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = ()
+
+    def __post_init__(self) -> None:
+        for name, kind in self._LAYOUT:
+            _, lo, hi = _KINDS[kind]
+            _int(f"{type(self).__name__}.{name}", getattr(self, name), lo, hi)
+
+    @classmethod
+    def _fmt(cls) -> str:
+        return "<" + "".join(_KINDS[k][0] for _, k in cls._LAYOUT)
+
+    def pack(self) -> bytes:
+        """The payload bytes."""
+        return struct.pack(self._fmt(), *(getattr(self, n) for n, _ in self._LAYOUT))
+
+    @classmethod
+    def sizes(cls) -> Callable[[int], bool]:
+        """A test of a payload length for this command (fixed length here)."""
+        size = struct.calcsize(cls._fmt())
+        return lambda n: n == size
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Any:
+        """The dataclass of ``payload``; :class:`PayloadError` for a wrong length or value."""
+        size = struct.calcsize(cls._fmt())
+        if len(payload) != size:
+            raise PayloadError(
+                f"{cls.CMD.name} payload must be {size} bytes, got {len(payload)}"
+            )
+        return cls(*struct.unpack(cls._fmt(), payload))
+
+    def frame(self, seq: int) -> bytes:
+        """This payload as a frame with sequence number ``seq``."""
+        return encode(seq, self.CMD, self.pack())
+
+
+def _empty(name: str, cmd: Cmd, doc: str) -> type[_Payload]:
+    cls = dataclass(frozen=True)(type(name, (_Payload,), {"CMD": cmd, "__doc__": doc}))
+    return cls
+
+
+Run = _empty("Run", Cmd.RUN, "``RUN``: start (or resume) executing the queue.")
+Hold = _empty("Hold", Cmd.HOLD, "``HOLD``: freeze the job clock; the motors hold the target.")
+Abort = _empty("Abort", Cmd.ABORT, "``ABORT``: empty the queue, motors and pump off, idle.")
+Clear = _empty("Clear", Cmd.CLEAR, "``CLEAR``: clear latched faults.")
+Estop = _empty("Estop", Cmd.ESTOP, "``ESTOP``: latch the ``ESTOP`` fault.")
+Heartbeat = _empty("Heartbeat", Cmd.HEARTBEAT, "``HEARTBEAT``: keeps the watchdog fed.")
+Status = _empty("Status", Cmd.STATUS, "``STATUS``: ask for a ``STATUS_REPLY``.")
+Stats = _empty("Stats", Cmd.STATS, "``STATS``: ask for a ``STATS_REPLY``.")
+
+
+@dataclass(frozen=True)
+class Hello(_Payload):
+    """``HELLO``: open a session (any ``SEQ``); answered by ``HELLO_REPLY``."""
+
+    protocol_version: int = PROTOCOL_VERSION
+    CMD: ClassVar[Cmd] = Cmd.HELLO
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("protocol_version", "u8"),)
+
+
+@dataclass(frozen=True)
+class Ack(_Payload):
+    """``ACK`` of the host frame ``seq`` with ``code`` (:class:`AckCode`)."""
+
+    seq: int
+    code: int
+    CMD: ClassVar[Cmd] = Cmd.ACK
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("seq", "u8"), ("code", "u8"))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.code not in set(AckCode):
+            raise PayloadError(f"Ack.code must be one of 0, 1, 2, got {self.code!r}")
+
+
+@dataclass(frozen=True)
+class Nak(_Payload):
+    """``NAK`` of the host frame ``seq`` (0 for ``CRC``) with ``reason`` (:class:`NakReason`)."""
+
+    seq: int
+    reason: int
+    CMD: ClassVar[Cmd] = Cmd.NAK
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("seq", "u8"), ("reason", "u8"))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.reason not in set(NakReason):
+            raise PayloadError(f"Nak.reason must be one of 1 … 9, got {self.reason!r}")
+
+
+@dataclass(frozen=True)
+class HelloReply(_Payload):
+    """``HELLO_REPLY`` to the ``HELLO`` ``seq``: versions, tendons, queue capacity, CRC-32 of
+    the board's ``CONFIG``."""
+
+    seq: int
+    protocol_version: int
+    fw_major: int
+    fw_minor: int
+    fw_patch: int
+    n_tendons: int
+    queue_capacity: int
+    config_crc: int
+    CMD: ClassVar[Cmd] = Cmd.HELLO_REPLY
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("seq", "u8"), ("protocol_version", "u8"), ("fw_major", "u8"), ("fw_minor", "u8"),
+        ("fw_patch", "u8"), ("n_tendons", "u8"), ("queue_capacity", "u16"),
+        ("config_crc", "u32"),
+    )
+
+    @property
+    def configured(self) -> bool:
+        """False when the board has no configuration (``config_crc`` 0)."""
+        return self.config_crc != 0
+
+
+@dataclass(frozen=True)
+class StatsReply(_Payload):
+    """``STATS_REPLY`` to the ``STATS`` ``seq``: the board's frame counters by outcome."""
+
+    seq: int
+    frames_ok: int
+    crc_errors: int
+    length_errors: int
+    unknown_commands: int
+    bad_payloads: int
+    out_of_window: int
+    duplicates: int
+    CMD: ClassVar[Cmd] = Cmd.STATS_REPLY
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("seq", "u8"),) + tuple(
+        (n, "u32") for n in ("frames_ok", "crc_errors", "length_errors", "unknown_commands",
+                             "bad_payloads", "out_of_window", "duplicates")
+    )
+
+
+def _tendon_tuple(owner: str, name: str, values: Any, n: int | None, kind: str) -> tuple[int, ...]:
+    if not isinstance(values, (tuple, list)):
+        raise PayloadError(f"{owner}.{name} must be a tuple of integers, got {values!r}")
+    if n is None and not 1 <= len(values) <= MAX_TENDONS:
+        raise PayloadError(
+            f"{owner}.{name} must hold 1 … {MAX_TENDONS} values (one per tendon), got "
+            f"{len(values)}"
+        )
+    if n is not None and len(values) != n:
+        raise PayloadError(
+            f"{owner}.{name} must hold {n} values (one per tendon), got {len(values)}"
+        )
+    _, lo, hi = _KINDS[kind]
+    return tuple(_int(f"{owner}.{name}[{i}]", v, lo, hi) for i, v in enumerate(values))
+
+
+@dataclass(frozen=True)
+class Setpoint(_Payload):
+    """``SETPOINT``: absolute counts per tendon at program time ``t_ms``, pump and flags.
+
+    ``flags``: bit 0 pump on, bit 1 vibrator 1, bit 2 vibrator 2 (other bits refused);
+    ``pump_permille`` 0 … 1000.
+    """
+
+    index: int
+    t_ms: int
+    counts: tuple[int, ...]
+    pump_permille: int = 0
+    flags: int = 0
+    CMD: ClassVar[Cmd] = Cmd.SETPOINT
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("index", "u32"), ("t_ms", "u32"))
+    PUMP_ON: ClassVar[int] = 1
+    VIBRATOR_1: ClassVar[int] = 2
+    VIBRATOR_2: ClassVar[int] = 4
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "counts", _tendon_tuple("Setpoint", "counts", self.counts,
+                                                         None, "i32"))
+        _int("Setpoint.pump_permille", self.pump_permille, 0, 1000)
+        _int("Setpoint.flags", self.flags, 0, 7)
+
+    def pack(self) -> bytes:
+        n = len(self.counts)
+        return struct.pack(f"<II{n}iHB", self.index, self.t_ms, *self.counts,
+                           self.pump_permille, self.flags)
+
+    @classmethod
+    def sizes(cls) -> Callable[[int], bool]:
+        return lambda n: n >= 15 and (n - 11) % 4 == 0 and (n - 11) // 4 <= MAX_TENDONS
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Setpoint:
+        if not cls.sizes()(len(payload)):
+            raise PayloadError(
+                f"SETPOINT payload must be 11 + 4 n bytes (n = 1 … {MAX_TENDONS} tendons), got "
+                f"{len(payload)}"
+            )
+        n = (len(payload) - 11) // 4
+        v = struct.unpack(f"<II{n}iHB", payload)
+        return cls(v[0], v[1], tuple(v[2:2 + n]), v[2 + n], v[3 + n])
+
+
+@dataclass(frozen=True)
+class StatusReply(_Payload):
+    """``STATUS_REPLY`` to the ``STATUS`` ``seq``: clocks, state, faults, queue, pressure,
+    encoders and motor outputs."""
+
+    seq: int
+    board_ms: int
+    job_ms: int
+    state: int
+    faults: int
+    last_applied_index: int
+    queue_depth: int
+    pressure_mbar: int
+    encoder_counts: tuple[int, ...]
+    motor_permille: tuple[int, ...]
+    CMD: ClassVar[Cmd] = Cmd.STATUS_REPLY
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("seq", "u8"), ("board_ms", "u32"), ("job_ms", "u32"), ("state", "u8"), ("faults", "u32"),
+        ("last_applied_index", "u32"), ("queue_depth", "u16"), ("pressure_mbar", "u16"),
+    )
+    NONE_APPLIED: ClassVar[int] = 0xFFFFFFFF
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.state not in set(State):
+            raise PayloadError(f"StatusReply.state must be one of 0 … 3, got {self.state!r}")
+        enc = _tendon_tuple("StatusReply", "encoder_counts", self.encoder_counts, None, "i32")
+        out = _tendon_tuple("StatusReply", "motor_permille", self.motor_permille, len(enc),
+                            "i16")
+        object.__setattr__(self, "encoder_counts", enc)
+        object.__setattr__(self, "motor_permille", out)
+
+    def pack(self) -> bytes:
+        n = len(self.encoder_counts)
+        head = struct.pack(self._fmt(), *(getattr(self, k) for k, _ in self._LAYOUT))
+        return head + struct.pack(f"<B{n}i{n}h", n, *self.encoder_counts, *self.motor_permille)
+
+    @classmethod
+    def sizes(cls) -> Callable[[int], bool]:
+        head = struct.calcsize(cls._fmt()) + 1
+        return lambda n: n > head and (n - head) % 6 == 0 and (n - head) // 6 <= MAX_TENDONS
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> StatusReply:
+        head = struct.calcsize(cls._fmt())
+        if not cls.sizes()(len(payload)) or payload[head] * 6 != len(payload) - head - 1:
+            raise PayloadError(
+                f"STATUS_REPLY payload must be {head + 1} + 6 n bytes with n (byte {head}) = "
+                f"1 … {MAX_TENDONS} tendons, got {len(payload)} bytes"
+                + (f" with n = {payload[head]}" if len(payload) > head else "")
+            )
+        fixed = struct.unpack(cls._fmt(), payload[:head])
+        n = payload[head]
+        rest = struct.unpack(f"<{n}i{n}h", payload[head + 1:])
+        return cls(*fixed, tuple(rest[:n]), tuple(rest[n:]))
+
+
+_CONFIG_TAIL = (("kp_q16", "i32"), ("ki_q16", "i32"), ("kd_q16", "i32"),
+                ("output_limit_permille", "u16"), ("control_hz", "u16"), ("watchdog_ms", "u16"),
+                ("pressure_full_scale_mbar", "u16"), ("over_pressure_mbar", "u16"),
+                ("runaway_mbar_per_s", "u16"), ("signal_loss_ua", "u16"))
+_TAIL_FMT = "<" + "".join(_KINDS[k][0] for _, k in _CONFIG_TAIL)
+_PER_TENDON = ("min_counts", "max_counts", "max_speed_cps", "max_accel_cps2")
+
+
+@dataclass(frozen=True)
+class Config(_Payload):
+    """``CONFIG``: the drive configuration (per-tendon limits in counts, PID, safety).
+
+    Per-tendon tuples are in paper order and of one length, 1 … 8. Values are checked
+    against their wire types and the ranges of ``docs/protocol.md`` (``min_counts <=
+    max_counts``, speeds and accelerations > 0, ``output_limit_permille`` <= 1000,
+    ``control_hz`` >= 1000, ``watchdog_ms`` >= 1).
+    """
+
+    min_counts: tuple[int, ...]
+    max_counts: tuple[int, ...]
+    max_speed_cps: tuple[int, ...]
+    max_accel_cps2: tuple[int, ...]
+    kp_q16: int
+    ki_q16: int
+    kd_q16: int
+    output_limit_permille: int
+    control_hz: int
+    watchdog_ms: int
+    pressure_full_scale_mbar: int
+    over_pressure_mbar: int
+    runaway_mbar_per_s: int
+    signal_loss_ua: int
+    CMD: ClassVar[Cmd] = Cmd.CONFIG
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = _CONFIG_TAIL
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        n = len(self.min_counts) if isinstance(self.min_counts, (tuple, list)) else None
+        for name in _PER_TENDON:
+            t = _tendon_tuple("Config", name, getattr(self, name), n, "i32")
+            object.__setattr__(self, name, t)
+            n = len(t)
+        for i, (lo, hi) in enumerate(zip(self.min_counts, self.max_counts, strict=True)):
+            if lo > hi:
+                raise PayloadError(
+                    f"Config: tendon {i + 1}: min_counts {lo} must be <= max_counts {hi}"
+                )
+        for name in ("max_speed_cps", "max_accel_cps2"):
+            for i, v in enumerate(getattr(self, name)):
+                if v <= 0:
+                    raise PayloadError(f"Config.{name}[{i}] must be > 0, got {v}")
+        for name in ("kp_q16", "ki_q16", "kd_q16"):
+            if getattr(self, name) < 0:
+                raise PayloadError(f"Config.{name} must be >= 0, got {getattr(self, name)}")
+        _int("Config.output_limit_permille", self.output_limit_permille, 0, 1000)
+        _int("Config.control_hz", self.control_hz, 1000, 0xFFFF)
+        _int("Config.watchdog_ms", self.watchdog_ms, 1, 0xFFFF)
+
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons."""
+        return len(self.min_counts)
+
+    def pack(self) -> bytes:
+        n = self.n_tendons
+        per = [v for i in range(n) for v in (self.min_counts[i], self.max_counts[i],
+                                             self.max_speed_cps[i], self.max_accel_cps2[i])]
+        return (struct.pack(f"<B{4 * n}i", n, *per)
+                + struct.pack(_TAIL_FMT, *(getattr(self, k) for k, _ in _CONFIG_TAIL)))
+
+    @property
+    def crc32(self) -> int:
+        """CRC-32 (IEEE 802.3, ``zlib.crc32``) of the payload: ``HELLO_REPLY.config_crc``."""
+        return zlib.crc32(self.pack())
+
+    @classmethod
+    def sizes(cls) -> Callable[[int], bool]:
+        tail = struct.calcsize(_TAIL_FMT)
+        return lambda n: n > 1 + tail and (n - 1 - tail) % 16 == 0 and (
+            (n - 1 - tail) // 16 <= MAX_TENDONS)
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Config:
+        tail = struct.calcsize(_TAIL_FMT)
+        if not cls.sizes()(len(payload)) or payload[0] * 16 != len(payload) - 1 - tail:
+            raise PayloadError(
+                f"CONFIG payload must be {1 + tail} + 16 n bytes with n (byte 0) = 1 … "
+                f"{MAX_TENDONS} tendons, got {len(payload)} bytes"
+                + (f" with n = {payload[0]}" if payload else "")
+            )
+        n = payload[0]
+        per = struct.unpack(f"<{4 * n}i", payload[1:1 + 16 * n])
+        rest = struct.unpack(_TAIL_FMT, payload[1 + 16 * n:])
+        return cls(*(tuple(per[k::4]) for k in range(4)), *rest)
+
+
+_PAYLOADS: dict[int, type[_Payload]] = {
+    c.CMD: c for c in (Hello, Config, Setpoint, Run, Hold, Abort, Clear, Estop, Heartbeat,
+                       Status, Stats, Ack, HelloReply, StatusReply, StatsReply, Nak)
+}
+_SIZES = {cmd: cls.sizes() for cmd, cls in _PAYLOADS.items()}
+
+
+def decode(frame: Frame) -> Any:
+    """The payload dataclass of an accepted frame (:class:`PayloadError` for a bad value)."""
+    cls = _PAYLOADS.get(frame.cmd)
+    if cls is None:
+        raise ProtocolError(f"CMD 0x{frame.cmd:02x} is not a command of protocol version 1")
+    return cls.unpack(frame.payload)
+
+
+# -- the configuration of a robot ---------------------------------------------------------
+def _q16(name: str, v: float) -> int:
+    q = round(v * 65536.0)
+    return _int(f"[drive] {name} (Q16.16)", q, 0, 0x7FFFFFFF)
+
+
+def config_from_robot(robot: Robot) -> Config:
+    """The ``CONFIG`` payload of ``robot``'s ``[drive]`` table (``docs/protocol.md``).
+
+    Travel limits are the inward-rounded counts of :class:`~hoseprint.drive.mapping.DriveMap`,
+    speeds and accelerations rounded down to whole counts/s and counts/s², gains rounded to
+    Q16.16, pressures to whole millibar, the signal-loss current to whole µA.
+    """
+    if robot.n_tendons > MAX_TENDONS:
+        raise ProtocolError(
+            f"the protocol carries at most {MAX_TENDONS} tendons, the robot has {robot.n_tendons}"
+        )
+    m = DriveMap.from_robot(robot)
+    d = robot.drive
+    n = robot.n_tendons
+    return Config(
+        min_counts=tuple(int(c) for c in m.min_counts),
+        max_counts=tuple(int(c) for c in m.max_counts),
+        max_speed_cps=(m.max_speed_cps,) * n,
+        max_accel_cps2=(m.max_accel_cps2,) * n,
+        kp_q16=_q16("kp_permille_per_count", d.kp_permille_per_count),
+        ki_q16=_q16("ki_permille_per_count_s", d.ki_permille_per_count_s),
+        kd_q16=_q16("kd_permille_s_per_count", d.kd_permille_s_per_count),
+        output_limit_permille=d.output_limit_permille,
+        control_hz=d.control_hz,
+        watchdog_ms=d.watchdog_ms,
+        pressure_full_scale_mbar=round(d.pressure_full_scale_bar * 1000.0),
+        over_pressure_mbar=round(d.over_pressure_bar * 1000.0),
+        runaway_mbar_per_s=round(d.pressure_runaway_bar_per_s * 1000.0),
+        signal_loss_ua=round(d.signal_loss_mA * 1000.0),
+    )
+
+
+def config_crc(robot: Robot) -> int:
+    """CRC-32 of ``robot``'s ``CONFIG`` payload (compare with ``HelloReply.config_crc``)."""
+    return config_from_robot(robot).crc32
