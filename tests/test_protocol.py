@@ -537,22 +537,27 @@ def test_window_naks_duplicates_queue_full_and_the_hello_barrier() -> None:
     assert w.receive(reply(Ack(108, AckCode.QUEUE_FULL)), now=0.042) == ([], [])
     assert w.stats.queue_full == 2 and w.waiting == 2 and w.in_flight == 0
     with pytest.raises(WindowFullError, match=r"2 refused set-points wait to be sent again"):
-        w.send(Heartbeat(), now=0.05)
+        w.send(Setpoint(12, 1040, (0,) * 6), now=0.05)  # a later one would overtake them
+    assert w.can_send_cmd(Cmd.HEARTBEAT) and not w.can_send
     assert w.poll(0.0919) == []  # 50 ms after the last refusal
     assert w.poll(0.0921) == [d.frame(109), f.frame(110)]
+    # d's ACK lost: f's ACK says d was processed, not whether it was queued: d goes again
     outcomes, _ = w.receive(reply(Ack(110, AckCode.APPLIED)), now=0.1)
-    assert [(o.seq, o.payload) for o in outcomes] == [(109, d.pack()), (110, f.pack())]
+    assert [(o.seq, o.payload) for o in outcomes] == [(110, f.pack())] and w.waiting == 1
+    assert w.poll(0.1) == [d.frame(111)]
+    outcomes, _ = w.receive(reply(Ack(111, AckCode.DUPLICATE)), now=0.11)  # it was queued
+    assert [(o.seq, o.answer) for o in outcomes] == [(111, Ack(111, AckCode.DUPLICATE))]
     assert w.idle
     # a STATUS_REPLY carries the SEQ of its STATUS: it acknowledges it and the frames before
     w.send(Heartbeat(), now=0.2)
     w.send(Status(), now=0.2)
     hb2 = w.send(Heartbeat(), now=0.2)
-    sr = StatusReply(112, 0, 0, 0, 0, 0xFFFFFFFF, 0, 0, (1,) * 6, (0,) * 6)
+    sr = StatusReply(113, 0, 0, 0, 0, 0xFFFFFFFF, 0, 0, (1,) * 6, (0,) * 6)
     outcomes, _ = w.receive(reply(sr, board_seq=3), now=0.21)
-    assert [(o.seq, o.answer) for o in outcomes] == [(111, None), (112, sr)]
+    assert [(o.seq, o.answer) for o in outcomes] == [(112, None), (113, sr)]
     assert w.unacknowledged() == [(hb2[2], Cmd.HEARTBEAT)]
     # a reply of the wrong kind for that SEQ is stale
-    assert w.receive(reply(StatsReply(113, 0, 0, 0, 0, 0, 0, 0)), now=0.22) == ([], [])
+    assert w.receive(reply(StatsReply(114, 0, 0, 0, 0, 0, 0, 0)), now=0.22) == ([], [])
 
 
 def test_window_stops_on_unknown_command_and_payload_length_naks() -> None:

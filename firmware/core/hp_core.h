@@ -103,6 +103,7 @@ int hp_core_tx_pop(hp_core_t *c, uint8_t *byte);
 uint16_t hp_core_control_hz(const hp_core_t *c);
 uint8_t hp_core_state(const hp_core_t *c);
 uint32_t hp_core_faults(const hp_core_t *c);
+uint32_t hp_core_last_applied_index(const hp_core_t *c); /* 0xFFFFFFFF: none */
 void hp_core_stats(const hp_core_t *c, hp_stats_t *out);
 size_t hp_core_sizeof(void); /* for ctypes/cffi, which cannot see the struct */
 

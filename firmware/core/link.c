@@ -159,6 +159,11 @@ uint32_t hp_core_faults(const hp_core_t *c)
     return c->faults;
 }
 
+uint32_t hp_core_last_applied_index(const hp_core_t *c)
+{
+    return c->last_applied_index;
+}
+
 void hp_core_stats(const hp_core_t *c, hp_stats_t *out)
 {
     out->frames_ok = c->parser.frames_ok;

@@ -275,10 +275,98 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- drive -------------------------------------------------------------------------------
+def _add_drive(sub: Any) -> None:
+    p = sub.add_parser("drive", help="talk to the board: status, zero, move, jog, clear")
+    dsub = p.add_subparsers(dest="drive_command", required=True, metavar="ACTION")
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--port", default="sim",
+                       help="'sim' (an in-process board running the firmware's C core, the "
+                            "default) or a serial device path")
+        q.add_argument("--speedup", default="1",
+                       help="sim only: simulated seconds per second, or 'max' (default 1)")
+        q.add_argument("--configure", action="store_true",
+                       help="configure a board that holds another robot's configuration")
+        q.add_argument("--json", action="store_true", help="machine-readable output")
+        _add_robot(q)
+
+    common(dsub.add_parser("status", help="handshake and the board's report"))
+    q = dsub.add_parser("zero", help="record the counts at the straight, pretensioned hose")
+    q.add_argument("-o", "--out", required=True, metavar="ROBOT.toml",
+                   help="write the zeroed robot file here")
+    common(q)
+    q = dsub.add_parser("move", help="move to a shape (THETA PHI per section) through the IK")
+    q.add_argument("shape", nargs="+", type=float, metavar="THETA_PHI",
+                   help="THETA_1 PHI_1 THETA_2 PHI_2 ... one (theta, phi) pair per section, rad")
+    q.add_argument("--deg", action="store_true", help="angles are in degrees")
+    _model_arg(q)
+    q.add_argument("--tol-m", type=float, default=5e-4,
+                   help="encoder tolerance per tendon, m (default 0.0005)")
+    common(q)
+    q = dsub.add_parser("jog", help="move one tendon by DELTA_M metres")
+    q.add_argument("tendon", type=int, metavar="TENDON", help="tendon number, 1-based")
+    q.add_argument("delta_m", type=float, metavar="DELTA_M", help="length change, m")
+    q.add_argument("--tol-m", type=float, default=5e-4, help="encoder tolerance, m")
+    common(q)
+    common(dsub.add_parser("clear", help="clear latched faults"))
+    p.set_defaults(func=_drive)
+
+
+def _speedup(text: str) -> float | str:
+    if text == "max":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise CliError(f"--speedup must be a number > 0 or 'max', got {text!r}") from None
+
+
+def _status_text(st: Any) -> str:
+    lines = [f"firmware {st.firmware_version}, state {st.state}, faults "
+             f"{', '.join(st.faults) or 'none'}, pressure {st.pressure_bar:.3f} bar"]
+    lines += [f"l_{i + 1}_m  {v:.6f}  ({c} counts)"
+              for i, (v, c) in enumerate(zip(st.tendon_lengths_m, st.encoder_counts, strict=True))]
+    return "\n".join(lines)
+
+
+def _drive(args: argparse.Namespace) -> int:
+    from hoseprint.drive.client import Board, open_link
+    from hoseprint.drive.mapping import zero
+
+    robot = _robot(args)
+    link = open_link(args.port, robot, speedup=_speedup(args.speedup))
+    try:
+        board = Board(link, robot)
+        board.connect(configure=args.configure)
+        action = args.drive_command
+        if action == "move":
+            lengths = model(args.model, robot).tendon_lengths(_shape(args, robot))
+            st = board.move_to_lengths(lengths, tol_m=args.tol_m)
+        elif action == "jog":
+            st = board.jog(args.tendon, args.delta_m, tol_m=args.tol_m)
+        elif action == "clear":
+            board.clear()
+            st = board.status()
+        else:
+            st = board.status()
+        data = st.as_dict()
+        text = _status_text(st)
+        if action == "zero":
+            zeroed = zero(robot, st.encoder_counts)
+            zeroed.to_file(args.out)
+            data["zero_counts"] = list(st.encoder_counts)
+            text += f"\nwrote {args.out} (zero_counts = {list(st.encoder_counts)})"
+        _print(args, data, text)
+    finally:
+        link.close()
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
 _COMMANDS = (
     _add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan,
-    _add_experiment,
+    _add_experiment, _add_drive,
 )
 
 

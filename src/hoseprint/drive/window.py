@@ -90,11 +90,12 @@ class SendWindow:
     Rules (``docs/protocol.md``): at most ``size`` (16) frames unacknowledged. Every answer
     (``ACK``, ``NAK``, ``HELLO_REPLY``, ``STATUS_REPLY``, ``STATS_REPLY``) carries the ``SEQ``
     it answers in its payload and acknowledges that frame and every earlier one (the board
-    processes frames in order). ``NAK CRC``, ``LENGTH`` and ``OUT_OF_WINDOW`` resend every
-    unacknowledged frame in order (go-back-N), at most once per ``timeout_s``; so does the
-    oldest frame waiting ``timeout_s`` (50 ms) without an answer. ``ACK QUEUE_FULL`` used the
-    ``SEQ``: the set-point leaves the window and is sent again with a **new** ``SEQ``
-    ``backoff_s`` after the last refusal, after every set-point refused before it; a
+    processes frames in order); an earlier ``SETPOINT`` acknowledged so (its own answer
+    lost: queued or refused?) is sent again like a refused one. ``NAK CRC``, ``LENGTH`` and
+    ``OUT_OF_WINDOW`` resend every unacknowledged frame in order (go-back-N), at most once
+    per ``timeout_s``; so does the oldest frame waiting ``timeout_s`` (50 ms) without an
+    answer. ``ACK QUEUE_FULL`` used the ``SEQ``: the set-point leaves the window and is sent again with a **new** ``SEQ``
+    ``backoff_s`` after the last refusal, sorted by index, once no set-point is in flight; a
     set-point answered ``ACK DUPLICATE`` after more than one send (queued, or refused with
     its ``QUEUE_FULL`` lost) is sent again the same way (the board's index rule makes that
     harmless).
@@ -152,9 +153,15 @@ class SendWindow:
 
     @property
     def can_send(self) -> bool:
-        """True when :meth:`send` would send (room in the window, no ``HELLO`` unanswered,
-        no refused set-point waiting)."""
-        return len(self._q) < self.size and not self._hello_pending and not self._again
+        """True when :meth:`send` would send a ``SETPOINT`` (room in the window, no
+        ``HELLO`` unanswered, no refused set-point waiting)."""
+        return self.can_send_cmd(Cmd.SETPOINT)
+
+    def can_send_cmd(self, cmd: int) -> bool:
+        """True when :meth:`send` would send a frame of ``cmd`` (other commands than
+        ``SETPOINT`` may go while refused set-points wait)."""
+        return (len(self._q) < self.size and not self._hello_pending
+                and (cmd != Cmd.SETPOINT or not self._again))
 
     def unacknowledged(self) -> list[tuple[int, int]]:
         """``(seq, cmd)`` of the frames in the window, oldest first."""
@@ -178,7 +185,7 @@ class SendWindow:
         WindowFullError
             When :attr:`can_send` is False (nothing is sent; try after an answer).
         """
-        if not self.can_send:
+        if not self.can_send_cmd(payload.CMD):
             if self._hello_pending:
                 why = "a HELLO is unanswered"
             elif self._again:
@@ -228,7 +235,12 @@ class SendWindow:
         out: list[bytes] = []
         if self._q and now - self._q[0].sent_s >= self.timeout_s:
             out += self._go_back(now)
-        if self._again and now >= self._again_at_s and not self._hello_pending:
+        # a round of resends waits until no set-point is in flight: every set-point sent
+        # after a refused one comes back refused (or duplicate) first, so the round holds
+        # them all, sorted by index, and the board sees the indices in order (a later one
+        # taken first would make the earlier one's resend look like a duplicate: lost)
+        if (self._again and now >= self._again_at_s and not self._hello_pending
+                and not any(f.cmd == Cmd.SETPOINT for f in self._q)):
             while self._again and len(self._q) < self.size:
                 cmd, data = self._again.popleft()
                 out.append(self._push(cmd, data, now, again=True))
@@ -241,11 +253,15 @@ class SendWindow:
                 return k
         return None
 
+    def _insert_again(self, f: _InFlight) -> None:
+        index = int.from_bytes(f.payload[:4], "little")
+        at = len(self._again)  # keep them sorted by set-point index
+        while at and int.from_bytes(self._again[at - 1][1][:4], "little") > index:
+            at -= 1
+        self._again.insert(at, (f.cmd, f.payload))
+
     def _complete(self, k: int, answer: Any) -> list[Outcome]:
-        out = []
-        for _ in range(k):
-            f = self._q.popleft()
-            out.append(Outcome(f.seq, f.cmd, f.payload, None))
+        out = self._before(k)
         f = self._q.popleft()
         out.append(Outcome(f.seq, f.cmd, f.payload, answer))
         self.stats.acked += len(out)
@@ -253,13 +269,29 @@ class SendWindow:
             self._hello_pending = False
         return out
 
+    def _before(self, k: int) -> list[Outcome]:
+        """The ``k`` oldest frames, acknowledged by the answer of a later one."""
+        out = []
+        for _ in range(k):
+            f = self._q.popleft()
+            if f.cmd == Cmd.SETPOINT:
+                # processed (a later frame was answered) but its answer was lost: queued or
+                # refused? Sent again with a new SEQ; the index rule makes that harmless
+                self._insert_again(f)
+                continue
+            out.append(Outcome(f.seq, f.cmd, f.payload, None))
+        return out
+
     def _send_again(self, k: int, delay_s: float, now: float) -> list[Outcome]:
         """Frames before ``k`` are done; ``k`` (a set-point) leaves to be sent anew."""
-        out = self._complete(k - 1, None) if k else []
+        out = self._before(k)
+        self.stats.acked += len(out)
+        if any(o.cmd == Cmd.HELLO for o in out):
+            self._hello_pending = False
         f = self._q.popleft()
         if f.cmd != Cmd.SETPOINT:
             raise ProtocolError(f"QUEUE_FULL for SEQ {f.seq} ({Cmd(f.cmd).name}), not a SETPOINT")
-        self._again.append((f.cmd, f.payload))
+        self._insert_again(f)
         self._again_at_s = max(self._again_at_s, now + delay_s)
         return out
 

@@ -1,0 +1,476 @@
+"""The host's board client over any link: handshake, configuration, status, moves, jog, clear.
+
+:class:`Board` speaks ``docs/protocol.md`` through a :class:`~hoseprint.drive.window.SendWindow`
+over a :class:`~hoseprint.drive.link.Link` (``sim``, ``serial`` or ``simavr``). Every wait has
+a deadline on the link's clock; limits are checked on the host by
+:class:`~hoseprint.drive.mapping.DriveMap` before any frame leaves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hoseprint.drive.link import Link
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.messages import (
+    Abort,
+    Ack,
+    Clear,
+    Config,
+    Heartbeat,
+    Hello,
+    HelloReply,
+    Nak,
+    Run,
+    Setpoint,
+    Status,
+    StatusReply,
+    config_from_robot,
+)
+from hoseprint.drive.parser import Parser
+from hoseprint.drive.window import SendWindow
+from hoseprint.drive.wire import (
+    PROTOCOL_VERSION,
+    AckCode,
+    Cmd,
+    Fault,
+    NakReason,
+    SessionError,
+    State,
+)
+from hoseprint.robot import Robot
+
+FIRMWARE_MAJOR = 0  # the firmware major version this host speaks to
+SETPOINT_PERIOD_S = 0.02  # set-points of a move, 50 per second
+SPEED_MARGIN = 0.8  # moves plan at 80 % of the drive's speed and acceleration limits
+HEARTBEAT_S = 0.05
+FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
+
+
+class BoardError(ValueError):
+    """The board cannot do what was asked (no answer, wrong firmware, a fault, a refusal)."""
+
+
+class ConfigMismatchError(BoardError):
+    """The board holds the configuration of another robot (both CRC-32s in the message)."""
+
+
+def fault_names(bits: int) -> list[str]:
+    """Names of the set fault bits (``Fault``), lowest bit first."""
+    return [f.name for f in Fault if bits & f]
+
+
+@dataclass(frozen=True)
+class BoardStatus:
+    """A ``STATUS_REPLY`` read through the robot's drive map (lengths in m, pressure in bar)."""
+
+    firmware_version: str
+    state: str
+    faults: list[str]
+    tendon_lengths_m: list[float]
+    encoder_counts: list[int]
+    motor_permille: list[int]
+    pressure_bar: float
+    queue_depth: int
+    last_applied_index: int | None
+    board_ms: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """The keys of ``hoseprint drive status --json``."""
+        return dict(self.__dict__)
+
+
+def move_profile(start: np.ndarray, target: np.ndarray, v_max: float, a_max: float,
+                 period_s: float = SETPOINT_PERIOD_S) -> tuple[np.ndarray, np.ndarray]:
+    """Set-points of a straight move in count space with a trapezoidal speed profile.
+
+    Every tendon moves along ``start + s(t) (target − start)``, ``s`` from 0 to 1, so that
+    the tendon with the largest travel stays within ``v_max`` (counts/s) and ``a_max``
+    (counts/s²). Returns ``(t_ms, counts)``: ``(M,)`` whole milliseconds from 0 and
+    ``(M, n)`` rounded counts, the first row ``start`` (a job starts where the hose is).
+    """
+    d = float(np.max(np.abs(target - start))) if start.size else 0.0
+    if d == 0.0:
+        return np.array([0]), start[None, :].astype(np.int64)
+    t_acc = v_max / a_max
+    if d >= v_max * t_acc:  # trapezoid
+        t_total = d / v_max + t_acc
+    else:  # triangle
+        t_acc = math.sqrt(d / a_max)
+        t_total = 2.0 * t_acc
+    v_peak = a_max * t_acc
+
+    def dist(t: np.ndarray) -> np.ndarray:
+        up = 0.5 * a_max * np.minimum(t, t_acc) ** 2
+        cruise = v_peak * np.clip(t - t_acc, 0.0, max(t_total - 2 * t_acc, 0.0))
+        tail = np.clip(t - (t_total - t_acc), 0.0, t_acc)
+        down = v_peak * tail - 0.5 * a_max * tail**2
+        return up + cruise + down
+
+    n = max(1, math.ceil(t_total / period_s))
+    t = np.append(np.arange(n) * period_s, t_total)
+    s = np.clip(dist(t) / d, 0.0, 1.0)
+    s[-1] = 1.0
+    counts = np.rint(start[None, :] + s[:, None] * (target - start)[None, :]).astype(np.int64)
+    t_ms = np.rint(t * 1000.0).astype(np.int64)
+    keep = np.append(True, np.diff(t_ms) > 0)
+    return t_ms[keep], counts[keep]
+
+
+class Board:
+    """A board on a link, for one robot.
+
+    Parameters
+    ----------
+    link
+        The byte link (``sim``, ``serial`` or ``simavr``).
+    robot
+        The robot whose ``[drive]`` table gives the configuration and the length ↔ counts map.
+    timeout_s
+        The longest wait for the answer to one command, s of the link's clock.
+    """
+
+    def __init__(self, link: Link, robot: Robot, timeout_s: float = 2.0) -> None:
+        self.link = link
+        self.robot = robot
+        self.map = DriveMap.from_robot(robot)
+        self.config: Config = config_from_robot(robot)
+        self.timeout_s = timeout_s
+        self.window = SendWindow()
+        self.parser = Parser("replies")
+        self.hello: HelloReply | None = None
+        self.frames_written = 0
+        self._answers: dict[int, Any] = {}
+        self._sp_done: dict[int, Any] = {}  # set-point index -> answer
+        self._last_write = -math.inf
+
+    # -- bytes ---------------------------------------------------------------------------
+    def _write(self, frames: list[bytes]) -> None:
+        for f in frames:
+            self.link.write(f)
+            self.frames_written += 1
+            self._last_write = self.link.now()
+
+    def _service(self, wait_s: float = 0.002) -> None:
+        """Read what came, account for it, resend what is due, keep the watchdog fed."""
+        data = self.link.read(wait_s)
+        now = self.link.now()
+        for frame in self.parser.feed(data):
+            try:
+                outcomes, resend = self.window.receive(frame, now)
+            except SessionError as e:
+                self.window.restart()
+                self._answers.clear()
+                raise BoardError(f"{e} (the host stopped; reconnect to start a new session)") \
+                    from e
+            self._write(resend)
+            for o in outcomes:
+                if o.cmd == Cmd.SETPOINT:
+                    self._sp_done[Setpoint.unpack(o.payload).index] = o.answer
+                else:
+                    self._answers[o.seq] = o
+        before = self.window.stats.go_backs
+        frames = self.window.poll(now)
+        if self.window.stats.go_backs > before:
+            # the board has not answered for timeout_s: a corrupted LEN may hold its parser
+            # waiting for a long frame; 206 zero bytes (no SYNC) complete any partial frame
+            self.link.write(FLUSH)
+        self._write(frames)
+        if (self.hello is not None and self.window.can_send_cmd(Cmd.HEARTBEAT)
+                and now - self._last_write >= HEARTBEAT_S):
+            self._write([self.window.send(Heartbeat(), now)])
+
+    def _wait_can_send(self, deadline: float, what: str, cmd: int = Cmd.SETPOINT) -> None:
+        while not self.window.can_send_cmd(cmd):
+            if self.link.now() > deadline:
+                raise BoardError(f"no room to send {what} within {self.timeout_s} s: the board "
+                                 f"does not answer ({self.window.in_flight} frames unanswered)")
+            self._service()
+
+    def request(self, payload: Any) -> Any:
+        """Send one command and wait for its answer (an :class:`Ack`, :class:`Nak` or reply).
+
+        Raises
+        ------
+        BoardError
+            No answer within ``timeout_s``.
+        """
+        name = type(payload).__name__.upper()
+        deadline = self.link.now() + self.timeout_s
+        if isinstance(payload, Setpoint):  # answered by index (it may be sent again)
+            self._sp_done.pop(payload.index, None)
+            self._wait_can_send(deadline, name)
+            self._write([self.window.send(payload, self.link.now())])
+            while payload.index not in self._sp_done:
+                if self.link.now() > deadline:
+                    raise BoardError(f"no answer to {name} {payload.index} within "
+                                     f"{self.timeout_s} s of link time")
+                self._service()
+            return self._sp_done.pop(payload.index)
+        while True:
+            self._wait_can_send(deadline, name, payload.CMD)
+            seq = self.window.next_seq
+            self._write([self.window.send(payload, self.link.now())])
+            while seq not in self._answers:
+                if self.link.now() > deadline:
+                    raise BoardError(f"no answer to {name} within {self.timeout_s} s of link "
+                                     f"time: is a board on the link?")
+                self._service()
+            o = self._answers.pop(seq)
+            if o.answer is not None:
+                return o.answer
+            if o.cmd in (Cmd.HELLO, Cmd.STATUS, Cmd.STATS):
+                continue  # its reply was lost, a later answer acknowledged it: ask again
+            return Ack(seq, AckCode.DUPLICATE)  # processed, its answer lost
+
+    # -- session -------------------------------------------------------------------------
+    def connect(self, configure: bool = False) -> HelloReply:
+        """``HELLO``, then compare versions and the configuration's CRC-32; configures an
+        unconfigured board (or, with ``configure``, one configured for another robot).
+
+        Raises
+        ------
+        BoardError
+            Wrong protocol or firmware version, too few channels, or a refused ``CONFIG``.
+        ConfigMismatchError
+            The board holds another robot's configuration and ``configure`` is False.
+        """
+        self.window.restart()
+        self._answers.clear()
+        self.hello = None
+        hr = self.request(Hello())
+        if not isinstance(hr, HelloReply):
+            raise BoardError(f"HELLO was answered {hr!r}, not HELLO_REPLY")
+        fw = f"{hr.fw_major}.{hr.fw_minor}.{hr.fw_patch}"
+        if hr.protocol_version != PROTOCOL_VERSION:
+            raise BoardError(f"the board speaks protocol version {hr.protocol_version} "
+                             f"(firmware {fw}), this host version {PROTOCOL_VERSION}")
+        if hr.fw_major != FIRMWARE_MAJOR:
+            raise BoardError(f"the board runs firmware {fw}; this host speaks to firmware "
+                             f"{FIRMWARE_MAJOR}.x")
+        ours = self.config.crc32
+        if hr.config_crc != ours:
+            if hr.config_crc != 0 and not configure:
+                raise ConfigMismatchError(
+                    f"the board is configured for another robot: its CONFIG CRC-32 is "
+                    f"0x{hr.config_crc:08x}, this robot's is 0x{ours:08x} (configure it for this "
+                    f"robot to go on)"
+                )
+            if hr.n_tendons < self.map.n_tendons:
+                raise BoardError(f"the board has {hr.n_tendons} channels, the robot "
+                                 f"{self.map.n_tendons} tendons")
+            answer = self.request(self.config)
+            if isinstance(answer, Ack) and answer.code == AckCode.DUPLICATE:
+                # a resend after a lost answer: processed, but accepted? The CRC tells.
+                self.window.restart()
+                check = self.request(Hello())
+                if isinstance(check, HelloReply) and check.config_crc == ours:
+                    answer = Ack(answer.seq, AckCode.APPLIED)
+            if not (isinstance(answer, Ack) and answer.code == AckCode.APPLIED):
+                raise BoardError(f"the board refused CONFIG ({_answer_text(answer)}): it takes a "
+                                 f"configuration only when idle, without faults")
+            hr = HelloReply(hr.seq, hr.protocol_version, hr.fw_major, hr.fw_minor, hr.fw_patch,
+                            self.map.n_tendons, hr.queue_capacity, ours)
+        self.hello = hr
+        return hr
+
+    def _need_session(self) -> HelloReply:
+        if self.hello is None:
+            return self.connect()
+        return self.hello
+
+    def status_reply(self) -> StatusReply:
+        """The raw ``STATUS_REPLY``."""
+        self._need_session()
+        r = self.request(Status())
+        if not isinstance(r, StatusReply):
+            raise BoardError(f"STATUS was answered {_answer_text(r)}, not STATUS_REPLY")
+        return r
+
+    def status(self) -> BoardStatus:
+        """The board's report in the robot's units."""
+        hr = self._need_session()
+        r = self.status_reply()
+        n = self.map.n_tendons
+        counts = np.asarray(r.encoder_counts[:n], dtype=np.int64)
+        return BoardStatus(
+            firmware_version=f"{hr.fw_major}.{hr.fw_minor}.{hr.fw_patch}",
+            state=State(r.state).name.lower(),
+            faults=fault_names(r.faults),
+            tendon_lengths_m=[float(v) for v in self.map.counts_to_lengths(counts)],
+            encoder_counts=[int(c) for c in counts],
+            motor_permille=list(r.motor_permille[:n]),
+            pressure_bar=r.pressure_mbar / 1000.0,
+            queue_depth=r.queue_depth,
+            last_applied_index=(None if r.last_applied_index == StatusReply.NONE_APPLIED
+                                else r.last_applied_index),
+            board_ms=r.board_ms,
+        )
+
+    def clear(self) -> None:
+        """``CLEAR`` the latched faults.
+
+        Raises
+        ------
+        BoardError
+            A fault condition persists (``NAK FAULTED``), naming the faults.
+        """
+        self._need_session()
+        a = self.request(Clear())
+        if isinstance(a, Ack) and a.code == AckCode.DUPLICATE and self.status_reply().faults:
+            a = Nak(a.seq, NakReason.FAULTED)  # a resend after a lost NAK FAULTED
+        if isinstance(a, Nak):
+            faults = fault_names(self.status_reply().faults)
+            raise BoardError(f"the board refused CLEAR ({_answer_text(a)}): a fault condition "
+                             f"persists (faults: {', '.join(faults) or 'none'})")
+
+    # -- moves ---------------------------------------------------------------------------
+    def move_to_lengths(self, lengths_m: ArrayLike, tol_m: float = 5e-4,
+                        settle_s: float = 5.0) -> BoardStatus:
+        """Move every tendon to ``lengths_m`` (m, paper order), wait until the encoders are
+        within ``tol_m`` of it, and return the final status.
+
+        The lengths are checked against the drive's limits before any frame is sent.
+
+        Raises
+        ------
+        LimitError
+            A length outside its tendon's travel (the tendon, the value and the limit named).
+        BoardError
+            A fault, a refused set-point, or no convergence within ``settle_s`` after the move.
+        """
+        lengths = self.map.check_lengths(lengths_m)
+        if lengths.shape != (self.map.n_tendons,):
+            raise ValueError(f"lengths_m must be {self.map.n_tendons} lengths, got shape "
+                             f"{lengths.shape}")
+        if not tol_m > 0:
+            raise ValueError(f"tol_m must be > 0, got {tol_m!r}")
+        target = self.map.lengths_to_counts(lengths)
+        return self.move_to_counts(target, tol_counts=tol_m / self.map.metres_per_count,
+                                   settle_s=settle_s)
+
+    def move_to_counts(self, target: ArrayLike, tol_counts: float,
+                       settle_s: float = 5.0) -> BoardStatus:
+        """Move to absolute counts (checked against the travel first); see
+        :meth:`move_to_lengths`."""
+        goal = self.map.check_counts(np.asarray(target), travel=True)
+        st = self.status_reply()
+        self._check_faults(st.faults)
+        a = self.request(Abort())
+        if not isinstance(a, Ack):
+            raise BoardError(f"the board refused ABORT before the move ({_answer_text(a)})")
+        start = np.asarray(st.encoder_counts[:self.map.n_tendons], dtype=np.int64)
+        t_ms, counts = move_profile(start.astype(np.float64), goal.astype(np.float64),
+                                    SPEED_MARGIN * self.map.max_speed_cps,
+                                    SPEED_MARGIN * self.map.max_accel_cps2)
+        self.map.check_counts_motion(counts, t_ms)
+        self._stream(t_ms, counts)
+        deadline = self.link.now() + t_ms[-1] / 1000.0 + settle_s
+        last = len(t_ms) - 1
+        while True:
+            r = self.status_reply()
+            self._check_faults(r.faults)
+            enc = np.asarray(r.encoder_counts[:self.map.n_tendons], dtype=np.int64)
+            off = np.abs(enc - goal)
+            if r.last_applied_index == last and off.max() <= tol_counts:
+                break
+            if self.link.now() > deadline:
+                k = int(np.argmax(off))
+                raise BoardError(
+                    f"the encoders did not settle within {tol_counts:.1f} counts of the target "
+                    f"in {settle_s} s after the move: tendon {k + 1} is {int(off[k])} counts off"
+                )
+            self._service(0.02)
+        self.request(Abort())  # the move is done: idle, the job and its index rule end
+        return self.status()
+
+    def jog(self, tendon: int, delta_m: float, tol_m: float = 5e-4) -> BoardStatus:
+        """Move one tendon (1-based, paper order) by ``delta_m`` from where it is."""
+        n = self.map.n_tendons
+        if isinstance(tendon, bool) or not isinstance(tendon, int) or not 1 <= tendon <= n:
+            raise ValueError(f"tendon must be an integer 1 … {n}, got {tendon!r}")
+        if not math.isfinite(delta_m):
+            raise ValueError(f"delta_m must be finite, got {delta_m!r}")
+        lengths = np.asarray(self.status().tendon_lengths_m)
+        lengths[tendon - 1] += delta_m
+        return self.move_to_lengths(lengths, tol_m=tol_m)
+
+    def _check_faults(self, bits: int) -> None:
+        if bits:
+            raise BoardError(f"the board has latched faults {', '.join(fault_names(bits))}: "
+                             f"clear them first (hoseprint drive clear)")
+
+    def _stream(self, t_ms: np.ndarray, counts: np.ndarray) -> None:
+        """Queue the set-points through the window (``RUN`` after the first) and wait until
+        every one is answered."""
+        self._sp_done.clear()
+        m = len(t_ms)
+        ran = False
+        deadline_per = self.timeout_s
+        for i in range(m):
+            deadline = self.link.now() + deadline_per + float(t_ms[-1]) / 1000.0
+            self._wait_can_send(deadline, f"SETPOINT {i}")
+            sp = Setpoint(i, int(t_ms[i]), tuple(int(c) for c in counts[i]))
+            self._write([self.window.send(sp, self.link.now())])
+            self._refusals()
+            if not ran:
+                self._wait_setpoints(1)
+                a = self.request(Run())
+                if isinstance(a, Ack) and a.code == AckCode.DUPLICATE:
+                    st = self.status_reply()  # a resend after a lost answer: did it start?
+                    if st.state != State.RUNNING:
+                        a = Nak(a.seq, NakReason.FAULTED if st.faults else
+                                NakReason.NOT_CONFIGURED)
+                if isinstance(a, Nak):
+                    raise BoardError(f"the board refused RUN ({_answer_text(a)})")
+                ran = True
+        self._wait_setpoints(m)
+
+    def _wait_setpoints(self, k: int) -> None:
+        deadline = self.link.now() + self.timeout_s + 2.0 * SETPOINT_PERIOD_S * k
+        while len(self._sp_done) < k:
+            self._refusals()
+            if self.link.now() > deadline:
+                raise BoardError(f"the board answered {len(self._sp_done)} of {k} set-points "
+                                 f"within the deadline")
+            self._service()
+        self._refusals()
+
+    def _refusals(self) -> None:
+        for index, answer in self._sp_done.items():
+            if isinstance(answer, Nak):
+                faults = fault_names(self.status_reply().faults)
+                raise BoardError(f"the board refused set-point {index} ({_answer_text(answer)}; "
+                                 f"faults: {', '.join(faults) or 'none'})")
+
+
+def _answer_text(a: Any) -> str:
+    if isinstance(a, Nak):
+        try:
+            return f"NAK {NakReason(a.reason).name}"
+        except ValueError:
+            return f"NAK {a.reason}"
+    if isinstance(a, Ack):
+        return f"ACK {AckCode(a.code).name}"
+    return type(a).__name__
+
+
+def open_link(port: str, robot: Robot, speedup: float | str = 1.0) -> Link:
+    """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
+    ``speedup`` × real time, ``"max"``: as fast as it can) or a serial device path."""
+    if port == "sim":
+        from hoseprint.drive.sim import SimBoard, SimLink
+
+        return SimLink(SimBoard(robot), speedup=speedup)
+    from hoseprint.drive.link import SerialLink
+
+    return SerialLink(port)
+
+
+__all__ = ["Board", "BoardError", "BoardStatus", "ConfigMismatchError", "fault_names",
+           "move_profile", "open_link"]

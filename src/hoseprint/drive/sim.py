@@ -1,0 +1,400 @@
+"""The ``sim`` link: the board's own C core, in process, driving a plant written in Python.
+
+:class:`SimBoard` loads ``firmware/build/host/libhpcore.so`` (built by ``make
+firmware-host-lib``, or here on demand with gcc) through ctypes, fills its HAL with a
+:class:`Plant` (six DC gearmotor capstans with quantised absolute encoders, and a pump whose
+line pressure follows :class:`PumpModel`), and advances simulated time one control period at
+a time. :class:`SimLink` is the byte link over it (real time, ``speedup`` × real time, or as
+fast as possible). The models: ``docs/protocol.md`` ("The sim board").
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import math
+import os
+import shutil
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hoseprint._types import F64
+from hoseprint.drive.link import LinkError
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.robot import Robot
+
+_ROOT = Path(__file__).resolve().parents[3]
+FIRMWARE_CORE = _ROOT / "firmware" / "core"
+CORE_LIB = _ROOT / "firmware" / "build" / "host" / "libhpcore.so"
+
+
+# -- the C core through ctypes --------------------------------------------------------------
+_MILLIS = C.CFUNCTYPE(C.c_uint32, C.c_void_p)
+_READ_ENC = C.CFUNCTYPE(None, C.c_void_p, C.POINTER(C.c_int32), C.POINTER(C.c_uint8), C.c_uint8)
+_WRITE_MOT = C.CFUNCTYPE(None, C.c_void_p, C.POINTER(C.c_int16), C.c_uint8)
+_WRITE_PUMP = C.CFUNCTYPE(None, C.c_void_p, C.c_uint8, C.c_uint16)
+_WRITE_VIB = C.CFUNCTYPE(None, C.c_void_p, C.c_uint8)
+_READ_UA = C.CFUNCTYPE(C.c_uint16, C.c_void_p)
+_READ_ESTOP = C.CFUNCTYPE(C.c_uint8, C.c_void_p)
+_UART_TX = C.CFUNCTYPE(C.c_uint8, C.c_void_p, C.c_uint8)
+
+
+class _Hal(C.Structure):
+    """``hp_hal_t`` of ``firmware/core/hal.h``, field for field."""
+
+    _fields_ = [
+        ("ctx", C.c_void_p), ("n_channels", C.c_uint8), ("millis", _MILLIS),
+        ("read_encoders", _READ_ENC), ("write_motors", _WRITE_MOT), ("write_pump", _WRITE_PUMP),
+        ("write_vibrators", _WRITE_VIB), ("read_loop_current_ua", _READ_UA),
+        ("read_estop", _READ_ESTOP), ("uart_tx_byte", _UART_TX),
+    ]
+
+
+def build_core(lib: Path = CORE_LIB) -> Path:
+    """Build the core's shared library with gcc (what ``make firmware-host-lib`` does).
+
+    Raises
+    ------
+    LinkError
+        When there is no C compiler, no ``firmware/core``, or the build fails.
+    """
+    cc = os.environ.get("CC", "gcc")
+    if shutil.which(cc) is None:
+        raise LinkError(
+            f"the sim board runs the firmware's C core, and {lib} is missing: building it needs "
+            f"a C compiler, and {cc!r} was not found (install gcc, or run `make "
+            f"firmware-host-lib` where one is)"
+        )
+    sources = sorted(FIRMWARE_CORE.glob("*.c"))
+    if not sources:
+        raise LinkError(f"the sim board needs the firmware sources in {FIRMWARE_CORE}: none found")
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-O2", "-fPIC", "-shared",
+           f"-I{FIRMWARE_CORE}", *map(str, sources), "-o", str(lib)]
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise LinkError(f"building {lib} failed ({cc} exit {r.returncode}): {r.stderr.strip()}")
+    return lib
+
+
+_LIB_LOCK = threading.Lock()
+_LIB: C.CDLL | None = None
+
+
+def load_core(lib: Path = CORE_LIB) -> C.CDLL:
+    """The core library, built first when missing or older than a source file."""
+    global _LIB
+    with _LIB_LOCK:
+        if _LIB is not None and lib == CORE_LIB:
+            return _LIB
+        newest = max((p.stat().st_mtime for p in FIRMWARE_CORE.glob("*.[ch]")), default=0.0)
+        if not lib.exists() or lib.stat().st_mtime < newest:
+            build_core(lib)
+        dll = C.CDLL(str(lib))
+        dll.hp_core_sizeof.restype = C.c_size_t
+        dll.hp_core_init.argtypes = [C.c_void_p, C.POINTER(_Hal)]
+        dll.hp_core_rx_byte.argtypes = [C.c_void_p, C.c_uint8]
+        for f in ("hp_core_control_step", "hp_core_poll"):
+            getattr(dll, f).argtypes = [C.c_void_p]
+        dll.hp_core_control_hz.argtypes = [C.c_void_p]
+        dll.hp_core_control_hz.restype = C.c_uint16
+        dll.hp_core_state.argtypes = [C.c_void_p]
+        dll.hp_core_state.restype = C.c_uint8
+        dll.hp_core_faults.argtypes = [C.c_void_p]
+        dll.hp_core_faults.restype = C.c_uint32
+        dll.hp_core_last_applied_index.argtypes = [C.c_void_p]
+        dll.hp_core_last_applied_index.restype = C.c_uint32
+        if lib == CORE_LIB:
+            _LIB = dll
+        return dll
+
+
+# -- the plant -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MotorModel:
+    """A DC gearmotor driving a capstan, first order in speed.
+
+    Duty ``u`` (−1 … 1) sets the armature voltage ``u · supply_v``; the motor speed follows
+    ``τ dω/dt = u ω_nl − ω`` (no-load speed ``ω_nl`` at full voltage, the load torque neglected),
+    so under a constant duty ``ω(t) = ω_f − (ω_f − ω_0) e^{−t/τ}`` with ``ω_f = u ω_nl``. The
+    capstan turns at ``ω / gear_ratio``; the absolute encoder on it reads whole counts.
+
+    ``no_load_rpm`` (5300) and ``gear_ratio`` (100:1) are the paper's; ``tau_s`` and
+    ``supply_v`` are **assumed** (a small 24 V gearmotor with its capstan).
+    """
+
+    no_load_rpm: float = 5300.0
+    gear_ratio: float = 100.0
+    tau_s: float = 0.02  # assumed: mechanical time constant incl. the reflected capstan
+    supply_v: float = 24.0  # assumed
+
+    def capstan_speed_cps(self, duty: float, counts_per_rev: int) -> float:
+        """Steady capstan speed at ``duty`` (−1 … 1), counts/s."""
+        return duty * self.no_load_rpm / 60.0 / self.gear_ratio * counts_per_rev
+
+
+@dataclass(frozen=True)
+class PumpModel:
+    """Line pressure of the concrete pump (a simple model, all constants **assumed**).
+
+    Flow ``Q = q_max · permille / 1000`` while the pump runs. The steady pressure is the
+    friction loss along the 2" line, rising with flow, ``Δp_f = a Q + b Q²`` (``a``, ``b``
+    put 8 bar at ``q_max``), plus a small bend term ``bend_fraction · (θ / π) · Δp_f`` for a
+    hose bent by ``θ`` (the paper saw that moving the hose barely changed the line
+    pressure). The pressure follows it with the time constant ``tau_s``.
+    """
+
+    q_max_m3_h: float = 3.0
+    a_bar_per_m3_h: float = 1.0
+    b_bar_per_m3_h2: float = 5.0 / 9.0
+    bend_fraction: float = 0.03
+    tau_s: float = 2.0
+
+    def steady_bar(self, permille: float, bend_rad: float = 0.0) -> float:
+        """Steady line pressure, bar, at ``permille`` of full flow and a bend ``bend_rad``."""
+        q = self.q_max_m3_h * permille / 1000.0
+        friction = self.a_bar_per_m3_h * q + self.b_bar_per_m3_h2 * q * q
+        return friction * (1.0 + self.bend_fraction * bend_rad / math.pi)
+
+
+@dataclass
+class Plant:
+    """Six (``n``) capstans and the pump; positions in encoder counts (float), time in s."""
+
+    drive: DriveMap
+    offsets_m: F64
+    section_of: tuple[int, ...]
+    motor: MotorModel = field(default_factory=MotorModel)
+    pump: PumpModel = field(default_factory=PumpModel)
+    full_scale_mbar: float = 25_000.0
+
+    def __post_init__(self) -> None:
+        n = self.drive.n_tendons
+        self.position = self.drive.zero_counts.astype(np.float64)  # straight, pretensioned
+        self.speed_cps = np.zeros(n)
+        self.duty = np.zeros(n)
+        self.pump_on = False
+        self.pump_permille = 0
+        self.pressure_bar = 0.0
+        self.vibrators = 0
+        self.estop = False
+        self.encoder_ok = np.ones(n, dtype=bool)
+        self._w_nl = self.motor.capstan_speed_cps(1.0, self.drive.counts_per_rev)
+
+    def encoder_counts(self) -> np.ndarray:
+        """What the absolute encoders read: whole counts (floor)."""
+        return np.floor(self.position).astype(np.int64)
+
+    def bend_rad(self) -> float:
+        """The largest section bend implied by the tendon displacements, rad (approximate:
+        ``θ ≈ sqrt(2 Σ Δl² / k) / d`` for the ``k`` tendons of a section at offset ``d``)."""
+        dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
+        worst = 0.0
+        for s in set(self.section_of):
+            idx = [i for i, k in enumerate(self.section_of) if k == s]
+            d = float(self.offsets_m[idx[0]])
+            worst = max(worst, math.sqrt(2.0 * float(np.sum(dl[idx] ** 2)) / len(idx)) / d)
+        return worst
+
+    def advance(self, h: float) -> None:
+        """Advance ``h`` seconds with the duties held (exact for the first-order model)."""
+        tau = self.motor.tau_s
+        target = self.duty * self._w_nl
+        e = math.exp(-h / tau)
+        dv = self.speed_cps - target
+        self.position += target * h + dv * tau * (1.0 - e)
+        self.speed_cps = target + dv * e
+        steady = self.pump.steady_bar(self.pump_permille, self.bend_rad()) if self.pump_on else 0.0
+        self.pressure_bar = steady + (self.pressure_bar - steady) * math.exp(-h / self.pump.tau_s)
+
+    def loop_current_ua(self) -> int:
+        """The transducer's 4–20 mA loop current, µA."""
+        ua = 4000.0 + self.pressure_bar * 1000.0 * 16000.0 / self.full_scale_mbar
+        return int(min(max(round(ua), 0), 0xFFFF))
+
+
+# -- the board -------------------------------------------------------------------------------
+class SimBoard:
+    """The firmware's C core with a :class:`Plant` behind its HAL, in simulated time.
+
+    Parameters
+    ----------
+    robot
+        The robot whose drive the plant has (its tendons start at the straight hose, at the
+        robot's zero counts). The board starts unconfigured, as after power-up.
+    n_channels
+        The board's motor/encoder channels (6 on the prototype's board).
+    """
+
+    def __init__(self, robot: Robot, n_channels: int = 6, motor: MotorModel | None = None,
+                 pump: PumpModel | None = None) -> None:
+        m = DriveMap.from_robot(robot)
+        if m.n_tendons > n_channels:
+            raise LinkError(f"the sim board has {n_channels} channels, the robot has "
+                            f"{m.n_tendons} tendons")
+        section_of = tuple(int(s) for s in robot.tendon_end_section)
+        offsets = robot.offsets_m[np.asarray(section_of)]
+        self.plant = Plant(m, offsets, section_of, motor or MotorModel(), pump or PumpModel(),
+                           robot.drive.pressure_full_scale_bar * 1000.0)
+        self.n = m.n_tendons
+        self.n_channels = n_channels
+        self._lib = load_core()
+        self._core = C.create_string_buffer(self._lib.hp_core_sizeof())
+        self.t_s = 0.0
+        self.ms = 0
+        self._tx = bytearray()
+        self._cb = self._callbacks()
+        self._hal = _Hal(None, n_channels, *self._cb)
+        self._lib.hp_core_init(self._core, C.byref(self._hal))
+        self.steps = 0
+        self.applied: list[int] = []  # last_applied_index of the core, each new value once
+        for _ in range(5):  # power-up: the loops have read the encoders once
+            self.step()
+
+    def _callbacks(self) -> tuple[object, ...]:
+        p = self.plant
+
+        def millis(_ctx: int) -> int:
+            return self.ms & 0xFFFFFFFF
+
+        def read_encoders(_ctx: int, counts: C.Array[C.c_int32], ok: C.Array[C.c_uint8],
+                          n: int) -> None:
+            enc = p.encoder_counts()
+            for i in range(n):
+                if i < self.n:
+                    counts[i] = int(enc[i])
+                    ok[i] = int(p.encoder_ok[i])
+                else:  # a channel without a tendon: parked mid-range
+                    counts[i] = int(p.drive.counts_range // 2)
+                    ok[i] = 1
+
+        def write_motors(_ctx: int, permille: C.Array[C.c_int16], n: int) -> None:
+            for i in range(min(n, self.n)):
+                p.duty[i] = permille[i] / 1000.0
+
+        def write_pump(_ctx: int, enable: int, permille: int) -> None:
+            p.pump_on, p.pump_permille = bool(enable), int(permille)
+
+        def write_vibrators(_ctx: int, mask: int) -> None:
+            p.vibrators = int(mask)
+
+        def read_ua(_ctx: int) -> int:
+            return p.loop_current_ua()
+
+        def read_estop(_ctx: int) -> int:
+            return int(p.estop)
+
+        def uart_tx(_ctx: int, byte: int) -> int:
+            self._tx.append(byte)
+            return 1
+
+        return (_MILLIS(millis), _READ_ENC(read_encoders), _WRITE_MOT(write_motors),
+                _WRITE_PUMP(write_pump), _WRITE_VIB(write_vibrators), _READ_UA(read_ua),
+                _READ_ESTOP(read_estop), _UART_TX(uart_tx))
+
+    @property
+    def period_s(self) -> float:
+        """The control period, s (``1 / control_hz`` of the core)."""
+        return 1.0 / self._lib.hp_core_control_hz(self._core)
+
+    def feed(self, data: bytes) -> None:
+        """Bytes from the host, as the UART receives them (transmission time neglected)."""
+        rx = self._lib.hp_core_rx_byte
+        for b in data:
+            rx(self._core, b)
+        self._lib.hp_core_poll(self._core)
+
+    def step(self) -> None:
+        """One control period: the plant moves, the clock ticks, the core runs its loops."""
+        h = self.period_s
+        self.plant.advance(h)
+        self.t_s += h
+        self.ms = math.floor(self.t_s * 1000.0 + 1e-9)
+        self._lib.hp_core_control_step(self._core)
+        self._lib.hp_core_poll(self._core)
+        self.steps += 1
+        k = int(self._lib.hp_core_last_applied_index(self._core))
+        if k != 0xFFFFFFFF and (not self.applied or self.applied[-1] != k):
+            self.applied.append(k)
+
+    def take(self) -> bytes:
+        """The reply bytes the board has sent since the last call."""
+        out = bytes(self._tx)
+        self._tx.clear()
+        return out
+
+    @property
+    def state(self) -> int:
+        """The core's state byte (0 idle, 1 running, 2 holding, 3 faulted)."""
+        return int(self._lib.hp_core_state(self._core))
+
+    @property
+    def faults(self) -> int:
+        """The core's latched fault bits."""
+        return int(self._lib.hp_core_faults(self._core))
+
+
+class SimLink:
+    """The byte link to a :class:`SimBoard`; its clock is the simulated time.
+
+    Parameters
+    ----------
+    board
+        The simulated board.
+    speedup
+        Simulated seconds per wall-clock second while the host waits in :meth:`read`
+        (1: real time, the default); ``math.inf`` (or ``"max"``): as fast as possible.
+    """
+
+    def __init__(self, board: SimBoard, speedup: float | str = 1.0) -> None:
+        if speedup == "max":
+            speedup = math.inf
+        if not isinstance(speedup, (int, float)) or not speedup > 0:
+            raise LinkError(f"speedup must be > 0 or 'max', got {speedup!r}")
+        self.board = board
+        self.speedup = float(speedup)
+        self._wall0 = time.monotonic()
+        self._sim0 = board.t_s
+
+    def write(self, data: bytes) -> None:
+        """Bytes to the board, received at once."""
+        self._catch_up()
+        self.board.feed(data)
+
+    def _catch_up(self) -> None:
+        """In paced mode the board runs on while the host is busy: step it up to the wall
+        clock (at most 1 s of steps at a time)."""
+        if not math.isfinite(self.speedup):
+            return
+        b = self.board
+        target = self._sim0 + (time.monotonic() - self._wall0) * self.speedup
+        for _ in range(1000):
+            if b.t_s >= target:
+                break
+            b.step()
+
+    def read(self, timeout_s: float) -> bytes:
+        """Run the board until it sends something or ``timeout_s`` of simulated time passed."""
+        b = self.board
+        self._catch_up()
+        out = b.take()
+        end = b.t_s + max(0.0, timeout_s)
+        while not out and b.t_s < end - 1e-12:
+            b.step()
+            out = b.take()
+            if math.isfinite(self.speedup):
+                ahead = (b.t_s - self._sim0) / self.speedup - (time.monotonic() - self._wall0)
+                if ahead > 0.002:
+                    time.sleep(ahead)
+        return out
+
+    def now(self) -> float:
+        """Simulated time, s."""
+        return self.board.t_s
+
+    def close(self) -> None:
+        """Nothing to release."""

@@ -1,0 +1,314 @@
+"""The host against the REAL C core: the sim link (lossy byte streams), limits on both
+sides, the plant's step response, and the serial link over a pseudo-terminal pair."""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import select
+import threading
+import time
+import tty
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hoseprint.drive.client import Board, BoardError, ConfigMismatchError
+from hoseprint.drive.link import SerialLink
+from hoseprint.drive.mapping import LimitError
+from hoseprint.drive.protocol import (
+    Ack,
+    AckCode,
+    Fault,
+    Nak,
+    NakReason,
+    Run,
+    Setpoint,
+)
+from hoseprint.drive.sim import MotorModel, SimBoard, SimLink
+from hoseprint.robot import Robot
+
+
+class FaultyLink:
+    """A link that loses, corrupts, duplicates and reorders whole writes and reads."""
+
+    def __init__(self, inner: SimLink, seed: int, p: float) -> None:
+        self.inner = inner
+        self.rng = random.Random(seed)
+        self.p = p
+        self.held_out: bytes | None = None
+        self.held_in: bytes | None = None
+        self.counts = {"drop": 0, "flip": 0, "dup": 0, "swap": 0}
+
+    def _mangle(self, data: bytes, direction: str) -> bytes:
+        r = self.rng
+        if not data:
+            return data
+        if r.random() < self.p:
+            self.counts["drop"] += 1
+            return b""
+        b = bytearray(data)
+        if r.random() < self.p:
+            self.counts["flip"] += 1
+            b[r.randrange(len(b))] ^= 1 << r.randrange(8)
+        if r.random() < self.p:
+            self.counts["dup"] += 1
+            b = b + b
+        held = self.held_out if direction == "out" else self.held_in
+        if held is not None:  # release the held piece after this one: a reordering
+            b += held
+            held = None
+        elif r.random() < self.p:
+            self.counts["swap"] += 1
+            held, b = bytes(b), bytearray()
+        if direction == "out":
+            self.held_out = held
+        else:
+            self.held_in = held
+        return bytes(b)
+
+    def write(self, data: bytes) -> None:
+        self.inner.write(self._mangle(data, "out"))
+
+    def read(self, timeout_s: float) -> bytes:
+        return self._mangle(self.inner.read(timeout_s), "in")
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def sim(robot: Robot | None = None) -> tuple[Robot, SimBoard, SimLink]:
+    robot = robot or Robot.prototype()
+    board = SimBoard(robot)
+    return robot, board, SimLink(board, speedup="max")
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_window_against_the_c_core_over_a_lossy_link_applies_each_setpoint_once(
+        seed: int) -> None:
+    """3 % of the writes and reads lost, 3 % with a flipped bit, 3 % duplicated, 3 % swapped
+    with the next one; a 0.5 m move of ~200 set-points (more than the queue's 64, so the
+    board answers QUEUE_FULL)."""
+    robot, sb, link = sim()
+    faulty = FaultyLink(link, seed, 0.03)
+    board = Board(faulty, robot, timeout_s=5.0)
+    board.connect()
+    start = np.array(board.status().tendon_lengths_m)
+    goal = start + np.array([-0.5, 0.25, 0.0, 0.05, -0.05, 0.0])
+    sb.applied.clear()
+    st = board.move_to_lengths(goal, tol_m=5e-4)
+    n_sp = sb.applied[-1] + 1
+    assert n_sp > 64
+    # read back from the core: every index applied once, in order, none skipped
+    assert sb.applied == list(range(n_sp))
+    assert np.max(np.abs(np.array(st.tendon_lengths_m) - goal)) <= 5e-4
+    assert st.faults == []
+    assert all(v > 0 for v in faulty.counts.values()), faulty.counts
+    ws = board.window.stats
+    assert ws.resent > 0 and ws.queue_full > 0 and ws.sent_again >= ws.queue_full
+
+
+def test_a_clean_sim_link_needs_no_resend_and_refused_setpoints_are_sent_again() -> None:
+    robot, sb, link = sim()
+    board = Board(link, robot)
+    board.connect()
+    start = np.array(board.status().tendon_lengths_m)
+    sb.applied.clear()
+    board.move_to_lengths(start + np.array([0.2, 0, 0, 0, 0, 0]))
+    assert sb.applied == list(range(sb.applied[-1] + 1))
+    ws = board.window.stats
+    assert ws.resent == 0 and ws.unexpected_duplicates == 0
+    assert ws.queue_full > 0 and ws.sent_again == ws.queue_full
+
+
+def test_a_tendon_past_its_limit_is_refused_on_the_host_before_any_frame() -> None:
+    robot, _, link = sim()
+    board = Board(link, robot)
+    board.connect()
+    lengths = np.array(board.status().tendon_lengths_m)
+    before = board.frames_written
+    lengths[3] += 0.31  # tendon 4: straight 1.4 m, travel_max_m 0.3
+    with pytest.raises(LimitError, match=r"tendon 4: length 1\.71 m is outside its travel "
+                       r"\[0\.8, 1\.7\] m") as e:
+        board.move_to_lengths(lengths)
+    assert e.value.tendon == 4 and e.value.value == pytest.approx(1.71)
+    assert e.value.limit == pytest.approx((0.8, 1.7))
+    assert board.frames_written == before
+
+
+def test_a_raw_setpoint_past_the_limit_is_naked_and_latches_limit_on_the_board() -> None:
+    robot, sb, link = sim()
+    board = Board(link, robot)
+    board.connect()
+    here = board.status().encoder_counts
+    too_far = int(board.map.max_counts[2]) + 1
+    counts = list(here)
+    counts[2] = too_far
+    answer = board.request(Setpoint(0, 0, tuple(counts)))  # the host's check bypassed
+    assert isinstance(answer, Nak) and answer.reason == NakReason.LIMIT
+    st = board.status()
+    assert st.faults == ["LIMIT"] and st.state == "faulted"
+    assert sb.faults == int(Fault.LIMIT) and sb.plant.duty.tolist() == [0.0] * 6
+    with pytest.raises(BoardError, match=r"latched faults LIMIT: clear them first"):
+        board.move_to_lengths(st.tendon_lengths_m)
+    board.clear()  # a commanded LIMIT leaves no condition behind
+    assert board.status().faults == []
+
+
+def test_a_board_of_another_robot_is_refused_naming_both_crcs() -> None:
+    robot, _, link = sim()
+    other = replace(robot, drive=replace(robot.drive, kp_permille_per_count=3.0))
+    Board(link, other).connect()  # the board now holds the other robot's CONFIG
+    board = Board(link, robot)
+    ours = board.config.crc32
+    theirs = Board(link, other).config.crc32
+    with pytest.raises(ConfigMismatchError, match=rf"configured for another robot: its CONFIG "
+                       rf"CRC-32 is 0x{theirs:08x}, this robot's is 0x{ours:08x}"):
+        board.connect()
+    assert board.connect(configure=True).config_crc == ours
+
+
+def test_a_payload_length_nak_stops_the_host_and_a_new_hello_recovers() -> None:
+    robot, _, link = sim()
+    board = Board(link, robot)
+    board.connect()
+    with pytest.raises(BoardError, match=r"SETPOINT, 31 payload bytes\) with NAK "
+                       r"PAYLOAD_LENGTH: host and board disagree on the protocol"):
+        board.request(Setpoint(0, 0, (0,) * 5))  # 5 tendons to a 6-tendon board
+    assert board.window.in_flight == 0
+    board.connect()
+    assert board.status().state == "idle"
+
+
+def test_step_response_through_the_core_matches_the_first_order_closed_form() -> None:
+    """Saturated PID (kp 1000 per mille per count, output limit 400): the duty is a constant
+    u = -0.4 from the first control step of the move; the capstan then follows
+
+        w(t) = u w_nl (1 - e^{-t/tau})               (counts/s, from rest)
+        x(t) = x_0 + u w_nl (t - tau (1 - e^{-t/tau}))
+
+    (the integral of w), read by the encoder in whole counts (floor)."""
+    base = Robot.prototype()
+    robot = replace(base, drive=replace(base.drive, kp_permille_per_count=1000.0,
+                                        ki_permille_per_count_s=0.0,
+                                        output_limit_permille=400))
+    _, sb, link = sim(robot)
+    board = Board(link, robot)
+    board.connect()
+    x0 = board.status().encoder_counts[0]
+    vmax = board.map.max_speed_cps
+    # a ramp at the speed limit that the motor at 40 % cannot follow: saturated throughout
+    sp0 = Setpoint(0, 1000, (x0,) * 6)
+    sp1 = Setpoint(1, 3000, (x0 - (2 * vmax - 1),) * 6)  # hauling in: within the travel
+    assert board.request(sp0) == Ack(board.window.next_seq - 1, AckCode.APPLIED)
+    assert board.request(sp1) == Ack(board.window.next_seq - 1, AckCode.APPLIED)
+    board.request(Run())
+    # from here the test steps the board itself, one control period at a time, for 150 ms
+    # (7.5 tau; the watchdog would stop the motors 200 ms after the last frame)
+    times, counts, duty = [], [], []
+    for _ in range(150):
+        sb.step()
+        times.append(sb.t_s)
+        counts.append(int(sb.plant.encoder_counts()[0]))
+        duty.append(float(sb.plant.duty[0]))
+    duty_a = np.array(duty)
+    k0 = int(np.argmax(duty_a != 0))
+    assert np.all(duty_a[k0:] == -0.4)  # saturated from its first step
+    m = MotorModel()
+    w_nl = m.no_load_rpm / 60.0 / m.gear_ratio * robot.drive.encoder_counts_per_rev
+    tau, u = m.tau_s, -0.4
+    t = np.array(times[k0 + 1:]) - times[k0]  # the duty written at step k0 acts from then
+    x_start = sb.plant.drive.zero_counts[0]  # the plant's exact (float) start
+    assert counts[k0] == x0 == x_start
+    x = x_start + u * w_nl * (t - tau * (1.0 - np.exp(-t / tau)))
+    err = np.array(counts[k0 + 1:]) - np.floor(x + 1e-9)
+    assert np.max(np.abs(err)) == 0  # whole counts: the encoder's floor of the closed form
+    # and the speed at 5 tau is within 1 % of u w_nl (the first-order time constant)
+    v = np.diff(np.array(counts[k0 + 1:], dtype=float)) / np.diff(t)
+    late = v[int(5 * tau / 0.001):]
+    assert abs(late.mean() / (u * w_nl) - 1.0) < 0.01
+    print(f"step response: {len(t)} steps, max |encoder - floor(closed form)| = "
+          f"{np.max(np.abs(err)):.0f} counts, speed after 5 tau {late.mean():.1f} of "
+          f"{u * w_nl:.1f} cps")
+    assert math.isclose(float(sb.plant.speed_cps[0]), u * w_nl * (1 - math.exp(-t[-1] / tau)),
+                        rel_tol=1e-9)
+
+
+def test_pump_pressure_follows_the_model_and_barely_depends_on_the_bend() -> None:
+    _, sb, _ = sim()
+    p = sb.plant
+    model = p.pump
+    # friction loss rising with flow, 8 bar at full flow on a straight hose
+    assert model.steady_bar(1000) == pytest.approx(8.0)
+    assert model.steady_bar(500) == pytest.approx(1.5 * 1.0 + 1.5**2 * 5 / 9)
+    assert model.steady_bar(1000, bend_rad=math.pi / 2) / model.steady_bar(1000) == (
+        pytest.approx(1.015))
+    # the plant: first order towards the steady value with tau 2 s
+    p.pump_on, p.pump_permille = True, 500
+    for _ in range(1000):
+        p.advance(0.001)
+    want = model.steady_bar(500) * (1 - math.exp(-1.0 / model.tau_s))
+    assert p.pressure_bar == pytest.approx(want, rel=1e-9)
+    assert p.loop_current_ua() == round(4000 + want * 1000 * 16000 / 25000)
+
+
+# -- serial over a pseudo-terminal pair ------------------------------------------------------
+class PtyBoard(threading.Thread):
+    """The sim board on the master side of a pty, in real time, speaking bytes."""
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(daemon=True)
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self.board = SimBoard(robot)
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        b = self.board
+        while not self.stop.is_set():
+            r, _, _ = select.select([self.master], [], [], 0.001)
+            if r:
+                try:
+                    b.feed(os.read(self.master, 4096))
+                except OSError:
+                    return
+            while b.t_s < time.monotonic() - t0:
+                b.step()
+            out = b.take()
+            if out:
+                os.write(self.master, out)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.join(2.0)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def test_serial_link_over_a_pty_pair_handshake_move_status() -> None:
+    robot = Robot.prototype()
+    far = PtyBoard(robot)
+    far.start()
+    link = SerialLink(far.path)
+    try:
+        board = Board(link, robot, timeout_s=2.0)
+        hr = board.connect()
+        assert (hr.protocol_version, hr.n_tendons, hr.config_crc) == (1, 6, board.config.crc32)
+        st = board.status()
+        assert st.firmware_version == "0.1.0" and st.state == "idle"
+        goal = np.array(st.tendon_lengths_m)
+        goal[4] -= 0.02
+        st = board.move_to_lengths(goal, tol_m=5e-4)
+        assert abs(st.tendon_lengths_m[4] - goal[4]) <= 5e-4
+        assert far.board.applied == list(range(far.board.applied[-1] + 1))
+        assert board.status().faults == []
+    finally:
+        link.close()
+        far.close()
