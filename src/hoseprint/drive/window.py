@@ -90,20 +90,19 @@ class SendWindow:
     Rules (``docs/protocol.md``): at most ``size`` (16) frames unacknowledged. Every answer
     (``ACK``, ``NAK``, ``HELLO_REPLY``, ``STATUS_REPLY``, ``STATS_REPLY``) carries the ``SEQ``
     it answers in its payload and acknowledges that frame and every earlier one (the board
-    processes frames in order); an earlier ``SETPOINT`` acknowledged so (its own answer
-    lost: queued or refused?) is sent again like a refused one. ``NAK CRC``, ``LENGTH`` and
-    ``OUT_OF_WINDOW`` resend every unacknowledged frame in order (go-back-N), at most once
-    per ``timeout_s``; so does the oldest frame waiting ``timeout_s`` (50 ms) without an
-    answer. ``ACK QUEUE_FULL`` used the ``SEQ``: the set-point leaves the window and is sent again with a **new** ``SEQ``
-    ``backoff_s`` after the last refusal, sorted by index, once no set-point is in flight; a
-    set-point answered ``ACK DUPLICATE`` after more than one send (queued, or refused with
-    its ``QUEUE_FULL`` lost) is sent again the same way (the board's index rule makes that
-    harmless).
-    ``NAK UNKNOWN_COMMAND`` / ``PAYLOAD_LENGTH`` (the board did not use the ``SEQ``) raise
-    :class:`SessionError`: call :meth:`restart` and send a new ``HELLO``. A frame sent
-    ``1 + max_resends`` (21) times without an answer raises :class:`LinkDownError`. After a
-    ``HELLO`` nothing else is sent until its ``HELLO_REPLY``. Answers for frames not in the
-    window are counted (``stats.stale_answers``) and ignored.
+    processes frames in order); an earlier ``SETPOINT`` acknowledged so (its own answer lost:
+    queued or refused?) is sent again like a refused one. ``NAK CRC``, ``LENGTH`` and
+    ``OUT_OF_WINDOW`` resend every unacknowledged frame in order (go-back-N), at most once per
+    ``timeout_s``; so does the oldest frame waiting ``timeout_s`` (50 ms) without an answer.
+    ``ACK QUEUE_FULL`` used the ``SEQ``: the set-point leaves the window and is sent again with
+    a **new** ``SEQ`` ``backoff_s`` after the last refusal, sorted by index, once no set-point
+    is in flight; a set-point answered ``ACK DUPLICATE`` after more than one send (queued, or
+    refused with its ``QUEUE_FULL`` lost) is sent again the same way (the board's index rule
+    makes that harmless). ``NAK UNKNOWN_COMMAND`` / ``PAYLOAD_LENGTH`` (the board did not use
+    the ``SEQ``) raise :class:`SessionError`: call :meth:`restart` and send a new ``HELLO``. A
+    frame sent ``1 + max_resends`` (21) times without an answer raises :class:`LinkDownError`.
+    After a ``HELLO`` nothing else is sent until its ``HELLO_REPLY``. Answers for frames not in
+    the window are counted (``stats.stale_answers``) and ignored.
 
     Examples
     --------
