@@ -1,0 +1,80 @@
+"""``hoseprint drive status|zero|move|jog|clear`` on ``--port sim`` (the firmware's C core)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint.cli import main
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.models import model
+from hoseprint.robot import Robot
+
+FAST = ("--port", "sim", "--speedup", "max")
+KEYS = {"firmware_version", "tendon_lengths_m", "pressure_bar", "faults"}
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
+    assert main(["drive", *argv, *FAST, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def run_error(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    assert main(["drive", *argv, *FAST]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    return err
+
+
+def test_status_json_has_the_handshake_and_the_report(capsys: pytest.CaptureFixture[str]) -> None:
+    data = run_json(capsys, "status")
+    assert KEYS <= set(data)
+    assert data["firmware_version"] == "0.1.0" and data["faults"] == []
+    # a fresh sim board: the hose straight, at the robot's (mid-range) zero counts
+    robot = Robot.prototype()
+    np.testing.assert_allclose(data["tendon_lengths_m"], robot.straight_tendon_lengths_m,
+                               atol=1e-12)
+    assert data["pressure_bar"] == 0.0
+
+
+def test_move_reaches_the_ik_lengths_within_tolerance(capsys: pytest.CaptureFixture[str]) -> None:
+    shape = np.array([[0.3, 0.0], [0.2, 1.0]])
+    data = run_json(capsys, "move", "0.3", "0", "0.2", "1.0", "--tol-m", "0.0005")
+    assert KEYS <= set(data) and data["faults"] == []
+    want = model("euler", Robot.prototype()).tendon_lengths(shape)
+    assert np.max(np.abs(np.array(data["tendon_lengths_m"]) - want)) <= 5e-4
+
+
+def test_jog_moves_one_tendon(capsys: pytest.CaptureFixture[str]) -> None:
+    data = run_json(capsys, "jog", "2", "-0.05")
+    lengths = np.array(data["tendon_lengths_m"])
+    straight = Robot.prototype().straight_tendon_lengths_m
+    assert abs(lengths[1] - (straight[1] - 0.05)) <= 5e-4
+    others = np.delete(lengths - straight, 1)
+    assert np.max(np.abs(others)) <= 5e-4
+
+
+def test_clear_and_zero(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    data = run_json(capsys, "clear")
+    assert data["faults"] == []
+    out = tmp_path / "zeroed.toml"
+    data = run_json(capsys, "zero", "-o", str(out))
+    zeroed = Robot.from_file(out)
+    assert list(zeroed.drive.zero_counts) == data["zero_counts"]
+    assert DriveMap.from_robot(zeroed).zero_counts.tolist() == data["zero_counts"]
+
+
+def test_failures_are_one_line_errors_with_status_2(capsys: pytest.CaptureFixture[str],
+                                                    tmp_path: Path) -> None:
+    err = run_error(capsys, "jog", "1", "0.5")
+    assert "tendon 1: length 1.2 m is outside its travel [0.1, 1] m" in err
+    err = run_error(capsys, "jog", "7", "0.01")
+    assert "tendon must be an integer 1 … 6, got 7" in err
+    assert main(["drive", "status", "--port", str(tmp_path / "no-such-tty")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no-such-tty: cannot open it" in err and "\n" not in err
+    assert main(["drive", "status", "--port", "sim", "--speedup", "-3"]) == 2
+    assert "speedup must be > 0 or 'max', got -3.0" in capsys.readouterr().err
