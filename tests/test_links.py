@@ -21,9 +21,12 @@ from hoseprint.drive.mapping import LimitError
 from hoseprint.drive.protocol import (
     Ack,
     AckCode,
+    Cmd,
     Fault,
+    HelloReply,
     Nak,
     NakReason,
+    Parser,
     Run,
     Setpoint,
 )
@@ -312,3 +315,44 @@ def test_serial_link_over_a_pty_pair_handshake_move_status() -> None:
     finally:
         link.close()
         far.close()
+
+
+class ScriptedLink:
+    """A 'board' that answers every HELLO with a given HELLO_REPLY (and nothing else)."""
+
+    def __init__(self, reply: HelloReply | None) -> None:
+        self.reply = reply
+        self.t = 0.0
+        self.parser = Parser("commands")
+        self.out = b""
+
+    def write(self, data: bytes) -> None:
+        for f in self.parser.feed(data):
+            if self.reply is not None and f.cmd == Cmd.HELLO:
+                self.out += replace(self.reply, seq=f.seq).frame(0)
+
+    def read(self, timeout_s: float) -> bytes:
+        self.t += timeout_s
+        out, self.out = self.out, b""
+        return out
+
+    def now(self) -> float:
+        return self.t
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize(("reply", "message"), [
+    (HelloReply(0, 2, 0, 1, 0, 6, 64, 0), r"the board speaks protocol version 2 \(firmware "
+     r"0\.1\.0\), this host version 1"),
+    (HelloReply(0, 1, 1, 0, 0, 6, 64, 0), r"the board runs firmware 1\.0\.0; this host speaks "
+     r"to firmware 0\.x"),
+    (None, r"no answer to HELLO within 0\.5 s of link time: is a board on the link\?"),
+])
+def test_wrong_firmware_or_no_board_is_a_clear_error(reply: HelloReply | None,
+                                                     message: str) -> None:
+    link = ScriptedLink(reply)
+    with pytest.raises(BoardError, match=message):
+        Board(link, Robot.prototype(), timeout_s=0.5).connect()
+    assert link.t < 0.6  # gave up at its deadline
