@@ -78,3 +78,12 @@ def test_failures_are_one_line_errors_with_status_2(capsys: pytest.CaptureFixtur
     assert "no-such-tty: cannot open it" in err and "\n" not in err
     assert main(["drive", "status", "--port", "sim", "--speedup", "-3"]) == 2
     assert "speedup must be > 0 or 'max', got -3.0" in capsys.readouterr().err
+
+
+def test_a_short_jog_in_real_time(capsys: pytest.CaptureFixture[str]) -> None:
+    """The default --speedup 1: the sim board paced by the wall clock (watchdog kept fed)."""
+    assert main(["drive", "jog", "4", "0.01", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    straight = Robot.prototype().straight_tendon_lengths_m
+    assert abs(data["tendon_lengths_m"][3] - (straight[3] + 0.01)) <= 5e-4
+    assert data["faults"] == []

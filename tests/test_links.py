@@ -282,7 +282,9 @@ class PtyBoard(threading.Thread):
                     b.feed(os.read(self.master, 4096))
                 except OSError:
                     return
-            while b.t_s < time.monotonic() - t0:
+            for _ in range(5):  # behind the wall clock: catch up, but read between
+                if b.t_s >= time.monotonic() - t0:
+                    break
                 b.step()
             out = b.take()
             if out:

@@ -335,13 +335,15 @@ def _drive(args: argparse.Namespace) -> int:
     from hoseprint.drive.mapping import zero
 
     robot = _robot(args)
+    action = args.drive_command
+    # the IK first: compiling it can take seconds, and a silent host trips the watchdog
+    lengths = (model(args.model, robot).tendon_lengths(_shape(args, robot))
+               if action == "move" else None)
     link = open_link(args.port, robot, speedup=_speedup(args.speedup))
     try:
         board = Board(link, robot)
         board.connect(configure=args.configure)
-        action = args.drive_command
-        if action == "move":
-            lengths = model(args.model, robot).tendon_lengths(_shape(args, robot))
+        if lengths is not None:
             st = board.move_to_lengths(lengths, tol_m=args.tol_m)
         elif action == "jog":
             st = board.jog(args.tendon, args.delta_m, tol_m=args.tol_m)
