@@ -23,6 +23,7 @@ from hoseprint.drive.protocol import (
     AckCode,
     Cmd,
     Fault,
+    Hello,
     HelloReply,
     Nak,
     NakReason,
@@ -358,3 +359,10 @@ def test_wrong_firmware_or_no_board_is_a_clear_error(reply: HelloReply | None,
     with pytest.raises(BoardError, match=message):
         Board(link, Robot.prototype(), timeout_s=0.5).connect()
     assert link.t < 0.6  # gave up at its deadline
+
+
+def test_the_real_core_sends_the_golden_hello_reply_of_docs_protocol() -> None:
+    """docs/protocol.md, golden frames: a fresh board's answer to HELLO SEQ 9."""
+    _, sb, _ = sim()
+    sb.feed(Hello().frame(9))
+    assert sb.take() == bytes.fromhex("a5 0c 00 81 09 01 00 01 00 06 40 00 00 00 00 00 75 e2")
