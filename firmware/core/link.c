@@ -104,9 +104,9 @@ static void on_frame(hp_core_t *c, const hp_frame_t *f)
         hpi_nak(c, f->seq, HP_NAK_UNKNOWN_COMMAND);
         return;
     }
-    if (check == -2) {
+    if (check == -2) { /* a reason of its own: BAD_PAYLOAD uses the SEQ */
         c->bad_payloads++;
-        hpi_nak(c, f->seq, HP_NAK_BAD_PAYLOAD);
+        hpi_nak(c, f->seq, HP_NAK_PAYLOAD_LENGTH);
         return;
     }
     if (f->cmd == HP_CMD_HELLO) {
@@ -157,6 +157,11 @@ uint8_t hp_core_state(const hp_core_t *c)
 uint32_t hp_core_faults(const hp_core_t *c)
 {
     return c->faults;
+}
+
+uint32_t hp_core_last_applied_index(const hp_core_t *c)
+{
+    return c->last_applied_index;
 }
 
 void hp_core_stats(const hp_core_t *c, hp_stats_t *out)
