@@ -283,7 +283,8 @@ def _add_drive(sub: Any) -> None:
     def common(q: argparse.ArgumentParser) -> None:
         q.add_argument("--port", default="sim",
                        help="'sim' (an in-process board running the firmware's C core, the "
-                            "default) or a serial device path")
+                            "default), 'simavr' (the firmware itself in simavr) or a serial "
+                            "device path")
         q.add_argument("--speedup", default="1",
                        help="sim only: simulated seconds per second, or 'max' (default 1)")
         q.add_argument("--configure", action="store_true",

@@ -462,11 +462,16 @@ def _answer_text(a: Any) -> str:
 
 def open_link(port: str, robot: Robot, speedup: float | str = 1.0) -> Link:
     """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
-    ``speedup`` × real time, ``"max"``: as fast as it can) or a serial device path."""
+    ``speedup`` × real time, ``"max"``: as fast as it can), ``"simavr"`` (the firmware's ELF
+    in simavr, real time) or a serial device path."""
     if port == "sim":
         from hoseprint.drive.sim import SimBoard, SimLink
 
         return SimLink(SimBoard(robot), speedup=speedup)
+    if port == "simavr":
+        from hoseprint.drive.simavr import SimavrLink
+
+        return SimavrLink()
     from hoseprint.drive.link import SerialLink
 
     return SerialLink(port)
