@@ -87,3 +87,25 @@ def test_a_short_jog_in_real_time(capsys: pytest.CaptureFixture[str]) -> None:
     straight = Robot.prototype().straight_tendon_lengths_m
     assert abs(data["tendon_lengths_m"][3] - (straight[3] + 0.01)) <= 5e-4
     assert data["faults"] == []
+
+
+def test_move_with_the_twin_plant(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--plant twin``: the tendons carry the twin's tensions and the move still ends within
+    the tolerance, with the same keys as ``status``."""
+    shape = np.array([[0.3, 0.0], [0.2, 1.0]])
+    data = run_json(capsys, "move", "0.3", "0", "0.2", "1.0", "--tol-m", "0.0005",
+                    "--plant", "twin")
+    assert KEYS <= set(data) and data["faults"] == []
+    want = model("euler", Robot.prototype()).tendon_lengths(shape)
+    assert np.max(np.abs(np.array(data["tendon_lengths_m"]) - want)) <= 5e-4
+
+
+def test_the_twin_plant_needs_the_sim_port(capsys: pytest.CaptureFixture[str],
+                                           tmp_path: Path) -> None:
+    tty_path = tmp_path / "ttyX"
+    assert main(["drive", "status", "--port", str(tty_path), "--plant", "twin"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"hoseprint drive: error: --plant twin needs --port sim, got --port {tty_path}"
+    with pytest.raises(SystemExit):
+        main(["drive", "status", "--plant", "stiff"])
+    assert "invalid choice: 'stiff' (choose from 'ideal', 'twin')" in capsys.readouterr().err

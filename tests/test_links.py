@@ -3,6 +3,7 @@ sides, the plant's step response, and the serial link over a pseudo-terminal pai
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import random
@@ -16,8 +17,8 @@ import numpy as np
 import pytest
 
 from hoseprint.drive.client import Board, BoardError, ConfigMismatchError
-from hoseprint.drive.link import SerialLink
-from hoseprint.drive.mapping import LimitError
+from hoseprint.drive.link import LinkError, SerialLink
+from hoseprint.drive.mapping import DriveMap, LimitError
 from hoseprint.drive.protocol import (
     Ack,
     AckCode,
@@ -33,6 +34,7 @@ from hoseprint.drive.protocol import (
 )
 from hoseprint.drive.sim import MotorModel, SimBoard, SimLink
 from hoseprint.robot import Robot
+from hoseprint.twin import Twin
 
 
 class FaultyLink:
@@ -366,3 +368,102 @@ def test_the_real_core_sends_the_golden_hello_reply_of_docs_protocol() -> None:
     _, sb, _ = sim()
     sb.feed(Hello().frame(9))
     assert sb.take() == bytes.fromhex("a5 0c 00 81 09 01 00 01 00 06 40 00 00 00 00 00 75 e2")
+
+
+# -- the twin plant: tendon loads from the mechanics twin -------------------------------------
+def twin_sim(robot: Robot | None = None) -> tuple[Robot, SimBoard, SimLink]:
+    robot = robot or Robot.prototype()
+    board = SimBoard(robot, plant="twin")
+    return robot, board, SimLink(board, speedup="max")
+
+
+def test_the_twin_plant_tensions_are_the_twins_at_the_encoder_lengths() -> None:
+    """An independent, cold Twin.solve at the lengths the encoders read gives the plant's
+    (warm-started) tensions; the load duty is T r / (N tau_stall) with r from the drive."""
+    robot, sb, link = twin_sim()
+    board = Board(link, robot)
+    board.connect()
+    here = np.array(board.status().tendon_lengths_m)
+    board.move_to_lengths(here + np.array([-0.004, 0.0, 0.0, -0.002, 0.0, 0.0]))
+    p = sb.plant
+    p.solve_twin()
+    lengths = DriveMap.from_robot(robot).counts_to_lengths(p.encoder_counts())
+    ref = Twin(robot).solve(lengths_m=lengths)
+    assert bool(ref.converged) and p.twin_failures == 0
+    np.testing.assert_allclose(p.tensions_n, ref.tensions_n, rtol=1e-7, atol=1e-6)
+    assert p.tensions_n[0] > 100.0  # the hauled-in tendon carries a real load
+    m = p.motor
+    r = robot.drive.capstan_radius_m
+    np.testing.assert_allclose(p.load_duty(), -ref.tensions_n * r / (m.gear_ratio
+                                                                     * m.stall_torque_nm),
+                               rtol=1e-7, atol=1e-9)
+    # the pump's bend: the sum of the section bends of the equilibrium (hose axis at the ends)
+    z = ref.rotations[:, :, 2]
+    ends = (0, *ref.section_end_index)
+    bends = [math.acos(min(1.0, float(z[i] @ z[j]))) for i, j in itertools.pairwise(ends)]
+    assert p.bend_rad() == pytest.approx(sum(bends), rel=1e-6)
+    assert p.bend_rad() > 0.01
+
+
+def test_a_loaded_tendon_held_by_the_pi_loop_settles_at_the_load_duty() -> None:
+    """Tendon 1 hauled in 60 counts and held (RUNNING, the last set-point held) against the
+    twin's tensions. The loop is u = kp e + ki/f Σe (kp 2 per mille/count, ki 10 per
+    mille/(count s)): with a P term alone a constant load duty l would leave e = l / kp counts
+    (about 170 counts here); the integral drives e to 0, up to the encoder's whole count (the
+    floor of a position that creeps by less than a count). At rest the duty therefore equals
+    the load duty on average, within the 1 per mille PWM quantisation."""
+    robot, sb, link = twin_sim()
+    board = Board(link, robot)
+    board.connect()
+    x0 = np.array(board.status().encoder_counts[:6])
+    goal = x0.copy()
+    goal[0] -= 60
+    for sp in (Setpoint(0, 1000, tuple(int(v) for v in x0)),
+               Setpoint(1, 1500, tuple(int(v) for v in goal))):
+        assert isinstance(board.request(sp), Ack)
+    board.request(Run())
+    t, u, load, err = [], [], [], []
+    for _ in range(80):  # 8 s; a STATUS every 100 ms keeps the watchdog fed
+        board.status_reply()
+        for _ in range(100):
+            sb.step()
+            t.append(sb.t_s)
+            u.append(sb.plant.duty.copy())
+            load.append(sb.plant.load_duty())
+            err.append(sb.plant.encoder_counts() - goal)
+    assert sb.faults == 0 and sb.plant.twin_failures == 0
+    t_a, u_a, l_a, e_a = np.array(t), np.array(u), np.array(load), np.array(err)
+    rest = t_a >= t_a[0] + 6.0  # the last 2 s
+    kp = robot.drive.kp_permille_per_count
+    l_rest = l_a[rest].mean(axis=0)
+    assert l_rest[0] < -0.2  # a large load: P alone would sit |l| / kp counts off
+    assert abs(l_rest[0]) * 1000.0 / kp > 100.0
+    assert np.abs(e_a[rest]).max() <= 1  # the integral settled, to the encoder's count
+    np.testing.assert_array_less(np.abs((u_a[rest] - l_a[rest]).mean(axis=0)), 1e-3)
+    print(f"held: tensions {np.round(sb.plant.tensions_n, 1).tolist()} N, load duty "
+          f"{np.round(l_rest * 1000, 1).tolist()} per mille, mean duty "
+          f"{np.round(u_a[rest].mean(axis=0) * 1000, 1).tolist()} per mille")
+
+
+@pytest.mark.parametrize("plant", ["ideal", "twin"])
+def test_a_move_reaches_its_target_with_either_plant(plant: str) -> None:
+    robot = Robot.prototype()
+    sb = SimBoard(robot, plant=plant)
+    board = Board(SimLink(sb, speedup="max"), robot)
+    board.connect()
+    goal = np.array(board.status().tendon_lengths_m) + np.array(
+        [-0.01, 0.004, 0.004, -0.006, 0.002, 0.002])
+    st = board.move_to_lengths(goal, tol_m=5e-4)
+    assert np.max(np.abs(np.array(st.tendon_lengths_m) - goal)) <= 5e-4
+    assert st.faults == []
+    loaded = np.abs(sb.plant.tensions_n).max() > 10.0
+    assert loaded == (plant == "twin")
+
+
+def test_a_bad_plant_is_refused_naming_the_choices() -> None:
+    robot = Robot.prototype()
+    with pytest.raises(LinkError, match=r"plant must be one of 'ideal', 'twin', got 'stiff'"):
+        SimBoard(robot, plant="stiff")
+    with pytest.raises(LinkError, match=r"a twin is only used by plant='twin', got "
+                                        r"plant='ideal'"):
+        SimBoard(robot, twin=Twin(robot))

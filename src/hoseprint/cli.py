@@ -286,6 +286,9 @@ def _add_drive(sub: Any) -> None:
                             "default) or a serial device path")
         q.add_argument("--speedup", default="1",
                        help="sim only: simulated seconds per second, or 'max' (default 1)")
+        q.add_argument("--plant", choices=("ideal", "twin"), default="ideal",
+                       help="sim only: 'ideal' (unloaded motors, the default) or 'twin' "
+                            "(tendon tensions from the mechanics twin load the motors)")
         q.add_argument("--configure", action="store_true",
                        help="configure a board that holds another robot's configuration")
         q.add_argument("--json", action="store_true", help="machine-readable output")
@@ -339,7 +342,9 @@ def _drive(args: argparse.Namespace) -> int:
     # the IK first: compiling it can take seconds, and a silent host trips the watchdog
     lengths = (model(args.model, robot).tendon_lengths(_shape(args, robot))
                if action == "move" else None)
-    link = open_link(args.port, robot, speedup=_speedup(args.speedup))
+    if args.plant != "ideal" and args.port != "sim":
+        raise CliError(f"--plant {args.plant} needs --port sim, got --port {args.port}")
+    link = open_link(args.port, robot, speedup=_speedup(args.speedup), plant=args.plant)
     try:
         board = Board(link, robot)
         board.connect(configure=args.configure)

@@ -460,13 +460,15 @@ def _answer_text(a: Any) -> str:
     return type(a).__name__
 
 
-def open_link(port: str, robot: Robot, speedup: float | str = 1.0) -> Link:
+def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
+              plant: str = "ideal") -> Link:
     """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
-    ``speedup`` × real time, ``"max"``: as fast as it can) or a serial device path."""
+    ``speedup`` × real time, ``"max"``: as fast as it can, with the ``plant`` ``"ideal"`` or
+    ``"twin"`` of :class:`~hoseprint.drive.sim.SimBoard`) or a serial device path."""
     if port == "sim":
         from hoseprint.drive.sim import SimBoard, SimLink
 
-        return SimLink(SimBoard(robot), speedup=speedup)
+        return SimLink(SimBoard(robot, plant=plant), speedup=speedup)
     from hoseprint.drive.link import SerialLink
 
     return SerialLink(port)

@@ -11,6 +11,7 @@ fast as possible). The models: ``docs/protocol.md`` ("The sim board").
 from __future__ import annotations
 
 import ctypes as C
+import itertools
 import math
 import os
 import shutil
@@ -26,6 +27,7 @@ from hoseprint._types import F64
 from hoseprint.drive.link import LinkError
 from hoseprint.drive.mapping import DriveMap
 from hoseprint.robot import Robot
+from hoseprint.twin import Twin, TwinResult, TwinUnreachableError
 
 _ROOT = Path(__file__).resolve().parents[3]
 FIRMWARE_CORE = _ROOT / "firmware" / "core"
@@ -116,25 +118,36 @@ def load_core(lib: Path = CORE_LIB) -> C.CDLL:
 # -- the plant -------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MotorModel:
-    """A DC gearmotor driving a capstan, first order in speed.
+    """A DC gearmotor driving a capstan, first order in speed, with a load torque.
 
     Duty ``u`` (−1 … 1) sets the armature voltage ``u · supply_v``; the motor speed follows
-    ``τ dω/dt = u ω_nl − ω`` (no-load speed ``ω_nl`` at full voltage, the load torque neglected),
-    so under a constant duty ``ω(t) = ω_f − (ω_f − ω_0) e^{−t/τ}`` with ``ω_f = u ω_nl``. The
-    capstan turns at ``ω / gear_ratio``; the absolute encoder on it reads whole counts.
+    ``τ dω/dt = ω_nl u − ω − ω_nl τ_load / τ_stall`` (no-load speed ``ω_nl`` at full voltage,
+    the linear torque–speed line of a DC motor through the stall torque ``τ_stall``), so under
+    a constant duty and load ``ω(t) = ω_f − (ω_f − ω_0) e^{−t/τ}`` with
+    ``ω_f = ω_nl (u − τ_load / τ_stall)``. ``τ_load`` is the motor-shaft torque opposing
+    ``u > 0``: a tendon tension ``T`` on the capstan gives ``T · capstan_radius / gear_ratio``
+    (the gearbox taken as lossless). The capstan turns at ``ω / gear_ratio``; the absolute
+    encoder on it reads whole counts.
 
-    ``no_load_rpm`` (5300) and ``gear_ratio`` (100:1) are the paper's; ``tau_s`` and
-    ``supply_v`` are **assumed** (a small 24 V gearmotor with its capstan).
+    ``no_load_rpm`` (5300) and ``gear_ratio`` (100:1) are the paper's; ``tau_s``,
+    ``supply_v`` and ``stall_torque_nm`` are **assumed** (a small 24 V gearmotor with its
+    capstan).
     """
 
     no_load_rpm: float = 5300.0
     gear_ratio: float = 100.0
     tau_s: float = 0.02  # assumed: mechanical time constant incl. the reflected capstan
     supply_v: float = 24.0  # assumed
+    stall_torque_nm: float = 1.0  # assumed: motor shaft, at full voltage
 
     def capstan_speed_cps(self, duty: float, counts_per_rev: int) -> float:
-        """Steady capstan speed at ``duty`` (−1 … 1), counts/s."""
+        """Steady capstan speed at ``duty`` (−1 … 1) without load, counts/s."""
         return duty * self.no_load_rpm / 60.0 / self.gear_ratio * counts_per_rev
+
+    def load_duty(self, tension_n: F64 | float, capstan_radius_m: float) -> F64:
+        """The duty that holds a tendon tension still: ``T r / (gear_ratio · τ_stall)``."""
+        return np.asarray(tension_n, dtype=np.float64) * (
+            capstan_radius_m / self.gear_ratio / self.stall_torque_nm)
 
 
 @dataclass(frozen=True)
@@ -163,7 +176,14 @@ class PumpModel:
 
 @dataclass
 class Plant:
-    """Six (``n``) capstans and the pump; positions in encoder counts (float), time in s."""
+    """Six (``n``) capstans and the pump; positions in encoder counts (float), time in s.
+
+    With a ``twin`` (``plant="twin"`` of :class:`SimBoard`) the tendons carry the tensions of
+    its length-controlled equilibrium at the lengths the encoders read, warm-started from the
+    previous one and solved again every ``twin_period_s`` of simulated time, or sooner when
+    a tendon moved more than ``twin_threshold_counts`` since the last solve; between solves
+    the tensions are held. Without one (``"ideal"``) the tendons carry no load.
+    """
 
     drive: DriveMap
     offsets_m: F64
@@ -171,6 +191,9 @@ class Plant:
     motor: MotorModel = field(default_factory=MotorModel)
     pump: PumpModel = field(default_factory=PumpModel)
     full_scale_mbar: float = 25_000.0
+    twin: Twin | None = None
+    twin_period_s: float = 0.01
+    twin_threshold_counts: float = 5.0
 
     def __post_init__(self) -> None:
         n = self.drive.n_tendons
@@ -184,14 +207,70 @@ class Plant:
         self.estop = False
         self.encoder_ok = np.ones(n, dtype=bool)
         self._w_nl = self.motor.capstan_speed_cps(1.0, self.drive.counts_per_rev)
+        self.capstan_radius_m = (self.drive.metres_per_count * self.drive.counts_per_rev
+                                 / (2.0 * math.pi))
+        self.tensions_n = np.zeros(n)
+        self.twin_state: TwinResult | None = None
+        self.twin_solves = 0
+        self.twin_failures = 0
+        self.twin_time_s = 0.0  # wall-clock time spent in the twin's solves
+        self._since_solve_s = 0.0
+        self._solved_counts = np.full(n, np.nan)
+        if self.twin is not None:
+            self.solve_twin()  # compiles the solver now, not while a host waits on the link
+
+    def tendon_lengths_m(self) -> F64:
+        """The tendon lengths the encoders read, m."""
+        return self.drive.counts_to_lengths(self.encoder_counts())
+
+    def solve_twin(self) -> None:
+        """Tensions from the twin at the encoders' lengths (warm-started); a length the twin
+        cannot hold (no equilibrium, a tendon through the hose) keeps the previous tensions
+        and counts in :attr:`twin_failures`."""
+        assert self.twin is not None
+        counts = self.encoder_counts()
+        t0 = time.perf_counter()
+        try:
+            res = self.twin.solve(lengths_m=self.drive.counts_to_lengths(counts),
+                                  warm_start=self.twin_state, raise_on_failure=False,
+                                  raise_on_unreachable=False, closest=False)
+        except TwinUnreachableError:
+            res = None
+        self.twin_time_s += time.perf_counter() - t0
+        self.twin_solves += 1
+        self._since_solve_s = 0.0
+        self._solved_counts = counts.astype(np.float64)
+        if res is None or not bool(np.all(res.converged)):
+            self.twin_failures += 1
+            return
+        self.twin_state = res
+        self.tensions_n = np.asarray(res.tensions_n, dtype=np.float64).copy()
+
+    def load_duty(self) -> F64:
+        """Per tendon, the duty its tension takes off the motor, signed like the duty (a
+        tension pays the tendon out: with ``encoder_direction`` +1 it pushes the counts up)."""
+        return -self.drive.direction * self.motor.load_duty(self.tensions_n,
+                                                           self.capstan_radius_m)
 
     def encoder_counts(self) -> np.ndarray:
         """What the absolute encoders read: whole counts (floor)."""
         return np.floor(self.position).astype(np.int64)
 
     def bend_rad(self) -> float:
-        """The largest section bend implied by the tendon displacements, rad (approximate:
-        ``θ ≈ sqrt(2 Σ Δl² / k) / d`` for the ``k`` tendons of a section at offset ``d``)."""
+        """The hose's bend for the pump's bend term, rad.
+
+        With a twin: the sum over the sections of the angle between the hose axis at the
+        section's two ends, in the last equilibrium. Without: the largest section bend implied
+        by the tendon displacements (approximate: ``θ ≈ sqrt(2 Σ Δl² / k) / d`` for the ``k``
+        tendons of a section at offset ``d``).
+        """
+        if self.twin_state is not None:
+            z = np.asarray(self.twin_state.rotations)[..., :, 2]
+            ends = (0, *self.twin_state.section_end_index)
+            total = 0.0
+            for i, j in itertools.pairwise(ends):
+                total += math.acos(min(1.0, max(-1.0, float(np.dot(z[i], z[j])))))
+            return total
         dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
         worst = 0.0
         for s in set(self.section_of):
@@ -201,13 +280,20 @@ class Plant:
         return worst
 
     def advance(self, h: float) -> None:
-        """Advance ``h`` seconds with the duties held (exact for the first-order model)."""
+        """Advance ``h`` seconds with the duties and the tensions held (exact for the
+        first-order model); then, with a twin, solve it again when it is due."""
         tau = self.motor.tau_s
-        target = self.duty * self._w_nl
+        target = (self.duty - self.load_duty()) * self._w_nl
         e = math.exp(-h / tau)
         dv = self.speed_cps - target
         self.position += target * h + dv * tau * (1.0 - e)
         self.speed_cps = target + dv * e
+        if self.twin is not None:
+            self._since_solve_s += h
+            moved = float(np.max(np.abs(self.encoder_counts() - self._solved_counts)))
+            if (self._since_solve_s >= self.twin_period_s - 1e-12
+                    or moved > self.twin_threshold_counts):
+                self.solve_twin()
         steady = self.pump.steady_bar(self.pump_permille, self.bend_rad()) if self.pump_on else 0.0
         self.pressure_bar = steady + (self.pressure_bar - steady) * math.exp(-h / self.pump.tau_s)
 
@@ -215,6 +301,10 @@ class Plant:
         """The transducer's 4–20 mA loop current, µA."""
         ua = 4000.0 + self.pressure_bar * 1000.0 * 16000.0 / self.full_scale_mbar
         return int(min(max(round(ua), 0), 0xFFFF))
+
+
+PLANTS = ("ideal", "twin")
+"""The plants a :class:`SimBoard` can have (``--plant``)."""
 
 
 # -- the board -------------------------------------------------------------------------------
@@ -228,10 +318,25 @@ class SimBoard:
         robot's zero counts). The board starts unconfigured, as after power-up.
     n_channels
         The board's motor/encoder channels (6 on the prototype's board).
+    motor, pump
+        The plant's models (defaults: :class:`MotorModel`, :class:`PumpModel`).
+    plant
+        ``"ideal"`` (default): the tendons carry no load. ``"twin"``: their tensions come
+        from the mechanics twin (``twin``, default ``Twin(robot)``, the hose hanging along
+        gravity) at the lengths the encoders read, and load the motors (:class:`Plant`).
+    twin
+        The twin of the ``"twin"`` plant (for another mount's gravity, a filled hose ...).
     """
 
     def __init__(self, robot: Robot, n_channels: int = 6, motor: MotorModel | None = None,
-                 pump: PumpModel | None = None) -> None:
+                 pump: PumpModel | None = None, plant: str = "ideal",
+                 twin: Twin | None = None) -> None:
+        if plant not in PLANTS:
+            raise LinkError(f"plant must be one of {', '.join(map(repr, PLANTS))}, got {plant!r}")
+        if twin is not None and plant != "twin":
+            raise LinkError(f"a twin is only used by plant='twin', got plant={plant!r}")
+        if plant == "twin" and twin is None:
+            twin = Twin(robot)
         m = DriveMap.from_robot(robot)
         if m.n_tendons > n_channels:
             raise LinkError(f"the sim board has {n_channels} channels, the robot has "
@@ -239,7 +344,7 @@ class SimBoard:
         section_of = tuple(int(s) for s in robot.tendon_end_section)
         offsets = robot.offsets_m[np.asarray(section_of)]
         self.plant = Plant(m, offsets, section_of, motor or MotorModel(), pump or PumpModel(),
-                           robot.drive.pressure_full_scale_bar * 1000.0)
+                           robot.drive.pressure_full_scale_bar * 1000.0, twin=twin)
         self.n = m.n_tendons
         self.n_channels = n_channels
         self._lib = load_core()
