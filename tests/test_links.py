@@ -467,3 +467,24 @@ def test_a_bad_plant_is_refused_naming_the_choices() -> None:
     with pytest.raises(LinkError, match=r"a twin is only used by plant='twin', got "
                                         r"plant='ideal'"):
         SimBoard(robot, twin=Twin(robot))
+
+
+def test_a_constant_tension_slows_the_motor_as_the_torque_term_says() -> None:
+    """Duty u and a tension T held for 0.1 s from rest: the speed is the closed form of
+    tau w' = w_nl (u - l) - w with the load duty l = -T r / (N tau_stall) (T pays out)."""
+    robot, sb, _ = sim()
+    p = sb.plant
+    m = p.motor
+    w_nl = m.no_load_rpm / 60.0 / m.gear_ratio * robot.drive.encoder_counts_per_rev
+    p.duty[:] = -0.5
+    p.tensions_n[:] = [0.0, 500.0, 1000.0, 1500.0, 0.0, 0.0]
+    x0 = p.position.copy()
+    for _ in range(100):
+        p.advance(0.001)
+    ell = -p.tensions_n * robot.drive.capstan_radius_m / (m.gear_ratio * m.stall_torque_nm)
+    wf = w_nl * (-0.5 - ell)
+    t = 0.1
+    np.testing.assert_allclose(p.speed_cps, wf * (1 - math.exp(-t / m.tau_s)), rtol=1e-9)
+    np.testing.assert_allclose(p.position - x0, wf * (t - m.tau_s * (1 - math.exp(-t / m.tau_s))),
+                               rtol=1e-9)
+    assert ell[3] == pytest.approx(-0.45)  # 1500 N x 0.03 m / 100 / 1 N m

@@ -2,10 +2,12 @@
 
 :class:`SimBoard` loads ``firmware/build/host/libhpcore.so`` (built by ``make
 firmware-host-lib``, or here on demand with gcc) through ctypes, fills its HAL with a
-:class:`Plant` (six DC gearmotor capstans with quantised absolute encoders, and a pump whose
-line pressure follows :class:`PumpModel`), and advances simulated time one control period at
-a time. :class:`SimLink` is the byte link over it (real time, ``speedup`` × real time, or as
-fast as possible). The models: ``docs/protocol.md`` ("The sim board").
+:class:`Plant` (six DC gearmotor capstans with quantised absolute encoders, unloaded or, with
+``plant="twin"``, loaded by the mechanics twin's tendon tensions, and a pump whose line
+pressure follows :class:`PumpModel`), and advances simulated time one control period at a
+time. :class:`SimLink` is the byte link over it (real time, ``speedup`` × real time, or as
+fast as possible). The models: ``docs/protocol.md`` ("The sim board") and
+``docs/hardware.md`` ("The sim plant").
 """
 
 from __future__ import annotations
