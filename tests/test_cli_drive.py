@@ -108,4 +108,5 @@ def test_the_twin_plant_needs_the_sim_port(capsys: pytest.CaptureFixture[str],
     assert err == f"hoseprint drive: error: --plant twin needs --port sim, got --port {tty_path}"
     with pytest.raises(SystemExit):
         main(["drive", "status", "--plant", "stiff"])
-    assert "invalid choice: 'stiff' (choose from 'ideal', 'twin')" in capsys.readouterr().err
+    err = capsys.readouterr().err  # argparse's wording of the choices varies by Python
+    assert "--plant: invalid choice: 'stiff'" in err and "ideal" in err and "twin" in err
