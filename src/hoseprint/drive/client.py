@@ -460,14 +460,16 @@ def _answer_text(a: Any) -> str:
     return type(a).__name__
 
 
-def open_link(port: str, robot: Robot, speedup: float | str = 1.0) -> Link:
+def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
+              plant: str = "ideal") -> Link:
     """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
-    ``speedup`` × real time, ``"max"``: as fast as it can), ``"simavr"`` (the firmware's ELF
+    ``speedup`` × real time, ``"max"``: as fast as it can, with the ``plant`` ``"ideal"`` or
+    ``"twin"`` of :class:`~hoseprint.drive.sim.SimBoard`), ``"simavr"`` (the firmware's ELF
     in simavr, real time) or a serial device path."""
     if port == "sim":
         from hoseprint.drive.sim import SimBoard, SimLink
 
-        return SimLink(SimBoard(robot), speedup=speedup)
+        return SimLink(SimBoard(robot, plant=plant), speedup=speedup)
     if port == "simavr":
         from hoseprint.drive.simavr import SimavrLink
 
