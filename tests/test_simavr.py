@@ -246,13 +246,43 @@ def test_turns_counted_across_revolutions(board: Board) -> None:
     assert max(abs(a - b) for a, b in zip(st["counts"], s.encoder_counts, strict=True)) <= 1
 
 
+def test_control_rate_holds_1_khz_during_a_six_tendon_move(board: Board) -> None:
+    # Issue 8: six position loops at >= 1 kHz. A set-point every 20 ms (50 per second, the
+    # job runner's rate) on all six tendons, so that the count includes the steps that
+    # apply a set-point (a new segment on six ramps). Steps are counted by the harness as
+    # chip-select 0 falls (one per step) against simulated time, over > 1 s of the move.
+    board.configure()
+    here = board.status().encoder_counts
+    sign = (1, -1, 1, -1, 1, -1)
+    for k in range(61):  # 1.2 s, 1000 counts/s on every tendon (< 3618, the speed limit)
+        counts = tuple(c + s_ * 20 * k for c, s_ in zip(here, sign, strict=True))
+        assert board.ack(P.Setpoint(k, 20 * k, counts)).code == P.AckCode.APPLIED
+    assert isinstance(board.ack(P.Run()), P.Ack)
+    time.sleep(0.1)
+    board.sim("resetmax")
+    a = board.state()
+    while True:  # heartbeats only (no STATUS polling, which adds its own parse cost)
+        board.send(P.Heartbeat())
+        time.sleep(0.05)
+        b = board.state()
+        if b["t_us"] - a["t_us"] >= 1_050_000:
+            break
+    assert all(d != 0 for d in b["duty"]), b  # still moving at the end of the count
+    rate = (b["steps"] - a["steps"]) / ((b["t_us"] - a["t_us"]) / 1e6)
+    assert rate >= 990.0, (rate, b["max_step_us"])
+    # and no tick lost: a lost one shows as an interval of 2 ms. A step can start late by
+    # the frame parsed before it (bytes are handled between steps), so one interval is
+    # up to a frame's handling longer than 1 ms and the next as much shorter.
+    assert b["max_step_us"] < 2000, b
+
+
 def test_watchdog_stops_within_200_ms_of_simulated_time(board: Board) -> None:
     board.configure()
     start_move(board, (3000,) * 6, 3000, pump_permille=500)  # 1000 counts/s, pump at half
-    assert board.sim("resetmax") == "ok resetmax"
     t0 = time.monotonic()
     while time.monotonic() - t0 < 0.3:  # moving, STATUS polled, heartbeats flowing
         board.status()
+    assert board.sim("resetmax") == "ok resetmax"  # the step intervals from here on
     # then only HEARTBEATs for 0.2 s: a STATUS costs the AVR ~18 600 cycles, so under
     # continuous polling it parses frames milliseconds late (see below)
     t0 = time.monotonic()
@@ -272,15 +302,15 @@ def test_watchdog_stops_within_200_ms_of_simulated_time(board: Board) -> None:
     assert st["zero_since_us"] >= 0, st
     silent_ms = (st["zero_since_us"] - st["last_rx_us"]) / 1000.0
     # The core latches at the first step with now - last >= 200 on the 1 ms tick, `last`
-    # read when the frame is parsed: at least 199 ms after its last byte. At most 200 ms +
-    # one step interval (the step running when the last byte lands: bytes are parsed
-    # between steps) + one more (the step that sees the expiry) + that step's encoder
-    # reads before it stops the outputs (~2 100 cycles, 0.13 ms) + the plant's 0.1 ms
-    # sample of the PWM registers. A step interval is 1 ms when the step fits its
-    # millisecond; the harness measures the longest one (see docs/hardware.md: during a
-    # move the core's steps overrun today).
-    step_ms = max(1.0, st["max_step_us"] / 1000.0)
-    assert 199.0 <= silent_ms <= 200.0 + 2 * step_ms + 0.13 + 0.1, (silent_ms, step_ms)
+    # the millisecond count read when the frame is parsed: at least 199 ms after its last
+    # byte. Bytes are parsed between steps, so the parse is late by at most the rest of the
+    # step running when the last byte lands; while every step fits its millisecond (the
+    # rate test above) that rest ends before the next tick and `last` is the millisecond
+    # the byte landed in. The latching step then stops the outputs after its encoder reads
+    # and checks, and the plant samples the PWM registers every 0.1 ms: all of it inside
+    # the one control period the issue allows (measured: 200.76 ms; docs/hardware.md).
+    assert st["max_step_us"] < 2000, st  # no tick lost: the argument above holds
+    assert 199.0 <= silent_ms <= 200.0 + 1.0, (silent_ms, st["max_step_us"])
     assert st["duty"] == [0] * 6 and st["pump"][0] == 0
     s = board.status()
     assert s.faults & P.Fault.WATCHDOG and s.state == P.State.FAULTED

@@ -12,8 +12,9 @@
 #include "hp_wire.h"
 
 /* 0 mean step, 1 worst step, 2 state, 3 last applied index, 4 STATUS
- * round trip, 5 one PID step, 6 one interpolation (divided), 7 done marker */
-volatile uint32_t bench_out[8];
+ * round trip, 5 one PID step, 6 one interpolation (divided), 7 done marker,
+ * 8 the step (k) of the worst, 9 the worst later step that applied a set-point */
+volatile uint32_t bench_out[10];
 
 static volatile uint8_t sink;
 static uint32_t now_ms = 1000;
@@ -48,7 +49,8 @@ int main(void)
 {
     static uint8_t p[200];
     uint8_t *w = p, i, v = 1;
-    uint16_t t0, dt, worst = 0;
+    uint16_t t0, dt, worst = 0, worst_sp = 0;
+    uint32_t worst_k = 0, applied;
     uint32_t sum = 0, k;
     volatile int32_t r;
     hp_pid_t pid;
@@ -83,12 +85,17 @@ int main(void)
         now_ms++;
         for (i = 0; i < 6; i++)
             encs[i] += (int32_t)(k % 7) - 2;
+        applied = core.last_applied_index;
         t0 = TCNT1;
         hp_core_control_step(&core);
         dt = TCNT1 - t0;
         sum += dt;
-        if (dt > worst)
+        if (dt > worst) {
             worst = dt;
+            worst_k = k;
+        }
+        if (k && core.last_applied_index != applied && dt > worst_sp)
+            worst_sp = dt;
         if (k % 50 == 0)
             send(HP_CMD_HEARTBEAT, 0, 0);
     }
@@ -107,6 +114,8 @@ int main(void)
     r = hp_lerp_counts(100, 400, 1000, 1020, 1011);
     bench_out[6] = (uint16_t)(TCNT1 - t0);
     (void)r;
+    bench_out[8] = worst_k;
+    bench_out[9] = worst_sp;
     bench_out[7] = 0xC0FFEEul;
     cli();
     sleep_enable();

@@ -29,6 +29,7 @@ void hpi_end_job(hp_core_t *c)
     c->have_prev = 0;
     c->job_started = 0;
     c->ramp_valid = 0;
+    c->ahead_n = 0;
     c->refusing = 0;
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
@@ -96,25 +97,58 @@ uint32_t hpi_conditions(hp_core_t *c)
     return f;
 }
 
-/* Targets on the segment prev -> next at job_ms: a step of the ramps in the
- * usual case (1 ms later on the same segment), a fresh start otherwise. */
+/* Plan one more of the next segment's ramps (front -> the set-point after
+ * it): a 32-bit division per tendon, one per step, so that the step that
+ * applies a set-point has no division to do. */
+static void plan_ahead(hp_core_t *c, const hp_setpoint_t *next)
+{
+    const hp_setpoint_t *after = hp_queue_at(&c->queue, 1);
+    uint8_t i = c->ahead_n;
+    if (!after || after->t_ms == next->t_ms) /* SETPOINT refuses equal times */
+        return;
+    if (c->ahead_to != after->index) {
+        c->ahead_to = after->index;
+        i = c->ahead_n = 0;
+    }
+    if (i < c->cfg.n_tendons) {
+        hp_ramp_plan(&c->ahead[i], next->counts[i], after->counts[i], after->t_ms - next->t_ms);
+        c->ahead_n = (uint8_t)(i + 1u);
+    }
+}
+
+/* Targets on the segment prev -> next at job_ms: steps of the ramps in the
+ * usual case (1 ms later on the same segment; up to HP_RAMP_CATCHUP_MAX ms
+ * after a step that overran), a fresh start otherwise (from the ramps planned
+ * ahead when they are ready). Stepping k times is the same value as a start
+ * at the new tau (firmware/tests/test_queue.c), and much cheaper: a restart
+ * of six ramps after an overrun would overrun again. */
 static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
 {
     uint8_t i, n = c->cfg.n_tendons;
     uint32_t span = next->t_ms - c->prev.t_ms;
     uint32_t tau = c->job_ms - c->prev.t_ms;
-    if (c->ramp_valid && c->ramp_to == next->index && tau == c->ramp_tau + 1u) {
-        for (i = 0; i < n; i++)
-            hp_ramp_step(&c->ramp[i], span);
-    } else if (!c->ramp_valid || c->ramp_to != next->index || tau != c->ramp_tau) {
-        for (i = 0; i < n; i++)
-            hp_ramp_start(&c->ramp[i], c->prev.counts[i], next->counts[i], span, tau);
+    uint32_t k = tau - c->ramp_tau;
+    if (c->ramp_valid && c->ramp_to == next->index && tau >= c->ramp_tau &&
+        k <= HP_RAMP_CATCHUP_MAX) {
+        while (k--)
+            for (i = 0; i < n; i++)
+                hp_ramp_step(&c->ramp[i], span);
+    } else {
+        int planned = c->ahead_to == next->index && c->ahead_n == n;
+        for (i = 0; i < n; i++) {
+            if (planned)
+                c->ramp[i] = c->ahead[i];
+            else
+                hp_ramp_plan(&c->ramp[i], c->prev.counts[i], next->counts[i], span);
+            hp_ramp_seek(&c->ramp[i], span, tau);
+        }
         c->ramp_valid = 1;
         c->ramp_to = next->index;
     }
     c->ramp_tau = tau;
     for (i = 0; i < n; i++)
         c->target[i] = hp_ramp_value(&c->ramp[i]);
+    plan_ahead(c, next);
 }
 
 /* Advance the job clock by dt and apply every set-point it reaches. */

@@ -73,6 +73,11 @@ typedef struct {
     uint8_t ramp_valid;
     uint32_t ramp_to;  /* index of the set-point the ramps lead to */
     uint32_t ramp_tau; /* ms into the segment they stand at */
+    /* the next segment's ramps, planned one tendon per step ahead of time
+     * (front of queue -> the one after it): ahead_n of them, for ahead_to */
+    hp_ramp_t ahead[HP_MAX_TENDONS];
+    uint32_t ahead_to;
+    uint8_t ahead_n;
     uint8_t refusing;     /* a QUEUE_FULL is outstanding for refused_index */
     uint32_t refused_index;
 

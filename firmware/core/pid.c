@@ -24,6 +24,22 @@ static int32_t round_q16(int32_t x)
     return -(int32_t)(((uint32_t)(-x) + 0xFFFFu) >> 16);
 }
 
+static uint32_t in_max(int32_t k)
+{
+    uint32_t m = k < 0 ? -(uint32_t)k : (uint32_t)k;
+    return m ? (uint32_t)TERM_MAX / m : (uint32_t)INT32_MAX;
+}
+
+/* sat(k x, TERM_MAX) exactly, in 32 bits: |k x| <= TERM_MAX when |x| <= xmax
+ * = floor(TERM_MAX / |k|), and |k x| >= |k| (xmax + 1) > TERM_MAX otherwise. */
+static int32_t term(int32_t k, uint32_t xmax, int32_t x)
+{
+    uint32_t ax = x < 0 ? -(uint32_t)x : (uint32_t)x;
+    if (ax <= xmax)
+        return k * x;
+    return ((k < 0) != (x < 0)) ? -TERM_MAX : TERM_MAX;
+}
+
 void hp_pid_gains(hp_pid_gains_t *g, int32_t kp_q16, int32_t ki_q16, int32_t kd_q16,
                   uint16_t control_hz, uint16_t limit_permille)
 {
@@ -31,6 +47,9 @@ void hp_pid_gains(hp_pid_gains_t *g, int32_t kp_q16, int32_t ki_q16, int32_t kd_
     g->ki_step_q16 = ki_q16 / (int32_t)control_hz;
     g->kd_f_q16 = sat64((int64_t)kd_q16 * control_hz, INT32_MAX);
     g->limit_permille = (int16_t)limit_permille;
+    g->kp_in_max = in_max(g->kp_q16);
+    g->ki_in_max = in_max(g->ki_step_q16);
+    g->kd_in_max = in_max(g->kd_f_q16);
 }
 
 void hp_pid_reset(hp_pid_t *pid)
@@ -44,9 +63,9 @@ int16_t hp_pid_step(hp_pid_t *pid, const hp_pid_gains_t *g, int32_t error)
 {
     int32_t e = sat32(error, ERR_MAX);
     int32_t de = pid->primed ? sat32(e - pid->e_prev, DE_MAX) : 0; /* |e| < 2^24 */
-    int32_t p = sat64((int64_t)g->kp_q16 * e, TERM_MAX);
-    int32_t d = sat64((int64_t)g->kd_f_q16 * de, TERM_MAX);
-    int32_t di = sat64((int64_t)g->ki_step_q16 * e, TERM_MAX);
+    int32_t p = term(g->kp_q16, g->kp_in_max, e);
+    int32_t d = term(g->kd_f_q16, g->kd_in_max, de);
+    int32_t di = term(g->ki_step_q16, g->ki_in_max, e);
     int32_t i = sat32(pid->i_q16 + di, TERM_MAX); /* |sum| < 2^30: no overflow */
     int32_t lim = g->limit_permille;
     int32_t u = round_q16(p + i + d);             /* |p + i + d| < 3 2^29 */

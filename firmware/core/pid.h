@@ -8,11 +8,12 @@
  * updated on a step where the output would saturate in the direction of the
  * error.
  *
- * The step does 32 x 32 -> 64-bit products and otherwise 32-bit arithmetic
- * (a 64-bit division or shift costs the AVR hundreds of cycles): each term
- * is saturated at +-8192 per mille (2^29 in Q16), eight times the largest
- * output, before the sum; ki / f is kept in Q16 (2^-16 per mille per
- * count*step). */
+ * Each term is saturated at +-8192 per mille (2^29 in Q16), eight times the
+ * largest output, before the sum; ki / f is kept in Q16 (2^-16 per mille per
+ * count*step). The step does 32-bit arithmetic only (a 64-bit product costs
+ * the AVR hundreds of cycles): hp_pid_gains precomputes, per gain, the
+ * largest |input| whose product stays within 2^29; a larger input saturates
+ * the term without multiplying. The result is the exact saturated product. */
 #ifndef HP_PID_H
 #define HP_PID_H
 
@@ -23,6 +24,9 @@ typedef struct {
     int32_t ki_step_q16; /* ki / f: per mille per count*step */
     int32_t kd_f_q16;    /* kd f: per mille per count/step (saturated at 2^31) */
     int16_t limit_permille;
+    /* floor(2^29 / gain) (2^31 - 1 for a zero gain): the largest |e| or
+     * |de| whose term is not saturated */
+    uint32_t kp_in_max, ki_in_max, kd_in_max;
 } hp_pid_gains_t;
 
 typedef struct {

@@ -35,6 +35,11 @@ const hp_setpoint_t *hp_queue_back(const hp_queue_t *q)
     return q->count ? &q->item[(q->head + q->count - 1u) % HP_QUEUE_CAPACITY] : 0;
 }
 
+const hp_setpoint_t *hp_queue_at(const hp_queue_t *q, uint8_t k)
+{
+    return k < q->count ? &q->item[(q->head + k) % HP_QUEUE_CAPACITY] : 0;
+}
+
 void hp_queue_pop(hp_queue_t *q)
 {
     if (!q->count)

@@ -30,6 +30,8 @@ int hp_queue_push(hp_queue_t *q, const hp_setpoint_t *sp);
 /* Oldest / newest, or NULL when empty. */
 const hp_setpoint_t *hp_queue_front(const hp_queue_t *q);
 const hp_setpoint_t *hp_queue_back(const hp_queue_t *q);
+/* The k-th queued set-point (0 = front), or 0 when fewer are queued. */
+const hp_setpoint_t *hp_queue_at(const hp_queue_t *q, uint8_t k);
 void hp_queue_pop(hp_queue_t *q);
 
 /* a + (b - a) (t - ta) / (tb - ta) for ta <= t <= tb, ta < tb, the step

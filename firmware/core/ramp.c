@@ -1,6 +1,6 @@
 #include "ramp.h"
 
-void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t tau)
+void hp_ramp_plan(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span)
 {
     int64_t diff = (int64_t)b - (int64_t)a;
     uint32_t mag = (uint32_t)(diff < 0 ? -diff : diff);
@@ -8,16 +8,29 @@ void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t t
     r->neg = diff < 0;
     r->qd = mag / span;
     r->rd = mag % span;
-    if (tau == 0) { /* the usual start, right at the set-point: no wide division */
-        r->q = 0;
-        r->r = span / 2u;
+}
+
+void hp_ramp_seek(hp_ramp_t *r, uint32_t span, uint32_t tau)
+{
+    r->q = 0;
+    r->r = span / 2u;
+    if (tau <= HP_RAMP_CATCHUP_MAX) {
+        /* the usual start, at most a few ms past the set-point: from tau = 0
+         * by steps, the same quotient and remainder without a wide division */
+        while (tau--)
+            hp_ramp_step(r, span);
     } else {
-        uint64_t num = (uint64_t)mag * tau + span / 2u;
+        uint64_t num = ((uint64_t)r->qd * span + r->rd) * tau + span / 2u;
         r->q = (uint32_t)(num / span);
         r->r = (uint32_t)(num % span);
     }
 }
 
+void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t tau)
+{
+    hp_ramp_plan(r, a, b, span);
+    hp_ramp_seek(r, span, tau);
+}
 void hp_ramp_step(hp_ramp_t *r, uint32_t span)
 {
     r->q += r->qd;

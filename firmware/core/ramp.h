@@ -17,8 +17,18 @@ typedef struct {
     uint8_t neg;     /* b < a */
 } hp_ramp_t;
 
-/* Start at tau ms into a segment of span ms (0 <= tau <= span, span >= 1). */
+/* A start up to this many ms into a segment, and a catch-up of up to this
+ * many ms (a step that overran its millisecond), is made of steps: cheaper on
+ * the AVR than the 32 x 32 -> 64-bit product and division of a late start. */
+#define HP_RAMP_CATCHUP_MAX 8u
+
+/* Start at tau ms into a segment of span ms (0 <= tau <= span, span >= 1):
+ * hp_ramp_plan (a, sign and the per-ms step: one 32-bit division) then
+ * hp_ramp_seek (q and r at tau), which the core calls apart so that the
+ * division of the next segment is done ahead of time. */
 void hp_ramp_start(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span, uint32_t tau);
+void hp_ramp_plan(hp_ramp_t *r, int32_t a, int32_t b, uint32_t span);
+void hp_ramp_seek(hp_ramp_t *r, uint32_t span, uint32_t tau);
 /* One millisecond on. */
 void hp_ramp_step(hp_ramp_t *r, uint32_t span);
 int32_t hp_ramp_value(const hp_ramp_t *r);

@@ -157,6 +157,68 @@ static void test_extreme_inputs(void)
     CHECK_EQ(hp_pid_step(&pid, &g, INT32_MAX), 1000);
 }
 
+/* The step's terms are 32-bit (a bound per gain, no 64-bit product): the
+ * same outputs and state as the 64-bit saturated products it replaced, on
+ * gains and errors across and at the saturation bounds. */
+static int32_t ref_sat(int64_t x, int32_t lim)
+{
+    return x > lim ? lim : (x < -lim ? -lim : (int32_t)x);
+}
+
+static int16_t ref_step(hp_pid_t *pid, const hp_pid_gains_t *g, int32_t error)
+{
+    const int32_t T = 1l << 29, E = 1l << 24;
+    int32_t e = ref_sat(error, E);
+    int32_t de = pid->primed ? ref_sat((int64_t)e - pid->e_prev, E) : 0;
+    int32_t p = ref_sat((int64_t)g->kp_q16 * e, T), d = ref_sat((int64_t)g->kd_f_q16 * de, T);
+    int32_t i = ref_sat((int64_t)pid->i_q16 + ref_sat((int64_t)g->ki_step_q16 * e, T), T);
+    int32_t lim = g->limit_permille;
+    int32_t u = (int32_t)floor(((double)p + i + d) / 65536.0 + 0.5);
+    if ((u > lim && e > 0) || (u < -lim && e < 0)) {
+        i = pid->i_q16;
+        u = (int32_t)floor(((double)p + i + d) / 65536.0 + 0.5);
+    }
+    pid->i_q16 = i;
+    pid->e_prev = e;
+    pid->primed = 1;
+    return (int16_t)ref_sat(u, lim);
+}
+
+static void test_32_bit_terms_match_64_bit_products(void)
+{
+    static const int32_t ks[] = {0, 1, 7, 19661, 65536, 3 * 65536, 50 * 65536,
+                                 (1l << 29) / 1000, (1l << 29) / 1000 + 1, 2147483647};
+    unsigned a, b, c, n;
+    int bad = 0;
+    uint32_t x = 12345;
+    for (a = 0; a < sizeof ks / sizeof ks[0]; a++)
+        for (b = 0; b < sizeof ks / sizeof ks[0]; b += 3)
+            for (c = 0; c < sizeof ks / sizeof ks[0]; c += 2) {
+                hp_pid_gains_t g;
+                hp_pid_t p1, p2;
+                hp_pid_gains(&g, ks[a], ks[b], ks[c] / 1000, 1000, 1000);
+                hp_pid_reset(&p1);
+                hp_pid_reset(&p2);
+                for (n = 0; n < 400; n++) {
+                    int32_t e;
+                    x = x * 1103515245u + 12345u; /* an LCG: errors of every size */
+                    switch (n % 4) {
+                    case 0: e = (int32_t)(x >> 8) - (1l << 23); break;        /* +-2^23 */
+                    case 1: e = (int32_t)((x >> 16) & 0xFFF) - 2048; break;   /* small */
+                    case 2: e = ks[a] ? (int32_t)((1l << 29) / ks[a]) + (int32_t)(n % 3) - 1
+                                      : 5; break;                          /* at the bound */
+                    default: e = (int32_t)x; break;                          /* any int32 */
+                    }
+                    if (n % 8 == 3)
+                        e = -e;
+                    if (hp_pid_step(&p1, &g, e) != ref_step(&p2, &g, e) ||
+                        p1.i_q16 != p2.i_q16 || p1.e_prev != p2.e_prev)
+                        bad++;
+                }
+            }
+    CHECK_EQ(bad, 0);
+}
+
 void suite_pid(void)
 {
     RUN(test_p_step_response);
@@ -164,4 +226,5 @@ void suite_pid(void)
     RUN(test_d_term);
     RUN(test_clamp_and_anti_windup);
     RUN(test_extreme_inputs);
+    RUN(test_32_bit_terms_match_64_bit_products);
 }

@@ -68,9 +68,14 @@ static void test_ramp_matches_lerp(void)
             int bad = 0;
             hp_ramp_start(&r, a[i], b[i], span[j], 0);
             for (tau = 0; tau <= span[j]; tau++) {
+                hp_ramp_t late; /* a start right at tau: by steps up to 8 ms, divided after */
                 if (tau)
                     hp_ramp_step(&r, span[j]);
                 if (hp_ramp_value(&r) != hp_lerp_counts(a[i], b[i], 0, span[j], tau))
+                    bad++;
+                hp_ramp_start(&late, a[i], b[i], span[j], tau);
+                if (late.q != r.q || late.r != r.r || late.qd != r.qd || late.rd != r.rd ||
+                    late.neg != r.neg || late.a != r.a)
                     bad++;
             }
             CHECK_EQ(bad, 0);
@@ -146,6 +151,52 @@ static void test_interpolation_and_application(void)
     send_cmd(HP_CMD_RUN);
     fb_step(1);
     CHECK_EQ(core.job_ms, 1302);
+}
+
+/* Steps that overran their millisecond (dt = 2 .. 12, past set-points and
+ * within segments): the targets are those of a start at the new job time on
+ * the segment (the ramps step k <= 8 times, restart beyond), at every step. */
+static void test_late_steps_catch_up(void)
+{
+    static const int32_t cs[5][6] = {
+        {0, 0, 0, 0, 0, 0},
+        {700, -700, 500, 0, 7, -3}, /* within 20 counts/ms, the configured speed */
+        {-500, 500, 499, 1, 7, 1200},
+        {-501, 499, 440, 2, 8, 1199},
+        {5, -5, 0, 13000, -13000, 3}};
+    static const uint32_t ts[5] = {1000, 1037, 1100, 1103, 1800};
+    static const uint8_t dts[] = {1, 2, 1, 3, 2, 2, 5, 1, 9, 2, 4, 12, 1, 8, 2, 7, 3};
+    uint32_t step = 0;
+    int i, s, bad = 0;
+    fb_reset();
+    fb_configure();
+    for (s = 0; s < 5; s++)
+        send_sp((uint32_t)s, ts[s], cs[s], 0, HP_ACK_APPLIED);
+    send_cmd(HP_CMD_RUN);
+    fb_step(1);
+    CHECK_EQ(core.job_ms, 1000);
+    while (core.job_ms < 1800 && step < 2000) {
+        uint32_t dt = dts[step++ % sizeof dts], job = core.job_ms + dt;
+        send_cmd(HP_CMD_HEARTBEAT); /* the host's frames keep the watchdog fed */
+        fb.now += dt - 1u; /* the step comes dt ms after the last one */
+        fb_step(1);
+        CHECK_EQ(core.job_ms, (job > 1800 ? 1800 : job));
+        for (s = 0; s < 4 && core.job_ms >= ts[s + 1]; s++)
+            ;
+        for (i = 0; i < 6; i++) {
+            int32_t want = s == 4 ? cs[4][i]
+                                  : hp_lerp_counts(cs[s][i], cs[s + 1][i], ts[s], ts[s + 1],
+                                                   core.job_ms);
+            long ref = s == 4 ? cs[4][i]
+                              : ref_lerp(cs[s][i], cs[s + 1][i], ts[s], ts[s + 1], core.job_ms);
+            if (core.target[i] != want || want != ref)
+                bad++;
+        }
+    }
+    CHECK_EQ(bad, 0);
+    CHECK(step > 100 && step < 2000);
+    CHECK_EQ(core.faults, 0);
+    CHECK_EQ(core.last_applied_index, 4);
 }
 
 static void test_underrun_after_a_late_step(void)
@@ -232,6 +283,7 @@ void suite_queue(void)
     RUN(test_lerp);
     RUN(test_ramp_matches_lerp);
     RUN(test_interpolation_and_application);
+    RUN(test_late_steps_catch_up);
     RUN(test_underrun_after_a_late_step);
     RUN(test_queue_overflow);
     RUN(test_abort);
