@@ -272,7 +272,7 @@ def test_a_path_timed_in_windows_between_stops_is_the_whole_path_timed() -> None
 
 
 def test_first_setpoint_at_is_the_grid_point_at_or_after() -> None:
-    from hoseprint.plan.timing import first_setpoint_at
+    from hoseprint.plan.profile import first_setpoint_at
 
     for t, rate, k in ((0.0, 50.0, 0), (0.02, 50.0, 1), (0.0200001, 50.0, 2),
                        (0.1, 30.0, 3), (7.0 / 3.0, 3.0, 7)):

@@ -10,7 +10,6 @@ and drive limits" and "Windows".
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +28,16 @@ from hoseprint.plan.limits import (
     check_limits,
 )
 from hoseprint.plan.paths import turning_angles
+from hoseprint.plan.profile import (
+    Profile,
+    Slopes,
+    acceleration_passes,
+    channel_caps,
+    sample_at,
+    segment_at,
+    setpoint_count,
+    trapezoid_profile,
+)
 
 __all__ = [
     "ON_LIMIT",
@@ -245,7 +254,7 @@ class Timing:
     iterations: int
     check: LimitCheck
     rate_hz: float
-    profile: _Profile = field(repr=False)
+    profile: Profile = field(repr=False)
     ds_m: F64 = field(repr=False)
     tip_distance_m: F64 = field(repr=False)
     tip_ds_m: F64 = field(repr=False)
@@ -270,7 +279,7 @@ class Timing:
         The values are those of the whole program's arrays at these indices, bit for bit.
         """
         k = np.arange(max(start, self.first_setpoint), min(stop, self.end_setpoint))
-        return _sample_at(self.profile, self.ds_m, self.rate_hz, k)
+        return sample_at(self.profile, self.ds_m, self.rate_hz, k)
 
     def chunks(self, size: int | None = None) -> Iterator[tuple[int, int]]:
         """``(start, stop)`` set-point ranges of at most ``size`` rows (default
@@ -323,158 +332,6 @@ def interpolate_channels(values: ArrayLike, segment: ArrayLike, fraction: ArrayL
     return v[seg] + f * (v[seg + 1] - v[seg])
 
 
-def _passes(vlim2: F64, a: F64, ds: F64) -> F64:
-    """Forward and backward acceleration passes (cumulative minima); ``v^2`` at waypoints."""
-    step = 2.0 * a * ds
-    acc = np.concatenate([[0.0], np.cumsum(step)])  # A_i = sum_{j<i} 2 a_j ds_j
-    fwd = np.minimum.accumulate(vlim2 - acc) + acc
-    v2 = np.minimum(vlim2, fwd)
-    suf = np.concatenate([np.cumsum(step[::-1])[::-1], [0.0]])  # B_i = sum_{j>=i} 2 a_j ds_j
-    bwd = np.minimum.accumulate((v2 - suf)[::-1])[::-1] + suf
-    return np.maximum(np.minimum(v2, bwd), 0.0)
-
-
-_CAP_BLOCK = 65_536  # segments per block of the (S, C) cap computations
-
-
-def _channel_caps(
-    c: F64, ds: F64, speed_budget: F64, ramp_budget: F64, kink_budget: F64
-) -> tuple[F64, NDArray[np.intp], F64, F64, NDArray[np.intp]]:
-    """Per-segment and per-waypoint caps from the channels, in blocks of segments.
-
-    Returns the speed cap ``min_c budget / |c'|`` per segment and its channel, the smallest
-    ramp acceleration ``min_c ramp_budget / |c'|`` per segment, and the kink cap
-    ``min_c sqrt(kink_budget / |c''|)`` per interior waypoint and its channel. The ``(S, C)``
-    intermediates exist one block at a time; the values are the whole-array ones.
-    """
-    s_count = ds.size
-    cap_t = np.empty(s_count)
-    chan_t = np.empty(s_count, dtype=np.intp)
-    ramp_min = np.empty(s_count)
-    n_int = max(s_count - 1, 0)
-    pa = np.empty(n_int)
-    pa_chan = np.empty(n_int, dtype=np.intp)
-    for j0 in range(0, s_count, _CAP_BLOCK):
-        j1 = min(j0 + _CAP_BLOCK, s_count)
-        hi = min(j1 + 1, s_count)  # one more segment for the kinks at the block's end
-        slope = np.diff(c[j0 : hi + 1], axis=0) / ds[j0:hi, None]
-        aslope = np.abs(slope[: j1 - j0])
-        with np.errstate(divide="ignore"):
-            ratio = speed_budget / aslope  # inf where a channel does not move
-            cap_t[j0:j1] = ratio.min(axis=1)
-            chan_t[j0:j1] = ratio.argmin(axis=1)
-            ramp_min[j0:j1] = (ramp_budget / aslope).min(axis=1)
-        k1 = min(j1, n_int)
-        if k1 > j0:
-            h = 0.5 * (ds[j0:k1] + ds[j0 + 1 : k1 + 1])
-            kink = np.abs(np.diff(slope[: k1 - j0 + 1], axis=0)) / h[:, None]
-            with np.errstate(divide="ignore"):
-                pc = np.sqrt(kink_budget / kink)
-            pa[j0:k1] = pc.min(axis=1)
-            pa_chan[j0:k1] = pc.argmin(axis=1)
-    return cap_t, chan_t, ramp_min, pa, pa_chan
-
-
-class _Slopes:
-    """Channel slopes ``|c'|`` per segment and kinks ``|c''|`` per interior waypoint, evaluated
-    where asked (the same operations as the whole ``(S, C)`` arrays, without holding them)."""
-
-    def __init__(self, c: F64, ds: F64) -> None:
-        self.c, self.ds = c, ds
-
-    def abs_slope(self, j: NDArray[np.intp], ch: NDArray[np.intp]) -> F64:
-        """``|diff(c)[j, ch] / ds[j]|``."""
-        return np.abs((self.c[j + 1, ch] - self.c[j, ch]) / self.ds[j])
-
-    def kink(self, i: int, ch: int) -> float:
-        """``|slope[i + 1, ch] - slope[i, ch]| / h[i]``, ``h = (ds[i] + ds[i + 1]) / 2``."""
-        c, ds = self.c, self.ds
-        s0 = (c[i + 1, ch] - c[i, ch]) / ds[i]
-        s1 = (c[i + 2, ch] - c[i + 1, ch]) / ds[i + 1]
-        h = 0.5 * (ds[i] + ds[i + 1])
-        return float(np.abs(s1 - s0) / h)
-
-
-@dataclass
-class _Profile:
-    v0: F64
-    v1: F64
-    vp: F64
-    a: F64
-    t1: F64
-    t2: F64
-    t3: F64
-    d1: F64
-    d2: F64
-    start: F64  # (S + 1,) cumulative segment start times
-
-
-def _profile(ds: F64, v: F64, cap: F64, a: F64, t0: float = 0.0) -> _Profile:
-    v0, v1 = v[:-1], v[1:]
-    vp = np.minimum(cap, np.sqrt(a * ds + 0.5 * (v0 * v0 + v1 * v1)))
-    vp = np.maximum(vp, np.maximum(v0, v1))
-    t1 = (vp - v0) / a
-    t3 = (vp - v1) / a
-    d1 = (vp * vp - v0 * v0) / (2.0 * a)
-    d3 = (vp * vp - v1 * v1) / (2.0 * a)
-    d2 = np.maximum(ds - d1 - d3, 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t2 = np.where(vp > 0, d2 / vp, 0.0)
-    start = np.cumsum(np.concatenate([[t0], t1 + t2 + t3]))  # sequential: t0 carried
-    return _Profile(v0, v1, vp, a, t1, t2, t3, d1, d2, start)
-
-
-def _count(pr: _Profile, rate_hz: float, last: bool = True) -> int:
-    """One past the last set-point of a profile. At the path's end: ``t = k / rate_hz`` up
-    to and including its end; a window before it: the set-points with ``t`` before its end
-    (the first at or after it belongs to the next window)."""
-    end = float(pr.start[-1])
-    if last:
-        return math.ceil(end * rate_hz - 1e-9) + 1
-    return first_setpoint_at(end, rate_hz)
-
-
-def first_setpoint_at(t_s: float, rate_hz: float) -> int:
-    """The smallest ``k`` with ``k / rate_hz >= t_s`` (as the sampling computes ``k / rate``)."""
-    k = max(math.ceil(t_s * rate_hz), 0)
-    while np.int64(k) / rate_hz < t_s:
-        k += 1
-    while k > 0 and np.int64(k - 1) / rate_hz >= t_s:
-        k -= 1
-    return k
-
-
-def _seg_at(pr: _Profile, rate_hz: float, k: NDArray[np.int64]) -> NDArray[np.intp]:
-    """Segment of the set-points ``k``."""
-    t = k / rate_hz
-    return np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, pr.v0.size - 1)
-
-
-def _sample_at(
-    pr: _Profile, ds: F64, rate_hz: float, k: NDArray[np.int64]
-) -> tuple[F64, NDArray[np.intp], F64, F64]:
-    """Time, segment, fraction and speed of the set-points ``k`` (any indices, elementwise)."""
-    t = k / rate_hz
-    s_count = ds.size
-    seg = np.clip(np.searchsorted(pr.start, t, side="right") - 1, 0, s_count - 1)
-    seg_t = pr.t1 + pr.t2 + pr.t3
-    tau = np.clip(t - pr.start[seg], 0.0, seg_t[seg])
-    v0, vp, a = pr.v0[seg], pr.vp[seg], pr.a[seg]
-    t1, t2 = pr.t1[seg], pr.t2[seg]
-    in1 = tau < t1
-    in2 = ~in1 & (tau < t1 + t2)
-    tau3 = tau - t1 - t2
-    d = np.where(
-        in1,
-        v0 * tau + 0.5 * a * tau * tau,
-        np.where(in2, pr.d1[seg] + vp * (tau - t1),
-                 pr.d1[seg] + pr.d2[seg] + vp * tau3 - 0.5 * a * tau3 * tau3),
-    )
-    speed = np.where(in1, v0 + a * tau, np.where(in2, vp, vp - a * tau3))
-    frac = np.clip(d / ds[seg], 0.0, 1.0)
-    return t, seg, frac, np.maximum(speed, 0.0)
-
-
 def _windows(lo: NDArray[np.intp], hi: NDArray[np.intp]) -> tuple:
     """Segment ranges ``lo .. hi`` (inclusive), flattened: (owner index, segment)."""
     n = hi - lo + 1
@@ -522,7 +379,7 @@ class _Violations:
 
 
 def _check_profile(
-    prof: _Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float,
+    prof: Profile, ds: F64, c: F64, limits: ChannelLimits, rate_hz: float,
     start: TimingStart,
 ) -> tuple[int, _Violations, LimitCheck, F64]:
     """Sample a profile chunk by chunk and check the channels; nothing ``(M, ...)`` is kept.
@@ -534,7 +391,7 @@ def _check_profile(
     of a window's last row, which needs the next window, is checked there.
     """
     k_first = start.setpoint
-    m = _count(prof, rate_hz, start.last)
+    m = setpoint_count(prof, rate_hz, start.last)
     check = RateCheck(limits, rate_hz)
     found = _Violations()
     vmax, amax = limits.max_speed, limits.max_accel
@@ -544,7 +401,7 @@ def _check_profile(
         check.feed(tail)
     for k0 in range(k_first, m, SAMPLE_CHUNK):
         k = np.arange(k0, min(k0 + SAMPLE_CHUNK, m))
-        _, seg, frac, _ = _sample_at(prof, ds, rate_hz, k)
+        _, seg, frac, _ = sample_at(prof, ds, rate_hz, k)
         rows = interpolate_channels(c, seg, frac)
         sp, i0, ac, j0 = check.feed(rows)
         found.add(sp, i0 + base, ac, j0 + base, vmax, amax, k_first - 1)
@@ -629,8 +486,8 @@ def plan_timing(
     a_noz = float(opt.accel_mps2)
 
     ds = np.maximum(np.linalg.norm(np.diff(p, axis=0), axis=1), _EPS_DS)
-    slopes = _Slopes(c, ds)
-    cap_t, chan_t, ramp_min, pa, pa_chan = _channel_caps(c, ds, m * vmax, 0.5 * m * amax,
+    slopes = Slopes(c, ds)
+    cap_t, chan_t, ramp_min, pa, pa_chan = channel_caps(c, ds, m * vmax, 0.5 * m * amax,
                                                          m * amax)
     a_seg = np.maximum(np.minimum(a_noz, ramp_min), _MIN_ACCEL)
     del ramp_min
@@ -663,8 +520,8 @@ def plan_timing(
         vlim[stp] = 0.0
         vlim[:-1] = np.minimum(vlim[:-1], cap)
         vlim[1:] = np.minimum(vlim[1:], cap)
-        v = np.sqrt(_passes(vlim * vlim, a_seg, ds))
-        prof = _profile(ds, v, cap, a_seg, st0.t_s)
+        v = np.sqrt(acceleration_passes(vlim * vlim, a_seg, ds))
+        prof = trapezoid_profile(ds, v, cap, a_seg, st0.t_s)
         n_set, found, check, tail = _check_profile(prof, ds, c, limits, opt.rate_hz, st0)
         ks, sp_k, ka, ac_k = found.arrays(c.shape[1])
         if not (ks.size or ka.size):
@@ -696,8 +553,8 @@ def plan_timing(
             r = (sp_k / vmax).max(axis=1)
             ch = (sp_k / vmax).argmax(axis=1)
             nxt = np.minimum(ks + 1, last)
-            _, seg_k, _, speed_k = _sample_at(prof, ds, opt.rate_hz, ks)
-            _, seg_n, _, speed_n = _sample_at(prof, ds, opt.rate_hz, nxt)
+            _, seg_k, _, speed_k = sample_at(prof, ds, opt.rate_hz, ks)
+            _, seg_n, _, speed_n = sample_at(prof, ds, opt.rate_hz, nxt)
             rep, segs = _windows(seg_k, seg_n)
             local = np.maximum(speed_k, speed_n)
             new = 0.97 * local / r
@@ -712,9 +569,9 @@ def plan_timing(
             cum = np.concatenate([[0.0], np.cumsum(ds)])
             lo = np.maximum(ka - 1, 0)
             hi = np.minimum(ka + 1, last)
-            _, seg_l, frac_l, speed_l = _sample_at(prof, ds, opt.rate_hz, lo)
-            _, seg_c, frac_c, speed_c = _sample_at(prof, ds, opt.rate_hz, ka)
-            _, seg_h, frac_h, speed_h = _sample_at(prof, ds, opt.rate_hz, hi)
+            _, seg_l, frac_l, speed_l = sample_at(prof, ds, opt.rate_hz, lo)
+            _, seg_c, frac_c, speed_c = sample_at(prof, ds, opt.rate_hz, ka)
+            _, seg_h, frac_h, speed_h = sample_at(prof, ds, opt.rate_hz, hi)
             d_l = cum[seg_l] + frac_l * ds[seg_l]
             d_c = cum[seg_c] + frac_c * ds[seg_c]
             d_h = cum[seg_h] + frac_h * ds[seg_h]
@@ -781,9 +638,9 @@ def _slowdowns(
     preason: NDArray[np.int64],
     pchan: NDArray[np.intp],
     stop: NDArray[np.bool_],
-    slopes: _Slopes,
+    slopes: Slopes,
     kappa: F64,
-    prof: _Profile,
+    prof: Profile,
     k_first: int,
     n_set: int,
     rate_hz: float,
@@ -858,7 +715,7 @@ def _slowdowns(
 
 
 def _search_segment(
-    prof: _Profile, rate_hz: float, k_first: int, n_set: int, x: NDArray[np.intp], *,
+    prof: Profile, rate_hz: float, k_first: int, n_set: int, x: NDArray[np.intp], *,
     right: bool
 ) -> NDArray[np.int64]:
     """``np.searchsorted(segment, x, side)`` over the segments of the set-points
@@ -871,7 +728,7 @@ def _search_segment(
         if not active.any():
             return lo
         mid = (lo + hi) // 2
-        s = _seg_at(prof, rate_hz, np.minimum(mid, n_set - 1))
+        s = segment_at(prof, rate_hz, np.minimum(mid, n_set - 1))
         go_left = (s > x) if right else (s >= x)
         hi = np.where(active & go_left, mid, hi)
         lo = np.where(active & ~go_left, mid + 1, lo)
