@@ -20,10 +20,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hoseprint._types import F64
-from hoseprint.frames import section_rotation, transform
+from hoseprint.frames import R_WB, section_rotation, transform
+from hoseprint.models._chain import hose_chain
 from hoseprint.models._kernels import fill_bending_vectors
-from hoseprint.models.jacobian import bending_from_shape, nozzle_chain
+from hoseprint.models.bending import bending_from_shape
 from hoseprint.robot import Robot
+
+_W_ROWS = np.ascontiguousarray(np.diag(R_WB))  # R_WB is diagonal: a row scaling
+_B_ROWS = np.ones(3)
 
 __all__ = [
     "InconsistentLengthsError",
@@ -339,13 +343,61 @@ class KinematicModel(ABC):
 
         Notes
         -----
-        Computed by the package's one FK chain (:func:`hoseprint.models.jacobian.nozzle_chain`),
+        Computed by the package's one FK chain (:meth:`nozzle_chain`),
         the one the planner's IK iterates on.
         """
         s = check_shape(shape, self.robot.n_sections)
         batch = s.shape[:-2]
-        p, r, _, _ = nozzle_chain(self, bending_from_shape(s), jacobian=False, world=False)
+        p, r, _, _ = self.nozzle_chain(bending_from_shape(s), jacobian=False, world=False)
         return transform(r.reshape(batch + (3, 3)), p.reshape(batch + (3,)))
+
+    def nozzle_chain(
+        self, bending: F64, *, jacobian: bool, world: bool
+    ) -> tuple[F64, F64, F64, F64]:
+        """The compiled FK chain for bending vectors ``(..., K, 2)``, unchecked (hot loops).
+
+        The model supplies the planar end point and its derivative (numpy); the chain of section
+        transforms and the Jacobian columns are one compiled loop.
+
+        Parameters
+        ----------
+        bending
+            ``(..., K, 2)`` finite float64 bending vectors, rad (the caller has checked them).
+        jacobian
+            Also compute the Jacobians (otherwise they are returned empty, ``(0, 3, 2K)``).
+        world
+            Rows in the world frame W (rotated by ``R_WB``, the platform not added); else in B.
+
+        Returns
+        -------
+        position
+            ``(N, 3)`` nozzle position, m, ``N`` the flattened batch.
+        rotation
+            ``(N, 3, 3)`` nozzle-frame rotation; column 2 is the nozzle axis.
+        jac_position, jac_axis
+            ``(N, 3, 2K)`` derivatives wrt ``(u_1, v_1, ..., u_K, v_K)``, m/rad and 1/rad.
+        """
+        k = bending.shape[-2]
+        flat = bending.reshape(-1, k, 2)
+        u = np.ascontiguousarray(flat[..., 0])
+        v = np.ascontiguousarray(flat[..., 1])
+        theta = np.hypot(u, v)
+        x, z = self.planar_tip(theta)
+        if jacobian:
+            dx, dz = self.planar_tip_derivative(theta)
+        else:
+            dx = dz = x
+        return hose_chain(
+            np.ascontiguousarray(self.lengths_m, dtype=np.float64),
+            u,
+            v,
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(z, dtype=np.float64),
+            np.ascontiguousarray(dx, dtype=np.float64),
+            np.ascontiguousarray(dz, dtype=np.float64),
+            jacobian,
+            _W_ROWS if world else _B_ROWS,
+        )
 
     @overload
     def backbone(

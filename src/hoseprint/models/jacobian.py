@@ -3,121 +3,30 @@
 The planner's task-space IK and the mechanics IK both work in the bending-vector coordinates
 ``(u, v) = theta (cos phi, sin phi)`` per section, smooth through the straight hose; this
 module holds what they share, on top of the one compiled FK chain
-(:mod:`hoseprint.models._chain`). Frames and shapes: ``docs/conventions.md``; the Jacobian:
+(:meth:`hoseprint.models.base.KinematicModel.nozzle_chain`); the bending vectors themselves
+are :mod:`hoseprint.models.bending`. Frames and shapes: ``docs/conventions.md``; the Jacobian:
 ``docs/planning.md``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from hoseprint._checks import integer, vector
 from hoseprint._types import F64
-from hoseprint.frames import R_WB
-from hoseprint.models._chain import hose_chain
-
-if TYPE_CHECKING:  # base imports this module; the type is only needed for the hints
-    from hoseprint.models.base import KinematicModel
+from hoseprint.models.base import KinematicModel
+from hoseprint.models.bending import bending_from_shape, shape_from_bending
 
 __all__ = [
     "axis_guess",
     "bending_from_shape",
-    "nozzle_chain",
     "nozzle_jacobian",
     "nozzle_pose",
     "shape_from_bending",
 ]
-
-_W_ROWS = np.ascontiguousarray(np.diag(R_WB))  # R_WB is diagonal: a row scaling
-_B_ROWS = np.ones(3)
-
-
-def bending_from_shape(shape: ArrayLike) -> F64:
-    """Bending vectors ``(u, v) = theta (cos phi, sin phi)`` of a shape.
-
-    Parameters
-    ----------
-    shape
-        ``(..., K, 2)`` of ``(theta, phi)`` per section, rad (any ``K``).
-
-    Returns
-    -------
-    bending
-        ``(..., K, 2)`` of ``(u, v)``, rad.
-    """
-    s = np.asarray(shape, dtype=np.float64)
-    if s.ndim < 2 or s.shape[-1] != 2:
-        raise ValueError(f"shape must have shape (..., n_sections, 2), got shape {s.shape}")
-    return np.stack([s[..., 0] * np.cos(s[..., 1]), s[..., 0] * np.sin(s[..., 1])], axis=-1)
-
-
-def shape_from_bending(bending: ArrayLike) -> F64:
-    """Shape ``(theta, phi)`` from bending vectors ``(u, v)``, both ``(..., K, 2)``, rad.
-
-    ``theta = |(u, v)| >= 0``, ``phi = atan2(v, u)`` in ``(-pi, pi]`` (0 for a straight
-    section).
-    """
-    b = np.asarray(bending, dtype=np.float64)
-    if b.ndim < 2 or b.shape[-1] != 2:
-        raise ValueError(f"bending must have shape (..., n_sections, 2), got shape {b.shape}")
-    return np.stack(
-        [np.hypot(b[..., 0], b[..., 1]), np.arctan2(b[..., 1], b[..., 0])], axis=-1
-    )
-
-
-def nozzle_chain(
-    model: KinematicModel, bending: F64, *, jacobian: bool, world: bool
-) -> tuple[F64, F64, F64, F64]:
-    """The compiled FK chain for bending vectors ``(..., K, 2)``, unchecked (hot loops).
-
-    The model supplies the planar end point and its derivative (numpy); the chain of section
-    transforms and the Jacobian columns are one compiled loop.
-
-    Parameters
-    ----------
-    model
-        Any kinematic model.
-    bending
-        ``(..., K, 2)`` finite float64 bending vectors, rad (the caller has checked them).
-    jacobian
-        Also compute the Jacobians (otherwise they are returned empty, ``(0, 3, 2K)``).
-    world
-        Rows in the world frame W (rotated by ``R_WB``, the platform not added); else in B.
-
-    Returns
-    -------
-    position
-        ``(N, 3)`` nozzle position, m, ``N`` the flattened batch.
-    rotation
-        ``(N, 3, 3)`` nozzle-frame rotation; column 2 is the nozzle axis.
-    jac_position, jac_axis
-        ``(N, 3, 2K)`` derivatives wrt ``(u_1, v_1, ..., u_K, v_K)``, m/rad and 1/rad.
-    """
-    k = bending.shape[-2]
-    flat = bending.reshape(-1, k, 2)
-    u = np.ascontiguousarray(flat[..., 0])
-    v = np.ascontiguousarray(flat[..., 1])
-    theta = np.hypot(u, v)
-    x, z = model.planar_tip(theta)
-    if jacobian:
-        dx, dz = model.planar_tip_derivative(theta)
-    else:
-        dx = dz = x
-    return hose_chain(
-        np.ascontiguousarray(model.lengths_m, dtype=np.float64),
-        u,
-        v,
-        np.ascontiguousarray(x, dtype=np.float64),
-        np.ascontiguousarray(z, dtype=np.float64),
-        np.ascontiguousarray(dx, dtype=np.float64),
-        np.ascontiguousarray(dz, dtype=np.float64),
-        jacobian,
-        _W_ROWS if world else _B_ROWS,
-    )
 
 
 def _check_bending(model: KinematicModel, bending: ArrayLike) -> F64:
@@ -154,7 +63,7 @@ def nozzle_pose(
     """
     b = _check_bending(model, bending)
     batch = b.shape[:-2]
-    p, rot, _, _ = nozzle_chain(model, b, jacobian=False, world=world)
+    p, rot, _, _ = model.nozzle_chain(b, jacobian=False, world=world)
     return p.reshape(batch + (3,)), rot[:, :, 2].reshape(batch + (3,))
 
 
@@ -199,7 +108,7 @@ def nozzle_jacobian(
     b = _check_bending(model, bending)
     batch = b.shape[:-2]
     k2 = 2 * b.shape[-2]
-    p, rot, jp, jn = nozzle_chain(model, b, jacobian=True, world=world)
+    p, rot, jp, jn = model.nozzle_chain(b, jacobian=True, world=world)
     return (
         p.reshape(batch + (3,)),
         rot[:, :, 2].reshape(batch + (3,)),

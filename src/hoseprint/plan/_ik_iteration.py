@@ -6,17 +6,137 @@ Method: ``docs/planning.md`` ("How it solves"); constants:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hoseprint._checks import positive
 from hoseprint._types import F64
 from hoseprint.plan._ik_kernels import kkt_step, normal_step
 
-if TYPE_CHECKING:  # the solver imports this module
-    from hoseprint.plan.ik import TaskIK
+
+@dataclass(frozen=True)
+class TaskIKOptions:
+    """Constants of :class:`TaskIK`'s iteration (``docs/planning.md``, "How it solves").
+
+    The defaults are what the published accuracy and speed were measured with; change them
+    only to study the solver.
+
+    Attributes
+    ----------
+    max_step_rad
+        Largest change of one section's bending vector per iteration, rad (each part of a
+        redundant step is capped separately).
+    kick_rad
+        Bend of every section (toward ``x_B``) that restarts, once, a target that makes no
+        step at a residual (e.g. the straight hose under a fixed base asked to lift).
+    vertical_tie_break
+        Weight of least bending under the ``"vertical"`` objective.
+    lm_damping
+        Levenberg-Marquardt damping ``mu / (1 + trace A^T A)`` of the square step.
+    kkt_damping
+        Damping added to the objective Hessian's diagonal in the SQP step, relative to
+        ``1 + max |H|``.
+    kkt_regularisation
+        Regularisation of the constraint block of the KKT system (keeps a rank-deficient
+        constraint Jacobian solvable).
+    envelope_fraction
+        How far, as a fraction of the hose length, a step that improves the objective may
+        leave the target and still be accepted.
+    newton_fraction
+        Task error, as a fraction of the hose length, below which a position-only target
+        switches to Newton on the KKT conditions (exact curvature).
+    curvature_step_rad
+        Forward-difference step of the analytic gradient for that curvature, rad.
+    stall_fraction
+        A step below this fraction of ``tol_rad``/``tol_m`` at a residual is "no step".
+    sufficient_decrease
+        Fraction by which a redundant step must cut the task error to be accepted on that
+        ground alone.
+    objective_rounding
+        Relative increase of the objective still counted as "not worse".
+    flat_fraction
+        A square step that cuts the task error by less than this fraction ends the target
+        (a least-squares or singular stationary point).
+    trust_start, trust_max
+        Levenberg damping of the objective's part set on the first rejected redundant step,
+        and the largest it grows to before the step length shrinks instead.
+    trust_floor
+        Damping below which an accepted step resets it to 0.
+    trust_grow, trust_shrink
+        Factors on that damping after a rejected / accepted step.
+    step_grow, step_shrink
+        Factors on the step length after an accepted / rejected step (the length never
+        exceeds 1).
+    min_step_fraction
+        Step length below which a target stops.
+    """
+
+    max_step_rad: float = 0.5
+    kick_rad: float = 0.2
+    vertical_tie_break: float = 1e-9
+    lm_damping: float = 1e-12
+    kkt_damping: float = 1e-12
+    kkt_regularisation: float = 1e-14
+    envelope_fraction: float = 1e-4
+    newton_fraction: float = 1e-2
+    curvature_step_rad: float = 1e-7
+    stall_fraction: float = 1e-6
+    sufficient_decrease: float = 1e-4
+    objective_rounding: float = 1e-15
+    flat_fraction: float = 1e-9
+    trust_start: float = 1e-2
+    trust_max: float = 1e6
+    trust_floor: float = 1e-6
+    trust_grow: float = 10.0
+    trust_shrink: float = 0.1
+    step_grow: float = 2.0
+    step_shrink: float = 0.25
+    min_step_fraction: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            positive(f"TaskIKOptions.{f.name}", getattr(self, f.name))
+        for name in ("trust_shrink", "step_shrink"):
+            if getattr(self, name) >= 1.0:
+                raise ValueError(
+                    f"TaskIKOptions.{name} must be < 1, got {getattr(self, name)!r}"
+                )
+        for name in ("trust_grow", "step_grow"):
+            if getattr(self, name) <= 1.0:
+                raise ValueError(
+                    f"TaskIKOptions.{name} must be > 1, got {getattr(self, name)!r}"
+                )
+
+
+class _Solver(Protocol):
+    """What the iteration uses of its :class:`~hoseprint.plan.TaskIK` (which imports this
+    module: the iteration depends on this interface, not on the solver's class)."""
+
+    options: TaskIKOptions
+    max_iterations: int
+    tol_m: float
+    tol_rad: float
+    _k: int
+    _ny: int
+    _scale_m: float
+
+    @property
+    def n_variables(self) -> int: ...
+
+    def _evaluate(self, y: F64, q: F64) -> _State: ...
+
+    def _errors(self, st: _State, pos: F64, dirn: F64 | None) -> tuple[F64, F64]: ...
+
+    def _system(self, st: _State, pos: F64, dirn: F64 | None) -> tuple[F64, F64, F64, F64]: ...
+
+    def _objective(
+        self, y: F64, st: _State, free_direction: bool, derivatives: bool = True
+    ) -> tuple[F64, F64, F64]: ...
+
+    def _lagrangian_hessian(self, y: F64, nu_p: F64) -> F64: ...
 
 
 @dataclass
@@ -40,7 +160,7 @@ class _Iteration:
     (``docs/planning.md``, "How it solves"). Constants: :class:`TaskIKOptions`.
     """
 
-    def __init__(self, ik: TaskIK, pos: F64, dirn: F64 | None, y: F64, q: F64) -> None:
+    def __init__(self, ik: _Solver, pos: F64, dirn: F64 | None, y: F64, q: F64) -> None:
         n = pos.shape[0]
         self.ik = ik
         self.opt = ik.options

@@ -7,16 +7,43 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from hoseprint._types import F64
 from hoseprint.twin.ik_result import TwinIKOptions, TwinIKResult
 from hoseprint.twin.result import TwinResult
+from hoseprint.twin.solver import Twin
 
-if TYPE_CHECKING:  # the solver imports this module
-    from hoseprint.twin.ik import TwinIK
+
+class _Solver(Protocol):
+    """What one solve uses of its :class:`~hoseprint.twin.ik.TwinIK` (which imports this
+    module: the iteration depends on this interface, not on the solver's class)."""
+
+    twin: Twin
+    options: TwinIKOptions
+    redundancy: str
+    max_iterations: int
+    tol_m: float
+    tol_rad: float
+    position_scale_m: float
+    _k: int
+    _n: int
+    _dl: F64
+    _l0: F64
+    _straight: F64
+    _travel: tuple[float, float]
+    _equal_split: F64
+    _token: object
+
+    def _solve_twin(self, c: F64, warm: TwinResult | None) -> TwinResult | None: ...
+
+    def _features(self, tw: TwinResult) -> F64: ...
+
+    def _fd_jacobian(self, c: F64, basis: F64, tw: TwinResult) -> tuple[F64 | None, int]: ...
+
+    def _kinematic_start(self, axis: F64, position: F64 | None) -> F64: ...
 
 
 def _step(
@@ -119,7 +146,7 @@ class _Run:
     bending vector shared equally by the sections.
     """
 
-    def __init__(self, ik: TwinIK, axis: F64, position: F64 | None) -> None:
+    def __init__(self, ik: _Solver, axis: F64, position: F64 | None) -> None:
         self.ik = ik
         self.axis = axis
         self.position = position
