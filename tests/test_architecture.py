@@ -3,8 +3,8 @@
 ``make lint`` runs import-linter's layers contract (``[tool.importlinter]`` in
 pyproject.toml, docs/architecture.md); these tests add what a layers contract cannot see: a
 cycle between modules of one package, and a new module that no layer names (and so escapes
-the contract). The graph is read from the source with :mod:`ast`, lazy imports inside
-functions included, independently of import-linter.
+the contract). The graph is read from the source with :mod:`ast`, every import counted
+(lazy ones inside functions and type-checking ones too), independently of import-linter.
 """
 
 from __future__ import annotations
@@ -27,27 +27,6 @@ def _module_name(path: Path, src: Path) -> str:
     return ".".join(parts)
 
 
-def _is_type_checking(test: ast.expr) -> bool:
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
-    )
-
-
-def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
-    """Every node, lazy imports in functions included, except under ``if TYPE_CHECKING:``
-    (an import for type hints only, which never runs and so cannot close a cycle)."""
-    out: list[ast.AST] = []
-    todo = [tree]
-    while todo:
-        node = todo.pop()
-        out.append(node)
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
-            todo.extend(node.orelse)
-            continue
-        todo.extend(ast.iter_child_nodes(node))
-    return out
-
-
 def import_graph(src: Path = SRC, package: str = PACKAGE) -> dict[str, set[str]]:
     """``{module: {imported project modules}}`` from the source, every import statement."""
     files = {_module_name(p, src): p for p in (src / package).rglob("*.py")}
@@ -56,7 +35,7 @@ def import_graph(src: Path = SRC, package: str = PACKAGE) -> dict[str, set[str]]
         is_pkg = path.name == "__init__.py"
         base = name.split(".") if is_pkg else name.split(".")[:-1]
         deps: set[str] = set()
-        for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             targets: list[str] = []
             if isinstance(node, ast.ImportFrom):
                 if node.level:
@@ -145,7 +124,9 @@ def test_the_graph_reader_sees_lazy_imports(tmp_path: Path) -> None:
     graph = import_graph(tmp_path, "pkg")
     assert graph["pkg.low"] == {"pkg.high"}
     assert graph["pkg.high"] == {"pkg.low"}
-    assert graph["pkg.hints"] == set()  # a type-checking import never runs
+    # a type-checking import never runs, but it is a dependency all the same (the solver's
+    # type in its iteration): it counts
+    assert graph["pkg.hints"] == {"pkg.high"}
     assert cycles(graph) == [["pkg.high", "pkg.low"]]
 
 
