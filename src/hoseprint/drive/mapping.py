@@ -14,6 +14,7 @@ naming the tendon (1-based, paper order), the value and the limit, before any fr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -59,6 +60,18 @@ def _where(index: tuple[int, ...], tendon: int) -> tuple[str, int | None]:
     flat = index[0] if len(index) == 1 else None
     at = ", ".join(str(i) for i in index)
     return f"set-point {at}, tendon {tendon}", flat
+
+
+def _time_steps(name: str, t: NDArray[Any], fmt: Callable[[Any], str]) -> NDArray[Any]:
+    """``diff(t)``, refusing a time that does not increase (named by its set-point)."""
+    dt = np.diff(t)
+    if (dt <= 0).any():
+        k = int(np.argmax(dt <= 0)) + 1
+        raise ValueError(
+            f"set-point {k}: {name} {fmt(t[k])} does not increase (the one before is "
+            f"{fmt(t[k - 1])}); {name} must be strictly increasing"
+        )
+    return dt
 
 
 def _first_bad(mask: NDArray[np.bool_]) -> tuple[tuple[int, ...], int]:
@@ -284,13 +297,7 @@ class DriveMap:
         t = np.asarray(t_s, dtype=np.float64)
         if t.shape != (a.shape[0],) or not np.isfinite(t).all():
             raise ValueError(f"t_s must be {a.shape[0]} finite times, got shape {t.shape}")
-        dt = np.diff(t)
-        if (dt <= 0).any():
-            k = int(np.argmax(dt <= 0)) + 1
-            raise ValueError(
-                f"set-point {k}: t_s {float(t[k])!r} s does not increase (the one before is "
-                f"{float(t[k - 1])!r} s); t_s must be strictly increasing"
-            )
+        dt = _time_steps("t_s", t, lambda x: f"{float(x)!r} s")
         v = np.diff(a, axis=0) / dt[:, None]
         tol = 1.0 + 1e-9
         bad = np.abs(v) > self.max_speed_mps * tol
@@ -334,13 +341,7 @@ class DriveMap:
         t = np.asarray(t_ms)
         if t.shape != (c.shape[0],) or t.dtype.kind not in "iu":
             raise ValueError(f"t_ms must be {c.shape[0]} integer milliseconds, got {t!r}")
-        dt = np.diff(t.astype(np.int64))
-        if (dt <= 0).any():
-            k = int(np.argmax(dt <= 0)) + 1
-            raise ValueError(
-                f"set-point {k}: t_ms {int(t[k])} does not increase (the one before is "
-                f"{int(t[k - 1])}); t_ms must be strictly increasing"
-            )
+        dt = _time_steps("t_ms", t.astype(np.int64), lambda x: f"{int(x)}")
         dc = np.abs(np.diff(c, axis=0))
         bad = dc * 1000 > self.max_speed_cps * dt[:, None]
         if bad.any():
