@@ -1,0 +1,386 @@
+"""The job journal: which set-points of a print the board applied, in SQLite.
+
+One file per job (WAL, ``synchronous=FULL``): the job's identity, a row per applied set-point
+(commanded and measured tendon lengths, the planned and the as-printed nozzle, flow, pressure)
+and the job's events (start, pauses, faults, resumes). The job runner writes it in batches; the
+report and the viewer read it, also while a job runs. Schema: ``docs/runner.md``, "Journal".
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hoseprint._types import F64
+
+__all__ = [
+    "EVENT_KINDS",
+    "SCHEMA_VERSION",
+    "STATES",
+    "AppliedRows",
+    "Event",
+    "JobIdentity",
+    "Journal",
+    "JournalData",
+    "JournalError",
+    "JournalMismatchError",
+    "read_journal",
+    "rows_from_arrays",
+]
+
+#: Version of the journal's schema (the ``job`` table's ``schema_version``).
+SCHEMA_VERSION = 1
+
+#: What the ``job`` table's ``state`` can be.
+STATES = ("running", "paused", "aborted", "faulted", "done")
+
+#: The kinds of event a journal records.
+EVENT_KINDS = ("start", "pause", "resume", "abort", "fault", "clear", "platform_wait",
+               "disconnect", "reconnect", "done")
+
+
+class JournalError(ValueError):
+    """A journal that cannot be opened or written (names the file and what is wrong)."""
+
+
+class JournalMismatchError(JournalError):
+    """A journal that belongs to another job (names the field that differs)."""
+
+
+@dataclass(frozen=True)
+class JobIdentity:
+    """What a journal belongs to: a resume is refused when any field differs.
+
+    Attributes
+    ----------
+    program_sha256, robot_sha256
+        SHA-256 (hex) of the program file and of the robot file's canonical TOML.
+    firmware_version
+        The board's firmware version, ``"major.minor.patch"``.
+    n_tendons
+        Tendons per set-point (the width of the length columns).
+    program_path
+        Where the program was when the job started (informational, not compared).
+    """
+
+    program_sha256: str
+    robot_sha256: str
+    firmware_version: str
+    n_tendons: int
+    program_path: str = ""
+
+    _COMPARED = ("program_sha256", "robot_sha256", "firmware_version", "n_tendons")
+
+
+@dataclass(frozen=True)
+class AppliedRows:
+    """A batch of applied set-points (``B`` rows; ``n`` tendons).
+
+    Attributes
+    ----------
+    index
+        ``(B,)`` set-point indices (the program's row numbers, from 0), increasing.
+    t_s
+        ``(B,)`` program time of each set-point, s.
+    host_time_s
+        ``(B,)`` host wall-clock time (Unix, s) at which the board reported it applied.
+    layer, printing
+        ``(B,)`` the program's layer and printing flag.
+    flow_lpm, pressure_bar
+        ``(B,)`` commanded pump flow (L/min) and measured line pressure (bar).
+    commanded_m, measured_m
+        ``(B, n)`` commanded and measured (encoder) tendon lengths, m.
+    nozzle_w
+        ``(B, 3)`` the planned nozzle position in W, m.
+    printed_w
+        ``(B, 3)`` where the nozzle was (the twin at the measured lengths, or a tracker), m;
+        NaN where unknown.
+    platform_z_m
+        ``(B,)`` the platform height, m (NaN for a fixed mount).
+    """
+
+    index: np.ndarray
+    t_s: F64
+    host_time_s: F64
+    layer: np.ndarray
+    printing: np.ndarray
+    flow_lpm: F64
+    pressure_bar: F64
+    commanded_m: F64
+    measured_m: F64
+    nozzle_w: F64
+    printed_w: F64
+    platform_z_m: F64
+
+    def __post_init__(self) -> None:
+        b = len(np.asarray(self.index))
+        for f in fields(self):
+            v = np.asarray(getattr(self, f.name))
+            if v.shape[:1] != (b,):
+                raise JournalError(f"applied rows: {f.name} has {v.shape[:1]} rows, "
+                                   f"index has {b}")
+        if b and np.any(np.diff(np.asarray(self.index)) <= 0):
+            raise JournalError("applied rows: index must be strictly increasing")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One journaled event: ``kind`` (one of :data:`EVENT_KINDS`), the last applied index at
+    the time (``-1`` before the first), host time (Unix, s) and a free-text detail."""
+
+    kind: str
+    index: int
+    host_time_s: float
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class JournalData:
+    """A whole journal read back: the identity, the state, the applied rows and the events."""
+
+    identity: JobIdentity
+    state: str
+    rows: AppliedRows
+    events: list[Event] = field(default_factory=list)
+
+    @property
+    def last_index(self) -> int:
+        """The last applied set-point index, ``-1`` when none was applied."""
+        return int(self.rows.index[-1]) if len(self.rows.index) else -1
+
+
+def _columns(n: int) -> list[tuple[str, str]]:
+    cols = [("idx", "INTEGER PRIMARY KEY"), ("t_s", "REAL NOT NULL"),
+            ("host_time_s", "REAL NOT NULL"), ("layer", "INTEGER NOT NULL"),
+            ("printing", "INTEGER NOT NULL"), ("flow_lpm", "REAL NOT NULL"),
+            ("pressure_bar", "REAL NOT NULL")]
+    cols += [(f"l_cmd_{i + 1}_m", "REAL NOT NULL") for i in range(n)]
+    cols += [(f"l_meas_{i + 1}_m", "REAL NOT NULL") for i in range(n)]
+    cols += [(f"nozzle_{a}_m", "REAL NOT NULL") for a in "xyz"]
+    cols += [(f"printed_{a}_m", "REAL") for a in "xyz"]  # NULL: unknown
+    cols += [("platform_z_m", "REAL")]
+    return cols
+
+
+def _connect(path: Path, readonly: bool) -> sqlite3.Connection:
+    uri = f"file:{path}?mode=ro" if readonly else f"file:{path}"
+    try:
+        con = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
+        if not readonly:
+            con.execute("PRAGMA journal_mode=WAL")
+            con.execute("PRAGMA synchronous=FULL")
+        return con
+    except sqlite3.Error as exc:
+        raise JournalError(f"journal {path}: cannot open ({exc})") from exc
+
+
+class Journal:
+    """A job's journal, open for writing. Create one with :meth:`create`, reopen it with
+    :meth:`open` (for a resume); use as a context manager or :meth:`close` it.
+
+    Every write is its own transaction, committed to disk before it returns
+    (``synchronous=FULL``): a host killed at any moment leaves the journal as of its last
+    completed write. Batch the applied rows (:meth:`record`): one transaction per batch.
+    """
+
+    def __init__(self, path: Path, con: sqlite3.Connection, identity: JobIdentity) -> None:
+        self.path = path
+        self._con = con
+        self.identity = identity
+        n = identity.n_tendons
+        names = [c for c, _ in _columns(n)]
+        self._insert = (f"INSERT INTO applied ({', '.join(names)}) "
+                        f"VALUES ({', '.join('?' * len(names))})")
+
+    @classmethod
+    def create(cls, path: str | Path, identity: JobIdentity) -> Journal:
+        """A new journal at ``path`` for the job ``identity`` (refused if the file exists)."""
+        path = Path(path)
+        if path.exists():
+            raise JournalError(f"journal {path} already exists (use --resume to continue it, "
+                               "or give another --journal)")
+        con = _connect(path, readonly=False)
+        cols = ", ".join(f"{c} {t}" for c, t in _columns(identity.n_tendons))
+        with con:
+            con.execute("BEGIN")
+            con.execute("CREATE TABLE job (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            con.execute(f"CREATE TABLE applied ({cols})")
+            con.execute("CREATE TABLE events (id INTEGER PRIMARY KEY AUTOINCREMENT, "
+                        "kind TEXT NOT NULL, idx INTEGER NOT NULL, host_time_s REAL NOT NULL, "
+                        "detail TEXT NOT NULL)")
+            meta = {**{k: str(v) for k, v in asdict(identity).items()},
+                    "schema_version": str(SCHEMA_VERSION), "state": "running"}
+            con.executemany("INSERT INTO job VALUES (?, ?)", meta.items())
+        return cls(path, con, identity)
+
+    @classmethod
+    def open(cls, path: str | Path, identity: JobIdentity | None = None) -> Journal:
+        """Reopen the journal at ``path``; with ``identity``, refuse one of another job,
+        naming the first field that differs (:class:`JournalMismatchError`)."""
+        path = Path(path)
+        if not path.is_file():
+            raise JournalError(f"journal {path} does not exist")
+        con = _connect(path, readonly=False)
+        stored = _identity(con, path)
+        if identity is not None:
+            for name in JobIdentity._COMPARED:
+                a, b = getattr(stored, name), getattr(identity, name)
+                if a != b:
+                    con.close()
+                    raise JournalMismatchError(
+                        f"journal {path} belongs to another job: {name} is {a!r} there, "
+                        f"{b!r} now")
+        return cls(path, con, stored)
+
+    def record(self, rows: AppliedRows) -> None:
+        """Append a batch of applied set-points (one transaction); their indices must follow
+        the last recorded one."""
+        b = len(rows.index)
+        if b == 0:
+            return
+        last = self.last_index()
+        if int(rows.index[0]) <= last:
+            raise JournalError(f"journal {self.path}: set-point {int(rows.index[0])} recorded "
+                               f"after {last} (applied twice?)")
+        n = self.identity.n_tendons
+        printed = np.asarray(rows.printed_w, dtype=np.float64)
+        platform = np.asarray(rows.platform_z_m, dtype=np.float64)
+        table = np.column_stack([
+            rows.t_s, rows.host_time_s, rows.flow_lpm, rows.pressure_bar,
+            np.asarray(rows.commanded_m).reshape(b, n), np.asarray(rows.measured_m).reshape(b, n),
+            rows.nozzle_w]).astype(np.float64)
+        if not np.all(np.isfinite(table)):
+            raise JournalError(f"journal {self.path}: a non-finite value in set-points "
+                               f"{int(rows.index[0])}…{int(rows.index[-1])}")
+        data = []
+        for k in range(b):
+            r = table[k].tolist()
+            pw = [None if not np.isfinite(x) else float(x) for x in printed[k]]
+            pz = None if not np.isfinite(platform[k]) else float(platform[k])
+            data.append((int(rows.index[k]), r[0], r[1], int(rows.layer[k]),
+                         int(rows.printing[k]), r[2], r[3], *r[4:], *pw, pz))
+        with self._con:
+            self._con.execute("BEGIN")
+            self._con.executemany(self._insert, data)
+
+    def event(self, kind: str, detail: str = "", host_time_s: float | None = None) -> None:
+        """Record an event (``kind`` one of :data:`EVENT_KINDS`) at the last applied index."""
+        if kind not in EVENT_KINDS:
+            raise JournalError(f"journal event kind must be one of {', '.join(EVENT_KINDS)}, "
+                               f"got {kind!r}")
+        t = time.time() if host_time_s is None else float(host_time_s)
+        with self._con:
+            self._con.execute("INSERT INTO events (kind, idx, host_time_s, detail) "
+                              "VALUES (?, ?, ?, ?)", (kind, self.last_index(), t, detail))
+
+    def set_state(self, state: str) -> None:
+        """Set the job's state (one of :data:`STATES`)."""
+        if state not in STATES:
+            raise JournalError(f"journal state must be one of {', '.join(STATES)}, "
+                               f"got {state!r}")
+        with self._con:
+            self._con.execute("UPDATE job SET value = ? WHERE key = 'state'", (state,))
+
+    def state(self) -> str:
+        """The job's state as last written."""
+        return str(self._con.execute("SELECT value FROM job WHERE key = 'state'").fetchone()[0])
+
+    def last_index(self) -> int:
+        """The last applied set-point index recorded, ``-1`` when none."""
+        (v,) = self._con.execute("SELECT MAX(idx) FROM applied").fetchone()
+        return -1 if v is None else int(v)
+
+    def close(self) -> None:
+        """Close the connection (everything written is already on disk)."""
+        self._con.close()
+
+    def __enter__(self) -> Journal:
+        return self
+
+    def __exit__(self, t: type[BaseException] | None, e: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def _identity(con: sqlite3.Connection, path: Path) -> JobIdentity:
+    try:
+        meta = dict(con.execute("SELECT key, value FROM job").fetchall())
+    except sqlite3.Error as exc:
+        raise JournalError(f"journal {path}: not a hoseprint journal ({exc})") from exc
+    if meta.get("schema_version") != str(SCHEMA_VERSION):
+        raise JournalError(f"journal {path}: schema_version must be {SCHEMA_VERSION}, "
+                           f"got {meta.get('schema_version')!r}")
+    return JobIdentity(program_sha256=meta["program_sha256"], robot_sha256=meta["robot_sha256"],
+                       firmware_version=meta["firmware_version"],
+                       n_tendons=int(meta["n_tendons"]), program_path=meta["program_path"])
+
+
+def read_journal(path: str | Path) -> JournalData:
+    """Read a whole journal (read-only; works while a job writes it).
+
+    Returns
+    -------
+    JournalData
+        The identity, the state, every applied row (as arrays, ``printed_w`` NaN where
+        unknown) and the events in order.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise JournalError(f"journal {path} does not exist")
+    con = _connect(path, readonly=True)
+    try:
+        ident = _identity(con, path)
+        state = str(con.execute("SELECT value FROM job WHERE key = 'state'").fetchone()[0])
+        n = ident.n_tendons
+        names = [c for c, _ in _columns(n)]
+        raw = con.execute(f"SELECT {', '.join(names)} FROM applied ORDER BY idx").fetchall()
+        ev = con.execute("SELECT kind, idx, host_time_s, detail FROM events ORDER BY id"
+                         ).fetchall()
+    finally:
+        con.close()
+    a = np.array(raw, dtype=np.float64).reshape(len(raw), len(names))  # None -> nan
+    col = {c: i for i, c in enumerate(names)}
+
+    def take(*cs: str) -> F64:
+        return a[:, [col[c] for c in cs]]
+
+    rows = AppliedRows(
+        index=a[:, col["idx"]].astype(np.int64), t_s=a[:, col["t_s"]],
+        host_time_s=a[:, col["host_time_s"]], layer=a[:, col["layer"]].astype(np.int64),
+        printing=a[:, col["printing"]].astype(bool), flow_lpm=a[:, col["flow_lpm"]],
+        pressure_bar=a[:, col["pressure_bar"]],
+        commanded_m=take(*(f"l_cmd_{i + 1}_m" for i in range(n))),
+        measured_m=take(*(f"l_meas_{i + 1}_m" for i in range(n))),
+        nozzle_w=take("nozzle_x_m", "nozzle_y_m", "nozzle_z_m"),
+        printed_w=take("printed_x_m", "printed_y_m", "printed_z_m"),
+        platform_z_m=a[:, col["platform_z_m"]])
+    events = [Event(kind=k, index=int(i), host_time_s=float(t), detail=d) for k, i, t, d in ev]
+    return JournalData(identity=ident, state=state, rows=rows, events=events)
+
+
+def rows_from_arrays(index: ArrayLike, n_tendons: int, **columns: Sequence[float] | np.ndarray
+                     ) -> AppliedRows:
+    """Build :class:`AppliedRows` from arrays, filling what is not given: ``printed_w`` and
+    ``platform_z_m`` with NaN, ``host_time_s`` / ``pressure_bar`` / ``flow_lpm`` with 0,
+    ``layer`` with 0, ``printing`` with 1 (for tools that import measurements)."""
+    idx = np.asarray(index, dtype=np.int64)
+    b = len(idx)
+    defaults: dict[str, np.ndarray] = {
+        "t_s": np.zeros(b), "host_time_s": np.zeros(b), "layer": np.zeros(b, dtype=np.int64),
+        "printing": np.ones(b, dtype=bool), "flow_lpm": np.zeros(b),
+        "pressure_bar": np.zeros(b), "commanded_m": np.zeros((b, n_tendons)),
+        "measured_m": np.zeros((b, n_tendons)), "nozzle_w": np.zeros((b, 3)),
+        "printed_w": np.full((b, 3), np.nan), "platform_z_m": np.full(b, np.nan)}
+    unknown = set(columns) - set(defaults)
+    if unknown:
+        raise JournalError(f"applied rows: unknown columns {sorted(unknown)}; "
+                           f"known: {sorted(defaults)}")
+    defaults.update({k: np.asarray(v) for k, v in columns.items()})
+    return AppliedRows(index=idx, **defaults)
