@@ -227,8 +227,10 @@ static void cmd_run(hp_core_t *c, uint8_t seq)
             c->target[i] = c->enc[i];
             hp_pid_reset(&c->pid[i]);
         }
+        hpi_clock_reset(c);
     }
     c->mode = HP_MODE_RUNNING;
+    hpi_clock_run(c); /* after a HOLD: speed up along the path */
     hpi_ack(c, seq, HP_ACK_APPLIED);
 }
 
@@ -265,8 +267,7 @@ void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate)
         cmd_run(c, f->seq);
         break;
     case HP_CMD_HOLD:
-        if (c->mode == HP_MODE_RUNNING)
-            c->mode = HP_MODE_HOLDING;
+        hpi_clock_hold(c); /* slows to a stop along the path, then holds */
         hpi_ack(c, f->seq, HP_ACK_APPLIED);
         break;
     case HP_CMD_ABORT:

@@ -31,6 +31,7 @@ void hpi_end_job(hp_core_t *c)
     c->ramp_valid = 0;
     c->ahead_n = 0;
     c->refusing = 0;
+    hpi_clock_reset(c);
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
     hpi_outputs_off(c);
@@ -164,7 +165,7 @@ static void advance_job(hp_core_t *c, uint32_t dt)
         c->job_ms = next->t_ms;
         c->job_started = 1;
     } else if (next) {
-        c->job_ms += dt; /* an empty queue freezes the clock (underrun) */
+        c->job_ms += hpi_clock_advance(c, dt); /* an empty queue freezes it (underrun) */
     }
     while ((next = hp_queue_front(&c->queue)) != 0 && c->job_ms >= next->t_ms) {
         c->prev = *next;
@@ -200,7 +201,8 @@ static void write_outputs(hp_core_t *c)
      * hose that holds still (HOLD, underrun) piles up at the nozzle. */
     c->pump_on = moving && c->mode == HP_MODE_RUNNING && c->have_prev &&
                  hp_queue_count(&c->queue) && (c->prev.flags & HP_FLAG_PUMP);
-    c->pump_permille = c->pump_on ? c->prev.pump_permille : 0;
+    /* slowing to a hold (or back up), the flow follows the clock: same bead */
+    c->pump_permille = c->pump_on ? hpi_clock_scale(c, c->prev.pump_permille) : 0;
     c->vibrators = (moving && c->have_prev) ? (uint8_t)((c->prev.flags >> 1) & 3u) : 0;
     c->hal->write_motors(c->hal->ctx, c->motor, c->hal->n_channels);
     c->hal->write_pump(c->hal->ctx, c->pump_on, c->pump_permille);

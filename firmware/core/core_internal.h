@@ -28,4 +28,11 @@ void hpi_end_job(hp_core_t *c);
 uint32_t hpi_conditions(hp_core_t *c);
 void hpi_outputs_off(hp_core_t *c);
 
+/* clock.c: the job clock's rate (HOLD slows it to a stop, RUN speeds it up) */
+void hpi_clock_reset(hp_core_t *c);
+void hpi_clock_hold(hp_core_t *c);
+void hpi_clock_run(hp_core_t *c);
+uint32_t hpi_clock_advance(hp_core_t *c, uint32_t dt); /* job ms for dt board ms */
+uint16_t hpi_clock_scale(const hp_core_t *c, uint16_t permille);
+
 #endif

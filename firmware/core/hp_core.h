@@ -78,6 +78,10 @@ typedef struct {
     hp_ramp_t ahead[HP_MAX_TENDONS];
     uint32_t ahead_to;
     uint8_t ahead_n;
+    /* the job clock's rate, Q16 (65536: one job ms per board ms); HOLD ramps it
+     * down to 0 and RUN after HOLD back up, by rate_step per ms (clock.c) */
+    uint32_t rate, rate_frac, rate_step;
+    int8_t rate_dir; /* -1 slowing to a hold, +1 speeding up, 0 steady */
     uint8_t refusing;     /* a QUEUE_FULL is outstanding for refused_index */
     uint32_t refused_index;
 

@@ -14,6 +14,7 @@ void hp_core_init(hp_core_t *c, const hp_hal_t *hal)
     hp_pressure_reset(&c->pressure);
     c->mode = HP_MODE_IDLE;
     c->last_applied_index = HP_LAST_INDEX_NONE;
+    hpi_clock_reset(c);
     hpi_outputs_off(c);
 }
 

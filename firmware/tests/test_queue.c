@@ -142,15 +142,75 @@ static void test_interpolation_and_application(void)
     CHECK_EQ(core.job_ms, 1301);
     CHECK_EQ(core.target[0], 2005);
 
-    /* HOLD freezes the clock with set-points still queued */
+    /* HOLD stops the clock along the path (test_hold_decelerates_along_the_path),
+     * then holds with set-points still queued */
     send_cmd(HP_CMD_HOLD);
-    fb_step(20);
-    CHECK_EQ(core.job_ms, 1301);
+    fb_step(60);
     CHECK_EQ(hp_core_state(&core), HP_STATE_HOLDING);
-    CHECK_EQ(fb.motor[0], 501); /* the loop holds 2005: 0.25 x 2005 = 501.25 */
+    job = core.job_ms;
+    fb_step(20);
+    CHECK_EQ(core.job_ms, job);
+    CHECK_EQ(core.target[0], ref_lerp(2000, 2500, 1300, 1400, job));
     send_cmd(HP_CMD_RUN);
+    fb_step(60); /* back up to speed: one job ms per board ms */
+    job = core.job_ms;
     fb_step(1);
-    CHECK_EQ(core.job_ms, 1302);
+    CHECK_EQ(core.job_ms, job + 1);
+}
+
+/* HOLD slows the job clock linearly to a stop over T = v / a_max (v the
+ * fastest tendon speed of the segment, a_max its max_accel_cps2): the clock
+ * covers T / 2 of job time while the board counts T, the targets stay on the
+ * interpolated path, their speed falls monotonically, and the pump's flow
+ * follows the clock. RUN brings it back up the same way. */
+static void test_hold_decelerates_along_the_path(void)
+{
+    static const int32_t c0[6] = {0, 0, 0, 0, 0, 0};
+    static const int32_t c1[6] = {10000, -5000, 2500, 0, 1, -1}; /* 10000 c/s fastest */
+    const double t_ramp = 10000.0 / 100000.0 * 1000.0;           /* 100 ms */
+    uint32_t job0, board0, stopped_after = 0, k, window = 0, last_window = 10, w0;
+    int i, monotone = 1, on_path = 1;
+    fb_reset();
+    fb_configure();
+    send_sp(0, 1000, c0, 0, HP_ACK_APPLIED);
+    send_sp(1, 2000, c1, 0, HP_ACK_APPLIED);
+    send_cmd(HP_CMD_RUN);
+    fb_step(301); /* cruising: 10 counts per ms on tendon 1 */
+    job0 = w0 = core.job_ms;
+    board0 = fb.now;
+    send_cmd(HP_CMD_HOLD);
+    CHECK_EQ(hp_core_state(&core), HP_STATE_RUNNING); /* slowing, not yet holding */
+    for (k = 1; k <= 150; k++) {
+        fb_step(1);
+        /* the clock moves in whole ms: its speed is what it covers in 10 ms,
+         * which falls (by 1 ms per 10 ms: rate -1/100 per ms) */
+        if (k % 10 == 0) {
+            window = core.job_ms - w0;
+            if (window > last_window)
+                monotone = 0;
+            last_window = window;
+            w0 = core.job_ms;
+        }
+        for (i = 0; i < 6; i++)
+            if (core.target[i] != ref_lerp(c0[i], c1[i], 1000, 2000, core.job_ms))
+                on_path = 0;
+        if (!stopped_after && hp_core_state(&core) == HP_STATE_HOLDING)
+            stopped_after = fb.now - board0;
+    }
+    CHECK(monotone);
+    CHECK(on_path);
+    CHECK_EQ(window, 0);
+    CHECK_NEAR(stopped_after, t_ramp, 1.0);
+    CHECK_NEAR(core.job_ms - job0, t_ramp / 2.0, 1.0);
+
+    /* RUN: up to speed over the same ramp, then one job ms per board ms */
+    job0 = core.job_ms;
+    send_cmd(HP_CMD_RUN);
+    fb_step((uint32_t)t_ramp);
+    CHECK_NEAR(core.job_ms - job0, t_ramp / 2.0, 1.0);
+    job0 = core.job_ms;
+    fb_step(10);
+    CHECK_EQ(core.job_ms, job0 + 10);
 }
 
 /* Steps that overran their millisecond (dt = 2 .. 12, past set-points and
@@ -283,6 +343,7 @@ void suite_queue(void)
     RUN(test_lerp);
     RUN(test_ramp_matches_lerp);
     RUN(test_interpolation_and_application);
+    RUN(test_hold_decelerates_along_the_path);
     RUN(test_late_steps_catch_up);
     RUN(test_underrun_after_a_late_step);
     RUN(test_queue_overflow);

@@ -233,14 +233,21 @@ static void test_pump_logic(void)
 {
     start();
     running_job();
-    send_cmd(HP_CMD_HOLD); /* the hose stops: so does the concrete */
+    send_cmd(HP_CMD_HOLD); /* the hose slows to a stop: so does the concrete */
     EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
-    fb_step(1);
+    fb_step(25); /* 5000 c/s at 100000 c/s^2: a 50 ms ramp, half-way now */
+    CHECK(fb.pump_on);
+    CHECK_NEAR(fb.pump_permille, 200, 8);
+    fb_step(30);
+    CHECK_EQ(hp_core_state(&core), HP_STATE_HOLDING);
     CHECK(!fb.pump_on);
     CHECK(fb.motor[0] > 0); /* but the tendons hold their target */
     send_cmd(HP_CMD_RUN);
     EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
-    fb_step(1);
+    fb_step(25);
+    CHECK(fb.pump_on);
+    CHECK_NEAR(fb.pump_permille, 200, 8);
+    fb_step(30);
     CHECK(fb.pump_on && fb.pump_permille == 400);
     fb_step(1000); /* the last set-point is applied: underrun, pump off */
     CHECK_EQ(core.last_applied_index, next_index - 1);

@@ -82,7 +82,8 @@ def _empty(name: str, cmd: Cmd, doc: str) -> type[_Payload]:
 
 
 Run = _empty("Run", Cmd.RUN, "``RUN``: start (or resume) executing the queue.")
-Hold = _empty("Hold", Cmd.HOLD, "``HOLD``: freeze the job clock; the motors hold the target.")
+Hold = _empty("Hold", Cmd.HOLD,
+              "``HOLD``: slow the job clock to a stop along the path, then hold the target.")
 Abort = _empty("Abort", Cmd.ABORT, "``ABORT``: empty the queue, motors and pump off, idle.")
 Clear = _empty("Clear", Cmd.CLEAR, "``CLEAR``: clear latched faults.")
 Estop = _empty("Estop", Cmd.ESTOP, "``ESTOP``: latch the ``ESTOP`` fault.")

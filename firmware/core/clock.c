@@ -1,0 +1,116 @@
+/* The job clock's rate (docs/protocol.md, "Execution on the board"): HOLD
+ * slows the clock to a stop instead of freezing it, so the hose decelerates
+ * along its path; RUN after a HOLD speeds it up again. The rate falls (rises)
+ * linearly over a ramp long enough for every tendon's speed on the segment in
+ * hand and the next one to reach 0 at its max_accel_cps2. Targets stay on the
+ * interpolated path: only the time along it is stretched. */
+#include "core_internal.h"
+
+#define RATE_ONE 65536u          /* Q16: one job ms per board ms */
+#define RAMP_MAX_MS 10000u       /* longest ramp (overflow guard only) */
+
+void hpi_clock_reset(hp_core_t *c)
+{
+    c->rate = RATE_ONE;
+    c->rate_frac = 0;
+    c->rate_step = 0;
+    c->rate_dir = 0;
+}
+
+/* ms for the speeds of segment a -> b to fall to 0 at each tendon's max
+ * acceleration: |d| / span counts per ms over a_max counts per s^2, i.e.
+ * |d| 1e6 / (span a_max) ms (rounded up). 64-bit: once per HOLD or RUN. */
+static uint32_t segment_ramp_ms(const hp_core_t *c, const hp_setpoint_t *a,
+                                const hp_setpoint_t *b)
+{
+    uint32_t span = b->t_ms - a->t_ms, worst = 0;
+    uint8_t i;
+    if (span == 0)
+        return 0;
+    for (i = 0; i < c->cfg.n_tendons; i++) {
+        int64_t d = (int64_t)b->counts[i] - (int64_t)a->counts[i];
+        uint64_t den = (uint64_t)span * (uint64_t)c->cfg.tendon[i].max_accel_cps2;
+        uint64_t t = ((uint64_t)(d < 0 ? -d : d) * 1000000u + den - 1u) / den;
+        if (t > RAMP_MAX_MS)
+            t = RAMP_MAX_MS;
+        if (t > worst)
+            worst = (uint32_t)t;
+    }
+    return worst;
+}
+
+static uint32_t ramp_ms(const hp_core_t *c)
+{
+    const hp_setpoint_t *next = hp_queue_front(&c->queue);
+    const hp_setpoint_t *after = hp_queue_at(&c->queue, 1);
+    uint32_t t, u;
+    if (!c->job_started || !c->have_prev || !next)
+        return 0; /* not moving along a segment: nothing to slow down */
+    t = segment_ramp_ms(c, &c->prev, next);
+    u = after ? segment_ramp_ms(c, next, after) : 0;
+    return t > u ? t : u;
+}
+
+static void start_ramp(hp_core_t *c, int8_t dir, uint32_t ms)
+{
+    c->rate_dir = dir;
+    c->rate_step = (RATE_ONE + ms - 1u) / ms; /* ms >= 2 here */
+}
+
+void hpi_clock_hold(hp_core_t *c)
+{
+    uint32_t ms;
+    if (c->mode != HP_MODE_RUNNING || c->rate_dir < 0)
+        return;
+    ms = ramp_ms(c);
+    if (ms <= 1u || c->rate == 0) {
+        c->rate = 0;
+        c->rate_dir = 0;
+        c->mode = HP_MODE_HOLDING;
+        return;
+    }
+    start_ramp(c, -1, ms);
+}
+
+void hpi_clock_run(hp_core_t *c)
+{
+    uint32_t ms;
+    if (c->rate == RATE_ONE && c->rate_dir == 0)
+        return;
+    ms = ramp_ms(c);
+    if (ms <= 1u) {
+        hpi_clock_reset(c);
+        return;
+    }
+    start_ramp(c, 1, ms);
+}
+
+uint32_t hpi_clock_advance(hp_core_t *c, uint32_t dt)
+{
+    uint32_t adv = 0;
+    if (c->rate_dir == 0 && c->rate == RATE_ONE)
+        return dt; /* the usual case: no multiplication */
+    while (dt--) {
+        if (c->rate_dir < 0) {
+            c->rate = c->rate > c->rate_step ? c->rate - c->rate_step : 0;
+        } else if (c->rate_dir > 0) {
+            c->rate = c->rate + c->rate_step < RATE_ONE ? c->rate + c->rate_step : RATE_ONE;
+            if (c->rate == RATE_ONE)
+                c->rate_dir = 0;
+        }
+        c->rate_frac += c->rate;
+        adv += c->rate_frac >> 16;
+        c->rate_frac &= 0xFFFFu;
+        if (c->rate == 0) { /* stopped on the path: now it holds */
+            c->rate_dir = 0;
+            c->mode = HP_MODE_HOLDING;
+            break;
+        }
+    }
+    return adv;
+}
+
+uint16_t hpi_clock_scale(const hp_core_t *c, uint16_t permille)
+{
+    return (uint16_t)(((uint32_t)permille * c->rate) >> 16);
+}
