@@ -35,6 +35,8 @@ __all__ = [
     "PathSpec",
     "PlanLimits",
     "ProcessSpec",
+    "TWIN_MODEL",
+    "TwinSpec",
     "job_from_dict",
     "load_job",
 ]
@@ -44,7 +46,11 @@ _MIX_KEYS = tuple(f.name for f in fields(MixDesign))
 _PRESETS = {"paper": PAPER_MIX}
 
 _TOP = ("name", "robot", "model", "mount", "path", "layers", "process", "material", "pump", "ik",
-        "plan")
+        "plan", "twin")
+
+#: ``model = "twin"``: plan with the mechanics twin (``docs/planning.md``, "Planning with
+#: the twin"), not a kinematic model.
+TWIN_MODEL = "twin"
 _COMMON_PATH = ("kind", "axis_w", "step_m", "corner_stop_rad", "corner_stop_deg")
 _PATH_KEYS: dict[str, tuple[str, ...]] = {
     "shape-sweep": (
@@ -69,6 +75,8 @@ _MATERIAL_KEYS = ("preset", "open_time_s", "strict_open_time", "waste_fraction",
 _PUMP_KEYS = ("min_flow_lpm", "max_flow_lpm", "max_pressure_bar")
 _IK_KEYS = ("secondary", "step_m", "max_deviation_m")
 _PLAN_KEYS = ("max_setpoints",)
+_TWIN_KEYS = ("pretension_m", "fill_density_kg_m3", "elements_per_span", "min_bend_radius_m",
+              "max_axis_deviation_rad", "max_axis_deviation_deg", "intent_model")
 
 
 class JobError(ValueError):
@@ -240,6 +248,36 @@ class IKSpec:
 
 
 @dataclass(frozen=True)
+class TwinSpec:
+    """The optional ``[twin]`` table of a ``model = "twin"`` job (``docs/planning.md``,
+    "Planning with the twin").
+
+    Attributes
+    ----------
+    pretension_m
+        Subtracted from every commanded tendon length, m (keeps the antagonists taut).
+    fill_density_kg_m3
+        Mortar in the hose bore, kg/m³ (0: the empty hose).
+    elements_per_span
+        The twin's elements between collars.
+    min_bend_radius_m
+        The hose's rated minimum bend radius, m (None: the collar-arm limit only).
+    max_axis_deviation_rad
+        Largest nozzle axis deviation between waypoints, rad (the position's is
+        ``[ik] max_deviation_m``).
+    intent_model
+        The kinematic model whose nozzle path a shape-space path (``shape-sweep``) means.
+    """
+
+    pretension_m: float = 3e-3
+    fill_density_kg_m3: float = 0.0
+    elements_per_span: int = 2
+    min_bend_radius_m: float | None = None
+    max_axis_deviation_rad: float = 1e-3
+    intent_model: str = "euler"
+
+
+@dataclass(frozen=True)
 class PlanLimits:
     """The optional ``[plan]`` table: the largest job the planner takes on.
 
@@ -273,6 +311,8 @@ class Job:
         Things that are allowed but probably unintended.
     limits
         The ``[plan]`` table (size limit).
+    twin
+        The ``[twin]`` table (a ``model = "twin"`` job only; None otherwise).
     """
 
     source: str
@@ -289,6 +329,7 @@ class Job:
     ik: IKSpec
     warnings: tuple[str, ...] = field(default=())
     limits: PlanLimits = field(default_factory=PlanLimits)
+    twin: TwinSpec | None = None
 
 
 def _robot(value: Any, source: str, base_dir: Path) -> tuple[Robot, str]:
@@ -512,6 +553,28 @@ def _ik(data: Any, source: str) -> IKSpec:
     )
 
 
+def _twin(data: Any, source: str) -> TwinSpec:
+    t = _Table(source, "twin", data, _TWIN_KEYS)
+    d = TwinSpec()
+    eps = t.data.get("elements_per_span", d.elements_per_span)
+    if isinstance(eps, bool) or not isinstance(eps, int) or eps < 1:
+        raise t.err("elements_per_span", "an integer >= 1", eps)
+    axis_dev = t.angle("max_axis_deviation", d.max_axis_deviation_rad)
+    if not (isinstance(axis_dev, float | int) and axis_dev > 0):
+        raise t.err("max_axis_deviation_rad", "> 0", axis_dev)
+    intent = t.string("intent_model", d.intent_model, choices=known_models())
+    return TwinSpec(
+        pretension_m=float(t.number("pretension_m", d.pretension_m, nonneg=True)),  # type: ignore[arg-type]
+        fill_density_kg_m3=float(
+            t.number("fill_density_kg_m3", d.fill_density_kg_m3, nonneg=True)  # type: ignore[arg-type]
+        ),
+        elements_per_span=int(eps),
+        min_bend_radius_m=t.number("min_bend_radius_m", None, positive=True),
+        max_axis_deviation_rad=float(axis_dev),
+        intent_model=intent,
+    )
+
+
 def _plan(data: Any, source: str) -> PlanLimits:
     t = _Table(source, "plan", data, _PLAN_KEYS)
     limit = t.number("max_setpoints", PlanLimits().max_setpoints, positive=True)
@@ -567,9 +630,10 @@ def job_from_dict(
     name = top.string("name", Path(source).stem if source != "<dict>" else "job")
     robot, robot_ref = _robot(data.get("robot", "prototype"), source, base)
     model_name = top.string("model", "euler")
-    if model_name not in known_models():
+    if model_name not in (*known_models(), TWIN_MODEL):
         raise JobError(
-            f"{source}: model must be one of {', '.join(known_models())}, got {model_name!r}"
+            f"{source}: model must be one of {', '.join((*known_models(), TWIN_MODEL))}, got "
+            f"{model_name!r}"
         )
     try:
         mount = mount_from_table(data["mount"], source=f"{source}: [mount]")
@@ -599,6 +663,18 @@ def job_from_dict(
     pump = _pump(data.get("pump", {}), source)
     ik = _ik(data.get("ik", {}), source)
     limits = _plan(data.get("plan", {}), source)
+    twin = None
+    if model_name == TWIN_MODEL:
+        twin = _twin(data.get("twin", {}), source)
+        if path.axis_w is None:
+            raise JobError(
+                f"{source}: [path] axis_w = \"free\" is not planned with model = \"twin\" "
+                "(the twin's IK needs the nozzle axis); give the axis, e.g. [0, 0, -1]"
+            )
+    elif "twin" in data:
+        raise JobError(
+            f"{source}: [twin] is only read with model = \"twin\", got model = {model_name!r}"
+        )
     _physical(path, layers, process, source)
     return Job(
         source=source,
@@ -615,6 +691,7 @@ def job_from_dict(
         ik=ik,
         warnings=tuple(warnings),
         limits=limits,
+        twin=twin,
     )
 
 

@@ -23,13 +23,14 @@ from hoseprint._types import F64
 from hoseprint.models import KinematicModel, model
 from hoseprint.models.jacobian import bending_from_shape, shape_from_bending
 from hoseprint.plan.ik import TaskIK
-from hoseprint.plan.job import Job, load_job
+from hoseprint.plan.job import TWIN_MODEL, Job, load_job
 from hoseprint.plan.layers import LayerReport
 from hoseprint.plan.limits import ChannelLimits, LimitCheck, LimitError, RateCheck
 from hoseprint.plan.paths import Toolpath
 from hoseprint.plan.programfile import FORMAT_VERSION, Program, ProgramWriter
 from hoseprint.plan.solve import MAX_REFINE, check_shape_path, solve_toolpath
 from hoseprint.plan.summary import PlanSummary, ProgramStats
+from hoseprint.plan.twinpath import TwinPath, axis_errors
 from hoseprint.plan.timing import (
     SlowDown,
     Timing,
@@ -41,12 +42,18 @@ from hoseprint.plan.timing import (
 from hoseprint.plan.waypoints import Waypoints, concatenate, job_waypoints
 from hoseprint.process import LPM_PER_M3S
 
-__all__ = ["OpenTimeError", "Plan", "PreviewWriter", "plan", "plan_job"]
+__all__ = ["OpenTimeError", "Plan", "PreviewWriter", "Progress", "plan", "plan_job"]
 
 #: Draws preview figures of the decimated program into a folder; returns the files written
 #: (e.g. ``hoseprint.view.preview.preview_figures``). Called as
 #: ``preview(rows, out_dir, pump_range_lpm=(min, max))``.
 PreviewWriter = Callable[..., list[Path]]
+
+
+#: Reports planning progress: called as ``progress(setpoints_done, setpoints_estimated)``
+#: after every chunk of set-points written (the estimate is the size estimate's; the done
+#: count can pass it).
+Progress = Callable[[int, int], None]
 
 
 #: Rows of the program handed to ``preview`` at most (evenly spread, first and last included).
@@ -96,6 +103,8 @@ class _Setup:
     limits: ChannelLimits
     options: TimingOptions
     t_start: float
+    twin: TwinPath | None = None  # model = "twin": the mechanics planner
+    progress: Progress | None = None
 
 
 @dataclass(frozen=True)
@@ -106,6 +115,7 @@ class _Window:
     uv: F64  # (N, K, 2) bending vectors at the waypoints
     platforms: F64  # (N, 3)
     timing: Timing
+    axes: F64 | None = None  # (N, 3) target axes in W (model = "twin")
 
 
 @dataclass
@@ -180,19 +190,24 @@ def _check_move_flows(job: Job, tp: Toolpath) -> None:
             ) from None
 
 
-def _setup(job: Job | str | Path) -> _Setup:
+def _setup(job: Job | str | Path, progress: Progress | None = None) -> _Setup:
     """Load, check the flow, size the job and prepare its waypoint windows."""
     t_start = time.perf_counter()
     if not isinstance(job, Job):
         job = load_job(job)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a function (done, estimated) or None, got {progress!r}")
     _check_flow(job)
-    kin = model(job.model, job.robot)
+    twin = job.model == TWIN_MODEL
+    # a twin plan's commands are CC shapes (lengths: CC law − pretension)
+    kin = model("constant" if twin else job.model, job.robot)
     ik = TaskIK(kin, job.mount, secondary=job.ik.secondary)
     waypoints = job_waypoints(job, kin)
     proc = job.process
     options = TimingOptions(rate_hz=proc.rate_hz, accel_mps2=proc.accel_mps2,
                             on_limit=proc.on_limit)
-    return _Setup(job, kin, ik, waypoints, ChannelLimits.tendons(kin.robot), options, t_start)
+    return _Setup(job, kin, ik, waypoints, ChannelLimits.tendons(kin.robot), options, t_start,
+                  TwinPath(job) if twin else None, progress)
 
 
 def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
@@ -207,6 +222,19 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
         built = tp.n_points  # the window's waypoints as built (before any bisection)
         _check_move_flows(job, tp)
         info: dict[str, Any] = {}
+        if s.twin is not None:
+            tp, uv, plats, nozzle_way, axes, lengths = s.twin.solve_window(tp, first_waypoint)
+            timing = plan_timing(nozzle_way, lengths, tp.speed_mps, tp.stop, s.limits,
+                                 s.options, layer=tp.layer,
+                                 start=replace(start, last=nxt is None))
+            window = _Window(tp, uv, plats, timing, axes)
+            totals.add(window, info)
+            yield window
+            assert timing.next_start is not None
+            start = timing.next_start
+            first_waypoint += built - 1
+            tp = nxt
+            continue
         if tp.is_task_space:
             tp, shapes, plats, info = solve_toolpath(job, tp, ik, first_waypoint=first_waypoint)
         else:
@@ -254,8 +282,18 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
             shape = shape_from_bending(interpolate_channels(w.uv, seg, frac))
             shape[..., 1], prev_phi, carry = _unwrap(shape[..., 1], prev_phi, carry)
             platform = interpolate_channels(w.platforms, seg, frac)
-            lengths = kin.tendon_lengths(shape)
-            nozzle, _ = s.ik.forward(shape, platform)
+            if s.twin is None:
+                lengths = kin.tendon_lengths(shape)
+                nozzle, _ = s.ik.forward(shape, platform)
+            else:
+                lengths = s.twin.lengths(shape)
+                nozzle, axis = s.twin.predict(lengths, platform)
+                target = interpolate_channels(np.asarray(tp.points_w), seg, frac)
+                assert w.axes is not None
+                aim = interpolate_channels(w.axes, seg, frac)
+                aim /= np.linalg.norm(aim, axis=1, keepdims=True)
+                s.twin.stats.add_rows(k0, np.linalg.norm(nozzle - target, axis=1),
+                                      axis_errors(axis, aim))
             printing = tp.printing[seg]
             yield Program(
                 t_s=t,
@@ -347,6 +385,8 @@ def _stream(s: _Setup, totals: _Totals, sink: Callable[[Program], None],
         check.feed(chunk.tendon_lengths_m)
         stats.add(chunk)
         sink(chunk)
+        if s.progress is not None:
+            s.progress(stats.rows, int(s.waypoints.estimate.setpoints))
     check.finish()
     final = check.check()
     if not final.ok:
@@ -374,6 +414,24 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
             f"from the target path after {MAX_REFINE} rounds of bisection, more than [ik] "
             f"max_deviation_m = {info['path_deviation_tolerance_m']:g} m"
         )
+    twin_info = None
+    if s.twin is not None:
+        ts = s.twin.stats
+        twin_info = ts.to_dict(s.twin.spec, s.twin.tol_m)
+        if ts.unrefined:
+            warn.append(
+                f"{ts.unrefined} segment(s) still stray from the path on the twin after "
+                f"{MAX_REFINE} bisections (midpoint deviation up to "
+                f"{ts.max_mid_position_m:.3g} m, {ts.max_mid_axis_rad:.3g} rad)"
+            )
+        err = twin_info["predicted_nozzle_error"]
+        if err["max_position_m"] > s.twin.tol_m or err["max_axis_rad"] > s.twin.tol_rad:
+            warn.append(
+                f"the twin-predicted nozzle strays up to {err['max_position_m']:.3g} m / "
+                f"{err['max_axis_rad']:.3g} rad from the path at a set-point (set-point "
+                f"{err['worst_setpoint']}), more than the tolerance {s.twin.tol_m:g} m / "
+                f"{s.twin.tol_rad:g} rad"
+            )
     reports = stats.layer_reports(layer_z, job.material.open_time_s)
     late = [r for r in reports if not r.within_open_time]
     if late:
@@ -474,12 +532,13 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
         waypoints=totals.waypoints,
         estimated_setpoints=float(s.waypoints.estimate.setpoints),
         planning_time_s=time.perf_counter() - s.t_start,
+        twin=twin_info,
     )
     return summary, reports
 
 
 # -- entry points ---------------------------------------------------------------------------
-def plan(job: Job | str | Path) -> Plan:
+def plan(job: Job | str | Path, *, progress: Progress | None = None) -> Plan:
     """Plan a job in memory: waypoints, IK, timing within the drive's limits, set-points,
     summary. For a long job prefer :func:`plan_job`, which streams the program to disk.
 
@@ -487,6 +546,9 @@ def plan(job: Job | str | Path) -> Plan:
     ----------
     job
         A validated :class:`~hoseprint.plan.job.Job` or the path of a job TOML file.
+    progress
+        Called as ``progress(setpoints_done, setpoints_estimated)`` after every chunk of
+        set-points (None: not reported).
 
     Returns
     -------
@@ -500,6 +562,9 @@ def plan(job: Job | str | Path) -> Plan:
     WorkspaceError
         A waypoint the hose and mount cannot reach, or only past a tendon travel or mount
         limit (names the layer, the waypoint and what failed).
+    TwinPathError
+        ``model = "twin"``: a waypoint the twin's nozzle cannot reach (names the layer, the
+        waypoint, the target and why).
     LimitError
         A drive limit the requested speed breaks, with ``on_limit = "refuse"``.
     ValueError
@@ -507,7 +572,7 @@ def plan(job: Job | str | Path) -> Plan:
     OpenTimeError
         A layer longer than the open time with ``strict_open_time = true``.
     """
-    s = _setup(job)
+    s = _setup(job, progress)
     totals = _Totals()
     parts: list[Program] = []
     kept: list[_Window] = []
@@ -518,7 +583,8 @@ def plan(job: Job | str | Path) -> Plan:
 
 
 def plan_job(
-    job: Job | str | Path, out_dir: str | Path, *, preview: PreviewWriter | None = None
+    job: Job | str | Path, out_dir: str | Path, *, preview: PreviewWriter | None = None,
+    progress: Progress | None = None,
 ) -> PlanSummary:
     """Plan a job and stream ``DIR/program.csv``, then write ``DIR/summary.json``.
 
@@ -536,6 +602,9 @@ def plan_job(
         Draws figures of the decimated program (at most 20 000 evenly spread rows), called
         as ``preview(rows, out_dir, pump_range_lpm=(min, max))`` and returning the files it
         wrote, e.g. ``hoseprint.view.preview.preview_figures``; None: no figures.
+    progress
+        Called as ``progress(setpoints_done, setpoints_estimated)`` after every chunk of
+        set-points written (the CLI draws a bar with it); None: not reported.
 
     Returns
     -------
@@ -551,7 +620,7 @@ def plan_job(
             "preview must be a function drawing the figures (e.g. "
             f"hoseprint.view.preview.preview_figures) or None, got {preview!r}"
         )
-    s = _setup(job)
+    s = _setup(job, progress)
     out = Path(out_dir)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)

@@ -62,6 +62,7 @@ class PlanSummary:
     estimated_setpoints: float
     planning_time_s: float = 0.0
     files: tuple[str, ...] = field(default=())
+    twin: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the files as a list)."""
@@ -83,7 +84,7 @@ class PlanSummary:
         if unknown:
             raise ValueError(f"summary: unknown key {unknown[0]!r}")
         missing = [f.name for f in fields(cls) if f.name not in data
-                   and f.name not in ("planning_time_s", "files")]
+                   and f.name not in ("planning_time_s", "files", "twin")]
         if missing:
             raise ValueError(f"summary: missing key {missing[0]!r}")
         values = dict(data)
@@ -125,6 +126,14 @@ class PlanSummary:
                 f"cement {batch['cement_kg']:.2f} kg, metakaolin {batch['metakaolin_kg']:.2f} kg, "
                 f"sand {batch['sand_kg']:.2f} kg, water {batch['water_kg']:.2f} kg, "
                 f"HRWR {batch['hrwr_l']:.3f} L, VMA {batch['vma_l']:.3f} L"
+            )
+        if self.twin is not None:
+            e = self.twin["predicted_nozzle_error"]
+            lines.append(
+                f"twin-predicted nozzle error: position max {e['max_position_m'] * 1e3:.4g} mm, "
+                f"RMS {e['rms_position_m'] * 1e3:.4g} mm; axis max "
+                f"{math.degrees(e['max_axis_rad']):.4g} deg, RMS "
+                f"{math.degrees(e['rms_axis_rad']):.4g} deg"
             )
         if self.slowdowns:
             lines.append(f"slowed: {len(self.slowdowns)} stretch(es) (see summary.json)")

@@ -43,7 +43,9 @@ class _Solver(Protocol):
 
     def _fd_jacobian(self, c: F64, basis: F64, tw: TwinResult) -> tuple[F64 | None, int]: ...
 
-    def _kinematic_start(self, axis: F64, position: F64 | None) -> F64: ...
+    def _kinematic_start(
+        self, axis: F64, position: F64 | None, proj: F64 | None = None
+    ) -> F64: ...
 
 
 def _step(
@@ -146,10 +148,13 @@ class _Run:
     bending vector shared equally by the sections.
     """
 
-    def __init__(self, ik: _Solver, axis: F64, position: F64 | None) -> None:
+    def __init__(
+        self, ik: _Solver, axis: F64, position: F64 | None, proj: F64 | None = None
+    ) -> None:
         self.ik = ik
         self.axis = axis
         self.position = position
+        self.proj = proj  # I - Q Q^T of the free position directions (None: none)
         self.rows = 3 if position is None else 6
         self.target = (
             axis.copy()
@@ -180,7 +185,23 @@ class _Run:
         angle = math.atan2(sin, float(a @ t))
         if self.position is None:
             return angle, 0.0
-        return angle, float(np.linalg.norm(tw.tip_pose[:3, 3] - self.position))
+        miss = tw.tip_pose[:3, 3] - self.position
+        return angle, float(np.linalg.norm(miss if self.proj is None else self.proj @ miss))
+
+    def _residual(self, f: F64) -> F64:
+        """The residual rows of features ``f`` (the position projected where part is free)."""
+        r = f[: self.rows] - self.target
+        if self.proj is not None:
+            r[3:6] = self.proj @ r[3:6]
+        return r
+
+    def _jac_rows(self) -> F64:
+        """The Jacobian rows of the residual."""
+        if self.proj is None:
+            return self.jac[: self.rows]
+        j = self.jac[: self.rows].copy()
+        j[3:6] = self.proj @ j[3:6]
+        return j
 
     def _met(self, tw: TwinResult, fraction: float = 1.0) -> bool:
         angle, dist = self._errors(tw)
@@ -238,7 +259,11 @@ class _Run:
                         return
         # cold: the kinematic model's IK, pulled toward the straight hose until the twin
         # has an equilibrium there (the straight command always has one)
-        c = ik._kinematic_start(self.axis, self.position) if command is None else command
+        c = (
+            ik._kinematic_start(self.axis, self.position, self.proj)
+            if command is None
+            else command
+        )
         c = self._in_span(c)
         for _ in range(ik.options.start_halvings):
             tw = ik._solve_twin(c, None)
@@ -265,11 +290,11 @@ class _Run:
             return
         lam, nu = opt.lambda_start, 2.0
         beta = 1.0 if self.redundant else 0.0  # fraction of the least-bending step taken
-        r = self.f[: self.rows] - self.target
+        r = self._residual(self.f)
         phi = float(r @ r)
         while self.iterations < ik.max_iterations:
             dz, range_norm, null_norm = _step(
-                self.jac[: self.rows], r, self.c, self.f[:3], opt=opt, lam=lam,
+                self._jac_rows(), r, self.c, self.f[:3], opt=opt, lam=lam,
                 null_factor=beta, margins=self.f[6:], margin_jac=self.jac[6:], basis=self.basis,
             )
             met = self._met(self.tw)
@@ -292,9 +317,9 @@ class _Run:
             ok, ratio = False, 1.0
             if tw is not None:
                 f = ik._features(tw)
-                r_t = f[: self.rows] - self.target
+                r_t = self._residual(f)
                 phi_t = float(r_t @ r_t)
-                linear = r + self.jac[: self.rows] @ dz
+                linear = r + self._jac_rows() @ dz
                 predicted = phi - float(linear @ linear)
                 if self.redundant and self._met(tw, 0.5):
                     ok = True  # a least-bending move that keeps the target met
@@ -330,7 +355,7 @@ class _Run:
 
     def finish(self) -> TwinIKResult:
         ik = self.ik
-        r = self.f[: self.rows] - self.target
+        r = self._residual(self.f)
         self.cost = float(r @ r)
         angle, dist = self._errors(self.tw)
         lengths = ik._l0 + self.c @ ik._dl

@@ -225,6 +225,7 @@ class TwinIK:
         *,
         warm_start: TwinIKResult | None = None,
         raise_on_unreachable: bool = True,
+        free_b: ArrayLike | None = None,
     ) -> TwinIKResult:
         """Commanded lengths whose twin equilibrium has the target nozzle axis (and position).
 
@@ -262,12 +263,15 @@ class TwinIK:
             travel (with ``raise_on_unreachable``); the message names the first one.
         """
         axes, positions, batch = self._targets(axis_b, position_b)
+        proj = self._free_projection(free_b, positions is not None)
         if warm_start is not None and not isinstance(warm_start, TwinIKResult):
             raise ValueError(f"warm_start must be a TwinIKResult, got {warm_start!r}")
         warm = None if warm_start is None else warm_start._last_single()
         results = []
         for i in range(axes.shape[0]):
-            res = self._attempts(axes[i], None if positions is None else positions[i], warm)
+            res = self._attempts(
+                axes[i], None if positions is None else positions[i], warm, proj
+            )
             results.append(res)
             warm = res
         result = results[0] if not batch else stack_ik_results(results, batch)
@@ -285,6 +289,26 @@ class TwinIK:
                 index,
             )
         return result
+
+    @staticmethod
+    def _free_projection(free_b: ArrayLike | None, has_position: bool) -> F64 | None:
+        """``I - Q Q^T`` for the span ``Q`` of ``free_b`` (None: no free direction)."""
+        if free_b is None:
+            return None
+        if not has_position:
+            raise ValueError("free_b needs a position_b target (it frees part of the position)")
+        v = finite_array("free_b", free_b)
+        v = v.reshape(1, -1) if v.ndim == 1 else v
+        if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] > 2:
+            raise ValueError(
+                f"free_b must be (m, 3) directions in B with m <= 2, got shape {v.shape}"
+            )
+        q, rr = np.linalg.qr(v.T)
+        if v.shape[0] and float(np.abs(np.diag(rr)).min()) <= 1e-12 * max(
+            float(np.abs(rr).max()), 1e-300
+        ):
+            raise ValueError(f"free_b must be linearly independent directions, got {v.tolist()}")
+        return np.eye(3) - q @ q.T
 
     def _targets(
         self, axis_b: ArrayLike, position_b: ArrayLike | None
@@ -314,7 +338,8 @@ class TwinIK:
 
     # -- internals used by _Run -------------------------------------------------------------
     def _attempts(
-        self, axis: F64, position: F64 | None, warm_start: TwinIKResult | None
+        self, axis: F64, position: F64 | None, warm_start: TwinIKResult | None,
+        proj: F64 | None = None,
     ) -> TwinIKResult:
         """Solve from the warm start, then, while the target is missed, from the other
         starts; keep the closest (the fit is local: where tendons switch between slack and
@@ -323,7 +348,7 @@ class TwinIK:
         if warm_start is not None:
             starts.append((warm_start, None))
         starts.append((None, None))  # the kinematic model's IK
-        kept, kept_cost = self._attempt(axis, position, *starts[0])
+        kept, kept_cost = self._attempt(axis, position, *starts[0], proj)
         totals = list(self._counts(kept))
         k = 1
         while not kept.reachable and k <= len(starts):
@@ -338,9 +363,9 @@ class TwinIK:
                 tilt = math.atan2(math.hypot(axis[0], axis[1]), axis[2])
                 big = tilt > self.options.gain_tilt_min_rad
                 gain = float(np.linalg.norm(w)) / tilt if big else 1.0
-                kinematic = self._kinematic_start(axis, position)
+                kinematic = self._kinematic_start(axis, position, proj)
                 starts += [(None, gain * kinematic), (None, aim.bending_rad.reshape(-1))]
-            res, cost = self._attempt(axis, position, *starts[k])
+            res, cost = self._attempt(axis, position, *starts[k], proj)
             totals = [t + n for t, n in zip(totals, self._counts(res), strict=True)]
             if (bool(res.reachable), -cost) > (bool(kept.reachable), -kept_cost):
                 kept, kept_cost = res, cost
@@ -358,9 +383,10 @@ class TwinIK:
         position: F64 | None,
         warm: TwinIKResult | None,
         command: F64 | None,
+        proj: F64 | None = None,
     ) -> tuple[TwinIKResult, float]:
         """One run from one start: its result and its weighted squared residual."""
-        run = _Run(self, axis, position)
+        run = _Run(self, axis, position, proj)
         run.start(warm, command)
         run.iterate()
         return run.finish(), run.cost
@@ -425,7 +451,9 @@ class TwinIK:
             return ((self._features(res) - f0) / h).T, solves
         return None, solves
 
-    def _kinematic_start(self, axis: F64, position: F64 | None) -> F64:
+    def _kinematic_start(
+        self, axis: F64, position: F64 | None, proj: F64 | None = None
+    ) -> F64:
         """The kinematic model's IK of the target, as bending vectors ``(2K,)``.
 
         An axis alone: :func:`axis_guess`. With a position: damped Gauss–Newton on the
@@ -440,7 +468,11 @@ class TwinIK:
         def evaluate(b: F64) -> tuple[float, F64, F64, F64]:
             p, n, jp, jn = nozzle_jacobian(self.model, b.reshape(self._k, 2))
             r = np.concatenate([n, p / scale]) - target
-            return float(r @ r), r, np.concatenate([jn, jp / scale]), n
+            jac = np.concatenate([jn, jp / scale])
+            if proj is not None:  # free directions: only the rest of the position counts
+                r[3:] = proj @ r[3:]
+                jac[3:] = proj @ jac[3:]
+            return float(r @ r), r, jac, n
 
         phi, r, jac, n = evaluate(c)
         lam = self.options.lambda_start
