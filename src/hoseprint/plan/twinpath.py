@@ -34,6 +34,12 @@ __all__ = [
 MAX_REFINE = 8  # bisection depth per segment where the interpolated lengths stray
 TWIN_TOL_M = 1e-5  # the IK's position tolerance at a waypoint, m
 TWIN_TOL_RAD = 1e-5  # the IK's axis tolerance at a waypoint, rad
+#: Turns, deg, of the warm command about the hose axis tried as starts where the warm-started
+#: solve misses (a crease: the taut tendons switch; docs/planning.md).
+CREASE_TURNS_DEG = (10.0, -10.0, 20.0, -20.0, 30.0, -30.0)
+#: Where a segment's interpolated lengths are checked on the twin: its midpoint, or, where
+#: the set of taut tendons differs between its ends (a crease), these fractions.
+CREASE_FRACTIONS = (0.25, 0.5, 0.75)
 PREDICT_CHUNK = 1024  # set-points per batched twin solve (bounds the twin results' memory)
 _G_W = np.array([0.0, 0.0, -9.81])  # gravity in W, m/s²
 
@@ -76,6 +82,7 @@ class TwinStats:
     max_ik_axis_error_rad: float = 0.0
     max_mid_position_m: float = 0.0
     max_mid_axis_rad: float = 0.0
+    crease_restarts: int = 0  # waypoints solved from a turned start (a crease)
     unrefined: int = 0  # segments still above the tolerance after MAX_REFINE bisections
     rows: int = 0
     max_position_m: float = 0.0
@@ -117,6 +124,7 @@ class TwinStats:
                 "inserted_by_bisection": self.inserted,
                 "segments_refined": self.refined_segments,
                 "segments_above_tolerance": self.unrefined,
+                "crease_restarts": self.crease_restarts,
                 "max_ik_position_error_m": self.max_ik_position_error_m,
                 "max_ik_axis_error_rad": self.max_ik_axis_error_rad,
                 "max_midpoint_position_deviation_m": self.max_mid_position_m,
@@ -183,9 +191,22 @@ class TwinPath:
                where: tuple[int, int]) -> _Point:
         a_b = R_WB.T @ axis
         p_b = None if self.axis_only else R_WB.T @ (target - self.offset)
-        res = self.ik.solve(a_b, p_b, warm_start=warm, raise_on_unreachable=False,
-                            free_b=self.free_b if p_b is not None else None)
+        free = self.free_b if p_b is not None else None
+        res = self.ik.solve(a_b, p_b, warm_start=warm, raise_on_unreachable=False, free_b=free)
         self.stats.twin_solves += int(res.twin_solves)
+        if not bool(res.reachable) and warm is not None:
+            # a crease: the taut tendons switch and the command jumps to another branch;
+            # start from the warm command turned about the hose axis, both ways
+            for deg in CREASE_TURNS_DEG:
+                a = np.radians(deg)
+                turn = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+                trial = self.ik.solve(a_b, p_b, raise_on_unreachable=False, free_b=free,
+                                      start_bending_rad=warm.bending_rad @ turn)
+                self.stats.twin_solves += int(trial.twin_solves)
+                if bool(trial.reachable):
+                    res = trial
+                    self.stats.crease_restarts += 1
+                    break
         nozzle_rel = R_WB @ res.position_b
         platform = self.offset + self.sel @ (self.sel.T @ (target - self.offset - nozzle_rel))
         reason = "" if bool(res.reachable) else str(res.reason)
@@ -219,15 +240,20 @@ class TwinPath:
                  out: list[_Point]) -> bool:
         """Append the points after ``a`` up to ``b`` (bisection points, then ``b``); True
         when the segment was split."""
-        lengths = 0.5 * (a.res.tendon_lengths_m + b.res.tendon_lengths_m)
-        plat = 0.5 * (a.platform + b.platform)
-        tw = self.twin.solve(lengths_m=lengths, warm_start=a.res.twin)
-        self.stats.twin_solves += 1
+        dev_p, dev_a = 0.0, 0.0
+        crease = not np.array_equal(a.res.twin.tensions_n > 0.0, b.res.twin.tensions_n > 0.0)
+        for f in CREASE_FRACTIONS if crease else (0.5,):
+            lengths = a.res.tendon_lengths_m + f * (b.res.tendon_lengths_m - a.res.tendon_lengths_m)
+            tw = self.twin.solve(lengths_m=lengths, warm_start=a.res.twin)
+            self.stats.twin_solves += 1
+            plat = a.platform + f * (b.platform - a.platform)
+            aim = a.axis + f * (b.axis - a.axis)
+            dev_p = max(dev_p, float(np.linalg.norm(
+                plat + R_WB @ tw.position_b - (a.target + f * (b.target - a.target)))))
+            dev_a = max(dev_a, _angle(R_WB @ tw.axis_b, aim / np.linalg.norm(aim)))
         target = 0.5 * (a.target + b.target)
         axis = a.axis + b.axis
         axis = axis / np.linalg.norm(axis)
-        dev_p = float(np.linalg.norm(plat + R_WB @ tw.position_b - target))
-        dev_a = _angle(R_WB @ tw.axis_b, axis)
         if (dev_p <= self.tol_m and dev_a <= self.tol_rad) or depth >= MAX_REFINE:
             if dev_p > self.tol_m or dev_a > self.tol_rad:
                 self.stats.unrefined += 1

@@ -226,6 +226,7 @@ class TwinIK:
         warm_start: TwinIKResult | None = None,
         raise_on_unreachable: bool = True,
         free_b: ArrayLike | None = None,
+        start_bending_rad: ArrayLike | None = None,
     ) -> TwinIKResult:
         """Commanded lengths whose twin equilibrium has the target nozzle axis (and position).
 
@@ -264,13 +265,22 @@ class TwinIK:
         """
         axes, positions, batch = self._targets(axis_b, position_b)
         proj = self._free_projection(free_b, positions is not None)
+        command = None
+        if start_bending_rad is not None:
+            command = finite_array("start_bending_rad", start_bending_rad)
+            if command.shape != (self._k, 2):
+                raise ValueError(
+                    f"start_bending_rad must be ({self._k}, 2) bending vectors in rad, got "
+                    f"shape {command.shape}"
+                )
+            command = command.reshape(-1)
         if warm_start is not None and not isinstance(warm_start, TwinIKResult):
             raise ValueError(f"warm_start must be a TwinIKResult, got {warm_start!r}")
         warm = None if warm_start is None else warm_start._last_single()
         results = []
         for i in range(axes.shape[0]):
             res = self._attempts(
-                axes[i], None if positions is None else positions[i], warm, proj
+                axes[i], None if positions is None else positions[i], warm, proj, command
             )
             results.append(res)
             warm = res
@@ -340,6 +350,7 @@ class TwinIK:
     def _attempts(
         self, axis: F64, position: F64 | None, warm_start: TwinIKResult | None,
         proj: F64 | None = None,
+        command: F64 | None = None,
     ) -> TwinIKResult:
         """Solve from the warm start, then, while the target is missed, from the other
         starts; keep the closest (the fit is local: where tendons switch between slack and
@@ -348,12 +359,15 @@ class TwinIK:
         if warm_start is not None:
             starts.append((warm_start, None))
         starts.append((None, None))  # the kinematic model's IK
+        if command is not None:
+            starts.insert(0, (None, command))
         kept, kept_cost = self._attempt(axis, position, *starts[0], proj)
         totals = list(self._counts(kept))
         k = 1
         while not kept.reachable and k <= len(starts):
             if k == len(starts):
-                if position is None or len(starts) > 2 + (warm_start is not None):
+                extra = (warm_start is not None) + (command is not None)
+                if position is None or len(starts) > 2 + extra:
                     break
                 # a pose: also start from the kinematic IK scaled by the twin's bending gain
                 # for this axis, and from the axis-only solution
