@@ -230,15 +230,33 @@ def _add_plan(sub: Any) -> None:
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-preview", action="store_true", help="do not draw the preview figures")
     p.add_argument("--json", action="store_true", help="print summary.json instead of text")
+    p.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
+                   help="progress bar on stderr (auto: when stderr is a terminal)")
     p.set_defaults(func=_plan)
+
+
+def _progress_bar(stream: Any) -> Any:
+    """A ``progress(done, estimated)`` callback drawing one bar line on ``stream``."""
+    def draw(done: int, estimated: int) -> None:
+        frac = min(done / estimated, 1.0) if estimated > 0 else 1.0
+        bar = "#" * int(30 * frac)
+        stream.write(f"\rplanning [{bar:<30}] {100 * frac:3.0f}% {done} set-points")
+        stream.flush()
+    return draw
 
 
 def _plan(args: argparse.Namespace) -> int:
     from hoseprint.plan.program import plan_job
     from hoseprint.view.preview import preview_figures
 
-    summary = plan_job(args.job, Path(args.out),
-                       preview=None if args.no_preview else preview_figures)
+    show = args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty())
+    try:
+        summary = plan_job(args.job, Path(args.out),
+                           preview=None if args.no_preview else preview_figures,
+                           progress=_progress_bar(sys.stderr) if show else None)
+    finally:
+        if show:
+            sys.stderr.write("\n")
     _print(args, summary.to_dict(), summary.to_text())
     return 0
 

@@ -28,6 +28,7 @@ from hoseprint.process import BEAD_SHAPES, PAPER_MIX, Bead, MixDesign, Pump, spe
 from hoseprint.robot import Robot, RobotFileError
 
 __all__ = [
+    "TWIN_MODEL",
     "IKSpec",
     "Job",
     "JobError",
@@ -35,7 +36,6 @@ __all__ = [
     "PathSpec",
     "PlanLimits",
     "ProcessSpec",
-    "TWIN_MODEL",
     "TwinSpec",
     "job_from_dict",
     "load_job",

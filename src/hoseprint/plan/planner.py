@@ -30,7 +30,6 @@ from hoseprint.plan.paths import Toolpath
 from hoseprint.plan.programfile import FORMAT_VERSION, Program, ProgramWriter
 from hoseprint.plan.solve import MAX_REFINE, check_shape_path, solve_toolpath
 from hoseprint.plan.summary import PlanSummary, ProgramStats
-from hoseprint.plan.twinpath import TwinPath, axis_errors
 from hoseprint.plan.timing import (
     SlowDown,
     Timing,
@@ -39,6 +38,7 @@ from hoseprint.plan.timing import (
     interpolate_channels,
     plan_timing,
 )
+from hoseprint.plan.twinpath import TwinPath, axis_errors
 from hoseprint.plan.waypoints import Waypoints, concatenate, job_waypoints
 from hoseprint.process import LPM_PER_M3S
 

@@ -6,7 +6,7 @@ The content lives in :mod:`~hoseprint.plan.planner` (``plan``, ``plan_job``),
 see ``docs/planning.md``.
 """
 
-from hoseprint.plan.planner import OpenTimeError, Plan, PreviewWriter, plan, plan_job
+from hoseprint.plan.planner import OpenTimeError, Plan, PreviewWriter, Progress, plan, plan_job
 from hoseprint.plan.programfile import (
     FORMAT_VERSION,
     Program,
@@ -18,6 +18,7 @@ from hoseprint.plan.programfile import (
 )
 from hoseprint.plan.sizing import JobSizeError
 from hoseprint.plan.summary import PlanSummary
+from hoseprint.plan.twinpath import TwinPathError
 
 __all__ = [
     "FORMAT_VERSION",
@@ -29,6 +30,8 @@ __all__ = [
     "Program",
     "ProgramFormatError",
     "ProgramWriter",
+    "Progress",
+    "TwinPathError",
     "iter_program",
     "plan",
     "plan_job",
