@@ -1,0 +1,210 @@
+"""Planning with the mechanics twin: ``model = "twin"`` in a job file (docs/planning.md,
+"Planning with the twin").
+
+References are independent of the planner: the program is read back with the csv module,
+the twin's nozzle at the program's lengths comes from a fresh :class:`hoseprint.Twin`
+(gravity along +z_B, the hanging hose), the path from the job's own geometry (a circle of
+radius 0.2 m about the z axis at the layer's height; a straight wall), the limits from the
+robot file.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint import Robot, Twin
+from hoseprint.errors import UnreachableError
+from hoseprint.plan.job import JobError, job_from_dict
+from hoseprint.plan.program import TwinPathError, plan, plan_job
+from hoseprint.twin.ik import TwinIK
+
+R_WB = np.diag([1.0, -1.0, -1.0])  # docs/conventions.md: the hose hangs from the platform
+
+CYLINDER = {
+    "name": "twin-cylinder", "robot": "prototype", "model": "twin",
+    "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 2.0], "z_range_m": [1.2, 3.5]},
+    "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+    "layers": {"count": 1, "height_m": 0.015},
+    "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
+                "rate_hz": 50},
+    "material": {"preset": "paper", "open_time_s": 1200},
+}
+
+
+def _job(**changes: object) -> dict:
+    data = copy.deepcopy(CYLINDER)
+    for key, value in changes.items():
+        data[key] = value
+    return data
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as f:
+        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    header, body = rows[0], np.array(rows[1:], dtype=float)
+    return {name: body[:, i] for i, name in enumerate(header)}
+
+
+def _cols(prog: dict[str, np.ndarray], fmt: str, n: int) -> np.ndarray:
+    return np.column_stack([prog[fmt.format(i)] for i in range(1, n + 1)])
+
+
+def _twin_nozzle(lengths: np.ndarray, platform: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A fresh twin's nozzle position and axis in W at the lengths (one warm-started chain)."""
+    twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
+    res = twin.solve(lengths_m=lengths)
+    assert bool(np.all(res.converged))
+    return platform + res.position_b @ R_WB.T, res.axis_b @ R_WB.T
+
+
+@pytest.fixture(scope="module")
+def cylinder(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, dict]:
+    out = tmp_path_factory.mktemp("twin-cylinder")
+    calls: list[tuple[int, int]] = []
+    summary = plan_job(job_from_dict(_job()), out,
+                       progress=lambda done, est: calls.append((done, est)))
+    return summary, {"program": _read(out / "program.csv"), "calls": calls, "out": out}
+
+
+def test_twin_program_puts_the_twins_nozzle_on_the_circle(cylinder: tuple) -> None:
+    summary, data = cylinder
+    prog = data["program"]
+    lengths = _cols(prog, "l_{}_m", 6)
+    platform = np.column_stack([prog["platform_x_m"], prog["platform_y_m"],
+                                prog["platform_z_m"]])
+    pos, axis = _twin_nozzle(lengths, platform)
+    # every row, those between waypoints included (5 mm waypoints, 1 mm set-points)
+    tol = 1e-4  # [ik] max_deviation_m
+    sagitta = 0.005**2 / (8 * 0.2)  # the chord between 5 mm waypoints vs the circle
+    radial = np.abs(np.hypot(pos[:, 0], pos[:, 1]) - 0.2)
+    assert radial.max() <= tol + sagitta
+    assert np.abs(pos[:, 2] - 0.015).max() <= tol  # the first layer's bead height
+    down = np.arccos(np.clip(-axis[:, 2], -1.0, 1.0))
+    assert down.max() <= 1e-3  # [twin] max_axis_deviation_rad default
+    # the program's nozzle columns are the twin's prediction (10 significant digits)
+    nozzle = np.column_stack([prog["nozzle_x_m"], prog["nozzle_y_m"], prog["nozzle_z_m"]])
+    assert np.abs(nozzle - pos).max() < 1e-8
+    err = summary.twin["predicted_nozzle_error"]
+    assert err["setpoints"] == summary.n_setpoints == lengths.shape[0]
+    assert radial.max() <= err["max_position_m"] + sagitta + 1e-9
+    assert err["max_position_m"] <= tol and err["max_axis_rad"] <= 1e-3
+    assert 0 < err["rms_position_m"] <= err["max_position_m"]
+
+
+def test_twin_program_shape_columns_are_the_cc_equivalent(cylinder: tuple) -> None:
+    from hoseprint import model
+
+    summary, data = cylinder
+    prog = data["program"]
+    shape = np.stack([np.column_stack([prog[f"theta_{k}_rad"], prog[f"phi_{k}_rad"]])
+                      for k in (1, 2)], axis=1)
+    pre = summary.twin["pretension_m"]
+    assert pre == 3e-3
+    cc = model("constant", Robot.prototype()).tendon_lengths(shape) - pre
+    assert np.abs(cc - _cols(prog, "l_{}_m", 6)).max() < 5e-9
+
+
+def test_twin_program_within_the_drive_limits(cylinder: tuple) -> None:
+    summary, data = cylinder
+    prog = data["program"]
+    robot = Robot.prototype()
+    dt = 1.0 / 50
+    t = prog["t_s"]
+    assert np.allclose(np.diff(t), dt, atol=1e-9)
+    lengths = _cols(prog, "l_{}_m", 6)
+    speed = np.abs(np.diff(lengths, axis=0)) / dt
+    accel = np.abs(np.diff(lengths, 2, axis=0)) / dt**2
+    assert speed.max() <= robot.drive.max_tendon_speed_mps * (1 + 1e-6)
+    assert accel.max() <= robot.drive.max_accel_mps2 * (1 + 1e-6) + 2e-9 / dt**2
+    # flow = speed x bead area on printing rows (a 0.05 x 0.015 m bead; 6e4 L/min per m³/s)
+    area = 0.05 * 0.015
+    printing = prog["printing"] == 1
+    assert np.allclose(prog["flow_lpm"][printing], prog["speed_mps"][printing] * area * 6e4,
+                       rtol=1e-8, atol=1e-9)
+    assert summary.limits["tendon_speed"]["ratio"] <= 1.0
+
+
+def test_progress_is_reported_per_chunk(cylinder: tuple) -> None:
+    summary, data = cylinder
+    calls = data["calls"]
+    done = [c[0] for c in calls]
+    assert done == sorted(done) and done[-1] == summary.n_setpoints
+    assert all(est == int(summary.estimated_setpoints) for _, est in calls)
+
+
+def test_interpolation_is_checked_and_refined(tmp_path: Path) -> None:
+    """A straight wall with waypoints 0.2 m apart: interpolating the lengths between two
+    solved waypoints leaves the twin's nozzle off the wall; the planner bisects."""
+    data = _job(path={"kind": "line", "start_m": [-0.2, -0.1], "end_m": [0.2, -0.1],
+                      "step_m": 0.2})
+    tol = 1e-4
+    # plain interpolation of the built waypoints, solved independently on the twin
+    twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
+    ik = TwinIK(twin, pretension_m=3e-3, tol_rad=1e-5)
+    ends = []
+    for x in (-0.2, 0.0):
+        target_b = R_WB.T @ (np.array([x, -0.1, 0.015]) - [0.0, 0.0, 2.0])
+        ends.append(ik.solve([0.0, 0.0, 1.0], target_b, free_b=[[0.0, 0.0, 1.0]]))
+    mid = twin.solve(lengths_m=0.5 * (ends[0].tendon_lengths_m + ends[1].tendon_lengths_m))
+    mid_xy = mid.position_b[:2] * [1.0, -1.0]
+    plain = math.hypot(mid_xy[0] + 0.1, mid_xy[1] + 0.1)  # from the wall's midpoint
+    assert plain > 5 * tol  # plain interpolation would miss the wall (0.65 mm)
+    out = tmp_path / "wall"
+    summary = plan_job(job_from_dict(data), out)
+    assert summary.twin["waypoints"]["inserted_by_bisection"] > 0
+    assert summary.twin["waypoints"]["segments_refined"] >= 2
+    prog = _read(out / "program.csv")
+    lengths = _cols(prog, "l_{}_m", 6)
+    platform = np.column_stack([prog["platform_x_m"], prog["platform_y_m"],
+                                prog["platform_z_m"]])
+    pos, axis = _twin_nozzle(lengths, platform)
+    printing = prog["printing"] == 1
+    assert np.abs(pos[printing, 1] + 0.1).max() <= tol  # on the wall's line y = -0.1
+    assert np.abs(pos[printing, 2] - 0.015).max() <= tol
+    assert pos[:, 0].min() >= -0.2 - tol and pos[:, 0].max() <= 0.2 + tol
+    assert np.arccos(np.clip(-axis[:, 2], -1, 1)).max() <= 1e-3
+
+
+def test_unreachable_waypoint_is_refused_naming_it(tmp_path: Path) -> None:
+    """A rated bend radius the S-bend of the cylinder needs more than: the twin refuses."""
+    data = _job(twin={"min_bend_radius_m": 4.0})
+    out = tmp_path / "never"
+    with pytest.raises(TwinPathError, match=r"layer 0, waypoint 0: the twin's nozzle cannot "
+                                            r"reach \[0\.2, 0\.0, 0\.015\]") as info:
+        plan_job(job_from_dict(data), out)
+    assert isinstance(info.value, UnreachableError)
+    assert info.value.waypoint == 0 and info.value.layer == 0
+    assert "bending limit" in info.value.reason or "error" in info.value.reason
+    assert not out.exists()  # nothing written
+
+
+def test_job_file_refuses_twin_options_where_they_do_not_apply() -> None:
+    with pytest.raises(JobError, match=r"\[twin\] is only read with model = \"twin\", got "
+                                       r"model = 'euler'"):
+        job_from_dict(_job(model="euler", twin={"pretension_m": 1e-3}))
+    with pytest.raises(JobError, match=r"axis_w = \"free\" is not planned with model"):
+        job_from_dict(_job(path={**CYLINDER["path"], "axis_w": "free"}))
+    with pytest.raises(JobError, match=r"\[twin\]: pretension_m .*-0\.001"):
+        job_from_dict(_job(twin={"pretension_m": -1e-3}))
+    with pytest.raises(JobError, match=r"\[twin\]: unknown key 'tension'"):
+        job_from_dict(_job(twin={"tension": 1.0}))
+    with pytest.raises(JobError, match=r"intent_model must be one of .*got 'twin'"):
+        job_from_dict(_job(twin={"intent_model": "twin"}))
+    job = job_from_dict(_job(twin={"pretension_m": 2e-3, "max_axis_deviation_deg": 0.1}))
+    assert job.twin is not None and job.twin.pretension_m == 2e-3
+    assert job.twin.max_axis_deviation_rad == pytest.approx(math.radians(0.1))
+
+
+def test_twin_plan_in_memory_matches_the_streamed_one(cylinder: tuple) -> None:
+    summary, data = cylinder
+    p = plan(job_from_dict(_job()))
+    prog = data["program"]
+    assert p.program.t_s.size == prog["t_s"].size
+    assert np.abs(p.program.tendon_lengths_m - _cols(prog, "l_{}_m", 6)).max() < 5e-9
+    assert p.summary.twin["predicted_nozzle_error"] == summary.twin["predicted_nozzle_error"]
