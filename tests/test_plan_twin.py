@@ -208,3 +208,38 @@ def test_twin_plan_in_memory_matches_the_streamed_one(cylinder: tuple) -> None:
     assert p.program.t_s.size == prog["t_s"].size
     assert np.abs(p.program.tendon_lengths_m - _cols(prog, "l_{}_m", 6)).max() < 5e-9
     assert p.summary.twin["predicted_nozzle_error"] == summary.twin["predicted_nozzle_error"]
+
+
+@pytest.mark.slow
+def test_fig8_sweep_prints_a_triangle_open_loop_and_the_meant_circle_planned() -> None:
+    """The paper's sweep (theta = pi/2 on the distal section, 1 mm pretension) on the twin:
+    Euler lengths give a rounded triangle (three radius maxima 120 degrees apart), CC
+    lengths a circle 0.452-0.461 m; planned with the twin, the meant circle."""
+    from hoseprint import model
+    from hoseprint.plan.compensation import radius_maxima, shape_sweep_on_twin
+
+    sweep = shape_sweep_on_twin(pretension_m=1e-3)
+    euler = sweep.open_loop["euler"]
+    r = np.hypot(euler[:, 0], euler[:, 1])
+    assert 0.610 < r.min() < 0.620 and 0.670 < r.max() < 0.680
+    peaks, radii = radius_maxima(euler[:, :2])
+    assert peaks.size == 3 and np.allclose(radii, r.max(), atol=1e-4)
+    gaps = np.diff(np.sort(np.degrees(peaks)))
+    assert np.allclose(gaps, 120.0, atol=0.5)
+    cc = sweep.open_loop["constant"]
+    r_cc = np.hypot(cc[:, 0], cc[:, 1])
+    assert 0.450 < r_cc.min() < 0.454 and 0.459 < r_cc.max() < 0.463
+    # the meant circle: the Euler model's own tip path, from its closed form in the plane
+    # of the bend (independent of the sweep's code path: one shape)
+    tip = model("euler", Robot.prototype()).tip_pose(np.array([[0.0, 0.0], [np.pi / 2, 0.0]]))
+    meant_r = float(np.hypot(*tip[:2, 3]))
+    assert np.allclose(np.hypot(sweep.meant[:, 0], sweep.meant[:, 1]), meant_r, atol=1e-9)
+    # planned with the twin: a fresh twin at the program's lengths is on the meant circle
+    twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
+    rows = sweep.planned_lengths_m[::7]
+    pos = twin.solve(lengths_m=rows).position_b
+    r_planned = np.hypot(pos[:, 0], pos[:, 1])
+    assert np.abs(r_planned - meant_r).max() <= 1e-4  # [ik] max_deviation_m
+    assert r_planned.max() - r_planned.min() <= 2e-4  # against 60 mm open loop
+    azimuth = np.sort(np.degrees(np.mod(np.arctan2(-pos[:, 1], pos[:, 0]), 2 * np.pi)))
+    assert azimuth[0] < 1.0 and azimuth[-1] > 359.0 and np.diff(azimuth).max() < 2.0
