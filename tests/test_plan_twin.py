@@ -243,3 +243,59 @@ def test_fig8_sweep_prints_a_triangle_open_loop_and_the_meant_circle_planned() -
     assert r_planned.max() - r_planned.min() <= 2e-4  # against 60 mm open loop
     azimuth = np.sort(np.degrees(np.mod(np.arctan2(-pos[:, 1], pos[:, 0]), 2 * np.pi)))
     assert azimuth[0] < 1.0 and azimuth[-1] > 359.0 and np.diff(azimuth).max() < 2.0
+
+
+@pytest.mark.parametrize("name", ["cylinder_twin.toml", "triangle_twin.toml"])
+def test_twin_examples_load(name: str) -> None:
+    from hoseprint.plan.job import load_job
+
+    job = load_job(Path(__file__).parents[1] / "examples" / name)
+    assert job.model == "twin" and job.twin is not None
+
+
+# -- the two public additions to TwinIK.solve the planner uses --------------------------------
+def test_twin_ik_free_position_direction_leaves_that_component_to_the_platform() -> None:
+    twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
+    ik = TwinIK(twin, pretension_m=3e-3, tol_rad=1e-5)
+    res = ik.solve([0.0, 0.0, 1.0], [0.2, 0.05, 9.0], free_b=[[0.0, 0.0, 2.0]])
+    fresh = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81)).solve(
+        lengths_m=res.tendon_lengths_m)
+    assert np.abs(fresh.position_b[:2] - [0.2, 0.05]).max() <= 1e-5  # x, y met
+    assert 1.3 < fresh.position_b[2] < 1.4  # z is the hose's own, far from the 9 m asked
+    assert float(res.position_error_m) <= 1e-5  # the error counts the constrained part only
+    assert np.degrees(np.arccos(min(fresh.axis_b[2], 1.0))) <= 1e-3
+    with pytest.raises(ValueError, match=r"free_b must be \(m, 3\) directions in B with "
+                                         r"m <= 2, got shape \(3, 3\)"):
+        ik.solve([0.0, 0.0, 1.0], [0.2, 0.0, 1.38], free_b=np.eye(3))
+    with pytest.raises(ValueError, match=r"free_b needs a position_b target"):
+        ik.solve([0.0, 0.0, 1.0], free_b=[[0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match=r"free_b must be linearly independent"):
+        ik.solve([0.0, 0.0, 1.0], [0.2, 0.0, 1.38], free_b=[[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]])
+
+
+def test_twin_ik_start_command_crosses_a_crease() -> None:
+    """At the sweep's phi = 60 degrees the taut distal tendons switch: the warm-started
+    solve from 60 degrees misses 60.5, a start turned 10 degrees about the axis meets it."""
+    from hoseprint import model
+
+    twin = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81))
+    ik = TwinIK(twin, pretension_m=3e-3, tol_rad=1e-5)
+    euler = model("euler", Robot.prototype())
+
+    def pose(deg: float) -> np.ndarray:
+        return euler.tip_pose(np.array([[0.0, 0.0], [np.pi / 2, np.radians(deg)]]))
+
+    free = [[0.0, 0.0, 1.0]]
+    at60 = ik.solve(pose(60)[:3, 2], pose(60)[:3, 3], free_b=free)
+    t = pose(60.5)
+    warm = ik.solve(t[:3, 2], t[:3, 3], free_b=free, warm_start=at60, raise_on_unreachable=False)
+    a = np.radians(10.0)
+    turn = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+    turned = ik.solve(t[:3, 2], t[:3, 3], free_b=free, start_bending_rad=at60.bending_rad @ turn)
+    assert not bool(warm.reachable) and bool(turned.reachable)
+    fresh = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81)).solve(
+        lengths_m=turned.tendon_lengths_m)
+    assert np.arccos(np.clip(fresh.axis_b @ t[:3, 2], -1, 1)) <= 1e-5 + 1e-9
+    with pytest.raises(ValueError, match=r"start_bending_rad must be \(2, 2\) bending vectors "
+                                         r"in rad, got shape \(4,\)"):
+        ik.solve(t[:3, 2], start_bending_rad=np.zeros(4))
