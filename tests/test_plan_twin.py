@@ -299,3 +299,32 @@ def test_twin_ik_start_command_crosses_a_crease() -> None:
     with pytest.raises(ValueError, match=r"start_bending_rad must be \(2, 2\) bending vectors "
                                          r"in rad, got shape \(4,\)"):
         ik.solve(t[:3, 2], start_bending_rad=np.zeros(4))
+
+
+# -- what the twin predicts of a kinematic plan (summary twin_predicted) -----------------------
+@pytest.mark.parametrize("name", ["constant", "euler"])
+def test_predict_twin_reports_the_twins_nozzle_against_a_kinematic_plan(
+        tmp_path: Path, name: str) -> None:
+    out = tmp_path / name
+    summary = plan_job(job_from_dict(_job(model=name)), out, predict="twin")
+    pred = summary.twin_predicted
+    assert pred is not None and summary.twin is None
+    prog = _read(out / "program.csv")
+    lengths = _cols(prog, "l_{}_m", 6)
+    platform = np.column_stack([prog["platform_x_m"], prog["platform_y_m"],
+                                prog["platform_z_m"]])
+    nozzle = np.column_stack([prog["nozzle_x_m"], prog["nozzle_y_m"], prog["nozzle_z_m"]])
+    pos, _ = _twin_nozzle(lengths, platform)  # a fresh twin at the program's own lengths
+    err = np.linalg.norm(pos - nozzle, axis=1)
+    assert pred["setpoints"] == lengths.shape[0]
+    assert pred["max_position_m"] == pytest.approx(err.max(), abs=1e-8)
+    assert pred["rms_position_m"] == pytest.approx(np.sqrt(np.mean(err**2)), abs=1e-8)
+    assert pred["max_position_m"] > 0.02  # centimetres: the kinematic lengths miss (twin_ik.md)
+    # the path itself did not change: the kinematic nozzle is on the circle
+    assert np.abs(np.hypot(nozzle[:, 0], nozzle[:, 1]) - 0.2).max() < 1e-4
+
+
+def test_predict_refuses_an_unknown_predictor(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"predict must be one of 'twin' or None, got 'fem'"):
+        plan_job(job_from_dict(_job(model="euler")), tmp_path / "x", predict="fem")
+    assert not (tmp_path / "x").exists()

@@ -232,6 +232,9 @@ def _add_plan(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print summary.json instead of text")
     p.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
                    help="progress bar on stderr (auto: when stderr is a terminal)")
+    p.add_argument("--predict", choices=["twin"], default=None,
+                   help="also report what the mechanics twin predicts the program prints "
+                        "(summary.json twin_predicted)")
     p.set_defaults(func=_plan)
 
 
@@ -253,7 +256,8 @@ def _plan(args: argparse.Namespace) -> int:
     try:
         summary = plan_job(args.job, Path(args.out),
                            preview=None if args.no_preview else preview_figures,
-                           progress=_progress_bar(sys.stderr) if show else None)
+                           progress=_progress_bar(sys.stderr) if show else None,
+                           predict=args.predict)
     finally:
         if show:
             sys.stderr.write("\n")

@@ -38,7 +38,7 @@ from hoseprint.plan.timing import (
     interpolate_channels,
     plan_timing,
 )
-from hoseprint.plan.twinpath import TwinPath, axis_errors
+from hoseprint.plan.twinpath import TwinPath, TwinPredictor, axis_errors, hanging_twin
 from hoseprint.plan.waypoints import Waypoints, concatenate, job_waypoints
 from hoseprint.process import LPM_PER_M3S
 
@@ -54,6 +54,10 @@ PreviewWriter = Callable[..., list[Path]]
 #: after every chunk of set-points written (the estimate is the size estimate's; the done
 #: count can pass it).
 Progress = Callable[[int, int], None]
+
+
+#: What ``predict=`` can ask for: the twin's nozzle at the program's lengths.
+PREDICTORS: tuple[str, ...] = ("twin",)
 
 
 #: Rows of the program handed to ``preview`` at most (evenly spread, first and last included).
@@ -105,6 +109,8 @@ class _Setup:
     t_start: float
     twin: TwinPath | None = None  # model = "twin": the mechanics planner
     progress: Progress | None = None
+    predictor: TwinPredictor | None = None  # predict="twin" for a kinematic plan
+    predict: str | None = None
 
 
 @dataclass(frozen=True)
@@ -190,13 +196,18 @@ def _check_move_flows(job: Job, tp: Toolpath) -> None:
             ) from None
 
 
-def _setup(job: Job | str | Path, progress: Progress | None = None) -> _Setup:
+def _setup(job: Job | str | Path, progress: Progress | None = None,
+           predict: str | None = None) -> _Setup:
     """Load, check the flow, size the job and prepare its waypoint windows."""
     t_start = time.perf_counter()
     if not isinstance(job, Job):
         job = load_job(job)
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a function (done, estimated) or None, got {progress!r}")
+    if predict is not None and predict not in PREDICTORS:
+        raise ValueError(
+            f"predict must be one of {', '.join(map(repr, PREDICTORS))} or None, got {predict!r}"
+        )
     _check_flow(job)
     twin = job.model == TWIN_MODEL
     # a twin plan's commands are CC shapes (lengths: CC law − pretension)
@@ -206,8 +217,9 @@ def _setup(job: Job | str | Path, progress: Progress | None = None) -> _Setup:
     proc = job.process
     options = TimingOptions(rate_hz=proc.rate_hz, accel_mps2=proc.accel_mps2,
                             on_limit=proc.on_limit)
+    predictor = TwinPredictor(hanging_twin(job)) if predict and not twin else None
     return _Setup(job, kin, ik, waypoints, ChannelLimits.tendons(kin.robot), options, t_start,
-                  TwinPath(job) if twin else None, progress)
+                  TwinPath(job) if twin else None, progress, predictor, predict)
 
 
 def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
@@ -284,7 +296,11 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
             platform = interpolate_channels(w.platforms, seg, frac)
             if s.twin is None:
                 lengths = kin.tendon_lengths(shape)
-                nozzle, _ = s.ik.forward(shape, platform)
+                nozzle, axis_k = s.ik.forward(shape, platform)
+                if s.predictor is not None:  # what the twin makes of the model's lengths
+                    pos, ax = s.predictor.predict(lengths, platform)
+                    s.predictor.stats.add_rows(k0, np.linalg.norm(pos - nozzle, axis=1),
+                                               axis_errors(ax, axis_k))
             else:
                 lengths = s.twin.lengths(shape)
                 nozzle, axis = s.twin.predict(lengths, platform)
@@ -392,6 +408,17 @@ def _stream(s: _Setup, totals: _Totals, sink: Callable[[Program], None],
     if not final.ok:
         raise _final_check_error(final, s.limits, job.process.rate_hz)
     return final, stats
+
+
+def _twin_predicted(s: _Setup, twin_info: dict[str, Any] | None) -> dict[str, Any] | None:
+    """``summary.json`` ``twin_predicted``: the twin's nozzle against the plan's own."""
+    if s.predictor is not None:
+        out = s.predictor.stats.predicted()
+        out["against"] = f"the {s.job.model} model's nozzle at each set-point (its FK)"
+        return out
+    if twin_info is not None and s.predict is not None:
+        return {**twin_info["predicted_nozzle_error"], "against": "the path"}
+    return None
 
 
 def _tee(windows: Iterator[_Window], keep: Callable[[_Window], None]) -> Iterator[_Window]:
@@ -533,12 +560,14 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
         estimated_setpoints=float(s.waypoints.estimate.setpoints),
         planning_time_s=time.perf_counter() - s.t_start,
         twin=twin_info,
+        twin_predicted=_twin_predicted(s, twin_info),
     )
     return summary, reports
 
 
 # -- entry points ---------------------------------------------------------------------------
-def plan(job: Job | str | Path, *, progress: Progress | None = None) -> Plan:
+def plan(job: Job | str | Path, *, progress: Progress | None = None,
+         predict: str | None = None) -> Plan:
     """Plan a job in memory: waypoints, IK, timing within the drive's limits, set-points,
     summary. For a long job prefer :func:`plan_job`, which streams the program to disk.
 
@@ -549,6 +578,11 @@ def plan(job: Job | str | Path, *, progress: Progress | None = None) -> Plan:
     progress
         Called as ``progress(setpoints_done, setpoints_estimated)`` after every chunk of
         set-points (None: not reported).
+    predict
+        ``"twin"``: also report what the mechanics twin (the job's robot hanging from the
+        platform, ``[twin]`` defaults) predicts the program prints — its nozzle at every
+        set-point's lengths against the plan's own nozzle — as ``summary.twin_predicted``
+        (for a ``model = "twin"`` plan, its own predicted error). None: not computed.
 
     Returns
     -------
@@ -572,7 +606,7 @@ def plan(job: Job | str | Path, *, progress: Progress | None = None) -> Plan:
     OpenTimeError
         A layer longer than the open time with ``strict_open_time = true``.
     """
-    s = _setup(job, progress)
+    s = _setup(job, progress, predict)
     totals = _Totals()
     parts: list[Program] = []
     kept: list[_Window] = []
@@ -584,7 +618,7 @@ def plan(job: Job | str | Path, *, progress: Progress | None = None) -> Plan:
 
 def plan_job(
     job: Job | str | Path, out_dir: str | Path, *, preview: PreviewWriter | None = None,
-    progress: Progress | None = None,
+    progress: Progress | None = None, predict: str | None = None,
 ) -> PlanSummary:
     """Plan a job and stream ``DIR/program.csv``, then write ``DIR/summary.json``.
 
@@ -605,6 +639,8 @@ def plan_job(
     progress
         Called as ``progress(setpoints_done, setpoints_estimated)`` after every chunk of
         set-points written (the CLI draws a bar with it); None: not reported.
+    predict
+        ``"twin"``: ``summary.json`` ``twin_predicted``, as in :func:`plan`.
 
     Returns
     -------
@@ -620,7 +656,7 @@ def plan_job(
             "preview must be a function drawing the figures (e.g. "
             f"hoseprint.view.preview.preview_figures) or None, got {preview!r}"
         )
-    s = _setup(job, progress)
+    s = _setup(job, progress, predict)
     out = Path(out_dir)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)

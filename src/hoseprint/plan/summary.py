@@ -63,6 +63,7 @@ class PlanSummary:
     planning_time_s: float = 0.0
     files: tuple[str, ...] = field(default=())
     twin: dict[str, Any] | None = None
+    twin_predicted: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the files as a list)."""
@@ -84,7 +85,8 @@ class PlanSummary:
         if unknown:
             raise ValueError(f"summary: unknown key {unknown[0]!r}")
         missing = [f.name for f in fields(cls) if f.name not in data
-                   and f.name not in ("planning_time_s", "files", "twin")]
+                   and f.name not in ("planning_time_s", "files", "twin",
+                                                     "twin_predicted")]
         if missing:
             raise ValueError(f"summary: missing key {missing[0]!r}")
         values = dict(data)
@@ -133,6 +135,14 @@ class PlanSummary:
                 f"twin-predicted nozzle error: position max {e['max_position_m'] * 1e3:.4g} mm, "
                 f"RMS {e['rms_position_m'] * 1e3:.4g} mm; axis max "
                 f"{math.degrees(e['max_axis_rad']):.4g} deg, RMS "
+                f"{math.degrees(e['rms_axis_rad']):.4g} deg"
+            )
+        if self.twin_predicted is not None and self.twin is None:
+            e = self.twin_predicted
+            lines.append(
+                f"twin-predicted nozzle vs the {self.model} model's: position max "
+                f"{e['max_position_m'] * 1e3:.4g} mm, RMS {e['rms_position_m'] * 1e3:.4g} mm; "
+                f"axis max {math.degrees(e['max_axis_rad']):.4g} deg, RMS "
                 f"{math.degrees(e['rms_axis_rad']):.4g} deg"
             )
         if self.slowdowns:

@@ -27,8 +27,8 @@ from hoseprint.twin.result import TwinResult
 from hoseprint.twin.solver import Twin
 
 __all__ = [
-    "MAX_REFINE", "TWIN_TOL_M", "TWIN_TOL_RAD", "TwinPath", "TwinPathError", "TwinStats",
-    "axis_errors",
+    "MAX_REFINE", "TWIN_TOL_M", "TWIN_TOL_RAD", "TwinPath", "TwinPathError", "TwinPredictor",
+    "TwinStats", "axis_errors", "hanging_twin",
 ]
 
 MAX_REFINE = 8  # bisection depth per segment where the interpolated lengths stray
@@ -104,21 +104,25 @@ class TwinStats:
         self.max_axis_rad = max(self.max_axis_rad, float(axis_err.max()))
         self.sum_axis2 += float(axis_err @ axis_err)
 
-    def to_dict(self, spec: TwinSpec, tol_m: float) -> dict[str, Any]:
+    def predicted(self) -> dict[str, Any]:
+        """The predicted nozzle error over the set-points fed to :meth:`add_rows`."""
         n = max(self.rows, 1)
+        return {
+            "setpoints": self.rows,
+            "max_position_m": self.max_position_m,
+            "rms_position_m": float(np.sqrt(self.sum_position2 / n)),
+            "max_axis_rad": self.max_axis_rad,
+            "rms_axis_rad": float(np.sqrt(self.sum_axis2 / n)),
+            "worst_setpoint": self.worst_setpoint,
+        }
+
+    def to_dict(self, spec: TwinSpec, tol_m: float) -> dict[str, Any]:
         return {
             "pretension_m": spec.pretension_m,
             "fill_density_kg_m3": spec.fill_density_kg_m3,
             "shape_columns": "constant-curvature shape whose CC tendon lengths minus the "
                              "pretension are the program's lengths",
-            "predicted_nozzle_error": {
-                "setpoints": self.rows,
-                "max_position_m": self.max_position_m,
-                "rms_position_m": float(np.sqrt(self.sum_position2 / n)),
-                "max_axis_rad": self.max_axis_rad,
-                "rms_axis_rad": float(np.sqrt(self.sum_axis2 / n)),
-                "worst_setpoint": self.worst_setpoint,
-            },
+            "predicted_nozzle_error": self.predicted(),
             "waypoints": {
                 "solved": self.waypoints,
                 "inserted_by_bisection": self.inserted,
@@ -147,6 +151,59 @@ class _Point:
     nozzle: F64  # (3,) W, the twin's
 
 
+class TwinPredictor:
+    """The twin's nozzle at a program's lengths, set-point after set-point (warm-started
+    along the program): what the twin predicts a plan prints.
+
+    Parameters
+    ----------
+    twin
+        The twin (the hose hanging from the platform: gravity ``R_WB^T (0, 0, -9.81)``).
+    """
+
+    def __init__(self, twin: Twin) -> None:
+        self.twin = twin
+        self.stats = TwinStats()
+        self._warm: TwinResult | None = None
+
+    def predict(self, lengths: F64, platforms: F64) -> tuple[F64, F64]:
+        """The twin's nozzle position and axis in W at set-points, in order (each solve
+        warm-started from the one before, across calls).
+
+        Parameters
+        ----------
+        lengths
+            Commanded lengths ``(n, n_tendons)``, m.
+        platforms
+            Platform positions ``(n, 3)`` in W, m.
+
+        Returns
+        -------
+        position_w, axis_w
+            ``(n, 3)`` each (m; unit).
+        """
+        pos = np.empty((lengths.shape[0], 3))
+        ax = np.empty((lengths.shape[0], 3))
+        for i in range(0, lengths.shape[0], PREDICT_CHUNK):
+            j = min(i + PREDICT_CHUNK, lengths.shape[0])
+            tw = self.twin.solve(lengths_m=lengths[i:j], warm_start=self._warm)
+            self.stats.twin_solves += j - i
+            pos[i:j] = platforms[i:j] + tw.position_b @ R_WB.T
+            ax[i:j] = tw.axis_b @ R_WB.T
+            self._warm = tw
+        return pos, ax
+
+
+def hanging_twin(job: Job) -> Twin:
+    """The twin of a job's robot hanging from its platform, with the job's ``[twin]`` table
+    (its defaults for a kinematic job)."""
+    spec = job.twin if job.twin is not None else TwinSpec()
+    return Twin(job.robot, gravity_mps2=R_WB.T @ _G_W,
+                fill_density_kg_m3=spec.fill_density_kg_m3,
+                elements_per_span=spec.elements_per_span,
+                min_bend_radius_m=spec.min_bend_radius_m)
+
+
 class TwinPath:
     """The twin, its IK and the mount of a ``model = "twin"`` job; solves windows in order.
 
@@ -161,10 +218,7 @@ class TwinPath:
         self.job = job
         self.spec = spec
         robot = job.robot
-        self.twin = Twin(robot, gravity_mps2=R_WB.T @ _G_W,
-                         fill_density_kg_m3=spec.fill_density_kg_m3,
-                         elements_per_span=spec.elements_per_span,
-                         min_bend_radius_m=spec.min_bend_radius_m)
+        self.twin = hanging_twin(job)
         self.ik = TwinIK(self.twin, model="constant", pretension_m=spec.pretension_m,
                          tol_m=TWIN_TOL_M, tol_rad=TWIN_TOL_RAD)
         self.cc = get_model("constant", robot)
@@ -177,9 +231,9 @@ class TwinPath:
         self.axis_only = m >= 3  # the platform takes up the whole position
         self.tol_m = job.ik.max_deviation_m
         self.tol_rad = spec.max_axis_deviation_rad
-        self.stats = TwinStats()
+        self._predictor = TwinPredictor(self.twin)
+        self.stats = self._predictor.stats
         self._last: _Point | None = None  # the last waypoint solved (a window's first)
-        self._predict_warm: TwinResult | None = None
 
     # -- lengths ------------------------------------------------------------------------
     def lengths(self, shape: F64) -> F64:
@@ -333,31 +387,8 @@ class TwinPath:
 
     # -- set-points -----------------------------------------------------------------------
     def predict(self, lengths: F64, platforms: F64) -> tuple[F64, F64]:
-        """The twin's nozzle position and axis in W at set-points, in order (each solve
-        warm-started from the one before, across calls).
-
-        Parameters
-        ----------
-        lengths
-            Commanded lengths ``(n, n_tendons)``, m.
-        platforms
-            Platform positions ``(n, 3)`` in W, m.
-
-        Returns
-        -------
-        position_w, axis_w
-            ``(n, 3)`` each (m; unit).
-        """
-        pos = np.empty((lengths.shape[0], 3))
-        ax = np.empty((lengths.shape[0], 3))
-        for i in range(0, lengths.shape[0], PREDICT_CHUNK):
-            j = min(i + PREDICT_CHUNK, lengths.shape[0])
-            tw = self.twin.solve(lengths_m=lengths[i:j], warm_start=self._predict_warm)
-            self.stats.twin_solves += j - i
-            pos[i:j] = platforms[i:j] + tw.position_b @ R_WB.T
-            ax[i:j] = tw.axis_b @ R_WB.T
-            self._predict_warm = tw
-        return pos, ax
+        """The twin's nozzle at set-points (:meth:`TwinPredictor.predict`)."""
+        return self._predictor.predict(lengths, platforms)
 
 
 def _angle(a: F64, b: F64) -> float:
