@@ -3,14 +3,16 @@
 :class:`TwinPath` solves a window of waypoints with the mechanics IK
 (:class:`hoseprint.twin.ik.TwinIK`), warm-started along the path, with the platform taking up
 the position along the mount's axes; it checks every segment's interpolated lengths with a
-twin solve at its midpoint and bisects where the twin's nozzle strays; it predicts the twin's
-nozzle at every set-point. ``docs/planning.md``, "Planning with the twin".
+twin solve at its midpoint (quarter points too where the taut tendons switch) and bisects
+where the twin's nozzle strays; :class:`TwinPredictor` gives the twin's nozzle at every
+set-point (of a twin plan, or of a kinematic plan with ``predict="twin"``).
+``docs/planning.md``, "Planning with the twin".
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,8 +52,8 @@ class TwinPathError(UnreachableError):
     Attributes
     ----------
     waypoint
-        Its index in the job (counted over the windows, as built: before any bisection, a
-        bisection point is named by the waypoint it follows).
+        Its index in the job (counted over the windows, as built, before any bisection; a
+        bisection point is named by the waypoint that ends its segment).
     layer
         Its layer.
     target_position_w, target_axis_w
@@ -275,7 +277,7 @@ class TwinPath:
                                                float(res.axis_error_rad))
         return _Point(target, axis, res, platform, platform + nozzle_rel)
 
-    def _refuse(self, target: F64, axis: F64, where: tuple[int, int], reason: str) -> None:
+    def _refuse(self, target: F64, axis: F64, where: tuple[int, int], reason: str) -> NoReturn:
         waypoint, layer = where
         hint = ""
         if "error" in reason:
