@@ -328,3 +328,25 @@ def test_predict_refuses_an_unknown_predictor(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"predict must be one of 'twin' or None, got 'fem'"):
         plan_job(job_from_dict(_job(model="euler")), tmp_path / "x", predict="fem")
     assert not (tmp_path / "x").exists()
+
+
+def test_twin_plan_in_windows_of_one_layer_is_the_whole_plan(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three layers planned a layer per window (the warm start carried across the stops)
+    against one window: the same rows, to rounding."""
+    from hoseprint.plan import waypoints
+
+    data = _job(layers={"count": 3, "height_m": 0.015})
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 10**9)
+    whole = plan(job_from_dict(data))
+    monkeypatch.setattr(waypoints, "WINDOW_WAYPOINTS", 1)
+    windowed = plan(job_from_dict(data))
+    assert len(whole.timings) == 1 and len(windowed.timings) == 3
+    assert windowed.program.t_s.size == whole.program.t_s.size
+    assert np.array_equal(windowed.program.printing, whole.program.printing)
+    assert np.abs(windowed.program.tendon_lengths_m - whole.program.tendon_lengths_m).max() < 1e-12
+    assert np.abs(windowed.program.nozzle_w - whole.program.nozzle_w).max() < 1e-9
+    err_w = windowed.summary.twin["predicted_nozzle_error"]
+    err = whole.summary.twin["predicted_nozzle_error"]
+    assert err_w["max_position_m"] == pytest.approx(err["max_position_m"], abs=1e-9)
+    assert windowed.summary.twin["waypoints"]["solved"] == whole.summary.twin["waypoints"]["solved"]
