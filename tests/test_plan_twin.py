@@ -350,3 +350,32 @@ def test_twin_plan_in_windows_of_one_layer_is_the_whole_plan(
     err = whole.summary.twin["predicted_nozzle_error"]
     assert err_w["max_position_m"] == pytest.approx(err["max_position_m"], abs=1e-9)
     assert windowed.summary.twin["waypoints"]["solved"] == whole.summary.twin["waypoints"]["solved"]
+
+
+# -- the CLI: the bar, --predict, the one-line refusal -------------------------------------------
+def _write_job(path: Path, data: dict) -> Path:
+    import tomli_w
+
+    path.write_bytes(tomli_w.dumps(data).encode())
+    return path
+
+
+def test_cli_plan_twin_draws_the_bar_and_prints_the_predicted_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from hoseprint.cli import main
+
+    job = _write_job(tmp_path / "euler.toml", _job(model="euler"))
+    assert main(["plan", str(job), "-o", str(tmp_path / "out"), "--no-preview",
+                 "--progress", "on", "--predict", "twin"]) == 0
+    cap = capsys.readouterr()
+    assert "planning [" in cap.err and "100%" in cap.err and "set-points" in cap.err
+    assert "twin-predicted nozzle vs the euler model's: position max" in cap.out
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["twin_predicted"]["max_position_m"] > 0.02 and summary["twin"] is None
+    bad = _write_job(tmp_path / "bad.toml", _job(twin={"min_bend_radius_m": 4.0}))
+    assert main(["plan", str(bad), "-o", str(tmp_path / "bad"), "--progress", "off"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "layer 0, waypoint 0: the twin's nozzle cannot reach" in err[0]
+    assert not (tmp_path / "bad").exists()
