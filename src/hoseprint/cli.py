@@ -371,10 +371,39 @@ def _drive(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- report ------------------------------------------------------------------------------
+def _add_report(sub: Any) -> None:
+    p = sub.add_parser(
+        "report", help="report of a planned or executed job: DIR/report.html, report.json",
+        description="Write DIR/report.html (self-contained), DIR/report.json and the figures "
+                    "for the plan in DIR; with a journal (DIR/journal.sqlite or --journal), "
+                    "for the executed job.",
+        epilog="example: hoseprint plan examples/cylinder.toml -o out/cyl && "
+               "hoseprint report out/cyl",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("dir", metavar="DIR", help="the folder `hoseprint plan -o DIR` wrote")
+    p.add_argument("--journal", metavar="FILE",
+                   help="the job's journal (default: DIR/journal.sqlite when it exists)")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write the run as DIR/run.mcap (opens in Foxglove; needs a journal)")
+    p.add_argument("--json", action="store_true", help="print report.json instead of text")
+    _add_robot(p)
+    p.set_defaults(func=_report)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from hoseprint.report import write_job_report
+
+    rep = write_job_report(Path(args.dir), args.journal, robot=args.robot, mcap=args.mcap)
+    _print(args, rep.numbers, rep.to_text())
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
 _COMMANDS = (
     _add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan,
-    _add_experiment, _add_drive,
+    _add_experiment, _add_drive, _add_report,
 )
 
 

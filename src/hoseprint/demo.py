@@ -7,6 +7,8 @@
    pretension, cable stiffness and EI (``hoseprint experiment paper`` runs the full ones).
 3. Two prints planned end to end into timed programs of tendon set-points: the paper's
    shape-space sweep (its printing experiment) and a cylinder under a vertical axis.
+4. The cylinder's report (``report.html``, ``report.json``; ``docs/report.md``) and the
+   command that opens the viewer on it.
 
 Everything lands in ``out/demo`` (or the folder given). The paper's definitions come from
 :mod:`hoseprint.paper`; see ``docs/twin.md`` and ``docs/planning.md``.
@@ -29,12 +31,13 @@ from hoseprint.paper import (
 )
 from hoseprint.plan.job import job_from_dict
 from hoseprint.plan.program import plan_job
+from hoseprint.report import write_job_report
 from hoseprint.robot import Robot
 from hoseprint.view.experiment_report import write_report
 from hoseprint.view.plots import backbone_figure
 from hoseprint.view.preview import preview_figures
 
-__all__ = ["DEMO_JOBS", "run_demo"]
+__all__ = ["DEMO_JOBS", "REPORT_JOB", "report_step", "run_demo"]
 
 
 #: The prints the demo plans (job tables as in a job file; see docs/planning.md).
@@ -66,6 +69,34 @@ DEMO_JOBS: dict[str, dict[str, Any]] = {
 }
 
 
+#: The demo job whose report ``run_demo`` writes (the main job's print).
+REPORT_JOB = "print_cylinder"
+
+
+def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
+                mcap: bool = False) -> Iterator[str]:
+    """Write the report of a planned (or, with ``journal``, executed) job; yields where it is
+    and the one command that opens the viewer on it (``docs/report.md``).
+
+    Parameters
+    ----------
+    plan_dir
+        The folder ``plan_job`` wrote.
+    journal
+        The job's journal; None: ``DIR/journal.sqlite`` if it exists, else a planned job.
+    mcap
+        Also write ``DIR/run.mcap`` (needs a journal).
+    """
+    rep = write_job_report(plan_dir, journal, mcap=mcap)
+    plan_dir = Path(plan_dir)
+    yield f"{rep.to_text()}\nreport written in {rep.elapsed_s:.1f} s"
+    view = f"hoseprint view --program {plan_dir / 'program.csv'}"
+    used = rep.numbers.get("run", {}).get("journal")
+    if used is not None:
+        view += f" --journal {used}"
+    yield f"\nreport: {rep.html}\nopen the viewer on it: {view}"
+
+
 def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
     """Write the demo outputs into ``out_dir``; yields the lines it reports."""
     robot = Robot.prototype() if robot is None else robot
@@ -93,3 +124,5 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
         yield f"\n== {name} ==\n{result.to_text()}"
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     yield f"\nsummary: {out_dir / 'summary.json'}"
+    yield f"\n== report of {REPORT_JOB} =="
+    yield from report_step(out_dir / REPORT_JOB)
