@@ -20,6 +20,7 @@ from matplotlib import image as mpimg
 from mcap.reader import make_reader
 
 from hoseprint.cli import main
+from hoseprint.demo import report_step
 from hoseprint.plan.job import job_from_dict
 from hoseprint.plan.program import plan_job
 from hoseprint.plan.programfile import iter_program, read_program, write_program
@@ -146,7 +147,8 @@ def _check_png(data: bytes) -> None:
     assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200
     grey = img[..., :3].mean(axis=2)
     assert grey.std() > 0.05  # not blank
-    assert len(np.unique((img[..., :3] * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 20
+    rgb = (img[..., :3] * 255).astype(np.uint32)
+    assert np.unique(rgb[..., 0] << 16 | rgb[..., 1] << 8 | rgb[..., 2]).size > 20  # drawn
 
 
 def test_planned_report_has_every_section_and_real_pngs(planned_report: Path) -> None:
@@ -202,6 +204,7 @@ def test_planned_report_json_agrees_with_program_and_summary(planned_report: Pat
         np.testing.assert_array_equal(p, body[k, [col["nozzle_x_m"], col["nozzle_y_m"],
                                                   col["nozzle_z_m"]]])
     assert all(d is not None and math.isfinite(d) for d in tw["deviation_m"])
+    assert {b["setpoint"] for b in n["backbone_snapshots"]} <= set(tw["setpoints"])
     mc = n["model_comparison"]
     theta = body[:, col["theta_1_rad"]] + body[:, col["theta_2_rad"]]
     assert theta[mc["setpoint"]] == theta.max()
@@ -399,3 +402,46 @@ def test_cli_report(executed: Path, tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "nope: not a folder" in capsys.readouterr().err
     with pytest.raises(ReportError, match=r"summary.json: no such file"):
         write_job_report(tmp_path)
+
+
+def test_demo_report_step_prints_the_report_and_the_viewer_command(executed: Path,
+                                                                    tmp_path: Path) -> None:
+    d = tmp_path / "job"
+    shutil.copytree(executed, d)
+    lines = "\n".join(report_step(d))
+    assert f"report: {d / 'report.html'}" in lines
+    assert (f"open the viewer on it: hoseprint view --program {d / 'program.csv'} "
+            f"--journal {d / 'journal.sqlite'}") in lines
+    (d / "journal.sqlite").unlink()
+    lines = "\n".join(report_step(d))
+    assert lines.endswith(f"open the viewer on it: hoseprint view --program {d / 'program.csv'}")
+    assert json.loads((d / "report.json").read_text())["executed"] is False
+
+
+def test_a_partial_journal_reports_what_was_applied(executed: Path, tmp_path: Path) -> None:
+    """A job still running (or aborted): the rows so far, their path error, the fraction."""
+    from hoseprint.report.collect import collect
+
+    p = read_program(executed / "program.csv")
+    full = read_journal(executed / "journal.sqlite")
+    j = tmp_path / "running.sqlite"
+    with Journal.create(j, full.identity) as jr:
+        jr.record(_slice(full.rows, slice(0, 700)))
+        jr.event("start", host_time_s=1.7e9)
+    moved = full.rows.printed_w[:700].copy()
+    moved[::3] = p.nozzle_w[:700][::3]  # a third on the path: RMS sqrt(2/3) * 2 mm
+    j2 = tmp_path / "running2.sqlite"
+    rows = _slice(full.rows, slice(0, 700))
+    rows = AppliedRows(**{**rows.__dict__, "printed_w": moved})
+    with Journal.create(j2, full.identity) as jr:
+        jr.record(rows)
+    data = collect(executed, j2)
+    run = data.numbers["run"]
+    assert run["state"] == "running" and run["applied_setpoints"] == 700
+    assert run["complete_fraction"] == 700 / p.n_setpoints
+    use = np.flatnonzero(p.printing[:700])
+    on_path = np.zeros(700, bool)
+    on_path[::3] = True
+    expect = 0.002 * math.sqrt(np.count_nonzero(~on_path[use]) / use.size)
+    assert data.numbers["path_error_rms_m"] == pytest.approx(expect, abs=1e-12)
+    assert collect(executed, j).numbers["run"]["events"][0]["kind"] == "start"

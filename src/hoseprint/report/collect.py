@@ -34,7 +34,7 @@ __all__ = ["ReportData", "ReportError", "Series", "collect", "envelope", "resolv
 PLOT_BINS = 2000
 #: Backbone snapshots drawn.
 SNAPSHOTS = 6
-#: Set-points the twin predicts the nozzle at (evenly spread).
+#: Set-points the twin predicts the nozzle at (evenly spread; the snapshots' are added).
 TWIN_ROWS = 24
 #: Layers drawn in the per-layer figure at most (evenly spread, first and last included).
 LAYER_PANELS = 6
@@ -349,8 +349,8 @@ def collect(plan_dir: str | Path, journal: str | Path | None = None, *,
                           "nozzle_w": snaps["nozzle"][j]})
     if progress is not None:
         progress("twin", 0.0)
-    twin = _twin_prediction(rob, summary.model, rows_of(twin_idx))
-    twin_by_row = dict(zip(twin_idx.tolist(), twin["backbones"], strict=True))
+    twin = _twin_prediction(rob, summary.model, rows_of(want))  # the snapshots' rows too
+    twin_by_row = dict(zip(want.tolist(), twin["backbones"], strict=True))
     for s in snapshots:
         s["twin_backbone_w"] = twin_by_row.get(s["setpoint"])
     if progress is not None:

@@ -84,7 +84,7 @@ def _layers(data: ReportData, path: Path) -> Path:
         ax.set_ylabel("y_W (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="small", loc="upper right")
+        ax.legend(fontsize="small", loc="upper right", markerscale=6)
     for ax in axes[len(lays):]:
         ax.set_visible(False)
     state = "planned vs as printed" if jd is not None else "planned (not run)"
