@@ -396,8 +396,11 @@ def test_cli_report(executed: Path, tmp_path: Path, capsys: pytest.CaptureFixtur
     assert (d / "report.html").is_file() and (d / "run.mcap").is_file()
     assert main(["report", str(d), "--mcap"]) == 2  # no DIR/journal.sqlite
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"hoseprint report: error: --mcap needs a journal: no {d / 'journal.sqlite'} "
-                   "(give --journal)"]
+    assert err == [f"hoseprint report: error: --mcap needs a journal: no journal.sqlite or "
+                   f"job.sqlite in {d} (give --journal)"]
+    moved.rename(d / "job.sqlite")  # hoseprint run's default name
+    assert main(["report", str(d), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["run"]["journal"] == str(d / "job.sqlite")
     assert main(["report", str(tmp_path / "nope")]) == 2
     assert "nope: not a folder" in capsys.readouterr().err
     with pytest.raises(ReportError, match=r"summary.json: no such file"):
@@ -445,3 +448,33 @@ def test_a_partial_journal_reports_what_was_applied(executed: Path, tmp_path: Pa
     expect = 0.002 * math.sqrt(np.count_nonzero(~on_path[use]) / use.size)
     assert data.numbers["path_error_rms_m"] == pytest.approx(expect, abs=1e-12)
     assert collect(executed, j).numbers["run"]["events"][0]["kind"] == "start"
+
+
+def test_streamed_bins_equal_the_whole_envelope() -> None:
+    """The program's series are binned chunk by chunk while it is read: the same envelope
+    as of the whole array (times, minima, maxima)."""
+    from hoseprint.report.collect import _Binned
+
+    rng = np.random.default_rng(1)
+    t = np.arange(12_345) / 50.0
+    v = rng.normal(size=(t.size, 3))
+    whole = envelope(t, v, bins=500)
+    b = _Binned(t.size, 3, bins=500)
+    for i in range(0, t.size, 1000):
+        b.add(i, t[i:i + 1000], v[i:i + 1000])
+    s = b.series()
+    np.testing.assert_array_equal(s.t_s, whole.t_s)
+    np.testing.assert_array_equal(s.lo, whole.lo)
+    np.testing.assert_array_equal(s.hi, whole.hi)
+
+
+def test_progress_is_reported(planned: Path, tmp_path: Path) -> None:
+    d = tmp_path / "job"
+    shutil.copytree(planned, d)
+    seen: list[tuple[str, float]] = []
+    write_job_report(d, progress=lambda step, f: seen.append((step, f)))
+    steps = [s for s, _ in seen]
+    assert steps.index("read program") < steps.index("twin") < steps.index("figures")
+    reads = [f for s, f in seen if s == "read program"]
+    assert reads == sorted(reads) and reads[-1] == 1.0
+    assert seen[-1] == ("figures", 1.0)

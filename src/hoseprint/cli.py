@@ -376,15 +376,16 @@ def _add_report(sub: Any) -> None:
     p = sub.add_parser(
         "report", help="report of a planned or executed job: DIR/report.html, report.json",
         description="Write DIR/report.html (self-contained), DIR/report.json and the figures "
-                    "for the plan in DIR; with a journal (DIR/journal.sqlite or --journal), "
-                    "for the executed job.",
+                    "for the plan in DIR; with a journal (DIR/journal.sqlite, DIR/job.sqlite "
+                    "or --journal), for the executed job.",
         epilog="example: hoseprint plan examples/cylinder.toml -o out/cyl && "
                "hoseprint report out/cyl",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("dir", metavar="DIR", help="the folder `hoseprint plan -o DIR` wrote")
     p.add_argument("--journal", metavar="FILE",
-                   help="the job's journal (default: DIR/journal.sqlite when it exists)")
+                   help="the job's journal (default: DIR/journal.sqlite or DIR/job.sqlite "
+                        "when one exists)")
     p.add_argument("--mcap", action="store_true",
                    help="also write the run as DIR/run.mcap (opens in Foxglove; needs a journal)")
     p.add_argument("--json", action="store_true", help="print report.json instead of text")

@@ -83,7 +83,8 @@ def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
     plan_dir
         The folder ``plan_job`` wrote.
     journal
-        The job's journal; None: ``DIR/journal.sqlite`` if it exists, else a planned job.
+        The job's journal; None: ``DIR/journal.sqlite`` or ``DIR/job.sqlite`` if one exists,
+        else a planned job.
     mcap
         Also write ``DIR/run.mcap`` (needs a journal).
     """

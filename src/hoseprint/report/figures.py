@@ -24,7 +24,8 @@ _MODEL_COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(path, dpi=_DPI)
     return path
 
@@ -58,35 +59,43 @@ def _layers(data: ReportData, path: Path) -> Path:
     n = max(len(lays), 1)
     cols = min(n, 3)
     rows = -(-n // cols)
-    fig = Figure(figsize=(4.2 * cols, 4.0 * rows))
+    fig = Figure(figsize=(4.2 * cols + 1.0, 4.0 * rows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
     jd, err = data.journal, data.error
+    sc = None
+    vmax_mm = max(1e3 * err.max_m, 1e-3) if err is not None and err.max_m is not None else 1.0
     for ax, lay in zip(axes, lays, strict=False):
         p = data.layer_paths[lay]
         ax.plot(p[:, 0], p[:, 1], color="0.3", lw=1.2, label="planned")
         title = f"layer {lay} (z = {data.summary.layer_z_m[lay]:.3f} m)"
         if jd is not None:
             r = jd.rows
-            on = (r.layer == lay) & r.printing & np.all(np.isfinite(r.printed_w), axis=1)
-            if on.any():
+            applied = (r.layer == lay) & r.printing
+            on = applied & np.all(np.isfinite(r.printed_w), axis=1)
+            if not applied.any():
+                title += "\n(not printed yet)"
+            elif not on.any():
+                title += "\n(as-printed position not recorded)"
+            else:
                 q = r.printed_w[on]
                 step = max(1, q.shape[0] // 4000)
-                ax.plot(q[::step, 0], q[::step, 1], ".", ms=1.5, color="tab:red",
-                        label="as printed")
+                # the same rows, in the same order, as the path error's
                 d = err.distance_m[err.layer == lay] if err is not None else np.zeros(0)
-                if d.size:
-                    title += f"\nerror rms {1e3 * np.sqrt(np.mean(d * d)):.2f} mm, " \
-                             f"max {1e3 * d.max():.2f} mm"
-            else:
-                title += "\n(not printed)"
+                sc = ax.scatter(q[::step, 0], q[::step, 1], c=1e3 * d[::step], s=2.0,
+                                cmap="plasma", vmin=0.0, vmax=vmax_mm, label="as printed")
+                title += f"\nerror rms {1e3 * np.sqrt(np.mean(d * d)):.2f} mm, " \
+                         f"max {1e3 * d.max():.2f} mm"
         ax.set_title(title, fontsize="medium")
         ax.set_xlabel("x_W (m)")
         ax.set_ylabel("y_W (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="small", loc="upper right", markerscale=6)
+        ax.legend(fontsize="small", loc="upper right", markerscale=4)
     for ax in axes[len(lays):]:
         ax.set_visible(False)
+    if sc is not None:
+        fig.colorbar(sc, ax=list(axes), shrink=0.8,
+                     label="as printed: distance to the planned path (mm)")
     state = "planned vs as printed" if jd is not None else "planned (not run)"
     fig.suptitle(f"printed path per layer, top view: {state}")
     return _save(fig, path)
