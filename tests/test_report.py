@@ -331,6 +331,32 @@ def test_envelope_keeps_the_extremes() -> None:
     np.testing.assert_array_equal(small.lo, v[:50])
 
 
+_JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
+               "array": (list,), "object": (dict,)}
+
+
+def _conforms(value: object, schema: dict, where: str) -> None:
+    """The message has exactly the schema's properties, each of the schema's JSON type (the
+    subset of JSON Schema the run log's schemas use)."""
+    kind = schema["type"]
+    assert isinstance(value, _JSON_TYPES[kind]), f"{where}: {value!r} is not {kind}"
+    if kind != "boolean":
+        assert not isinstance(value, bool), f"{where}: a boolean where {kind} is"
+    if kind == "object":
+        assert set(value) == set(schema["properties"]), where
+        for k, sub in schema["properties"].items():
+            _conforms(value[k], sub, f"{where}.{k}")
+    if kind == "array":
+        for i, item in enumerate(value):
+            _conforms(item, schema["items"], f"{where}[{i}]")
+    if "minimum" in schema:
+        assert value >= schema["minimum"], where
+    if "maximum" in schema:
+        assert value <= schema["maximum"], where
+    if "oneOf" in schema:
+        assert value in [c["const"] for c in schema["oneOf"]], where
+
+
 def test_mcap_round_trip_against_the_journal(executed: Path) -> None:
     jd = read_journal(executed / "journal.sqlite")
     r = jd.rows
@@ -342,8 +368,11 @@ def test_mcap_round_trip_against_the_journal(executed: Path) -> None:
         schemas = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id]
                    for c in summary.channels}
         msgs: dict[str, list[tuple[int, dict]]] = {}
-        for _, ch, m in reader.iter_messages(log_time_order=False):
-            msgs.setdefault(ch.topic, []).append((m.log_time, json.loads(m.data)))
+        for sch, ch, m in reader.iter_messages(log_time_order=False):
+            msg = json.loads(m.data)
+            _conforms(msg, json.loads(sch.data), ch.topic)
+            assert m.publish_time == m.log_time
+            msgs.setdefault(ch.topic, []).append((m.log_time, msg))
         meta = {md.name: md.metadata for md in reader.iter_metadata()}
     known = np.all(np.isfinite(r.printed_w), axis=1)
     assert counts == {"/nozzle/planned": r.index.size, "/nozzle/printed": int(known.sum()),
