@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hoseprint._types import F64
-from hoseprint.compare import compare_models
+from hoseprint.compare import ModelComparison, compare_models
 from hoseprint.frames import R_WB
 from hoseprint.models import known_models, model
 from hoseprint.plan.limits import ChannelLimits, RateCheck
@@ -89,6 +89,7 @@ class _Binned:
         self.hi = np.full((self.bins, channels), -np.inf)
 
     def add(self, row0: int, t: F64, values: F64) -> None:
+        """Feed samples ``row0, row0 + 1, ...`` (times ``t``, s; ``values`` ``(L, C)``)."""
         if len(t) == 0:
             return
         rows = row0 + np.arange(len(t))
@@ -99,6 +100,7 @@ class _Binned:
         np.fmin.at(self.t, b, t)  # a bin's time is its first sample's (fmin skips the NaN)
 
     def series(self) -> Series:
+        """The envelope of what was fed (bins no sample reached are left out)."""
         ok = np.isfinite(self.t)
         return Series(self.t[ok], self.lo[ok], self.hi[ok])
 
@@ -115,6 +117,23 @@ class ReportData:
         The plan's summary.
     robot
         The robot the job was planned for.
+    tendons, speed, accel, flow
+        Envelopes of the planned tendon lengths (m), |speeds| (m/s), |accelerations|
+        (m/s^2) per tendon and of the flow (L/min), over program time.
+    layer_paths
+        Layer -> ``(P, 3)`` planned printing points in W (m), for the layers drawn.
+    snapshots
+        ``[{setpoint, t_s, backbone_w, twin_backbone_w, nozzle_w}]`` (W, m).
+    twin
+        The twin's prediction: ``numbers`` (in ``report.json``), ``pred`` ``(T, 3)`` nozzle in
+        W (NaN: refused), ``dev`` ``(T,)`` m, ``backbones``.
+    comparison
+        The :class:`~hoseprint.compare.ModelComparison` at the most bent set-point.
+    journal, journal_series, error, event_t_s
+        Executed job: the journal, envelopes of its commanded and measured lengths, flow,
+        pressure and path error; the path error; each event's program time (s).
+    pump_range_lpm
+        The pump's flow range, L/min.
     """
 
     numbers: dict[str, Any]
@@ -127,13 +146,12 @@ class ReportData:
     layer_paths: dict[int, F64]
     snapshots: list[dict[str, Any]]
     twin: dict[str, Any]
-    comparison: Any
+    comparison: ModelComparison
     journal: JournalData | None = None
     journal_series: dict[str, Series] = field(default_factory=dict)
     error: PathError | None = None
     event_t_s: list[float] = field(default_factory=list)
     pump_range_lpm: tuple[float, float] | None = None
-    max_pressure_bar: float | None = None
 
 
 def resolve_robot(summary: PlanSummary, robot: Robot | str | Path | None) -> Robot:
