@@ -185,6 +185,27 @@ class Board:
                 and now - self._last_write >= HEARTBEAT_S):
             self._write([self.window.send(Heartbeat(), now)])
 
+    # -- streaming (the job runner) ---------------------------------------------------
+    def service(self, wait_s: float = 0.002) -> None:
+        """Read and account for the board's answers for up to ``wait_s`` (link clock), resend
+        what is due and keep the watchdog fed (for a caller that streams set-points)."""
+        self._service(wait_s)
+
+    def send_setpoint(self, sp: Setpoint) -> bool:
+        """Send one set-point through the window if it has room; False (nothing sent) when
+        not. Its answer comes back through :meth:`setpoint_answers`."""
+        if self.hello is None or not self.window.can_send_cmd(Cmd.SETPOINT):
+            return False
+        self._sp_done.pop(sp.index, None)
+        self._write([self.window.send(sp, self.link.now())])
+        return True
+
+    def setpoint_answers(self) -> dict[int, Any]:
+        """The set-point answers (:class:`Ack` / :class:`Nak` by index) since the last call."""
+        out = self._sp_done
+        self._sp_done = {}
+        return out
+
     def _wait_can_send(self, deadline: float, what: str, cmd: int = Cmd.SETPOINT) -> None:
         while not self.window.can_send_cmd(cmd):
             if self.link.now() > deadline:

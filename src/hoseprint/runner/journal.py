@@ -31,6 +31,7 @@ __all__ = [
     "JournalData",
     "JournalError",
     "JournalMismatchError",
+    "post_command",
     "read_journal",
     "rows_from_arrays",
 ]
@@ -43,7 +44,13 @@ STATES = ("running", "paused", "aborted", "faulted", "done")
 
 #: The kinds of event a journal records.
 EVENT_KINDS = ("start", "pause", "resume", "abort", "fault", "clear", "platform_wait",
-               "disconnect", "reconnect", "done")
+               "disconnect", "reconnect", "done", "approach", "reconcile")
+
+#: The commands another process can leave for a running job (the ``control`` table).
+COMMANDS = ("pause", "resume", "abort")
+
+_CONTROL_TABLE = ("CREATE TABLE IF NOT EXISTS control (id INTEGER PRIMARY KEY AUTOINCREMENT, "
+                  "command TEXT NOT NULL, host_time_s REAL NOT NULL)")
 
 
 class JournalError(ValueError):
@@ -149,6 +156,7 @@ class JournalData:
     state: str
     rows: AppliedRows
     events: list[Event] = field(default_factory=list)
+    meta: dict[str, str] = field(default_factory=dict)
 
     @property
     def last_index(self) -> int:
@@ -215,6 +223,7 @@ class Journal:
             con.execute("CREATE TABLE events (id INTEGER PRIMARY KEY AUTOINCREMENT, "
                         "kind TEXT NOT NULL, idx INTEGER NOT NULL, host_time_s REAL NOT NULL, "
                         "detail TEXT NOT NULL)")
+            con.execute(_CONTROL_TABLE)
             meta = {**{k: str(v) for k, v in asdict(identity).items()},
                     "schema_version": str(SCHEMA_VERSION), "state": "running"}
             con.executemany("INSERT INTO job VALUES (?, ?)", meta.items())
@@ -229,6 +238,7 @@ class Journal:
             raise JournalError(f"journal {path} does not exist")
         con = _connect(path, readonly=False)
         stored = _identity(con, path)
+        con.execute(_CONTROL_TABLE)
         if identity is not None:
             for name in JobIdentity._COMPARED:
                 a, b = getattr(stored, name), getattr(identity, name)
@@ -292,6 +302,38 @@ class Journal:
         """The job's state as last written."""
         return str(self._con.execute("SELECT value FROM job WHERE key = 'state'").fetchone()[0])
 
+    def last_measured(self) -> tuple[float, F64] | None:
+        """``(t_s, measured lengths (n,))`` of the last recorded set-point, None when none."""
+        n = self.identity.n_tendons
+        cols = ", ".join(f"l_meas_{i + 1}_m" for i in range(n))
+        row = self._con.execute(f"SELECT t_s, {cols} FROM applied ORDER BY idx DESC LIMIT 1"
+                                ).fetchone()
+        if row is None:
+            return None
+        return float(row[0]), np.asarray(row[1:], dtype=np.float64)
+
+    def set_meta(self, key: str, value: str) -> None:
+        """Set a ``job`` table entry other than the identity and the state (``n_setpoints``,
+        ``runner_pid``, ...)."""
+        if key in (*JobIdentity._COMPARED, "schema_version", "state"):
+            raise JournalError(f"journal meta key {key!r} is written by the journal itself")
+        with self._con:
+            self._con.execute("INSERT OR REPLACE INTO job VALUES (?, ?)", (key, str(value)))
+
+    def meta(self) -> dict[str, str]:
+        """The whole ``job`` table."""
+        return dict(self._con.execute("SELECT key, value FROM job").fetchall())
+
+    def commands(self, after_id: int) -> list[tuple[int, str]]:
+        """Commands left in the ``control`` table after ``after_id``, oldest first."""
+        return [(int(i), str(c)) for i, c in self._con.execute(
+            "SELECT id, command FROM control WHERE id > ? ORDER BY id", (after_id,))]
+
+    def last_command_id(self) -> int:
+        """The id of the newest command in the ``control`` table (0: none)."""
+        (v,) = self._con.execute("SELECT MAX(id) FROM control").fetchone()
+        return 0 if v is None else int(v)
+
     def last_index(self) -> int:
         """The last applied set-point index recorded, ``-1`` when none."""
         (v,) = self._con.execute("SELECT MAX(idx) FROM applied").fetchone()
@@ -343,6 +385,7 @@ def read_journal(path: str | Path) -> JournalData:
         raw = con.execute(f"SELECT {', '.join(names)} FROM applied ORDER BY idx").fetchall()
         ev = con.execute("SELECT kind, idx, host_time_s, detail FROM events ORDER BY id"
                          ).fetchall()
+        meta = dict(con.execute("SELECT key, value FROM job").fetchall())
     finally:
         con.close()
     a = np.array(raw, dtype=np.float64).reshape(len(raw), len(names))  # None -> nan
@@ -362,7 +405,26 @@ def read_journal(path: str | Path) -> JournalData:
         printed_w=take("printed_x_m", "printed_y_m", "printed_z_m"),
         platform_z_m=a[:, col["platform_z_m"]])
     events = [Event(kind=k, index=int(i), host_time_s=float(t), detail=d) for k, i, t, d in ev]
-    return JournalData(identity=ident, state=state, rows=rows, events=events)
+    return JournalData(identity=ident, state=state, rows=rows, events=events, meta=meta)
+
+
+def post_command(path: str | Path, command: str) -> None:
+    """Leave ``command`` (one of :data:`COMMANDS`) for the job running on the journal at
+    ``path``: the runner reads the ``control`` table at every status poll."""
+    if command not in COMMANDS:
+        raise JournalError(f"job command must be one of {', '.join(COMMANDS)}, got {command!r}")
+    path = Path(path)
+    if not path.is_file():
+        raise JournalError(f"journal {path} does not exist")
+    con = _connect(path, readonly=False)
+    try:
+        _identity(con, path)
+        with con:
+            con.execute(_CONTROL_TABLE)
+            con.execute("INSERT INTO control (command, host_time_s) VALUES (?, ?)",
+                        (command, time.time()))
+    finally:
+        con.close()
 
 
 def rows_from_arrays(index: ArrayLike, n_tendons: int, **columns: Sequence[float] | np.ndarray

@@ -1,0 +1,206 @@
+"""Checks of a program against a robot before the runner sends its first frame.
+
+The program is read in chunks (:func:`~hoseprint.plan.programfile.iter_program`): every
+set-point's tendon lengths inside the travel, the speeds and accelerations between them
+within the drive's limits (as the planner checks them, and in whole counts as the board
+checks them), the pump flow within the pump's range. ``docs/runner.md``, "Before the first
+frame".
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.plan.programfile import iter_program
+from hoseprint.robot import Robot
+from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM
+
+__all__ = ["INDEX_STRIDE", "MAX_SETPOINTS", "ProgramCheckError", "ProgramInfo", "check_program",
+           "program_sha256", "robot_sha256"]
+
+#: Board indices per program row: row ``k`` is sent as index ``(k + 1) · INDEX_STRIDE``; the
+#: gap below it holds the approach set-points of a job that starts at row ``k``.
+INDEX_STRIDE = 1024
+
+#: The longest program the board's 32-bit index holds at :data:`INDEX_STRIDE`.
+MAX_SETPOINTS = 0xFFFFFFFE // INDEX_STRIDE - 2
+
+_TOL = 1.0 + 1e-9  # the planner's relative rounding allowance
+
+
+class ProgramCheckError(ValueError):
+    """A program that this robot cannot run (names the file, the set-point and the limit)."""
+
+
+@dataclass(frozen=True)
+class ProgramInfo:
+    """What the pre-flight check learnt of a program.
+
+    Attributes
+    ----------
+    path
+        The file.
+    n_setpoints
+        Rows.
+    t_first_s, t_last_s
+        Program time of the first and the last set-point, s.
+    n_layers
+        ``max(layer) + 1``.
+    sha256
+        SHA-256 (hex) of the file's bytes.
+    meta
+        The header's values.
+    """
+
+    path: Path
+    n_setpoints: int
+    t_first_s: float
+    t_last_s: float
+    n_layers: int
+    sha256: str
+    meta: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        """Program time from the first to the last set-point, s."""
+        return self.t_last_s - self.t_first_s
+
+
+def program_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def robot_sha256(robot: Robot) -> str:
+    """SHA-256 (hex) of the robot's canonical TOML (what :meth:`Robot.to_file` writes)."""
+    import tomli_w
+
+    return hashlib.sha256(tomli_w.dumps(robot.to_dict()).encode("utf-8")).hexdigest()
+
+
+def check_program(path: str | Path, robot: Robot, chunk_rows: int = 65_536,
+                  pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM) -> ProgramInfo:
+    """Check a whole program against ``robot`` (one pass over the file, in chunks).
+
+    Raises
+    ------
+    ProgramFormatError
+        A malformed or truncated file (from the reader: the line and the column named).
+    ProgramCheckError
+        A program for another robot (its name in the header, the tendon count), a length past
+        a tendon's travel, a speed or acceleration past the drive's limits, a step shorter
+        than the board's millisecond, a flow outside ``[0, pump_full_scale_lpm]`` L/min, more
+        set-points than :data:`MAX_SETPOINTS`.
+    """
+    p = Path(path)
+    dmap = DriveMap.from_robot(robot)
+    n = dmap.n_tendons
+    lo = dmap.straight_m + dmap.travel_min_m
+    hi = dmap.straight_m + dmap.travel_max_m
+    offset = 0
+    tail_l = np.empty((0, n))
+    tail_t = np.empty(0)
+    tail_c = np.empty((0, n), dtype=np.int64)
+    tail_ms = np.empty(0, dtype=np.int64)
+    t_first = math.nan
+    t_last = math.nan
+    layers = 0
+    meta: dict[str, str] = {}
+    for chunk in iter_program(p, chunk_rows):
+        if offset == 0:
+            meta = dict(chunk.meta)
+            planned = meta.get("robot")
+            if planned is not None and planned != robot.name:
+                raise ProgramCheckError(
+                    f"{p}: the program was planned for robot {planned!r}, this robot is "
+                    f"{robot.name!r}")
+        m = chunk.n_setpoints
+        if m == 0:
+            break
+        L = chunk.tendon_lengths_m
+        if L.shape[1] != n:
+            raise ProgramCheckError(
+                f"{p}: the program has {L.shape[1]} tendon lengths per set-point (l_1_m … "
+                f"l_{L.shape[1]}_m), robot {robot.name!r} has {n} tendons: a program for "
+                f"another robot")
+        bad = (L < lo - 1e-12) | (L > hi + 1e-12)
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            raise ProgramCheckError(
+                f"{p}: set-point {offset + k}, tendon {i + 1}: length {L[k, i]!r} m is "
+                f"outside the travel [{lo[i]:.6f}, {hi[i]:.6f}] m of robot {robot.name!r}")
+        flow = chunk.flow_lpm
+        fbad = (flow < 0) | (flow > pump_full_scale_lpm)
+        if fbad.any():
+            k = int(np.argmax(fbad))
+            raise ProgramCheckError(
+                f"{p}: set-point {offset + k}: flow_lpm {float(flow[k])!r} L/min is outside "
+                f"the pump's [0, {pump_full_scale_lpm:g}] L/min")
+        t = chunk.t_s
+        t_ms = np.rint(t * 1000.0).astype(np.int64)
+        counts = dmap.lengths_to_counts(L)
+        all_l = np.concatenate([tail_l, L])
+        all_t = np.concatenate([tail_t, t])
+        all_ms = np.concatenate([tail_ms, t_ms])
+        all_c = np.concatenate([tail_c, counts])
+        first = offset - len(tail_t)  # the row of all_*[0]
+        _check_motion(p, dmap, all_l, all_t, all_ms, all_c, first)
+        if offset == 0:
+            t_first = float(t[0])
+        t_last = float(t[-1])
+        layers = max(layers, int(chunk.layer.max()) + 1)
+        tail_l, tail_t, tail_ms, tail_c = all_l[-2:], all_t[-2:], all_ms[-2:], all_c[-2:]
+        offset += m
+    if offset == 0:
+        raise ProgramCheckError(f"{p}: the program has no set-points")
+    if offset > MAX_SETPOINTS:
+        raise ProgramCheckError(f"{p}: {offset} set-points, more than the runner's "
+                                f"{MAX_SETPOINTS} (the board's 32-bit index)")
+    return ProgramInfo(path=p, n_setpoints=offset, t_first_s=t_first, t_last_s=t_last,
+                       n_layers=layers, sha256=program_sha256(p), meta=meta)
+
+
+def _check_motion(p: Path, dmap: DriveMap, L: np.ndarray, t: np.ndarray, t_ms: np.ndarray,
+                  counts: np.ndarray, first: int) -> None:
+    if len(t) < 2:
+        return
+    dms = np.diff(t_ms)
+    if (dms < 1).any():
+        k = int(np.argmax(dms < 1)) + 1
+        raise ProgramCheckError(
+            f"{p}: set-point {first + k}: t_s {float(t[k])!r} s is less than 1 ms after the "
+            f"set-point before it (the board's clock counts milliseconds)")
+    v = np.diff(L, axis=0) / np.diff(t)[:, None]
+    bad = np.abs(v) > dmap.max_speed_mps * _TOL
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise ProgramCheckError(
+            f"{p}: set-point {first + k + 1}, tendon {i + 1}: speed {abs(float(v[k, i])):.6g} "
+            f"m/s exceeds the robot's max_tendon_speed_mps {dmap.max_speed_mps:g} m/s")
+    if len(t) >= 3:
+        acc = 2.0 * np.diff(v, axis=0) / (t[2:] - t[:-2])[:, None]
+        bad = np.abs(acc) > dmap.max_accel_mps2 * _TOL
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            raise ProgramCheckError(
+                f"{p}: set-point {first + k + 1}, tendon {i + 1}: acceleration "
+                f"{abs(float(acc[k, i])):.6g} m/s² exceeds the robot's max_accel_mps2 "
+                f"{dmap.max_accel_mps2:g} m/s²")
+    dc = np.abs(np.diff(counts, axis=0))
+    bad = dc * 1000 > dmap.max_speed_cps * dms[:, None]
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise ProgramCheckError(
+            f"{p}: set-point {first + k + 1}, tendon {i + 1}: {int(dc[k, i])} counts in "
+            f"{int(dms[k])} ms exceed the board's {dmap.max_speed_cps} counts/s (the speed "
+            f"after rounding to counts and milliseconds)")

@@ -1,0 +1,907 @@
+"""The job runner: stream a checked program to a board, journal every applied set-point once.
+
+:func:`run_job` checks the program, connects, reconciles the journal with the board's own
+``last_applied_index`` (on a resume), brings the hose from where it is to the next set-point
+(an approach in the index gap below it), then streams the program with a look-ahead bounded
+by the board's queue, polls ``STATUS`` for the applied index, the encoders and the pressure,
+journals in batches, and stops at a fault, an abort, or the end. ``docs/runner.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoseprint.drive.client import (
+    SPEED_MARGIN,
+    Board,
+    BoardError,
+    fault_names,
+    move_profile,
+)
+from hoseprint.drive.link import Link, LinkError
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.messages import Abort, Ack, Clear, Hold, Nak, Run, Setpoint, StatusReply
+from hoseprint.drive.wire import AckCode, Fault, NakReason, ProtocolError, State
+from hoseprint.plan.programfile import iter_program
+from hoseprint.robot import Robot
+from hoseprint.runner.check import (
+    INDEX_STRIDE,
+    ProgramInfo,
+    check_program,
+    robot_sha256,
+)
+from hoseprint.runner.journal import (
+    JobIdentity,
+    Journal,
+    JournalError,
+    JournalMismatchError,
+    rows_from_arrays,
+)
+from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
+from hoseprint.runner.printed import PrintedTracker
+from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM, pump_command
+
+__all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
+           "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
+
+#: Added to every set-point's ``t_ms`` so that an approach before the first row fits.
+T0_MS = 60_000
+_NONE = StatusReply.NONE_APPLIED
+_HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
+
+
+def board_index(row: int) -> int:
+    """The board's set-point index of program row ``row`` (``-1``: the gap before row 0)."""
+    return (row + 1) * INDEX_STRIDE
+
+
+def row_of_board_index(index: int) -> int:
+    """The last program row applied when the board reports ``index`` applied (an approach
+    index in the gap after row ``k`` gives ``k``; ``-1`` before row 0)."""
+    return index // INDEX_STRIDE - 1
+
+
+class RunError(ValueError):
+    """A job that cannot start or go on (a refused journal, a board that does not answer)."""
+
+
+class RunFaultError(RunError):
+    """The board latched a fault: the job stopped (state ``faulted``), resumable.
+
+    Attributes
+    ----------
+    faults
+        The fault names (``WATCHDOG``, ``ESTOP``, ...).
+    last_row
+        The last program row the board applied (``-1``: none).
+    """
+
+    def __init__(self, message: str, faults: list[str], last_row: int) -> None:
+        super().__init__(message)
+        self.faults = faults
+        self.last_row = last_row
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How :func:`run_job` runs a job.
+
+    Attributes
+    ----------
+    resume
+        Continue the job of an existing journal (else the journal must not exist).
+    clear
+        ``CLEAR`` latched faults other than ``WATCHDOG`` before starting (an e-stop, a limit, a
+        pressure stop: the operator has dealt with the cause). ``WATCHDOG`` (the host or the
+        link went away) is cleared whenever the runner starts or resumes.
+    configure
+        Configure a board that holds another robot's configuration.
+    manual_platform
+        True: stop at each layer change where the platform moves and wait for the operator;
+        False: a motorised (simulated) platform; None: manual unless the link is the sim.
+    printed
+        Journal the as-printed nozzle (the twin at the measured lengths).
+    status_hz
+        ``STATUS`` polls per second of link time.
+    flush_s, flush_rows
+        Journal a batch when it is this old (host s) or this long.
+    chunk_rows
+        Program rows read at a time.
+    lookahead
+        Set-points sent and not yet applied, at most (default: the board's queue capacity).
+    pump_full_scale_lpm
+        Flow at 1000 ‰, L/min.
+    reconnect_s
+        After a link failure, how long to try to reconnect (host s) before giving up.
+    """
+
+    resume: bool = False
+    clear: bool = False
+    configure: bool = False
+    manual_platform: bool | None = None
+    printed: bool = False
+    status_hz: float = 25.0
+    flush_s: float = 0.5
+    flush_rows: int = 1024
+    chunk_rows: int = 4096
+    lookahead: int | None = None
+    pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM
+    reconnect_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        for name in ("status_hz", "flush_s", "pump_full_scale_lpm"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise RunError(f"RunOptions.{name} must be > 0, got {v!r}")
+        for name in ("flush_rows", "chunk_rows"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise RunError(f"RunOptions.{name} must be an integer >= 1, got {v!r}")
+        if self.lookahead is not None and (isinstance(self.lookahead, bool)
+                                           or not isinstance(self.lookahead, int)
+                                           or self.lookahead < 1):
+            raise RunError(f"RunOptions.lookahead must be an integer >= 1, got "
+                           f"{self.lookahead!r}")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What :func:`run_job` reports at every status poll (and at each event)."""
+
+    state: str
+    last_row: int
+    n_setpoints: int
+    t_s: float
+    t_first_s: float
+    t_last_s: float
+    layer: int
+    n_layers: int
+    flow_lpm: float
+    pressure_bar: float
+    elapsed_s: float
+    message: str | None = None
+
+    @property
+    def remaining_s(self) -> float:
+        """Program time left, s."""
+        return max(0.0, self.t_last_s - self.t_s)
+
+
+class RunControl:
+    """Requests to a running job from other threads (a signal handler, a stdin reader):
+    :meth:`pause`, :meth:`resume`, :meth:`abort`, :meth:`interrupt` (first pauses, second
+    aborts). The runner takes them between frames."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._q: deque[str] = deque()
+        self._interrupts = 0
+
+    def _put(self, cmd: str) -> None:
+        with self._lock:
+            self._q.append(cmd)
+
+    def pause(self) -> None:
+        """Pause (``HOLD``) at the next chance."""
+        self._put("pause")
+
+    def resume(self) -> None:
+        """Resume a pause or a platform wait."""
+        self._put("resume")
+
+    def abort(self) -> None:
+        """Abort (``ABORT``): the job stops, resumable with ``resume=True``."""
+        self._put("abort")
+
+    def interrupt(self) -> None:
+        """A Ctrl-C: the first pauses, the second aborts (signal-handler safe)."""
+        self._interrupts += 1
+        self._q.append("pause" if self._interrupts == 1 else "abort")
+
+    def take(self) -> list[str]:
+        """The requests since the last call, oldest first."""
+        with self._lock:
+            out = list(self._q)
+            self._q.clear()
+        return out
+
+
+@dataclass
+class RunSummary:
+    """The end of a run (a whole job, or one session of a resumed one)."""
+
+    state: str
+    program: str
+    journal: str
+    n_setpoints: int
+    first_row: int
+    last_row: int
+    applied: int
+    reconciled: int
+    approach_setpoints: int
+    pauses: int
+    platform_waits: int
+    faults: list[str]
+    faults_cleared: list[str]
+    program_s: float
+    link_s: float
+    host_s: float
+    journal_s: float
+    printed_s: float
+    status_polls: int
+    max_pressure_bar: float
+    window: dict[str, int] = field(default_factory=dict)
+    message: str = ""
+
+    @property
+    def journal_fraction(self) -> float:
+        """Journal writes' share of the host time of the session."""
+        return self.journal_s / self.host_s if self.host_s > 0 else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (``hoseprint run --json``)."""
+        d = asdict(self)
+        d["journal_fraction"] = self.journal_fraction
+        return d
+
+    def to_text(self) -> str:
+        """A one-screen summary."""
+        rows = f"{self.first_row}…{self.last_row}" if self.last_row >= self.first_row else "none"
+        lines = [
+            f"job {self.state}: {self.program}",
+            f"  set-points  {self.last_row + 1} of {self.n_setpoints} applied "
+            f"(this session: rows {rows}, {self.applied} journaled"
+            + (f", {self.reconciled} reconciled from the board" if self.reconciled else "")
+            + ")",
+            f"  journal     {self.journal}",
+            f"  time        {self.program_s:.2f} s of program, {self.link_s:.2f} s on the link, "
+            f"{self.host_s:.2f} s on the host",
+            f"  journal     writes {self.journal_s:.3f} s ({100 * self.journal_fraction:.1f} % of "
+            f"the host time)" + (f", as-printed twin {self.printed_s:.2f} s"
+                                 if self.printed_s else ""),
+            f"  approach    {self.approach_setpoints} set-points; pauses {self.pauses}; "
+            f"platform waits {self.platform_waits}",
+            f"  pressure    max {self.max_pressure_bar:.2f} bar; status polls "
+            f"{self.status_polls}",
+            f"  faults      {', '.join(self.faults) or 'none'}"
+            + (f" (cleared at start: {', '.join(self.faults_cleared)})"
+               if self.faults_cleared else ""),
+            "  link        " + ", ".join(f"{k} {v}" for k, v in self.window.items() if v),
+        ]
+        if self.message:
+            lines.append(f"  {self.message}")
+        return "\n".join(lines)
+
+
+@dataclass
+class _Item:
+    """A set-point sent and not yet seen applied."""
+
+    index: int  # board index
+    t_ms: int
+    counts: tuple[int, ...]
+    permille: int
+    flags: int
+    row: int = -1  # program row, -1 for an approach set-point
+    t_s: float = 0.0
+    layer: int = 0
+    printing: bool = False
+    flow_lpm: float = 0.0
+    lengths_m: np.ndarray | None = None
+    nozzle_w: np.ndarray | None = None
+    platform_w: np.ndarray | None = None
+
+
+@dataclass
+class _Sample:
+    job_ms: float
+    lengths_m: np.ndarray
+    pressure_bar: float
+    host_s: float
+
+
+def _is_sim(link: Any) -> bool:
+    from hoseprint.drive.sim import SimLink
+
+    for _ in range(8):
+        if isinstance(link, SimLink):
+            return True
+        link = getattr(link, "inner", None)
+        if link is None:
+            return False
+    return False
+
+
+def _program_rows(path: Path, start: int, dmap: DriveMap, chunk_rows: int,
+                  full_scale_lpm: float) -> Iterator[_Item]:
+    """The program's set-points from row ``start``, as items to send (one chunk in memory)."""
+    offset = 0
+    for chunk in iter_program(path, chunk_rows):
+        m = chunk.n_setpoints
+        if offset + m <= start:
+            offset += m
+            continue
+        counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
+        t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
+        on, permille = pump_command(chunk.flow_lpm, chunk.printing, full_scale_lpm)
+        for k in range(max(0, start - offset), m):
+            row = offset + k
+            yield _Item(index=board_index(row), t_ms=int(t_ms[k]),
+                        counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
+                        flags=Setpoint.PUMP_ON if on[k] else 0, row=row,
+                        t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
+                        printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
+                        lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
+                        platform_w=chunk.platform_w[k])
+        offset += m
+
+
+class _Job:
+    """One session of a job: the state shared by the steps of :func:`run_job`."""
+
+    def __init__(self, info: ProgramInfo, robot: Robot, board: Board, journal: Journal,
+                 options: RunOptions, progress: Callable[[Progress], None] | None,
+                 control: RunControl | None, manual_platform: bool) -> None:
+        self.info = info
+        self.robot = robot
+        self.board = board
+        self.link = board.link
+        self.map = board.map
+        self.journal = journal
+        self.options = options
+        self.progress_cb = progress
+        self.control = control
+        self.manual_platform = manual_platform
+        self.tracker = PrintedTracker(robot) if options.printed else None
+        self.buffer: list[tuple[_Item, np.ndarray, float, float]] = []
+        self.last_flush = time.monotonic()
+        self.journal_s = 0.0
+        self.last_row = journal.last_index()
+        self.first_row = self.last_row + 1
+        self.applied = 0
+        self.reconciled = 0
+        self.approach_n = 0
+        self.pauses = 0
+        self.platform_waits = 0
+        self.status_polls = 0
+        self.max_pressure = 0.0
+        self.cleared: list[str] = []
+        self.faults: list[str] = []
+        self.t0_host = time.monotonic()
+        self.t0_link = self.link.now()
+        self.sample: _Sample | None = None
+        self.cmd_id = journal.last_command_id()
+        self.state = "running"
+        self.layer = 0
+        self.t_s = info.t_first_s
+        self.flow = 0.0
+        self.pressure = 0.0
+
+    # -- journal -------------------------------------------------------------------------
+    def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return fn(*a)
+        finally:
+            self.journal_s += time.perf_counter() - t0
+
+    def event(self, kind: str, detail: str = "") -> None:
+        self._timed(self.journal.event, kind, detail)
+
+    def set_state(self, state: str) -> None:
+        self.state = state
+        self._timed(self.journal.set_state, state)
+
+    def flush(self) -> None:
+        self.last_flush = time.monotonic()
+        if not self.buffer:
+            return
+        items = [b[0] for b in self.buffer]
+        measured = np.array([b[1] for b in self.buffer])
+        platform = np.array([it.platform_w for it in items])
+        printed = (self.tracker.nozzle_w(measured, platform) if self.tracker is not None
+                   else np.full((len(items), 3), np.nan))
+        rows = rows_from_arrays(
+            [it.row for it in items], self.map.n_tendons,
+            t_s=[it.t_s for it in items], host_time_s=[b[3] for b in self.buffer],
+            layer=np.array([it.layer for it in items], dtype=np.int64),
+            printing=np.array([it.printing for it in items], dtype=bool),
+            flow_lpm=[it.flow_lpm for it in items], pressure_bar=[b[2] for b in self.buffer],
+            commanded_m=np.array([it.lengths_m for it in items]), measured_m=measured,
+            nozzle_w=np.array([it.nozzle_w for it in items]), printed_w=printed,
+            platform_z_m=[platform_target_m(p) for p in platform])
+        self.buffer = []
+        self._timed(self.journal.record, rows)
+
+    def applied_row(self, item: _Item, measured: np.ndarray, pressure: float,
+                    host_s: float) -> None:
+        self.buffer.append((item, measured, pressure, host_s))
+        self.last_row = item.row
+        self.applied += 1
+        self.layer, self.t_s, self.flow = item.layer, item.t_s, item.flow_lpm
+
+    # -- board ---------------------------------------------------------------------------
+    def status(self) -> StatusReply:
+        r = self.board.status_reply()
+        self.status_polls += 1
+        self.pressure = r.pressure_mbar / 1000.0
+        self.max_pressure = max(self.max_pressure, self.pressure)
+        return r
+
+    def lengths(self, r: StatusReply) -> np.ndarray:
+        return self.map.counts_to_lengths(np.asarray(r.encoder_counts[:self.map.n_tendons],
+                                                     dtype=np.int64))
+
+    def report(self, message: str | None = None) -> None:
+        if self.progress_cb is None:
+            return
+        self.progress_cb(Progress(
+            state=self.state, last_row=self.last_row, n_setpoints=self.info.n_setpoints,
+            t_s=self.t_s, t_first_s=self.info.t_first_s, t_last_s=self.info.t_last_s,
+            layer=self.layer, n_layers=self.info.n_layers, flow_lpm=self.flow,
+            pressure_bar=self.pressure, elapsed_s=time.monotonic() - self.t0_host,
+            message=message))
+
+    def summary(self, state: str, message: str = "") -> RunSummary:
+        ws = self.board.window.stats
+        return RunSummary(
+            state=state, program=str(self.info.path), journal=str(self.journal.path),
+            n_setpoints=self.info.n_setpoints, first_row=self.first_row,
+            last_row=self.last_row, applied=self.applied, reconciled=self.reconciled,
+            approach_setpoints=self.approach_n, pauses=self.pauses,
+            platform_waits=self.platform_waits, faults=self.faults,
+            faults_cleared=self.cleared,
+            program_s=self._program_s(),
+            link_s=self.link.now() - self.t0_link, host_s=time.monotonic() - self.t0_host,
+            journal_s=self.journal_s,
+            printed_s=self.tracker.time_s if self.tracker is not None else 0.0,
+            status_polls=self.status_polls, max_pressure_bar=self.max_pressure,
+            window={k: int(v) for k, v in asdict(ws).items()}, message=message)
+
+    def _program_s(self) -> float:
+        return self.t_s - self.info.t_first_s if self.last_row >= 0 else 0.0
+
+
+def _fault_error(job: _Job, bits: int, where: str) -> RunFaultError:
+    names = fault_names(bits)
+    return RunFaultError(
+        f"the board latched {', '.join(names)} {where}: the job stopped after set-point "
+        f"{job.last_row} of {job.info.n_setpoints - 1} (journal {job.journal.path}; continue "
+        f"with --resume" + ("" if names == ["WATCHDOG"] else " --clear once the cause is gone")
+        + ")", names, job.last_row)
+
+
+def _stop_faulted(job: _Job, bits: int, where: str) -> RunFaultError:
+    job.flush()
+    job.faults = fault_names(bits)
+    err = _fault_error(job, bits, where)
+    job.event("fault", f"{', '.join(job.faults)} {where}")
+    job.set_state("faulted")
+    job.report(str(err))
+    return err
+
+
+# -- reconciling and starting -------------------------------------------------------------
+def _reconcile(job: _Job, r: StatusReply) -> None:
+    """Journal the rows the board applied that the journal lacks (the host was killed before
+    it wrote them), from the board's report."""
+    b = r.last_applied_index
+    j = job.journal.last_index()
+    if b == _NONE:
+        return
+    p = row_of_board_index(b)
+    if p <= j:
+        return
+    limit = job.options.flush_rows + 2 * (job.board.hello.queue_capacity if job.board.hello
+                                          else 64) + 16
+    if p >= job.info.n_setpoints or p - j > limit:
+        raise RunError(
+            f"the board reports set-point {p} applied (index {b}) and the journal ends at {j}: "
+            f"more than this job can have left unjournaled ({limit}); the board ran another "
+            f"job since (start a new journal)")
+    enc = job.lengths(r)
+    last = job.journal.last_measured()
+    items = list(_take_rows(job, j + 1, p))
+    for it in items:
+        if last is None or items[-1].t_s <= last[0]:
+            w = 1.0
+        else:
+            w = (it.t_s - last[0]) / (items[-1].t_s - last[0])
+        meas = enc if last is None else last[1] + w * (enc - last[1])
+        job.buffer.append((it, meas, r.pressure_mbar / 1000.0, time.time()))
+        job.layer, job.t_s, job.flow = it.layer, it.t_s, it.flow_lpm
+    job.reconciled = len(items)
+    job.last_row = p
+    job.first_row = p + 1
+    job.flush()
+    job.event("reconcile", f"set-points {j + 1}…{p} applied by the board (last_applied_index "
+                           f"{b}) after the journal's last write: journaled from its report")
+
+
+def _take_rows(job: _Job, a: int, b: int) -> Iterator[_Item]:
+    for it in _program_rows(job.info.path, a, job.map, job.options.chunk_rows,
+                            job.options.pump_full_scale_lpm):
+        if it.row > b:
+            return
+        yield it
+
+
+def _start(job: _Job, r: StatusReply) -> StatusReply:
+    """Clear what may be cleared, ABORT, and return the status the approach starts from."""
+    if r.faults:
+        names = fault_names(r.faults)
+        job.event("fault", f"{', '.join(names)} latched at connect")
+        job.report(f"the board has latched {', '.join(names)}")
+        if r.faults & ~int(Fault.WATCHDOG) and not job.options.clear:
+            job.set_state("faulted")
+            raise _fault_error(job, r.faults, "before this session")
+        a = job.board.request(Clear())
+        if isinstance(a, Nak) or job.status().faults:
+            job.set_state("faulted")
+            left = fault_names(job.status().faults)
+            raise RunFaultError(
+                f"the board refused CLEAR: {', '.join(left) or ', '.join(names)} persists "
+                f"(set-point {job.last_row}; remove the cause, then --resume --clear)",
+                left or names, job.last_row)
+        job.cleared = names
+        job.event("clear", ", ".join(names))
+    a = job.board.request(Abort())
+    if not isinstance(a, Ack):
+        raise RunError(f"the board refused ABORT before the job ({a!r})")
+    return job.status()
+
+
+def _approach(job: _Job, r: StatusReply, row: _Item) -> list[_Item]:
+    """Set-points from the encoders to ``row``, in the index gap below it, ending
+    ``_HOLD_MS`` before it (pump off)."""
+    n = job.map.n_tendons
+    start = np.asarray(r.encoder_counts[:n], dtype=np.float64)
+    target = np.asarray(row.counts, dtype=np.float64)
+    t_ms, counts = move_profile(start, target, SPEED_MARGIN * job.map.max_speed_cps,
+                                SPEED_MARGIN * job.map.max_accel_cps2)
+    if len(t_ms) > INDEX_STRIDE - 1:  # keep within the gap: coarser steps, same profile
+        keep = np.unique(np.linspace(0, len(t_ms) - 1, INDEX_STRIDE - 1).round().astype(int))
+        t_ms, counts = t_ms[keep], counts[keep]
+    shift = row.t_ms - _HOLD_MS - int(t_ms[-1])
+    base = row.index - len(t_ms)
+    job.map.check_counts(counts, travel=True)
+    job.map.check_counts_motion(np.vstack([counts, target[None].astype(np.int64)]),
+                                np.append(t_ms + shift, row.t_ms))
+    return [_Item(index=base + k, t_ms=int(t_ms[k] + shift),
+                  counts=tuple(int(c) for c in counts[k]), permille=0, flags=0)
+            for k in range(len(t_ms))]
+
+
+# -- the run ------------------------------------------------------------------------------
+def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: str | Path, *,
+            options: RunOptions | None = None,
+            progress: Callable[[Progress], None] | None = None,
+            control: RunControl | None = None) -> RunSummary:
+    """Run (or, with ``options.resume``, continue) the program on the board behind ``link``.
+
+    Parameters
+    ----------
+    program_path
+        ``program.csv`` (``docs/planning.md``, "Program format").
+    robot
+        The robot the program was planned for (the board's configuration comes from it).
+    link
+        An open link (``hoseprint.drive.client.open_link``); not closed here.
+    journal_path
+        The job's journal (created; with ``resume`` reopened and checked).
+    options
+        :class:`RunOptions`.
+    progress
+        Called with a :class:`Progress` at every status poll and event.
+    control
+        Pause / resume / abort requests (:class:`RunControl`); the journal's ``control``
+        table (``hoseprint job``) is read too.
+
+    Returns
+    -------
+    RunSummary
+        State ``done`` or ``aborted`` (a fault raises).
+
+    Raises
+    ------
+    ProgramFormatError, ProgramCheckError
+        Before anything is sent: a malformed program, one for another robot or past a limit.
+    JournalError, JournalMismatchError
+        A journal that exists (without ``resume``), is missing, or belongs to another job.
+    RunFaultError
+        The board latched a fault (journaled; state ``faulted``): resume when it is cleared.
+    RunError, BoardError
+        The board does not answer, refuses ``ABORT``/``RUN``, or reports what this job
+        cannot have done.
+    """
+    opts = options or RunOptions()
+    journal_path = Path(journal_path)
+    info = check_program(program_path, robot, pump_full_scale_lpm=opts.pump_full_scale_lpm)
+    rsha = robot_sha256(robot)
+    if opts.resume:
+        if not journal_path.is_file():
+            raise JournalError(f"journal {journal_path} does not exist (nothing to resume; "
+                               f"start without --resume)")
+        stored = Journal.open(journal_path)
+        try:
+            for name, ours in (("program_sha256", info.sha256), ("robot_sha256", rsha),
+                               ("n_tendons", robot.n_tendons)):
+                theirs = getattr(stored.identity, name)
+                if theirs != ours:
+                    what = {"program_sha256": "the program", "robot_sha256": "the robot file",
+                            "n_tendons": "the tendon count"}[name]
+                    raise JournalMismatchError(
+                        f"journal {journal_path} belongs to another job: {what} differs "
+                        f"({name} {theirs!r} there, {ours!r} now)")
+        finally:
+            stored.close()
+    elif journal_path.exists():
+        raise JournalError(f"journal {journal_path} already exists (use --resume to continue "
+                           f"it, or give another --journal)")
+    board = Board(link, robot)
+    hello = board.connect(configure=opts.configure)
+    fw = f"{hello.fw_major}.{hello.fw_minor}.{hello.fw_patch}"
+    ident = JobIdentity(program_sha256=info.sha256, robot_sha256=rsha, firmware_version=fw,
+                        n_tendons=robot.n_tendons, program_path=str(Path(program_path)))
+    journal = Journal.open(journal_path, ident) if opts.resume else Journal.create(
+        journal_path, ident)
+    try:
+        journal.set_meta("n_setpoints", str(info.n_setpoints))
+        journal.set_meta("runner_pid", str(os.getpid()))
+        manual = opts.manual_platform if opts.manual_platform is not None else not _is_sim(link)
+        job = _Job(info, robot, board, journal, opts, progress, control, manual)
+        job.event("reconnect" if opts.resume else "start",
+                  f"firmware {fw}, queue {hello.queue_capacity}, "
+                  f"{'manual' if manual else 'motorised (sim)'} platform")
+        job.set_state("running")
+        try:
+            return _session(job)
+        finally:
+            job.flush()
+            journal.set_meta("runner_pid", "")
+    finally:
+        journal.close()
+
+
+def _session(job: _Job) -> RunSummary:
+    board = job.board
+    r = job.status()
+    if job.options.resume:
+        _reconcile(job, r)
+    nxt = job.last_row + 1
+    if nxt >= job.info.n_setpoints:
+        job.set_state("done")
+        job.event("done", "every set-point was already applied")
+        return job.summary("done", "every set-point was already applied")
+    r = _start(job, r)
+    baseline = r.last_applied_index
+    job.sample = _Sample(float(r.job_ms), job.lengths(r), r.pressure_mbar / 1000.0,
+                         time.time())
+    rows = _program_rows(job.info.path, nxt, job.map, job.options.chunk_rows,
+                         job.options.pump_full_scale_lpm)
+    first = next(rows)
+    approach = _approach(job, r, first)
+    job.approach_n = len(approach)
+    d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
+        r.encoder_counts[:job.map.n_tendons]))))
+    job.event("approach", f"{len(approach)} set-points to set-point {nxt} ({d} counts, "
+                          f"{(approach[-1].t_ms - approach[0].t_ms) / 1000:.2f} s)")
+
+    def source() -> Iterator[_Item]:
+        yield from approach
+        yield first
+        yield from rows
+
+    src = source()
+    held: _Item | None = None
+    lookahead = job.options.lookahead or board.hello.queue_capacity  # type: ignore[union-attr]
+    pending: deque[_Item] = deque()
+    exhausted = False
+    ran = False
+    paused = False
+    gate: PlatformMove | None = None  # a platform move before the held item
+    waiting: PlatformMove | None = None
+    prev_prog: _Item | None = None
+    seen = False
+    passed = -1  # the row after a platform wait (let through once)
+    period = 1.0 / job.options.status_hz
+    last_poll = -math.inf
+    job.report(f"streaming from set-point {nxt}")
+
+    def hold(kind: str, detail: str) -> None:
+        a = board.request(Hold())
+        if isinstance(a, Nak):
+            raise RunError(f"the board refused HOLD ({a!r})")
+        job.event(kind, detail)
+        job.set_state("paused")
+
+    def run() -> None:
+        a = board.request(Run())
+        if isinstance(a, Ack) and a.code == AckCode.DUPLICATE:
+            st = job.status()
+            if st.state not in (State.RUNNING,):
+                a = Nak(a.seq, NakReason.FAULTED if st.faults else NakReason.NOT_CONFIGURED)
+        if isinstance(a, Nak):
+            st = job.status()
+            if st.faults:
+                raise _stop_faulted(job, st.faults, "at RUN")
+            raise RunError(f"the board refused RUN (NAK {NakReason(a.reason).name})")
+
+    try:
+        while True:
+            # -- requests: this process (signals, stdin) and `hoseprint job` --------------
+            now = job.link.now()
+            poll = now - last_poll >= period
+            cmds = job.control.take() if job.control is not None else []
+            if poll:
+                for cid, c in job._timed(job.journal.commands, job.cmd_id):
+                    job.cmd_id = cid
+                    cmds.append(c)
+            for c in cmds:
+                if c == "abort":
+                    a = board.request(Abort())
+                    st = job.status()
+                    _applied(job, pending, st, baseline, seen or st.last_applied_index
+                             != baseline)
+                    job.flush()
+                    job.event("abort", f"after set-point {job.last_row}")
+                    job.set_state("aborted")
+                    msg = (f"aborted after set-point {job.last_row} of "
+                           f"{job.info.n_setpoints - 1}: continue with --resume")
+                    if not isinstance(a, Ack):
+                        msg += f" (ABORT answered {a!r})"
+                    job.report(msg)
+                    return job.summary("aborted", msg)
+                if c == "pause" and not paused and waiting is None:
+                    paused = True
+                    job.pauses += 1
+                    if ran:
+                        hold("pause", f"after set-point {job.last_row}")
+                    else:
+                        job.event("pause", "before RUN")
+                        job.set_state("paused")
+                    job.report(f"paused after set-point {job.last_row} (HOLD): resume with "
+                               f"`hoseprint job resume --journal {job.journal.path}`")
+                elif c == "resume" and (paused or waiting is not None):
+                    if waiting is not None:
+                        passed = held.row if held is not None else -1
+                        gate = None
+                        waiting = None
+                    paused = False
+                    if ran:
+                        run()
+                    job.event("resume", f"after set-point {job.last_row}")
+                    job.set_state("running")
+                    job.report("resumed")
+            # -- send: keep the look-ahead full, never past the board's queue ---------------
+            while not exhausted and len(pending) < lookahead and waiting is None:
+                it = held if held is not None else next(src, None)
+                held = None
+                if it is None:
+                    exhausted = True
+                    break
+                if it.row >= 0 and prev_prog is not None and job.manual_platform \
+                        and gate is None and it.row != passed:
+                    move = platform_move(prev_prog.layer,
+                                         platform_target_m(prev_prog.platform_w),
+                                         it.layer, platform_target_m(it.platform_w))
+                    if move is not None:
+                        gate = move
+                if gate is not None:
+                    held = it
+                    break
+                sp = Setpoint(it.index, it.t_ms, it.counts, it.permille, it.flags)
+                if not board.send_setpoint(sp):
+                    held = it
+                    break
+                pending.append(it)
+                if it.row >= 0:
+                    prev_prog = it
+            for idx, ans in board.setpoint_answers().items():
+                if isinstance(ans, Nak):
+                    st = job.status()
+                    _applied(job, pending, st, baseline, seen or st.last_applied_index
+                             != baseline)
+                    if st.faults:
+                        raise _stop_faulted(job, st.faults, f"(set-point index {idx} refused)")
+                    job.flush()
+                    job.set_state("faulted")
+                    raise RunError(f"the board refused set-point index {idx} (NAK "
+                                   f"{NakReason(ans.reason).name}) after set-point "
+                                   f"{job.last_row}")
+            if not ran and pending and not paused:
+                run()
+                ran = True
+            # -- status ----------------------------------------------------------------
+            if poll:
+                last_poll = now
+                st = job.status()
+                seen = seen or st.last_applied_index != baseline
+                _applied(job, pending, st, baseline, seen)
+                if st.faults:
+                    raise _stop_faulted(job, st.faults, "while running")
+                if (len(job.buffer) >= job.options.flush_rows
+                        or time.monotonic() - job.last_flush >= job.options.flush_s):
+                    job.flush()
+                if gate is not None and waiting is None and not pending and ran:
+                    waiting = gate
+                    job.platform_waits += 1
+                    job.flush()
+                    hold("platform_wait", waiting.text())
+                    job.report(waiting.text())
+                    continue
+                if exhausted and not pending:
+                    break
+                job.report()
+            else:
+                board.service(0.002)
+    except (BoardError, LinkError, ProtocolError, OSError) as exc:
+        raise _link_lost(job, exc) from exc
+    job.flush()
+    board.request(Abort())  # the job is done: idle, its index rule ends
+    job.event("done", f"{job.info.n_setpoints} set-points")
+    job.set_state("done")
+    job.report("done")
+    return job.summary("done")
+
+
+def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
+             seen: bool) -> None:
+    """Take the set-points the board reports applied off ``pending``, measured lengths and
+    pressure interpolated (in job time) between the last two status samples."""
+    b = st.last_applied_index
+    cur = _Sample(float(st.job_ms), job.lengths(st), st.pressure_mbar / 1000.0, time.time())
+    prev = job.sample or cur
+    if seen and b != _NONE:
+        while pending and pending[0].index <= b:
+            it = pending.popleft()
+            if it.row < 0:
+                continue
+            span = cur.job_ms - prev.job_ms
+            w = 1.0 if span <= 0 else min(1.0, max(0.0, (it.t_ms - prev.job_ms) / span))
+            meas = prev.lengths_m + w * (cur.lengths_m - prev.lengths_m)
+            pressure = prev.pressure_bar + w * (cur.pressure_bar - prev.pressure_bar)
+            host = prev.host_s + w * (cur.host_s - prev.host_s)
+            job.applied_row(it, meas, pressure, host)
+    job.sample = cur
+
+
+def _link_lost(job: _Job, exc: BaseException) -> RunError:
+    """The link failed mid-job: journal what is known, reconnect when it returns, read the
+    board's report (a fault, the applied index), journal it, and stop."""
+    job.flush()
+    job.event("disconnect", " ".join(str(exc).split()))
+    job.report(f"link lost: {exc}; reconnecting")
+    deadline = time.monotonic() + job.options.reconnect_s
+    last: BaseException = exc
+    while time.monotonic() < deadline:
+        try:
+            job.board.connect()
+            r = job.status()
+        except (BoardError, LinkError, ProtocolError, OSError) as e:
+            last = e
+            time.sleep(0.1)
+            continue
+        job.event("reconnect", f"board state {State(r.state).name.lower()}, faults "
+                               f"{', '.join(fault_names(r.faults)) or 'none'}")
+        _reconcile(job, r)
+        if r.faults:
+            return _stop_faulted(job, r.faults, "after the link was lost")
+        job.set_state("faulted")
+        return RunError(f"the link was lost ({' '.join(str(exc).split())}) after set-point "
+                        f"{job.last_row}; the board reconnected without a fault: continue "
+                        f"with --resume")
+    job.set_state("faulted")
+    return RunError(f"the link was lost after set-point {job.last_row} and did not come back "
+                    f"within {job.options.reconnect_s:g} s ({' '.join(str(last).split())}); "
+                    f"continue with --resume when it is back")

@@ -1,0 +1,47 @@
+"""Short programs for the runner's tests: a slow circle of the tip in shape space, in
+layers with the platform stepping up, written with the program writer (not the planner, so
+that the runner is tested independently of it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hoseprint.frames import R_WB
+from hoseprint.models import model
+from hoseprint.plan.programfile import Program, write_program
+from hoseprint.robot import Robot
+
+
+def circle_program(path: Path, robot: Robot, seconds: float = 2.0, rate_hz: float = 50.0,
+                   layers: int = 2, theta_rad: float = 0.05, flow_lpm: float = 10.0,
+                   platform_step_m: float = 0.01) -> Program:
+    """``seconds`` of set-points at ``rate_hz``: the last section's θ ramps in to
+    ``theta_rad`` over the first quarter and φ turns once per layer; printing (at
+    ``flow_lpm``) after the ramp; the platform z steps by ``platform_step_m`` per layer."""
+    m = int(round(seconds * rate_hz)) + 1
+    t = np.arange(m) / rate_hz
+    k = robot.n_sections
+    u = t / t[-1]
+    ramp = np.clip(u / 0.25, 0.0, 1.0)
+    ramp = ramp * ramp * (3 - 2 * ramp)  # smooth start: a gentle acceleration
+    layer = np.minimum((u * layers).astype(np.int64), layers - 1)
+    shape = np.zeros((m, k, 2))
+    shape[:, -1, 0] = theta_rad * ramp
+    shape[:, -1, 1] = 2 * np.pi * layers * u * u  # smooth in φ as well
+    mdl = model("constant", robot)
+    lengths = mdl.tendon_lengths(shape)
+    tip = mdl.tip_pose(shape)[:, :3, 3]
+    platform = np.zeros((m, 3))
+    platform[:, 2] = 1.0 + platform_step_m * layer
+    nozzle = platform + tip @ R_WB.T
+    printing = ramp >= 1.0
+    prog = Program(t_s=t, shape=shape, tendon_lengths_m=lengths, nozzle_w=nozzle,
+                   platform_w=platform, flow_lpm=np.where(printing, flow_lpm, 0.0),
+                   printing=printing, layer=layer, speed_mps=np.zeros(m),
+                   axes=np.zeros((m, 0)), axis_names=(),
+                   meta={"robot": robot.name, "model": "constant", "mount": "gantry",
+                         "rate_hz": f"{rate_hz:g}"})
+    write_program(prog, path)
+    return prog
