@@ -371,10 +371,158 @@ def _drive(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- run and job -------------------------------------------------------------------------
+_RUN_EPILOG = """examples:
+  hoseprint run out/wall/program.csv --speedup max            # on the sim board
+  hoseprint run out/wall/program.csv --port /dev/ttyACM0 --journal wall.sqlite
+  hoseprint run out/wall/program.csv --journal wall.sqlite --resume   # after a fault/abort
+
+Ctrl-C pauses (HOLD), a second Ctrl-C aborts; from another terminal:
+  hoseprint job pause|resume|abort|status --journal wall.sqlite"""
+
+
+def _add_run(sub: Any) -> None:
+    p = sub.add_parser("run", help="run a planned program on the board, journaled",
+                       epilog=_RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("program", metavar="PROGRAM.csv", help="the planned program (hoseprint plan)")
+    p.add_argument("--journal", metavar="FILE",
+                   help="the job's journal (default: job.sqlite next to the program)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the journal's job from the board's last applied set-point")
+    p.add_argument("--clear", action="store_true",
+                   help="clear latched faults other than WATCHDOG first (ESTOP, LIMIT, "
+                        "pressure: once their cause is gone)")
+    p.add_argument("--port", default="sim",
+                   help="'sim' (the default), 'simavr' or a serial device path")
+    p.add_argument("--speedup", default="1",
+                   help="sim only: simulated seconds per second, or 'max' (default 1)")
+    p.add_argument("--plant", choices=("ideal", "twin"), default="ideal",
+                   help="sim only: 'twin' loads the motors with the twin's tensions and "
+                        "journals the as-printed nozzle (the twin at the measured lengths)")
+    p.add_argument("--manual-platform", action="store_true",
+                   help="stop at each layer change for the operator to move the platform "
+                        "(the default on serial and simavr links)")
+    p.add_argument("--configure", action="store_true",
+                   help="configure a board that holds another robot's configuration")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_robot(p)
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from hoseprint.drive.client import open_link
+    from hoseprint.runner import RunControl, RunOptions, check_program, run_job
+
+    robot = _robot(args)
+    program = Path(args.program)
+    journal = Path(args.journal) if args.journal else program.with_name("job.sqlite")
+    if args.plant != "ideal" and args.port != "sim":
+        raise CliError(f"--plant {args.plant} needs --port sim, got --port {args.port}")
+    speedup = _speedup(args.speedup)
+    options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
+                         manual_platform=True if args.manual_platform else None,
+                         printed=args.plant == "twin")
+    info = check_program(program, robot, pump_full_scale_lpm=options.pump_full_scale_lpm)
+    control = RunControl()
+
+    def read_stdin() -> None:  # Enter resumes a pause or a platform wait
+        try:
+            for _ in sys.stdin:
+                control.resume()
+        except (OSError, ValueError):
+            return
+
+    if sys.stdin is not None and not sys.stdin.closed:
+        threading.Thread(target=read_stdin, daemon=True).start()
+    show = _run_display(args, info)
+    old = signal.signal(signal.SIGINT, lambda *_: control.interrupt())
+    link = open_link(args.port, robot, speedup=speedup, plant=args.plant)
+    try:
+        summary = run_job(program, robot, link, journal, options=options, progress=show,
+                          control=control, checked=info)
+    finally:
+        signal.signal(signal.SIGINT, old)
+        show(None)
+        link.close()
+    _print(args, summary.to_dict(), summary.to_text())
+    if summary.state == "aborted":
+        print(f"hoseprint run: {summary.message}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _run_display(args: argparse.Namespace, info: Any) -> Any:
+    """The progress callback of ``hoseprint run``: a rich progress bar on stderr (messages
+    above it); ``show(None)`` ends it."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                   TextColumn("{task.completed:.0f}/{task.total:.0f}"), TimeElapsedColumn(),
+                   TextColumn("{task.fields[info]}"), console=console, transient=False,
+                   disable=args.json or not console.is_terminal)
+    task = bar.add_task("run", total=info.n_setpoints, info="")
+    started = [False]
+
+    def show(p: Any) -> None:
+        if p is None:
+            if started[0]:
+                bar.stop()
+            return
+        if not started[0]:
+            bar.start()
+            started[0] = True
+        if p.message:
+            console.print(f"hoseprint run: {p.message}", highlight=False)
+        bar.update(task, completed=p.last_row + 1, description=p.state,
+                   info=f"remaining {p.remaining_s:.0f} s  layer {p.layer + 1}/{p.n_layers}  "
+                        f"flow {p.flow_lpm:.1f} L/min  {p.pressure_bar:.2f} bar")
+
+    return show
+
+
+def _add_job(sub: Any) -> None:
+    p = sub.add_parser(
+        "job", help="pause, resume, abort or look at a running job (through its journal)",
+        epilog="example: hoseprint job pause --journal out/wall/job.sqlite",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", choices=("pause", "resume", "abort", "status"))
+    p.add_argument("--journal", required=True, metavar="FILE", help="the job's journal")
+    p.add_argument("--json", action="store_true", help="machine-readable output (status)")
+    p.set_defaults(func=_job)
+
+
+def _job(args: argparse.Namespace) -> int:
+    from hoseprint.runner.journal import journal_status, post_command
+
+    st = journal_status(args.journal)
+    if args.action == "status":
+        n = st["n_setpoints"]
+        lines = [f"job {st['state']}: {st['applied']} of {n if n is not None else '?'} "
+                 f"set-points applied (last {st['last_index']}), program {st['program_path']}, "
+                 f"firmware {st['firmware_version']}, runner "
+                 + (f"pid {st['runner_pid']}" if st["runner_alive"] else "not running")]
+        lines += [f"  {e['kind']:<14} at {e['index']:>8}  {e['detail']}"
+                  for e in st["events"]]  # type: ignore[union-attr]
+        _print(args, st, "\n".join(lines))
+        return 0
+    if not st["runner_alive"]:
+        raise CliError(f"no runner is running the job of {args.journal} (state {st['state']}): "
+                       f"continue it with `hoseprint run PROGRAM --journal {args.journal} "
+                       f"--resume`")
+    post_command(args.journal, args.action)
+    print(f"hoseprint job: {args.action} sent to the runner (pid {st['runner_pid']})")
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
 _COMMANDS = (
     _add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan,
-    _add_experiment, _add_drive,
+    _add_experiment, _add_drive, _add_run, _add_job,
 )
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "JournalData",
     "JournalError",
     "JournalMismatchError",
+    "journal_status",
     "post_command",
     "read_journal",
     "rows_from_arrays",
@@ -406,6 +407,41 @@ def read_journal(path: str | Path) -> JournalData:
         platform_z_m=a[:, col["platform_z_m"]])
     events = [Event(kind=k, index=int(i), host_time_s=float(t), detail=d) for k, i, t, d in ev]
     return JournalData(identity=ident, state=state, rows=rows, events=events, meta=meta)
+
+
+def journal_status(path: str | Path, events: int = 5) -> dict[str, object]:
+    """A job's state without reading its rows: the ``job`` table, the applied count and last
+    index, the last ``events`` events, and whether the runner that wrote ``runner_pid`` is
+    alive on this host (``hoseprint job status``)."""
+    import os
+
+    path = Path(path)
+    if not path.is_file():
+        raise JournalError(f"journal {path} does not exist")
+    con = _connect(path, readonly=True)
+    try:
+        ident = _identity(con, path)
+        meta = dict(con.execute("SELECT key, value FROM job").fetchall())
+        count, last = con.execute("SELECT COUNT(*), MAX(idx) FROM applied").fetchone()
+        ev = con.execute("SELECT kind, idx, host_time_s, detail FROM events ORDER BY id DESC "
+                         "LIMIT ?", (events,)).fetchall()
+    finally:
+        con.close()
+    pid = meta.get("runner_pid", "")
+    alive = False
+    if pid.isdigit():
+        try:
+            os.kill(int(pid), 0)
+            alive = True
+        except (ProcessLookupError, PermissionError):
+            alive = False
+    return {"journal": str(path), "state": meta.get("state", ""),
+            "program_path": ident.program_path, "firmware_version": ident.firmware_version,
+            "n_setpoints": int(meta["n_setpoints"]) if meta.get("n_setpoints") else None,
+            "applied": int(count), "last_index": -1 if last is None else int(last),
+            "runner_pid": int(pid) if alive else None, "runner_alive": alive,
+            "events": [{"kind": k, "index": int(i), "host_time_s": float(t), "detail": d}
+                       for k, i, t, d in reversed(ev)]}
 
 
 def post_command(path: str | Path, command: str) -> None:

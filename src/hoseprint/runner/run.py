@@ -304,6 +304,7 @@ class _Item:
 
 @dataclass
 class _Sample:
+    board_ms: float
     job_ms: float
     lengths_m: np.ndarray
     pressure_bar: float
@@ -586,7 +587,8 @@ def _approach(job: _Job, r: StatusReply, row: _Item) -> list[_Item]:
 def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: str | Path, *,
             options: RunOptions | None = None,
             progress: Callable[[Progress], None] | None = None,
-            control: RunControl | None = None) -> RunSummary:
+            control: RunControl | None = None,
+            checked: ProgramInfo | None = None) -> RunSummary:
     """Run (or, with ``options.resume``, continue) the program on the board behind ``link``.
 
     Parameters
@@ -606,6 +608,9 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
     control
         Pause / resume / abort requests (:class:`RunControl`); the journal's ``control``
         table (``hoseprint job``) is read too.
+    checked
+        The :func:`~hoseprint.runner.check.check_program` result of this program and robot,
+        when the caller has it (else the program is checked here).
 
     Returns
     -------
@@ -626,7 +631,8 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
     """
     opts = options or RunOptions()
     journal_path = Path(journal_path)
-    info = check_program(program_path, robot, pump_full_scale_lpm=opts.pump_full_scale_lpm)
+    info = checked or check_program(program_path, robot,
+                                    pump_full_scale_lpm=opts.pump_full_scale_lpm)
     rsha = robot_sha256(robot)
     if opts.resume:
         if not journal_path.is_file():
@@ -685,7 +691,7 @@ def _session(job: _Job) -> RunSummary:
         return job.summary("done", "every set-point was already applied")
     r = _start(job, r)
     baseline = r.last_applied_index
-    job.sample = _Sample(float(r.job_ms), job.lengths(r), r.pressure_mbar / 1000.0,
+    job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r), r.pressure_mbar / 1000.0,
                          time.time())
     rows = _program_rows(job.info.path, nxt, job.map, job.options.chunk_rows,
                          job.options.pump_full_scale_lpm)
@@ -858,16 +864,18 @@ def _session(job: _Job) -> RunSummary:
 def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
              seen: bool) -> None:
     """Take the set-points the board reports applied off ``pending``, measured lengths and
-    pressure interpolated (in job time) between the last two status samples."""
+    pressure interpolated between the last two status samples at the board time the set-point
+    was applied (the job clock runs with the board's from the earlier sample until it reaches
+    the set-point's ``t_ms``; it may stop after that, at an underrun or a hold)."""
     b = st.last_applied_index
-    cur = _Sample(float(st.job_ms), job.lengths(st), st.pressure_mbar / 1000.0, time.time())
+    cur = _Sample(float(st.board_ms), float(st.job_ms), job.lengths(st), st.pressure_mbar / 1000.0, time.time())
     prev = job.sample or cur
     if seen and b != _NONE:
         while pending and pending[0].index <= b:
             it = pending.popleft()
             if it.row < 0:
                 continue
-            span = cur.job_ms - prev.job_ms
+            span = cur.board_ms - prev.board_ms
             w = 1.0 if span <= 0 else min(1.0, max(0.0, (it.t_ms - prev.job_ms) / span))
             meas = prev.lengths_m + w * (cur.lengths_m - prev.lengths_m)
             pressure = prev.pressure_bar + w * (cur.pressure_bar - prev.pressure_bar)

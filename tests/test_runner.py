@@ -1,0 +1,316 @@
+"""The job runner on the in-process sim board: exactly once against the board's own record.
+
+The reference is the sim board's core itself: ``SimBoard.applied`` (every new value of its
+``last_applied_index``, read from the C core after each control step) and its ``STATUS``;
+the journal is read back with the csv-free SQLite reader. Programs come from
+``tests/runner_programs.py`` (written with the program writer, not the planner).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from runner_programs import circle_program  # noqa: E402
+
+from hoseprint.drive.sim import SimBoard, SimLink  # noqa: E402
+from hoseprint.drive.wire import Fault, State  # noqa: E402
+from hoseprint.robot import Robot  # noqa: E402
+from hoseprint.runner import (  # noqa: E402
+    JournalError,
+    JournalMismatchError,
+    Progress,
+    RunControl,
+    RunFaultError,
+    RunOptions,
+    post_command,
+    read_journal,
+    run_job,
+)
+from hoseprint.runner.check import INDEX_STRIDE  # noqa: E402
+from hoseprint.runner.run import T0_MS  # noqa: E402
+
+FAST = RunOptions(manual_platform=False)
+
+
+def _rows_applied(board: SimBoard) -> list[int]:
+    """Program rows in the order the board applied them (approach indices left out)."""
+    return [v // INDEX_STRIDE - 1 for v in board.applied if v % INDEX_STRIDE == 0]
+
+
+class _RecordingBoard(SimBoard):
+    """The sim board, recording the encoders at the step each index was applied."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.encoders_at: dict[int, np.ndarray] = {}
+        super().__init__(robot)
+
+    def step(self) -> None:
+        n = len(self.applied)
+        super().step()
+        if len(self.applied) > n:
+            self.encoders_at[self.applied[-1]] = self.plant.encoder_counts().copy()
+
+
+@pytest.fixture
+def robot() -> Robot:
+    return Robot.prototype()
+
+
+@pytest.fixture
+def program(tmp_path: Path, robot: Robot) -> tuple[Path, object]:
+    path = tmp_path / "program.csv"
+    return path, circle_program(path, robot, seconds=2.0)
+
+
+def test_a_program_runs_to_completion_every_index_once_in_order(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = _RecordingBoard(robot)
+    link = SimLink(board, "max")
+    s = run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    m = len(prog.t_s)
+    assert s.state == "done" and s.last_row == m - 1 and s.applied == m
+    j = read_journal(tmp_path / "j.sqlite")
+    assert j.state == "done"
+    np.testing.assert_array_equal(j.rows.index, np.arange(m))
+    assert _rows_applied(board) == list(range(m))  # the board applied each row once, in order
+    # the board's own report after the job: the last row's index, idle, no fault
+    from hoseprint.drive.client import Board
+
+    st = Board(link, robot).status_reply()
+    assert st.last_applied_index == (m) * INDEX_STRIDE and st.faults == 0
+    assert st.state == State.IDLE
+    # the journal's columns are the program's (the csv module reads the file independently)
+    import csv
+
+    with open(path) as fh:
+        lines = [ln for ln in fh if not ln.startswith("#")]
+    table = list(csv.reader(lines))
+    head, body = table[0], np.array(table[1:], dtype=float)
+    for i in range(robot.n_tendons):
+        np.testing.assert_allclose(j.rows.commanded_m[:, i], body[:, head.index(f"l_{i + 1}_m")])
+    np.testing.assert_allclose(j.rows.t_s, body[:, head.index("t_s")])
+    np.testing.assert_allclose(j.rows.platform_z_m, body[:, head.index("platform_z_m")])
+    np.testing.assert_array_equal(j.rows.layer, body[:, head.index("layer")].astype(int))
+    # measured: the STATUS encoder lengths interpolated to each applied set-point; the truth
+    # is the encoders at the control step the core applied it (recorded by the board)
+    truth = np.array([board.encoders_at[(r + 1) * INDEX_STRIDE] for r in range(m)])
+    from hoseprint.drive.mapping import DriveMap
+
+    truth_m = DriveMap.from_robot(robot).counts_to_lengths(truth)
+    off = np.abs(j.rows.measured_m - truth_m) / robot.drive.metres_per_count
+    assert off.max() < 8.0  # counts: 40 ms between polls, a smooth motion
+    assert np.abs(j.rows.measured_m - j.rows.commanded_m).max() < 0.01  # tracking lag
+    assert np.all(np.isnan(j.rows.printed_w))  # no twin: unknown
+    kinds = [e.kind for e in j.events]
+    assert kinds[0] == "start" and kinds[-1] == "done"
+
+
+def test_host_stops_sending_watchdog_within_200_ms_then_resume_is_exactly_once(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    jpath = tmp_path / "j.sqlite"
+
+    class HostDied(Exception):
+        pass
+
+    def die(p: Progress) -> None:
+        if p.last_row >= 40:
+            raise HostDied  # the host stops here: no more frames, journal batch unwritten
+
+    with pytest.raises(HostDied):
+        run_job(path, robot, link, jpath, options=FAST, progress=die)
+    last_rx_s = board.t_s  # nothing more is written to the link from here
+    stop_s = None
+    while board.t_s - last_rx_s < 1.0:
+        board.step()
+        if board.faults & Fault.WATCHDOG and stop_s is None:
+            stop_s = board.t_s
+            assert board.state == State.FAULTED
+            assert np.all(board.plant.duty == 0.0) and not board.plant.pump_on
+    assert stop_s is not None
+    assert stop_s - last_rx_s <= 0.200 + board.period_s + 1e-9
+    before = read_journal(jpath).last_index
+    board_row = _rows_applied(board)[-1]
+    assert board_row >= 40 and before <= board_row  # some rows were applied, not journaled
+    events: list[str] = []
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                              manual_platform=False),
+                progress=lambda p: events.append(p.message or ""))
+    assert s.state == "done" and "WATCHDOG" in s.faults_cleared
+    assert s.reconciled == board_row - before
+    assert any("WATCHDOG" in e for e in events)  # reported on reconnect
+    j = read_journal(jpath)
+    m = len(prog.t_s)
+    np.testing.assert_array_equal(j.rows.index, np.arange(m))  # no gap, no repeat
+    assert _rows_applied(board) == list(range(m))
+    kinds = [e.kind for e in j.events]
+    assert kinds.count("fault") == 1 and "reconcile" in kinds and kinds[-1] == "done"
+
+
+def test_estop_during_a_job_stops_it_and_resume_needs_clear(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    jpath = tmp_path / "j.sqlite"
+
+    def press(p: Progress) -> None:
+        if p.last_row >= 30:
+            board.plant.estop = True
+
+    with pytest.raises(RunFaultError, match=r"ESTOP .*after set-point (\d+)") as e:
+        run_job(path, robot, link, jpath, options=FAST, progress=press)
+    j = read_journal(jpath)
+    assert j.state == "faulted" and e.value.faults == ["ESTOP"]
+    assert e.value.last_row == j.last_index == _rows_applied(board)[-1]
+    # still pressed: --clear is refused by the board (the condition persists)
+    with pytest.raises(RunFaultError, match="refused CLEAR: ESTOP persists"):
+        run_job(path, robot, link, jpath, options=RunOptions(resume=True, clear=True,
+                                                             manual_platform=False))
+    board.plant.estop = False
+    with pytest.raises(RunFaultError, match="latched ESTOP before this session.*--clear"):
+        run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                             manual_platform=False))
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True, clear=True,
+                                                             manual_platform=False))
+    assert s.state == "done" and s.faults_cleared == ["ESTOP"]
+    m = len(prog.t_s)
+    np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(m))
+    assert _rows_applied(board) == list(range(m))
+
+
+def test_pause_holds_the_job_clock_and_resume_continues(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    control = RunControl()
+    seen: dict[str, object] = {}
+
+    def on(p: Progress) -> None:
+        if p.last_row >= 30 and "paused_at" not in seen:
+            control.interrupt()  # a first Ctrl-C
+            seen["paused_at"] = -1
+        elif p.state == "paused" and seen.get("paused_at") == -1:
+            seen["paused_at"] = p.last_row
+            seen["t"] = board.t_s
+            seen["job_ms"] = int(board._lib.hp_core_state(board._core))  # noqa: SLF001
+        elif p.state == "paused" and board.t_s - float(seen["t"]) > 0.5:  # type: ignore[arg-type]
+            assert board.state == State.HOLDING and not board.plant.pump_on
+            assert p.last_row == seen["paused_at"]  # nothing applied while held
+            post_command(tmp_path / "j.sqlite", "resume")  # `hoseprint job resume`
+
+    s = run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST, control=control,
+                progress=on)
+    assert s.state == "done" and s.pauses == 1
+    j = read_journal(tmp_path / "j.sqlite")
+    np.testing.assert_array_equal(j.rows.index, np.arange(len(prog.t_s)))
+    kinds = [e.kind for e in j.events]
+    assert kinds.index("pause") < kinds.index("resume") < kinds.index("done")
+
+
+def test_second_interrupt_aborts_and_resume_completes(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    control = RunControl()
+
+    def on(p: Progress) -> None:
+        if p.last_row >= 20:
+            control.interrupt()
+
+    s = run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST, control=control,
+                progress=on)
+    assert s.state == "aborted" and "--resume" in s.message
+    j = read_journal(tmp_path / "j.sqlite")
+    assert j.state == "aborted" and j.last_index == _rows_applied(board)[-1]
+    assert board.state == State.IDLE
+    s = run_job(path, robot, link, tmp_path / "j.sqlite",
+                options=RunOptions(resume=True, manual_platform=False))
+    assert s.state == "done" and s.first_row == j.last_index + 1
+    np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.index,
+                                  np.arange(len(prog.t_s)))
+    assert _rows_applied(board) == list(range(len(prog.t_s)))
+
+
+def test_manual_platform_waits_at_each_layer_change_with_the_pump_stopped(
+        tmp_path: Path, robot: Robot) -> None:
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=3.0, layers=3, platform_step_m=0.012)
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    control = RunControl()
+    waits: list[tuple[str, int]] = []
+
+    def on(p: Progress) -> None:
+        if p.message and "move the platform" in p.message:
+            assert board.state == State.HOLDING and not board.plant.pump_on
+            waits.append((p.message, p.last_row))
+            control.resume()  # the operator pressed Enter
+
+    s = run_job(path, robot, link, tmp_path / "j.sqlite",
+                options=RunOptions(manual_platform=True), control=control, progress=on)
+    assert s.state == "done" and s.platform_waits == 2
+    last_of_layer = [int(np.flatnonzero(prog.layer == k)[-1]) for k in (0, 1)]
+    assert [w[1] for w in waits] == last_of_layer  # held at the layer's last set-point
+    assert all("up by 12.0 mm" in w[0] for w in waits)
+    j = read_journal(tmp_path / "j.sqlite")
+    assert [e.index for e in j.events if e.kind == "platform_wait"] == last_of_layer
+    np.testing.assert_array_equal(j.rows.index, np.arange(len(prog.t_s)))
+
+
+def test_resume_is_refused_for_another_program_or_robot(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, _ = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    jpath = tmp_path / "j.sqlite"
+    run_job(path, robot, link, jpath, options=FAST)
+    other = tmp_path / "other.csv"
+    circle_program(other, robot, seconds=2.0, flow_lpm=12.0)
+    n_frames = board.steps
+    with pytest.raises(JournalMismatchError, match="the program differs .program_sha256"):
+        run_job(other, robot, link, jpath, options=RunOptions(resume=True))
+    stiffer = Robot.from_dict({**robot.to_dict(),
+                               "drive": {**robot.to_dict()["drive"], "max_accel_mps2": 0.6}})
+    with pytest.raises(JournalMismatchError, match="the robot file differs .robot_sha256"):
+        run_job(path, stiffer, link, jpath, options=RunOptions(resume=True))
+    assert board.steps == n_frames  # refused before a frame was sent
+    with pytest.raises(JournalError, match="already exists"):
+        run_job(path, robot, link, jpath, options=FAST)
+    with pytest.raises(JournalError, match="does not exist"):
+        run_job(path, robot, link, tmp_path / "none.sqlite", options=RunOptions(resume=True))
+
+
+def test_a_journal_written_by_another_firmware_is_refused(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, _ = program
+    link = SimLink(SimBoard(robot), "max")
+    jpath = tmp_path / "j.sqlite"
+    run_job(path, robot, link, jpath, options=FAST)
+    con = sqlite3.connect(jpath)
+    with con:
+        con.execute("UPDATE job SET value = '0.0.9' WHERE key = 'firmware_version'")
+    con.close()
+    with pytest.raises(JournalMismatchError, match="firmware_version is '0.0.9' there"):
+        run_job(path, robot, link, jpath, options=RunOptions(resume=True))
+
+
+def test_setpoint_times_and_indices_on_the_wire(robot: Robot) -> None:
+    from hoseprint.runner.run import board_index, row_of_board_index
+
+    assert board_index(0) == INDEX_STRIDE and board_index(-1) == 0
+    assert row_of_board_index(board_index(7)) == 7
+    assert row_of_board_index(board_index(7) + INDEX_STRIDE - 1) == 7  # an approach after 7
+    assert row_of_board_index(5) == -1
+    assert T0_MS > 0
