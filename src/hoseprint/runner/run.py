@@ -179,13 +179,12 @@ class Progress:
 
 class RunControl:
     """Requests to a running job from other threads (a signal handler, a stdin reader):
-    :meth:`pause`, :meth:`resume`, :meth:`abort`, :meth:`interrupt` (first pauses, second
-    aborts). The runner takes them between frames."""
+    :meth:`pause`, :meth:`resume`, :meth:`abort`, :meth:`interrupt` (pauses a running job,
+    aborts a paused one). The runner takes them between frames."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._q: deque[str] = deque()
-        self._interrupts = 0
 
     def _put(self, cmd: str) -> None:
         with self._lock:
@@ -204,9 +203,9 @@ class RunControl:
         self._put("abort")
 
     def interrupt(self) -> None:
-        """A Ctrl-C: the first pauses, the second aborts (signal-handler safe)."""
-        self._interrupts += 1
-        self._q.append("pause" if self._interrupts == 1 else "abort")
+        """A Ctrl-C: pauses a running job, aborts a paused or waiting one (signal-handler
+        safe: one atomic append)."""
+        self._q.append("interrupt")
 
     def take(self) -> list[str]:
         """The requests since the last call, oldest first."""
@@ -754,6 +753,8 @@ def _session(job: _Job) -> RunSummary:
                     job.cmd_id = cid
                     cmds.append(c)
             for c in cmds:
+                if c == "interrupt":
+                    c = "abort" if (paused or waiting is not None) else "pause"
                 if c == "abort":
                     a = board.request(Abort())
                     st = job.status()
@@ -773,6 +774,10 @@ def _session(job: _Job) -> RunSummary:
                     job.pauses += 1
                     if ran:
                         hold("pause", f"after set-point {job.last_row}")
+                        st = job.status()  # the clock is frozen: journal all it applied
+                        seen = seen or st.last_applied_index != baseline
+                        _applied(job, pending, st, baseline, seen)
+                        job.flush()
                     else:
                         job.event("pause", "before RUN")
                         job.set_state("paused")
