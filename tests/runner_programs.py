@@ -20,7 +20,7 @@ def circle_program(path: Path, robot: Robot, seconds: float = 2.0, rate_hz: floa
     """``seconds`` of set-points at ``rate_hz``: the last section's θ ramps in to
     ``theta_rad`` over the first quarter and φ turns once per layer; printing (at
     ``flow_lpm``) after the ramp; the platform z steps by ``platform_step_m`` per layer."""
-    m = int(round(seconds * rate_hz)) + 1
+    m = round(seconds * rate_hz) + 1
     t = np.arange(m) / rate_hz
     k = robot.n_sections
     u = t / t[-1]

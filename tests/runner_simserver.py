@@ -1,7 +1,7 @@
 """A sim board in its own process behind a real pty, in real time (for the runner's tests
-that kill the host: the board must outlive it, as a real one does).
+that kill the host: the board outlives it, as a real one does).
 
-``python tests/runner_simserver.py LOG [ROBOT.toml]``: prints the pty's path on stdout, then runs the
+``python tests/runner_simserver.py LOG [ROBOT.toml]``: prints the pty path on stdout, runs the
 firmware's C core (``SimBoard``, ideal plant) at real time until killed, appending to LOG one
 line per change the board makes: ``applied INDEX BOARD_S``, ``faults BITS BOARD_S``,
 ``rx BOARD_S`` (at most one per 10 ms: when bytes last arrived).

@@ -16,12 +16,10 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from runner_programs import circle_program  # noqa: E402
-
-from hoseprint.drive.sim import SimBoard, SimLink  # noqa: E402
-from hoseprint.drive.wire import Fault, State  # noqa: E402
-from hoseprint.robot import Robot  # noqa: E402
-from hoseprint.runner import (  # noqa: E402
+from hoseprint.drive.sim import SimBoard, SimLink
+from hoseprint.drive.wire import Fault, State
+from hoseprint.robot import Robot
+from hoseprint.runner import (
     JournalError,
     JournalMismatchError,
     Progress,
@@ -32,8 +30,9 @@ from hoseprint.runner import (  # noqa: E402
     read_journal,
     run_job,
 )
-from hoseprint.runner.check import INDEX_STRIDE  # noqa: E402
-from hoseprint.runner.run import T0_MS  # noqa: E402
+from hoseprint.runner.check import INDEX_STRIDE
+from hoseprint.runner.run import T0_MS
+from runner_programs import circle_program
 
 FAST = RunOptions(manual_platform=False)
 
@@ -177,7 +176,7 @@ def test_estop_during_a_job_stops_it_and_resume_needs_clear(
         run_job(path, robot, link, jpath, options=RunOptions(resume=True, clear=True,
                                                              manual_platform=False))
     board.plant.estop = False
-    with pytest.raises(RunFaultError, match="latched ESTOP before this session.*--clear"):
+    with pytest.raises(RunFaultError, match=r"latched ESTOP before this session.*--clear"):
         run_job(path, robot, link, jpath, options=RunOptions(resume=True,
                                                              manual_platform=False))
     s = run_job(path, robot, link, jpath, options=RunOptions(resume=True, clear=True,
@@ -203,7 +202,7 @@ def test_pause_holds_the_job_clock_and_resume_continues(
         elif p.state == "paused" and seen.get("paused_at") == -1:
             seen["paused_at"] = p.last_row
             seen["t"] = board.t_s
-            seen["job_ms"] = int(board._lib.hp_core_state(board._core))  # noqa: SLF001
+            seen["job_ms"] = int(board._lib.hp_core_state(board._core))
         elif p.state == "paused" and board.t_s - float(seen["t"]) > 0.5:  # type: ignore[arg-type]
             assert board.state == State.HOLDING and not board.plant.pump_on
             assert p.last_row == seen["paused_at"]  # nothing applied while held
@@ -279,11 +278,11 @@ def test_resume_is_refused_for_another_program_or_robot(
     other = tmp_path / "other.csv"
     circle_program(other, robot, seconds=2.0, flow_lpm=12.0)
     n_frames = board.steps
-    with pytest.raises(JournalMismatchError, match="the program differs .program_sha256"):
+    with pytest.raises(JournalMismatchError, match=r"the program differs \(program_sha256"):
         run_job(other, robot, link, jpath, options=RunOptions(resume=True))
     stiffer = Robot.from_dict({**robot.to_dict(),
                                "drive": {**robot.to_dict()["drive"], "max_accel_mps2": 0.6}})
-    with pytest.raises(JournalMismatchError, match="the robot file differs .robot_sha256"):
+    with pytest.raises(JournalMismatchError, match=r"the robot file differs \(robot_sha256"):
         run_job(path, stiffer, link, jpath, options=RunOptions(resume=True))
     assert board.steps == n_frames  # refused before a frame was sent
     with pytest.raises(JournalError, match="already exists"):
@@ -302,7 +301,7 @@ def test_a_journal_written_by_another_firmware_is_refused(
     with con:
         con.execute("UPDATE job SET value = '0.0.9' WHERE key = 'firmware_version'")
     con.close()
-    with pytest.raises(JournalMismatchError, match="firmware_version is '0.0.9' there"):
+    with pytest.raises(JournalMismatchError, match=r"firmware_version is '0\.0\.9' there"):
         run_job(path, robot, link, jpath, options=RunOptions(resume=True))
 
 

@@ -22,12 +22,11 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from runner_programs import circle_program  # noqa: E402
-
-from hoseprint import cli  # noqa: E402
-from hoseprint.robot import Robot  # noqa: E402
-from hoseprint.runner import read_journal  # noqa: E402
-from hoseprint.runner.check import INDEX_STRIDE  # noqa: E402
+from hoseprint import cli
+from hoseprint.robot import Robot
+from hoseprint.runner import read_journal
+from hoseprint.runner.check import INDEX_STRIDE
+from runner_programs import circle_program
 
 ROOT = Path(__file__).resolve().parents[1]
 HOSEPRINT = [sys.executable, "-m", "hoseprint.cli"]
@@ -161,7 +160,7 @@ def test_sigint_pauses_job_resume_continues_second_sigint_aborts(
         host.send_signal(signal.SIGINT)  # pause again ...
         _wait(lambda: _state(journal) == "paused", 10, "the second pause")
         host.send_signal(signal.SIGINT)  # ... and abort
-        out, err = host.communicate(timeout=30)
+        _, err = host.communicate(timeout=30)
     finally:
         if host.poll() is None:
             host.kill()

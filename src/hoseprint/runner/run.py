@@ -690,7 +690,8 @@ def _session(job: _Job) -> RunSummary:
         return job.summary("done", "every set-point was already applied")
     r = _start(job, r)
     baseline = r.last_applied_index
-    job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r), r.pressure_mbar / 1000.0,
+    job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r),
+                         r.pressure_mbar / 1000.0,
                          time.time())
     rows = _program_rows(job.info.path, nxt, job.map, job.options.chunk_rows,
                          job.options.pump_full_scale_lpm)
@@ -873,7 +874,8 @@ def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
     was applied (the job clock runs with the board's from the earlier sample until it reaches
     the set-point's ``t_ms``; it may stop after that, at an underrun or a hold)."""
     b = st.last_applied_index
-    cur = _Sample(float(st.board_ms), float(st.job_ms), job.lengths(st), st.pressure_mbar / 1000.0, time.time())
+    cur = _Sample(float(st.board_ms), float(st.job_ms), job.lengths(st),
+                  st.pressure_mbar / 1000.0, time.time())
     prev = job.sample or cur
     if seen and b != _NONE:
         while pending and pending[0].index <= b:
