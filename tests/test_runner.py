@@ -313,3 +313,29 @@ def test_setpoint_times_and_indices_on_the_wire(robot: Robot) -> None:
     assert row_of_board_index(board_index(7) + INDEX_STRIDE - 1) == 7  # an approach after 7
     assert row_of_board_index(5) == -1
     assert T0_MS > 0
+
+
+def test_twin_plant_journals_the_as_printed_nozzle(tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.frames import R_WB
+    from hoseprint.twin import Twin
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=1.5, theta_rad=0.03, layers=1)
+    board = SimBoard(robot, plant="twin")
+    s = run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite",
+                options=RunOptions(manual_platform=False, printed=True))
+    assert s.state == "done" and s.printed_s > 0
+    j = read_journal(tmp_path / "j.sqlite")
+    assert np.isfinite(j.rows.printed_w).all()
+    # the reference: a cold twin solve (no warm start) at the journaled measured lengths,
+    # placed by the program's platform (p_W = platform + R_WB p_B)
+    k = np.array([0, len(prog.t_s) // 2, len(prog.t_s) - 1])
+    ref = Twin(robot).solve(lengths_m=j.rows.measured_m[k], raise_on_failure=False,
+                            raise_on_unreachable=False, closest=False)
+    assert np.all(ref.converged)
+    want = prog.platform_w[k] + ref.position_b @ R_WB.T
+    np.testing.assert_allclose(j.rows.printed_w[k], want, atol=1e-9)
+    # as printed is not as planned: the twin sags under gravity where the model does not,
+    # by millimetres to centimetres, never metres
+    gap = np.linalg.norm(j.rows.printed_w - j.rows.nozzle_w, axis=1)
+    assert 1e-4 < gap.max() < 0.05
