@@ -425,7 +425,8 @@ def _run(args: argparse.Namespace) -> int:
     options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
                          manual_platform=True if args.manual_platform else None,
                          printed=args.plant == "twin")
-    info = check_program(program, robot, pump_full_scale_lpm=options.pump_full_scale_lpm)
+    info = check_program(program, robot, chunk_rows=8192,
+                         pump_full_scale_lpm=options.pump_full_scale_lpm)
     control = RunControl()
 
     def read_stdin() -> None:  # Enter resumes a pause or a platform wait

@@ -88,7 +88,7 @@ def robot_sha256(robot: Robot) -> str:
     return hashlib.sha256(tomli_w.dumps(robot.to_dict()).encode("utf-8")).hexdigest()
 
 
-def check_program(path: str | Path, robot: Robot, chunk_rows: int = 65_536,
+def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
                   pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM) -> ProgramInfo:
     """Check a whole program against ``robot`` (one pass over the file, in chunks).
 

@@ -261,8 +261,6 @@ class Journal:
             raise JournalError(f"journal {self.path}: set-point {int(rows.index[0])} recorded "
                                f"after {last} (applied twice?)")
         n = self.identity.n_tendons
-        printed = np.asarray(rows.printed_w, dtype=np.float64)
-        platform = np.asarray(rows.platform_z_m, dtype=np.float64)
         table = np.column_stack([
             rows.t_s, rows.host_time_s, rows.flow_lpm, rows.pressure_bar,
             np.asarray(rows.commanded_m).reshape(b, n), np.asarray(rows.measured_m).reshape(b, n),
@@ -270,13 +268,16 @@ class Journal:
         if not np.all(np.isfinite(table)):
             raise JournalError(f"journal {self.path}: a non-finite value in set-points "
                                f"{int(rows.index[0])}…{int(rows.index[-1])}")
-        data = []
-        for k in range(b):
-            r = table[k].tolist()
-            pw = [None if not np.isfinite(x) else float(x) for x in printed[k]]
-            pz = None if not np.isfinite(platform[k]) else float(platform[k])
-            data.append((int(rows.index[k]), r[0], r[1], int(rows.layer[k]),
-                         int(rows.printing[k]), r[2], r[3], *r[4:], *pw, pz))
+        printed = np.asarray(rows.printed_w, dtype=np.float64).reshape(b, 3)
+        platform = np.asarray(rows.platform_z_m, dtype=np.float64).reshape(b)
+        # column lists zipped into rows (no Python loop per value); SQLite stores a NaN as
+        # NULL, which is what printed_* and platform_z_m hold where unknown
+        t = table.T.tolist()
+        cols = [np.asarray(rows.index, dtype=np.int64).tolist(), t[0], t[1],
+                np.asarray(rows.layer, dtype=np.int64).tolist(),
+                np.asarray(rows.printing, dtype=bool).astype(np.int64).tolist(), t[2], t[3],
+                *t[4:], *printed.T.tolist(), platform.tolist()]
+        data = list(zip(*cols, strict=True))
         with self._con:
             self._con.execute("BEGIN")
             self._con.executemany(self._insert, data)

@@ -131,8 +131,8 @@ class RunOptions:
     manual_platform: bool | None = None
     printed: bool = False
     status_hz: float = 25.0
-    flush_s: float = 0.5
-    flush_rows: int = 1024
+    flush_s: float = 1.0
+    flush_rows: int = 2048
     chunk_rows: int = 4096
     lookahead: int | None = None
     pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM
@@ -406,6 +406,8 @@ class _Job:
         self.last_flush = time.monotonic()
         if not self.buffer:
             return
+        t0 = time.perf_counter()
+        printed_before = self.tracker.time_s if self.tracker is not None else 0.0
         items = [b[0] for b in self.buffer]
         measured = np.array([b[1] for b in self.buffer])
         platform = np.array([it.platform_w for it in items])
@@ -421,7 +423,9 @@ class _Job:
             nozzle_w=np.array([it.nozzle_w for it in items]), printed_w=printed,
             platform_z_m=[platform_target_m(p) for p in platform])
         self.buffer = []
-        self._timed(self.journal.record, rows)
+        self.journal.record(rows)
+        printed = (self.tracker.time_s if self.tracker is not None else 0.0) - printed_before
+        self.journal_s += time.perf_counter() - t0 - printed  # building the rows included
 
     def applied_row(self, item: _Item, measured: np.ndarray, pressure: float,
                     host_s: float) -> None:
