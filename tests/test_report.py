@@ -507,3 +507,68 @@ def test_progress_is_reported(planned: Path, tmp_path: Path) -> None:
     reads = [f for s, f in seen if s == "read program"]
     assert reads == sorted(reads) and reads[-1] == 1.0
     assert seen[-1] == ("figures", 1.0)
+
+
+def _brute_path_error(program: Path, journal: Path) -> tuple[float, float, int]:
+    """The path error from scratch: the program read with the csv module, the journal with
+    sqlite3, every printed point against every segment of its layer."""
+    import sqlite3
+
+    with program.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
+    col = {c: i for i, c in enumerate(rows[0])}
+    body = np.array(rows[1:], dtype=float)
+    pos = body[:, [col["nozzle_x_m"], col["nozzle_y_m"], col["nozzle_z_m"]]]
+    pr, lay = body[:, col["printing"]] == 1, body[:, col["layer"]].astype(int)
+    con = sqlite3.connect(f"file:{journal}?mode=ro", uri=True)
+    got = con.execute("SELECT layer, printed_x_m, printed_y_m, printed_z_m FROM applied "
+                      "WHERE printing = 1 AND printed_x_m IS NOT NULL ORDER BY idx").fetchall()
+    con.close()
+    dist = []
+    for L, *q in got:
+        k = np.flatnonzero(pr[:-1] & pr[1:] & (lay[:-1] == L) & (lay[1:] == L))
+        a, b = pos[k], pos[k + 1]
+        d = b - a
+        t = np.clip(np.einsum("si,si->s", np.asarray(q) - a, d) / np.einsum("si,si->s", d, d),
+                    0, 1)
+        dist.append(np.linalg.norm(np.asarray(q) - (a + t[:, None] * d), axis=1).min())
+    dist = np.asarray(dist)
+    return float(np.sqrt(np.mean(dist**2))), float(dist.max()), dist.size
+
+
+@pytest.mark.slow
+def test_report_of_a_real_run_on_the_sim_board(planned: Path, tmp_path: Path) -> None:
+    """`hoseprint run`'s library on the sim board with the twin as plant (the as-printed
+    nozzle journaled), then the report: report.json and run.mcap agree with the journal."""
+    from hoseprint.drive.sim import SimBoard, SimLink
+    from hoseprint.robot import Robot
+    from hoseprint.runner import RunOptions, run_job
+
+    d = tmp_path / "job"
+    shutil.copytree(planned, d)
+    robot = Robot.prototype()
+    link = SimLink(SimBoard(robot, plant="twin"), "max")
+    try:
+        s = run_job(d / "program.csv", robot, link, d / "job.sqlite",
+                    options=RunOptions(manual_platform=False, printed=True))
+    finally:
+        link.close()
+    assert s.state == "done"
+    rep = write_job_report(d, mcap=True)  # finds DIR/job.sqlite, hoseprint run's default
+    n = rep.numbers
+    jd = read_journal(d / "job.sqlite")
+    assert n["run"]["state"] == "done" and n["run"]["complete_fraction"] == 1.0
+    assert n["run"]["applied_setpoints"] == jd.rows.index.size == n["program"]["n_setpoints"]
+    rms, mx, count = _brute_path_error(d / "program.csv", d / "job.sqlite")
+    assert n["run"]["path_error_points"] == count > 0
+    assert n["path_error_rms_m"] == pytest.approx(rms, rel=1e-12)
+    assert n["path_error_max_m"] == pytest.approx(mx, rel=1e-12)
+    assert n["path_error_max_m"] > 1e-3  # the twin sags where the kinematic model does not
+    assert [e["kind"] for e in n["run"]["events"]] == [e.kind for e in jd.events]
+    assert n["run"]["pressure_max_bar"] == jd.rows.pressure_bar.max()
+    with rep.mcap.open("rb") as fh:
+        stats = make_reader(fh).get_summary()
+    counts = {stats.channels[c].topic: k
+              for c, k in stats.statistics.channel_message_counts.items()}
+    assert counts["/tendons"] == counts["/nozzle/printed"] == jd.rows.index.size
+    assert counts["/events"] == len(jd.events)
