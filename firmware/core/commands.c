@@ -15,7 +15,9 @@ int hpi_check_frame(const hp_core_t *c, const hp_frame_t *f)
         return hp_config_length_ok(f->payload, f->len) ? 0 : -2;
     case HP_CMD_SETPOINT:
         if (c->configured)
-            return f->len == SETPOINT_LEN(c->cfg.n_tendons) ? 0 : -2;
+            return f->len == SETPOINT_LEN(c->cfg.n_tendons) + (hpi_has_platform(c) ? 4u : 0u)
+                       ? 0
+                       : -2;
         /* without a configuration any well-formed length waits for the
          * NOT_CONFIGURED answer */
         return (f->len >= SETPOINT_LEN(1) && f->len <= SETPOINT_LEN(HP_MAX_TENDONS) &&
@@ -30,6 +32,7 @@ int hpi_check_frame(const hp_core_t *c, const hp_frame_t *f)
     case HP_CMD_HEARTBEAT:
     case HP_CMD_STATUS:
     case HP_CMD_STATS:
+    case HP_CMD_HOME:
         return f->len == 0 ? 0 : -2;
     default:
         return -1;
@@ -60,7 +63,7 @@ static void reply_hello(hp_core_t *c, uint8_t seq)
 
 static void reply_status(hp_core_t *c, uint8_t seq)
 {
-    uint8_t p[23 + 6 * HP_MAX_TENDONS], *w = p;
+    uint8_t p[23 + 6 * HP_MAX_TENDONS + 5], *w = p;
     uint8_t i, n = hpi_n(c);
     w = hp_put_u8(w, seq);
     w = hp_put_u32(w, c->hal->millis(c->hal->ctx));
@@ -75,6 +78,10 @@ static void reply_status(hp_core_t *c, uint8_t seq)
         w = hp_put_i32(w, c->enc[i]);
     for (i = 0; i < n; i++)
         w = hp_put_u16(w, (uint16_t)c->motor[i]);
+    if (hpi_has_platform(c)) {
+        w = hp_put_i32(w, c->plat.pos);
+        w = hp_put_u8(w, hp_core_platform_flags(c));
+    }
     hpi_send(c, HP_REPLY_STATUS, p, (uint8_t)(w - p));
 }
 
@@ -101,8 +108,9 @@ static void cmd_config(hp_core_t *c, const hp_frame_t *f)
         bad_payload(c, f->seq);
         return;
     }
-    if (hp_config_parse(&cfg, f->payload, f->len, c->hal->n_channels) != HP_CONFIG_OK) {
-        bad_payload(c, f->seq);
+    if (hp_config_parse(&cfg, f->payload, f->len, c->hal->n_channels) != HP_CONFIG_OK ||
+        (cfg.platform.present && (!c->hal->platform_steps || !c->hal->read_platform_limit))) {
+        bad_payload(c, f->seq); /* (a board without the axis' outputs refuses it) */
         return;
     }
     c->cfg = cfg;
@@ -113,6 +121,10 @@ static void cmd_config(hp_core_t *c, const hp_frame_t *f)
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
     hp_pressure_reset(&c->pressure);
+    /* new steps per metre, travel or switch: the axis must be homed again */
+    hp_platform_reset(&c->plat);
+    if (cfg.platform.present)
+        hp_platform_limits(&c->plat, cfg.platform.max_speed_sps, cfg.platform.max_accel_sps2);
     hpi_end_job(c);
     c->have_last_index = 0;
     hpi_ack(c, f->seq, HP_ACK_APPLIED);
@@ -122,6 +134,31 @@ static void cmd_config(hp_core_t *c, const hp_frame_t *f)
 static int32_t current_position(const hp_core_t *c, uint8_t i)
 {
     return c->mode == HP_MODE_IDLE ? c->enc[i] : c->target[i];
+}
+
+/* The platform target's travel and speed (docs/protocol.md, "The platform
+ * axis"): 0 when fine, else the PLATFORM fault is latched and LIMIT sent. */
+static int platform_refused(hp_core_t *c, const hp_setpoint_t *sp, const hp_setpoint_t *ref,
+                            uint8_t seq)
+{
+    const hp_platform_cfg_t *pf = &c->cfg.platform;
+    uint64_t vmax = (uint64_t)pf->max_speed_sps;
+    int bad;
+    if (sp->platform < pf->min_steps || sp->platform > pf->max_steps) {
+        bad = 1;
+    } else if (ref) {
+        int64_t dx = (int64_t)sp->platform - ref->platform;
+        bad = (uint64_t)(dx < 0 ? -dx : dx) * 1000u > vmax * (uint64_t)(sp->t_ms - ref->t_ms);
+    } else { /* one control period's travel from where the axis is */
+        int32_t here = c->mode == HP_MODE_IDLE ? c->plat.pos : c->target[c->cfg.n_tendons];
+        int64_t dx = (int64_t)sp->platform - here;
+        bad = (uint64_t)(dx < 0 ? -dx : dx) * c->cfg.control_hz > vmax;
+    }
+    if (bad) {
+        hpi_latch_fault(c, HP_FAULT_PLATFORM);
+        hpi_nak(c, seq, HP_NAK_LIMIT);
+    }
+    return bad;
 }
 
 static uint32_t abs_diff(int32_t a, int32_t b)
@@ -148,6 +185,7 @@ static void cmd_setpoint(hp_core_t *c, const hp_frame_t *f)
         sp.counts[i] = i < n ? hp_get_i32(p + 8 + 4 * i) : 0;
     sp.pump_permille = hp_get_u16(p + 8 + 4 * n);
     sp.flags = p[10 + 4 * n];
+    sp.platform = hpi_has_platform(c) ? hp_get_i32(p + 11 + 4 * n) : 0;
 
     if (c->have_last_index && sp.index <= c->last_index) {
         hpi_ack(c, f->seq, HP_ACK_DUPLICATE); /* already queued: not again */
@@ -155,6 +193,11 @@ static void cmd_setpoint(hp_core_t *c, const hp_frame_t *f)
     }
     if (c->faults) {
         hpi_nak(c, f->seq, HP_NAK_FAULTED);
+        return;
+    }
+    /* a stepper has no absolute position: nothing moves it before homing */
+    if (hpi_has_platform(c) && (!c->plat.homed || c->plat.phase != HP_HOME_NONE)) {
+        hpi_nak(c, f->seq, HP_NAK_NOT_HOMED);
         return;
     }
     if (sp.pump_permille > 1000u || (sp.flags & (uint8_t)~HP_FLAGS_KNOWN)) {
@@ -203,6 +246,8 @@ static void cmd_setpoint(hp_core_t *c, const hp_frame_t *f)
             return;
         }
     }
+    if (hpi_has_platform(c) && platform_refused(c, &sp, ref, f->seq))
+        return;
     hp_queue_push(&c->queue, &sp);
     c->have_last_index = 1;
     c->last_index = sp.index;
@@ -221,14 +266,41 @@ static void cmd_run(hp_core_t *c, uint8_t seq)
         hpi_nak(c, seq, HP_NAK_FAULTED);
         return;
     }
+    if (hpi_has_platform(c) && (!c->plat.homed || c->plat.phase != HP_HOME_NONE)) {
+        hpi_nak(c, seq, HP_NAK_NOT_HOMED);
+        return;
+    }
     if (c->mode == HP_MODE_IDLE) {
         /* take over from where the tendons are, without a derivative kick */
         for (i = 0; i < HP_MAX_TENDONS; i++) {
             c->target[i] = c->enc[i];
             hp_pid_reset(&c->pid[i]);
         }
+        c->target[c->cfg.n_tendons] = c->plat.pos;
     }
     c->mode = HP_MODE_RUNNING;
+    hpi_ack(c, seq, HP_ACK_APPLIED);
+}
+
+/* HOME: seek the limit switch (docs/protocol.md, "The platform axis"). */
+static void cmd_home(hp_core_t *c, uint8_t seq)
+{
+    if (!c->configured || !hpi_has_platform(c)) {
+        hpi_nak(c, seq, HP_NAK_NOT_CONFIGURED);
+        return;
+    }
+    if (c->faults) {
+        hpi_nak(c, seq, HP_NAK_FAULTED);
+        return;
+    }
+    if (c->mode != HP_MODE_IDLE || hp_queue_count(&c->queue)) {
+        bad_payload(c, seq); /* only when no job is under way */
+        return;
+    }
+    c->plat.homed = 0;
+    c->plat.phase = HP_HOME_SEEK;
+    c->plat.seek_moved = 0;
+    c->have_last_index = 0; /* positions change: the next job starts afresh */
     hpi_ack(c, seq, HP_ACK_APPLIED);
 }
 
@@ -289,6 +361,9 @@ void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate)
         break;
     case HP_CMD_STATS:
         reply_stats(c, f->seq);
+        break;
+    case HP_CMD_HOME:
+        cmd_home(c, f->seq);
         break;
     default: /* hpi_check_frame let only known commands through */
         break;

@@ -1,10 +1,51 @@
 #include "config.h"
 
+#include "hp_proto.h"
 #include "hp_wire.h"
 
 int hp_config_length_ok(const uint8_t *payload, uint8_t len)
 {
-    return len >= 1 && HP_CONFIG_LEN(payload[0]) == len;
+    return len >= 1 && (HP_CONFIG_LEN(payload[0]) == len ||
+                        HP_CONFIG_LEN(payload[0]) + HP_PLATFORM_CFG_LEN == len);
+}
+
+static hp_config_result_t parse_platform(hp_platform_cfg_t *pf, const uint8_t *p)
+{
+    pf->present = 1;
+    pf->flags = p[0];
+    pf->min_steps = hp_get_i32(p + 1);
+    pf->max_steps = hp_get_i32(p + 5);
+    pf->home_steps = hp_get_i32(p + 9);
+    pf->max_speed_sps = hp_get_i32(p + 13);
+    pf->max_accel_sps2 = hp_get_i32(p + 17);
+    pf->homing_speed_sps = hp_get_i32(p + 21);
+    pf->pulse_us = p[25];
+    if (pf->flags & (uint8_t)~HP_PCFG_KNOWN)
+        return HP_CONFIG_BAD_VALUE;
+    if (pf->min_steps >= pf->max_steps)
+        return HP_CONFIG_BAD_VALUE;
+    /* the switch is beyond the travel at its end: inside it, every move to
+     * that end would trip it */
+    if ((pf->flags & HP_PCFG_SWITCH_AT_MAX) ? pf->home_steps <= pf->max_steps
+                                             : pf->home_steps >= pf->min_steps)
+        return HP_CONFIG_BAD_VALUE;
+    /* steps, speeds and the distances the generator multiplies by 1000 stay
+     * inside 32 bits: a travel span below 2^21 steps */
+    if ((int64_t)pf->max_steps - pf->min_steps > 0x1FFFFF ||
+        (pf->home_steps < pf->min_steps ? (int64_t)pf->max_steps - pf->home_steps
+                                        : (int64_t)pf->home_steps - pf->min_steps) > 0x1FFFFF)
+        return HP_CONFIG_BAD_VALUE;
+    if (pf->max_speed_sps < 1 || pf->max_speed_sps > HP_PLATFORM_SPS_MAX)
+        return HP_CONFIG_BAD_VALUE;
+    /* the generator changes its speed by whole steps/s per millisecond */
+    if (pf->max_accel_sps2 < 1000 || pf->max_accel_sps2 > 10000000)
+        return HP_CONFIG_BAD_VALUE;
+    if (pf->homing_speed_sps < 1 || pf->homing_speed_sps > pf->max_speed_sps)
+        return HP_CONFIG_BAD_VALUE;
+    /* a pulse and its gap fit the period at full speed */
+    if (pf->pulse_us < 1 || (uint32_t)pf->pulse_us * 2u * (uint32_t)pf->max_speed_sps > 1000000ul)
+        return HP_CONFIG_BAD_VALUE;
+    return HP_CONFIG_OK;
 }
 
 hp_config_result_t hp_config_parse(hp_config_t *out, const uint8_t *payload,
@@ -58,6 +99,16 @@ hp_config_result_t hp_config_parse(hp_config_t *out, const uint8_t *payload,
     /* Above 4 mA the loss check would fire at zero pressure. */
     if (c.signal_loss_ua > 4000u)
         return HP_CONFIG_BAD_VALUE;
+    c.platform.present = 0;
+    if (len == HP_CONFIG_LEN(c.n_tendons) + HP_PLATFORM_CFG_LEN) {
+        if (parse_platform(&c.platform, p + 14) != HP_CONFIG_OK)
+            return HP_CONFIG_BAD_VALUE;
+    } else {
+        c.platform.flags = 0;
+        c.platform.min_steps = c.platform.max_steps = c.platform.home_steps = 0;
+        c.platform.max_speed_sps = c.platform.max_accel_sps2 = c.platform.homing_speed_sps = 0;
+        c.platform.pulse_us = 0;
+    }
     *out = c;
     return HP_CONFIG_OK;
 }

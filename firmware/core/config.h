@@ -12,6 +12,20 @@ typedef struct {
     int32_t max_speed_cps, max_accel_cps2;
 } hp_tendon_cfg_t;
 
+/* The optional platform axis (a stepper on a leadscrew, homed to a limit
+ * switch): docs/protocol.md, "The platform axis". present = 0: no axis. */
+typedef struct {
+    uint8_t present;
+    uint8_t flags;                 /* HP_PCFG_* */
+    int32_t min_steps, max_steps;  /* travel, absolute steps */
+    int32_t home_steps;            /* where the limit switch trips, outside the travel */
+    int32_t max_speed_sps, max_accel_sps2, homing_speed_sps;
+    uint8_t pulse_us;              /* step pulse width */
+} hp_platform_cfg_t;
+
+/* Bytes the platform block adds to a CONFIG payload. */
+#define HP_PLATFORM_CFG_LEN 26u
+
 typedef struct {
     uint8_t n_tendons;
     hp_tendon_cfg_t tendon[HP_MAX_TENDONS];
@@ -23,6 +37,7 @@ typedef struct {
     uint16_t over_pressure_mbar;
     uint16_t runaway_mbar_per_s;
     uint16_t signal_loss_ua;
+    hp_platform_cfg_t platform;
 } hp_config_t;
 
 typedef enum {
@@ -31,7 +46,7 @@ typedef enum {
     HP_CONFIG_BAD_VALUE   /* a value is outside what the protocol allows */
 } hp_config_result_t;
 
-/* Payload length of a CONFIG for n tendons. */
+/* Payload length of a CONFIG for n tendons (without the platform block). */
 #define HP_CONFIG_LEN(n) (27u + 16u * (unsigned)(n))
 
 /* Length check only (done before the sequence window, see protocol.md). */

@@ -8,9 +8,41 @@ uint8_t hpi_n(const hp_core_t *c)
     return c->configured ? c->cfg.n_tendons : c->hal->n_channels;
 }
 
+int hpi_has_platform(const hp_core_t *c)
+{
+    return c->configured && c->cfg.platform.present;
+}
+
+int32_t hpi_sp_value(const hp_core_t *c, const hp_setpoint_t *sp, uint8_t i)
+{
+    return i < c->cfg.n_tendons ? sp->counts[i] : sp->platform;
+}
+
+/* Channels with a ramp: the tendons and the platform axis. */
+static uint8_t n_ramps(const hp_core_t *c)
+{
+    return (uint8_t)(c->cfg.n_tendons + (hpi_has_platform(c) ? 1u : 0u));
+}
+
+/* The stepper stops at once. Stopped from speed it may have lost steps, and
+ * stopped while seeking the switch it never found it: either way its
+ * position is no longer known. */
+static void platform_stop(hp_core_t *c)
+{
+    if (!hpi_has_platform(c))
+        return;
+    if (c->plat.v != 0 || c->plat.phase == HP_HOME_SEEK)
+        c->plat.homed = 0;
+    c->plat.v = 0;
+    c->plat.phase = HP_HOME_NONE;
+    c->plat_vt = 0;
+    c->hal->platform_steps(c->hal->ctx, 0, c->cfg.platform.pulse_us);
+}
+
 void hpi_outputs_off(hp_core_t *c)
 {
     uint8_t i;
+    platform_stop(c);
     for (i = 0; i < HP_MAX_TENDONS; i++)
         c->motor[i] = 0;
     c->pump_on = 0;
@@ -31,6 +63,7 @@ void hpi_end_job(hp_core_t *c)
     c->ramp_valid = 0;
     c->ahead_n = 0;
     c->refusing = 0;
+    c->plat_v_valid = 0;
     for (i = 0; i < HP_MAX_TENDONS; i++)
         hp_pid_reset(&c->pid[i]);
     hpi_outputs_off(c);
@@ -110,8 +143,9 @@ static void plan_ahead(hp_core_t *c, const hp_setpoint_t *next)
         c->ahead_to = after->index;
         i = c->ahead_n = 0;
     }
-    if (i < c->cfg.n_tendons) {
-        hp_ramp_plan(&c->ahead[i], next->counts[i], after->counts[i], after->t_ms - next->t_ms);
+    if (i < n_ramps(c)) {
+        hp_ramp_plan(&c->ahead[i], hpi_sp_value(c, next, i), hpi_sp_value(c, after, i),
+                     after->t_ms - next->t_ms);
         c->ahead_n = (uint8_t)(i + 1u);
     }
 }
@@ -124,7 +158,7 @@ static void plan_ahead(hp_core_t *c, const hp_setpoint_t *next)
  * of six ramps after an overrun would overrun again. */
 static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
 {
-    uint8_t i, n = c->cfg.n_tendons;
+    uint8_t i, n = n_ramps(c);
     uint32_t span = next->t_ms - c->prev.t_ms;
     uint32_t tau = c->job_ms - c->prev.t_ms;
     uint32_t k = tau - c->ramp_tau;
@@ -139,7 +173,8 @@ static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
             if (planned)
                 c->ramp[i] = c->ahead[i];
             else
-                hp_ramp_plan(&c->ramp[i], c->prev.counts[i], next->counts[i], span);
+                hp_ramp_plan(&c->ramp[i], hpi_sp_value(c, &c->prev, i),
+                             hpi_sp_value(c, next, i), span);
             hp_ramp_seek(&c->ramp[i], span, tau);
         }
         c->ramp_valid = 1;
@@ -148,6 +183,19 @@ static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
     c->ramp_tau = tau;
     for (i = 0; i < n; i++)
         c->target[i] = hp_ramp_value(&c->ramp[i]);
+    if (hpi_has_platform(c)) {
+        /* the platform target's speed on this segment (feed-forward of the
+         * step generator), one division per segment: |diff| < 2^21 steps */
+        if (!c->plat_v_valid || c->plat_v_to != next->index) {
+            int32_t diff = next->platform - c->prev.platform;
+            int32_t mag = diff < 0 ? -diff : diff;
+            int32_t v = (int32_t)(((uint32_t)mag * 1000u) / span);
+            c->plat_v_seg = diff < 0 ? -v : v;
+            c->plat_v_to = next->index;
+            c->plat_v_valid = 1;
+        }
+        c->plat_vt = c->plat_v_seg;
+    }
     plan_ahead(c, next);
 }
 
@@ -155,8 +203,9 @@ static void follow_segment(hp_core_t *c, const hp_setpoint_t *next)
 static void advance_job(hp_core_t *c, uint32_t dt)
 {
     const hp_setpoint_t *next;
-    uint8_t i, n = c->cfg.n_tendons;
+    uint8_t i, n = n_ramps(c);
 
+    c->plat_vt = 0; /* unless a segment is followed below */
     next = hp_queue_front(&c->queue);
     if (!c->job_started) {
         if (!next)
@@ -175,7 +224,7 @@ static void advance_job(hp_core_t *c, uint32_t dt)
     if (!next) {
         c->job_ms = c->prev.t_ms; /* hold the last target until more arrive */
         for (i = 0; i < n; i++)
-            c->target[i] = c->prev.counts[i];
+            c->target[i] = hpi_sp_value(c, &c->prev, i);
         return;
     }
     follow_segment(c, next);
@@ -207,6 +256,58 @@ static void write_outputs(hp_core_t *c)
     c->hal->write_vibrators(c->hal->ctx, c->vibrators);
 }
 
+static int32_t iabs32(int32_t v)
+{
+    return v < 0 ? -v : v;
+}
+
+/* The platform axis at this control step: homing, or the job's target, or
+ * still; the steps go to the board's step timer. */
+static void platform_output(hp_core_t *c)
+{
+    const hp_platform_cfg_t *pf = &c->cfg.platform;
+    hp_platform_t *p = &c->plat;
+    int at_max = (pf->flags & HP_PCFG_SWITCH_AT_MAX) != 0;
+    int32_t end = at_max ? pf->max_steps : pf->min_steps;
+    int32_t n = 0;
+
+    if (c->faults) {
+        n = 0;
+    } else if (p->phase == HP_HOME_SEEK && p->sw) {
+        /* tripped: this is where the switch is; stop (within the acceleration,
+         * over-running the switch a little) and go back to the travel's end */
+        p->pos = pf->home_steps;
+        p->homed = 1;
+        p->phase = HP_HOME_BACK;
+        n = hp_platform_follow(p, end, 0, pf->homing_speed_sps);
+    } else if (p->phase == HP_HOME_SEEK) {
+        int32_t budget = iabs32((at_max ? pf->min_steps : pf->max_steps) - pf->home_steps);
+        n = hp_platform_run_at(p, at_max ? pf->homing_speed_sps : -pf->homing_speed_sps);
+        p->seek_moved += iabs32(n);
+        if (p->seek_moved > budget + budget / 8 + 100) {
+            /* the switch was not found: these steps still go out (the board's
+             * count stays the plant's), then the fault stops the axis */
+            c->hal->platform_steps(c->hal->ctx,
+                                   (int16_t)((pf->flags & HP_PCFG_INVERT_DIR) ? -n : n),
+                                   pf->pulse_us);
+            hpi_latch_fault(c, HP_FAULT_PLATFORM);
+            return;
+        }
+    } else if (p->phase == HP_HOME_BACK) {
+        n = hp_platform_follow(p, end, 0, pf->homing_speed_sps);
+        if (p->pos == end && iabs32(p->v) <= p->dv) {
+            p->v = 0;
+            p->phase = HP_HOME_NONE;
+        }
+    } else if (c->mode != HP_MODE_IDLE && p->homed) {
+        n = hp_platform_follow(p, c->target[c->cfg.n_tendons],
+                               c->mode == HP_MODE_RUNNING ? c->plat_vt : 0, pf->max_speed_sps);
+    }
+    if (pf->flags & HP_PCFG_INVERT_DIR)
+        n = -n;
+    c->hal->platform_steps(c->hal->ctx, (int16_t)n, pf->pulse_us);
+}
+
 void hp_core_control_step(hp_core_t *c)
 {
     const hp_hal_t *h = c->hal;
@@ -225,6 +326,15 @@ void hp_core_control_step(hp_core_t *c)
     if (c->estop_in)
         faults |= HP_FAULT_ESTOP;
     faults |= position_conditions(c) | pressure_conditions(c);
+    if (hpi_has_platform(c)) {
+        c->plat.sw = h->read_platform_limit(h->ctx) ? 1 : 0;
+        /* the switch is outside the travel: hit outside homing, the axis is
+         * not where the board thinks (lost steps, a crash) */
+        if (c->plat.sw && c->plat.homed && c->plat.phase == HP_HOME_NONE) {
+            c->plat.homed = 0;
+            faults |= HP_FAULT_PLATFORM;
+        }
+    }
     if (watchdog_expired(c, now))
         faults |= HP_FAULT_WATCHDOG;
     if (faults)
@@ -237,4 +347,6 @@ void hp_core_control_step(hp_core_t *c)
     if (c->mode == HP_MODE_RUNNING && !c->faults)
         advance_job(c, dt);
     write_outputs(c);
+    if (hpi_has_platform(c))
+        platform_output(c);
 }

@@ -27,5 +27,9 @@ void hpi_end_job(hp_core_t *c);
 /* Fault conditions present right now (what CLEAR must not clear). */
 uint32_t hpi_conditions(hp_core_t *c);
 void hpi_outputs_off(hp_core_t *c);
+/* 1 when the configuration has the platform axis. */
+int hpi_has_platform(const hp_core_t *c);
+/* Set-point channel i: tendon i (< n_tendons), the platform at n_tendons. */
+int32_t hpi_sp_value(const hp_core_t *c, const hp_setpoint_t *sp, uint8_t i);
 
 #endif

@@ -27,6 +27,16 @@ typedef struct {
     uint8_t (*read_estop)(void *ctx);
     /* Offer one byte to the UART; returns 1 if taken, 0 if busy (try later). */
     uint8_t (*uart_tx_byte)(void *ctx, uint8_t byte);
+
+    /* The platform axis (a stepper on step/dir, a limit switch); both NULL on a
+     * board without one (a CONFIG with the axis is then refused).
+     * Emit |steps| step pulses of pulse_us each, spread over the next control
+     * period, direction by the sign (the DIR output high for > 0). Called at
+     * every control step, 0 included. */
+    void (*platform_steps)(void *ctx, int16_t steps, uint8_t pulse_us);
+    /* 1 while the limit switch is active (pressed, or its wire broken),
+     * debounced by the board. */
+    uint8_t (*read_platform_limit)(void *ctx);
 } hp_hal_t;
 
 #endif

@@ -18,6 +18,7 @@
 #include "hp_limits.h"
 #include "hp_proto.h"
 #include "pid.h"
+#include "platform.h"
 #include "pressure.h"
 #include "queue.h"
 #include "ramp.h"
@@ -69,13 +70,15 @@ typedef struct {
     uint32_t last_applied_index;
     uint8_t have_last_index; /* index rule armed: next must exceed last_index */
     uint32_t last_index;
-    hp_ramp_t ramp[HP_MAX_TENDONS]; /* the targets along prev -> front of queue */
+    /* ramps and targets per channel: the tendons, then (at index n_tendons)
+     * the platform axis when configured */
+    hp_ramp_t ramp[HP_MAX_TENDONS + 1]; /* the targets along prev -> front of queue */
     uint8_t ramp_valid;
     uint32_t ramp_to;  /* index of the set-point the ramps lead to */
     uint32_t ramp_tau; /* ms into the segment they stand at */
     /* the next segment's ramps, planned one tendon per step ahead of time
      * (front of queue -> the one after it): ahead_n of them, for ahead_to */
-    hp_ramp_t ahead[HP_MAX_TENDONS];
+    hp_ramp_t ahead[HP_MAX_TENDONS + 1];
     uint32_t ahead_to;
     uint8_t ahead_n;
     uint8_t refusing;     /* a QUEUE_FULL is outstanding for refused_index */
@@ -86,7 +89,7 @@ typedef struct {
     uint8_t stepped;
     hp_pid_gains_t gains;
     hp_pid_t pid[HP_MAX_TENDONS];
-    int32_t target[HP_MAX_TENDONS];
+    int32_t target[HP_MAX_TENDONS + 1];
     int32_t enc[HP_MAX_TENDONS];
     uint8_t enc_ok[HP_MAX_TENDONS];
     int16_t motor[HP_MAX_TENDONS];
@@ -95,6 +98,13 @@ typedef struct {
     uint8_t vibrators;
     uint8_t estop_in;
     hp_pressure_t pressure;
+
+    /* the platform axis (cfg.platform.present) */
+    hp_platform_t plat;
+    int32_t plat_v_seg;    /* the target's speed on the segment plat_v_to, steps/s */
+    uint32_t plat_v_to;
+    uint8_t plat_v_valid;
+    int32_t plat_vt;       /* the target's speed at this control step, steps/s */
 } hp_core_t;
 
 void hp_core_init(hp_core_t *c, const hp_hal_t *hal);
@@ -111,5 +121,8 @@ uint32_t hp_core_faults(const hp_core_t *c);
 uint32_t hp_core_last_applied_index(const hp_core_t *c); /* 0xFFFFFFFF: none */
 void hp_core_stats(const hp_core_t *c, hp_stats_t *out);
 size_t hp_core_sizeof(void); /* for ctypes/cffi, which cannot see the struct */
+/* The platform axis: position in steps, HP_PLAT_* flags (0, 0 without one). */
+int32_t hp_core_platform_steps(const hp_core_t *c);
+uint8_t hp_core_platform_flags(const hp_core_t *c);
 
 #endif

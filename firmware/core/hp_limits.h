@@ -16,5 +16,8 @@
 #define HP_CONTROL_HZ_MAX 1000u /* six loops take ~13 000 of a 16 MHz AVR's 16 000 cycles/ms */
 #endif
 #define HP_DEFAULT_WATCHDOG_MS 200u
+#ifndef HP_PLATFORM_SPS_MAX
+#define HP_PLATFORM_SPS_MAX 20000 /* platform steps/s the board's step timer emits */
+#endif
 
 #endif

@@ -28,6 +28,7 @@
 #define HP_CMD_HEARTBEAT 0x09u
 #define HP_CMD_STATUS 0x0Au
 #define HP_CMD_STATS 0x0Bu
+#define HP_CMD_HOME 0x0Cu /* home the platform axis to its limit switch */
 
 /* board -> host */
 #define HP_REPLY_ACK 0x80u
@@ -51,6 +52,7 @@
 #define HP_NAK_LIMIT 7u
 #define HP_NAK_FAULTED 8u
 #define HP_NAK_PAYLOAD_LENGTH 9u /* wrong length for the command: SEQ not used */
+#define HP_NAK_NOT_HOMED 10u      /* the platform axis is configured but not homed */
 
 /* STATUS state byte */
 #define HP_STATE_IDLE 0u
@@ -67,12 +69,24 @@
 #define HP_FAULT_PRESSURE_RUNAWAY (1ul << 5)
 #define HP_FAULT_PRESSURE_SIGNAL (1ul << 6)
 #define HP_FAULT_ENCODER (1ul << 7)
+#define HP_FAULT_PLATFORM (1ul << 8) /* platform: switch hit, travel, speed, switch not found */
 
 /* SETPOINT flags */
 #define HP_FLAG_PUMP (1u << 0)
 #define HP_FLAG_VIB1 (1u << 1)
 #define HP_FLAG_VIB2 (1u << 2)
 #define HP_FLAGS_KNOWN (HP_FLAG_PUMP | HP_FLAG_VIB1 | HP_FLAG_VIB2)
+
+/* STATUS platform_flags */
+#define HP_PLAT_HOMED (1u << 0)
+#define HP_PLAT_HOMING (1u << 1)
+#define HP_PLAT_SWITCH (1u << 2) /* the limit switch input is active */
+#define HP_PLAT_MOVING (1u << 3) /* stepping at the last control step (speed not 0) */
+
+/* CONFIG platform flags */
+#define HP_PCFG_SWITCH_AT_MAX (1u << 0) /* the limit switch is beyond max_steps */
+#define HP_PCFG_INVERT_DIR (1u << 1)    /* the DIR output is inverted */
+#define HP_PCFG_KNOWN (HP_PCFG_SWITCH_AT_MAX | HP_PCFG_INVERT_DIR)
 
 #define HP_LAST_INDEX_NONE 0xFFFFFFFFul
 

@@ -12,6 +12,7 @@ void hp_core_init(hp_core_t *c, const hp_hal_t *hal)
     hp_parser_init(&c->parser);
     hp_queue_clear(&c->queue);
     hp_pressure_reset(&c->pressure);
+    hp_platform_reset(&c->plat);
     c->mode = HP_MODE_IDLE;
     c->last_applied_index = HP_LAST_INDEX_NONE;
     hpi_outputs_off(c);
@@ -174,6 +175,20 @@ void hp_core_stats(const hp_core_t *c, hp_stats_t *out)
     out->out_of_window = c->out_of_window;
     out->duplicates = c->duplicates;
     out->tx_dropped = c->tx_dropped;
+}
+
+int32_t hp_core_platform_steps(const hp_core_t *c)
+{
+    return hpi_has_platform(c) ? c->plat.pos : 0;
+}
+
+uint8_t hp_core_platform_flags(const hp_core_t *c)
+{
+    if (!hpi_has_platform(c))
+        return 0;
+    return (uint8_t)((c->plat.homed ? HP_PLAT_HOMED : 0u) |
+                     (c->plat.phase != HP_HOME_NONE ? HP_PLAT_HOMING : 0u) |
+                     (c->plat.sw ? HP_PLAT_SWITCH : 0u) | (c->plat.v ? HP_PLAT_MOVING : 0u));
 }
 
 size_t hp_core_sizeof(void)

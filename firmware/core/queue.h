@@ -12,6 +12,7 @@ typedef struct {
     uint32_t index;
     uint32_t t_ms;
     int32_t counts[HP_MAX_TENDONS];
+    int32_t platform; /* platform target, steps (0 without the axis) */
     uint16_t pump_permille;
     uint8_t flags;
 } hp_setpoint_t;

@@ -65,9 +65,29 @@ static uint8_t f_uart_tx(void *ctx, uint8_t b)
     return 1;
 }
 
+static void f_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
+{
+    int32_t jump = (int32_t)steps - fb.plat_last;
+    (void)ctx;
+    if (jump < 0)
+        jump = -jump;
+    if (jump > fb.plat_max_jump)
+        fb.plat_max_jump = jump;
+    fb.plat_last = steps;
+    fb.plat_pos += steps;
+    fb.plat_calls++;
+    fb.pulse_us = pulse_us;
+}
+
+static uint8_t f_platform_limit(void *ctx)
+{
+    (void)ctx;
+    return (uint8_t)(fb.limit_force || fb.plat_pos <= fb.switch_pos);
+}
+
 static const hp_hal_t hal = {
     NULL, 6, f_millis, f_read_encoders, f_write_motors, f_write_pump,
-    f_write_vibrators, f_loop_ua, f_estop, f_uart_tx,
+    f_write_vibrators, f_loop_ua, f_estop, f_uart_tx, f_platform_steps, f_platform_limit,
 };
 
 void fb_reset(void)
@@ -82,6 +102,8 @@ void fb_reset(void)
     for (i = 0; i < HP_MAX_TENDONS; i++)
         fb.motor[i] = 777;
     fb.pump_on = 1;
+    fb.plat_pos = 5000;
+    fb.switch_pos = 0;
     hp_core_init(&core, &hal);
 }
 

@@ -23,6 +23,15 @@ typedef struct {
     size_t tx_n, tx_read;
     uint8_t seq;       /* the host's next SEQ (fb_configure leaves it at 2) */
     uint8_t keepalive; /* fb_step sends a HEARTBEAT every 50 ms, as the host does */
+    /* the platform plant: a stepper counting the pulses it is given, and a
+     * limit switch closed at or below switch_pos (plant steps) */
+    int32_t plat_pos;     /* where the carriage is, steps (plant frame) */
+    int32_t switch_pos;
+    uint8_t limit_force;  /* 1: the switch reads active wherever the carriage is */
+    int16_t plat_last;    /* the steps of the last control step */
+    uint32_t plat_calls;
+    int32_t plat_max_jump; /* largest |steps(k) - steps(k-1)| */
+    uint8_t pulse_us;
 } fake_board_t;
 
 typedef struct {
@@ -33,7 +42,8 @@ typedef struct {
 extern fake_board_t fb;
 extern hp_core_t core;
 
-/* Fresh board and core (6 channels, encoders ok at 0, 4 mA loop). */
+/* Fresh board and core (6 channels, encoders ok at 0, 4 mA loop; the
+ * platform carriage at 5000 steps above a switch at 0). */
 void fb_reset(void);
 /* Encode a host frame, feed it to the core, drain the replies. */
 void fb_send(uint8_t seq, uint8_t cmd, const uint8_t *payload, uint8_t len);

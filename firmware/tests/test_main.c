@@ -7,6 +7,7 @@ void suite_link(void);
 void suite_queue(void);
 void suite_pid(void);
 void suite_safety(void);
+void suite_platform(void);
 
 int main(void)
 {
@@ -15,6 +16,7 @@ int main(void)
     suite_queue();
     suite_pid();
     suite_safety();
+    suite_platform();
     printf("%d passed, %d failed\n", hpt_passed, hpt_failed);
     return hpt_failed ? 1 : 0;
 }
