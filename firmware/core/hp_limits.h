@@ -17,7 +17,7 @@
 #endif
 #define HP_DEFAULT_WATCHDOG_MS 200u
 #ifndef HP_PLATFORM_SPS_MAX
-#define HP_PLATFORM_SPS_MAX 20000 /* platform steps/s the board's step timer emits */
+#define HP_PLATFORM_SPS_MAX 10000 /* platform steps/s: two timer interrupts a step on the AVR */
 #endif
 
 #endif

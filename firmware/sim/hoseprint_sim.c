@@ -19,6 +19,11 @@
  *                   steps), the last CS0 read's length, all CS-low time, SPI bytes,
  *                   the longest interval between two steps since resetmax
  *   resetmax       restart that maximum
+ *   platform POS SWITCH min|max  the platform plant: the carriage at POS steps,
+ *                  the limit switch closed at or below (min) / above (max) SWITCH
+ *   platform       "platform pos=.. switch=0|1 pulses=.. min_pulse_us=..": the
+ *                  carriage (steps counted on the STEP pin, signed by DIR), the
+ *                  switch's state, pulses counted, the shortest high time seen
  *   quit
  * Plant per channel: duty d = OCR/400 signed by the DIR pin; the capstan speed
  * follows w' = (d * W - w) / TAU (first order: motor + 100:1 gearbox), the
@@ -82,7 +87,16 @@ static int estop_level;
 static unsigned long enc_reads; /* chip-select 0 falling edges: control steps */
 static uint64_t cs0_cycle, cs0_last_len, max_step_cycles; /* longest CS0-to-CS0 gap */
 static unsigned long spi_bytes;
-static uint64_t cs_fall[NCH], cs_low_cycles; /* chip-select low time, all channels */ /* the e-stop pin's level: 1 = contact open */
+static uint64_t cs_fall[NCH], cs_low_cycles; /* chip-select low time, all channels */
+/* the platform plant: a stepper driver counting rising edges on STEP (PB5),
+ * the direction from DIR (PB6); a limit switch on PG2 closed beyond
+ * plat_switch (NC contact: the pin reads high when active) */
+#define A_PORTB 0x25
+#define A_PING 0x32
+static long long plat_pos, plat_switch;
+static int plat_at_max, plat_level;
+static unsigned long plat_pulses;
+static uint64_t plat_rise_cycle, plat_min_high = ~(uint64_t)0; /* the e-stop pin's level: 1 = contact open */
 
 static double duty(int i)
 {
@@ -119,6 +133,12 @@ static avr_cycle_count_t plant_step(avr_t *a, avr_cycle_count_t when, void *p)
         avr_raise_irq(pin, !estop_level);
         avr_raise_irq(pin, estop_level);
     }
+    plat_level = plat_at_max ? plat_pos >= plat_switch : plat_pos <= plat_switch;
+    if (((avr->data[A_PING] >> 2) & 1u) != (unsigned)plat_level) {
+        avr_irq_t *pin = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('G'), 2);
+        avr_raise_irq(pin, !plat_level);
+        avr_raise_irq(pin, plat_level);
+    }
     if (zero && !all_zero)
         zero_since_cycle = when;
     all_zero = zero;
@@ -136,6 +156,23 @@ static uint16_t amt_word(uint16_t v)
         odd ^= (v >> (b + 1)) & 1;
     }
     return (uint16_t)(v | (!odd) << 15 | (!even) << 14);
+}
+
+static void step_changed(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    static uint32_t last;
+    (void)irq;
+    (void)param;
+    if (value == last)
+        return; /* a write to PORTB that left STEP as it was */
+    last = value;
+    if (value) {
+        plat_pulses++;
+        plat_pos += (avr->data[A_PORTB] >> 6) & 1u ? 1 : -1;
+        plat_rise_cycle = avr->cycle;
+    } else if (plat_rise_cycle && avr->cycle - plat_rise_cycle < plat_min_high) {
+        plat_min_high = avr->cycle - plat_rise_cycle;
+    }
 }
 
 static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
@@ -296,6 +333,22 @@ static void command(char *line)
                (avr->data[A_PORTA] >> 6) & 1, avr->data[A_OCR2B], avr->data[A_PIND], enc_reads,
                (unsigned long long)cs0_last_len, (unsigned long long)cs_low_cycles, spi_bytes,
                (unsigned long long)(max_step_cycles / 16));
+    } else if (strncmp(line, "platform ", 9) == 0) {
+        long long pos, sw;
+        char side[8];
+        if (sscanf(line + 9, "%lld %lld %7s", &pos, &sw, side) == 3 &&
+            (strcmp(side, "min") == 0 || strcmp(side, "max") == 0)) {
+            plat_pos = pos;
+            plat_switch = sw;
+            plat_at_max = strcmp(side, "max") == 0;
+            printf("ok platform %lld %lld %s\n", pos, sw, side);
+        } else {
+            printf("error platform POS SWITCH min|max: %s\n", line);
+        }
+    } else if (strncmp(line, "platform", 8) == 0) {
+        printf("platform pos=%lld switch=%d pulses=%lu min_pulse_us=%.2f\n", plat_pos,
+               plat_level, plat_pulses,
+               plat_min_high == ~(uint64_t)0 ? -1.0 : plat_min_high / 16.0);
     } else if (strncmp(line, "quit", 4) == 0) {
         exit(0);
     } else {
@@ -391,6 +444,8 @@ int main(int argc, char **argv)
     for (i = 0; i < NCH; i++)
         avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), i), cs_changed,
                                 (void *)(intptr_t)i);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 5), step_changed, 0);
+    plat_switch = -1000000000LL; /* no switch until "platform" says where */
     avr->io[IO_OF(A_SPDR)].w.c = spdr_write;
     avr->io[IO_OF(A_SPDR)].w.param = 0;
     avr->io[IO_OF(A_SPDR)].r.c = spdr_read;

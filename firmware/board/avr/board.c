@@ -3,6 +3,8 @@
  * No heap; every buffer is static. 16 MHz crystal assumed (F_CPU).
  *
  * Timer0  CTC 1 kHz: millis and the control tick flag
+ * Timer1  CTC, 2 MHz: the platform stepper's pulses (compare A raises STEP,
+ *         compare B lowers it after the pulse width), a batch per control step
  * Timer2  fast PWM on OC2B: pump speed (RC-filtered, amplified to 0-10 V)
  * Timer4/5 phase-correct PWM, TOP 400 (20 kHz): the six H-bridge PWM inputs
  * UART0   250 000 baud 8N1 (U2X, UBRR 7: exact); RX interrupt into a 256-byte
@@ -279,6 +281,84 @@ static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n
     enc_rr = (uint8_t)(enc_rr + 1u >= HP_BOARD_CHANNELS ? 0u : enc_rr + 1u);
 }
 
+/* -- platform stepper ------------------------------------------------------------ */
+/* The core hands over the steps of each millisecond; timer 1 (prescaler 8:
+ * 2 MHz) spreads them evenly over it: compare A (TOP, every period) raises
+ * STEP and counts the pulse, compare B (pulse_us later) lowers it, and the
+ * timer stops after the last one. Steps not yet emitted when the next batch
+ * comes are carried into it, signed, so that the count stays exact. */
+static volatile uint16_t step_left; /* pulses still to start */
+static volatile uint8_t step_up;    /* the direction of step_left: 1 = positive */
+
+#define T1_RUN ((1u << WGM12) | (1u << CS11)) /* CTC on OCR1A, clk / 8 */
+#define T1_STOP (1u << WGM12)
+
+ISR(TIMER1_COMPA_vect)
+{
+    if (step_left) {
+        STEP_PORT |= (uint8_t)(1u << STEP_BIT);
+        step_left--;
+    }
+}
+
+ISR(TIMER1_COMPB_vect)
+{
+    STEP_PORT &= (uint8_t)~(1u << STEP_BIT);
+    if (!step_left)
+        TCCR1B = T1_STOP;
+}
+
+static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
+{
+    int16_t total;
+    uint16_t mag, top;
+    uint8_t s = SREG;
+    (void)ctx;
+    cli();
+    total = (int16_t)((step_up ? (int16_t)step_left : -(int16_t)step_left) + steps);
+    if (total == 0) {
+        step_left = 0; /* compare B stops the timer after a pulse in flight */
+        SREG = s;
+        return;
+    }
+    mag = (uint16_t)(total < 0 ? -total : total);
+    /* DIR changes at least one period (>= 100 us) before the next rising edge */
+    if ((total > 0) != (step_up != 0)) {
+        step_up = total > 0;
+        if (step_up)
+            STEP_PORT |= (uint8_t)(1u << PDIR_BIT);
+        else
+            STEP_PORT &= (uint8_t)~(1u << PDIR_BIT);
+    }
+    step_left = mag;
+    top = (uint16_t)(2000u / mag); /* mag <= 2 x 10 per ms: top >= 100 */
+    if (top < 4u * pulse_us + 2u)
+        top = (uint16_t)(4u * pulse_us + 2u); /* a late batch: the rest goes next ms */
+    OCR1B = (uint16_t)(2u * pulse_us);
+    if (TCNT1 >= top - 1u)
+        TCNT1 = (uint16_t)(top - 2u); /* never past the new TOP (it would wrap) */
+    OCR1A = (uint16_t)(top - 1u);
+    if (TCCR1B != T1_RUN) {
+        TCNT1 = 0;
+        TCCR1B = T1_RUN;
+    }
+    SREG = s;
+}
+
+/* Debounced over three control steps (3 ms): a bouncing contact changes
+ * the state once. NC contact to ground with the pull-up: high = active. */
+static uint8_t hal_read_platform_limit(void *ctx)
+{
+    static uint8_t history, state = 1; /* active until read: nothing moves on a guess */
+    (void)ctx;
+    history = (uint8_t)(((history << 1) | ((LIMIT_PIN >> LIMIT_BIT) & 1u)) & 7u);
+    if (history == 7u)
+        state = 1;
+    else if (history == 0u)
+        state = 0;
+    return state;
+}
+
 /* -- set-up ------------------------------------------------------------------- */
 static void board_init(void)
 {
@@ -291,6 +371,17 @@ static void board_init(void)
     VIB_DDR |= (uint8_t)((1u << VIB1_BIT) | (1u << VIB2_BIT));
     ESTOP_DDR &= (uint8_t)~(1u << ESTOP_BIT);
     ESTOP_PORT |= (uint8_t)(1u << ESTOP_BIT); /* pull-up */
+    STEP_PORT &= (uint8_t)~((1u << STEP_BIT) | (1u << PDIR_BIT));
+    STEP_DDR |= (uint8_t)((1u << STEP_BIT) | (1u << PDIR_BIT));
+    LIMIT_DDR &= (uint8_t)~(1u << LIMIT_BIT);
+    LIMIT_PORT |= (uint8_t)(1u << LIMIT_BIT); /* pull-up */
+
+    /* platform steps: timer 1 CTC, stopped until the core asks for steps */
+    TCCR1A = 0;
+    TCCR1B = T1_STOP;
+    OCR1A = 1999u;
+    OCR1B = 10u;
+    TIMSK1 = (1u << OCIE1A) | (1u << OCIE1B);
 
     /* motor PWM: timers 4 and 5, mode 10 (phase-correct, TOP = ICR), prescaler 1,
      * non-inverting on A, B and C */
@@ -340,6 +431,7 @@ static hp_core_t core;
 static const hp_hal_t board_hal = {
     0, HP_BOARD_CHANNELS, hal_millis, hal_read_encoders, hal_write_motors, hal_write_pump,
     hal_write_vibrators, hal_read_loop_current_ua, hal_read_estop, hal_uart_tx_byte,
+    hal_platform_steps, hal_read_platform_limit,
 };
 
 int main(void)

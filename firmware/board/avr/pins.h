@@ -17,6 +17,9 @@
  * SPI SCK/MOSI/MISO     D52/D51/D50 PB1/PB2/PB3 out/out/in  encoders, 2 MHz
  * SPI SS (unused)       D53      PB0       out  kept an output (SPI master)
  * encoder CS ch 0..5    D37..D32 PC0..PC5  out  active low
+ * platform STEP         D11      PB5       out  to the driver's PUL+, pulses from timer 1
+ * platform DIR          D12      PB6       out  to DIR+, high = steps grow
+ * platform limit switch D39      PG2       in   NC contact to GND, pull-up: high = active
  */
 #ifndef HP_PINS_H
 #define HP_PINS_H
@@ -63,6 +66,16 @@
 #define ENC_CS_DDR DDRC
 #define ENC_CS_PORT PORTC
 #define ENC_CS_MASK 0x3Fu
+
+/* the platform axis' stepper driver and limit switch */
+#define STEP_DDR DDRB
+#define STEP_PORT PORTB
+#define STEP_BIT PB5
+#define PDIR_BIT PB6
+#define LIMIT_DDR DDRG
+#define LIMIT_PORT PORTG
+#define LIMIT_PIN PING
+#define LIMIT_BIT PG2
 
 /* PWM top of timers 4 and 5: 16 MHz / (2 * 400) = 20 kHz */
 #define MOTOR_PWM_TOP 400u
