@@ -27,7 +27,8 @@ from hoseprint import _checks
 from hoseprint._toml import read_toml
 from hoseprint._types import F64
 
-__all__ = ["ENCODER_KINDS", "Drive", "Robot", "RobotFileError", "Section", "TendonSpec"]
+__all__ = ["ENCODER_KINDS", "PLATFORM_SWITCH_ENDS", "Drive", "Platform", "Robot", "RobotFileError",
+           "Section", "TendonSpec"]
 
 
 class RobotFileError(ValueError):
@@ -173,6 +174,140 @@ class TendonSpec:
 #: Encoder kinds the drive knows (the firmware's board layer reads them).
 ENCODER_KINDS = ("amt22",)
 
+#: Ends of the platform's travel its limit switch can be at.
+PLATFORM_SWITCH_ENDS = ("min", "max")
+
+#: What the board's step timer emits, steps/s (``HP_PLATFORM_SPS_MAX`` of the firmware).
+PLATFORM_MAX_STEP_RATE = 10_000
+
+
+@dataclass(frozen=True)
+class Platform:
+    """A motorised vertical platform axis: a stepper on a leadscrew, homed to a limit switch.
+
+    The ``[drive.platform]`` table of a robot file (``docs/robot.md``); without it the platform
+    is the paper's manual one (no axis). Its metres are the ``vertical-axis`` mount's z, the
+    program's ``platform_z_m`` (``docs/planning.md``). Step ``k`` is at ``z = k /
+    steps_per_m`` (step 0 at z = 0); the board counts the steps it emits from the switch.
+
+    Parameters
+    ----------
+    lead_m
+        Leadscrew lead: platform travel per motor revolution, m.
+    travel_min_m, travel_max_m
+        The platform's travel (z), m, ``travel_min_m < travel_max_m``.
+    home_m
+        Where the limit switch trips, m: below ``travel_min_m`` for a switch at the ``min``
+        end, above ``travel_max_m`` at the ``max`` end.
+    max_speed_mps
+        Largest platform speed, m/s (at most 10 000 steps/s on the board).
+    max_accel_mps2
+        Largest platform acceleration, m/s² (at least 1000 steps/s²).
+    steps_per_rev
+        Full steps per motor revolution (default 200: a 1.8° NEMA 23).
+    microsteps
+        Driver microstepping (default 8).
+    switch_end
+        The travel end the limit switch is at, ``"min"`` (default) or ``"max"``.
+    homing_speed_mps
+        Speed towards the switch while homing, m/s, at most ``max_speed_mps`` (default
+        0.005).
+    step_pulse_us
+        Step pulse width, µs, 1 … 100 (default 5: TB6600 / DM542 class drivers need ≥ 2.5).
+    direction
+        +1 (default): the DIR output high moves the platform up (z grows); -1: down.
+    """
+
+    lead_m: float
+    travel_min_m: float
+    travel_max_m: float
+    home_m: float
+    max_speed_mps: float
+    max_accel_mps2: float
+    steps_per_rev: int = 200
+    microsteps: int = 8
+    switch_end: str = "min"
+    homing_speed_mps: float = 0.005
+    step_pulse_us: int = 5
+    direction: int = 1
+
+    def __post_init__(self) -> None:
+        def at(key: str) -> str:
+            return _where("drive.platform", key)
+
+        _checks.positive(at("lead_m"), self.lead_m, error=_E)
+        lo = _checks.number(at("travel_min_m"), self.travel_min_m, error=_E)
+        hi = _checks.number(at("travel_max_m"), self.travel_max_m, error=_E)
+        if not lo < hi:
+            raise RobotFileError(
+                f"drive.platform: travel_min_m < travel_max_m is required, got "
+                f"travel_min_m={lo!r}, travel_max_m={hi!r}"
+            )
+        _checks.integer(at("steps_per_rev"), self.steps_per_rev, 1, error=_E)
+        _checks.integer(at("microsteps"), self.microsteps, 1, error=_E)
+        _checks.one_of(at("switch_end"), self.switch_end, PLATFORM_SWITCH_ENDS, error=_E)
+        home = _checks.number(at("home_m"), self.home_m, error=_E)
+        if self.switch_end == "min" and not home < lo:
+            raise RobotFileError(
+                f"{at('home_m')} must be below travel_min_m ({lo!r}) for a switch at the min end "
+                f"(it trips outside the travel), got {home!r}"
+            )
+        if self.switch_end == "max" and not home > hi:
+            raise RobotFileError(
+                f"{at('home_m')} must be above travel_max_m ({hi!r}) for a switch at the max end "
+                f"(it trips outside the travel), got {home!r}"
+            )
+        spm = self.steps_per_m
+        end = lo if self.switch_end == "min" else hi
+        if abs(home - end) * spm < 1.0:
+            raise RobotFileError(
+                f"{at('home_m')} must be at least a step ({1.0 / spm:.3g} m) beyond the travel's "
+                f"{self.switch_end} end ({end!r}), got {home!r}"
+            )
+        top = PLATFORM_MAX_STEP_RATE / spm
+        _checks.in_range(at("max_speed_mps"), self.max_speed_mps, 0.0, top, low_open=True,
+                         unit="m/s", error=_E)
+        _checks.in_range(at("max_accel_mps2"), self.max_accel_mps2, 1000.0 / spm, 1e7 / spm,
+                         unit="m/s²", error=_E)
+        _checks.in_range(at("homing_speed_mps"), self.homing_speed_mps, 0.0,
+                         self.max_speed_mps, low_open=True, unit="m/s", error=_E)
+        if math.floor(self.homing_speed_mps * spm) < 1:
+            raise RobotFileError(
+                f"{at('homing_speed_mps')} must be at least one step per second "
+                f"({1.0 / spm:.3g} m/s at {spm:.6g} steps/m), got {self.homing_speed_mps!r}"
+            )
+        pulse = _checks.integer(at("step_pulse_us"), self.step_pulse_us, 1, error=_E)
+        longest = min(100, math.floor(1e6 / (2.0 * math.floor(self.max_speed_mps * spm))))
+        if pulse > longest:
+            raise RobotFileError(
+                f"{at('step_pulse_us')} must be an integer in [1, {longest}] (a pulse and its gap "
+                f"within a step at max_speed_mps, at most 100), got {pulse!r}"
+            )
+        direction = self.direction
+        if isinstance(direction, bool) or not isinstance(direction, int) or direction not in (
+            1, -1
+        ):
+            raise RobotFileError(f"{at('direction')} must be 1 or -1, got {direction!r}")
+        ends = [lo, hi, home]
+        for key, v in zip(("travel_min_m", "travel_max_m", "home_m"), ends, strict=True):
+            if abs(v * spm) > 2**31 - 1:
+                raise RobotFileError(f"{at(key)} is {v * spm:.6g} steps, outside the i32 steps "
+                                     f"of the wire, got {v!r}")
+        if (max(ends) - min(ends)) * spm >= 2**21:
+            raise RobotFileError(
+                f"drive.platform: the travel with the switch spans {(max(ends) - min(ends)) * spm:.6g}"
+                f" steps; the board takes at most 2^21 (fewer microsteps or a longer lead)"
+            )
+
+    @property
+    def steps_per_m(self) -> float:
+        """Steps per metre of platform travel: ``steps_per_rev · microsteps / lead_m``."""
+        return self.steps_per_rev * self.microsteps / self.lead_m
+
+
+_PLATFORM_KEYS = tuple(f.name for f in fields(Platform))
+_PLATFORM_OPTIONAL = _PLATFORM_KEYS[6:]
+
 
 @dataclass(frozen=True)
 class Drive:
@@ -237,6 +372,9 @@ class Drive:
     signal_loss_mA
         A loop current below this is a lost sensor signal, mA, in ``(0, 4)`` (default 3.6, the
         NAMUR NE 43 limit).
+    platform
+        The motorised vertical platform axis (``[drive.platform]``, :class:`Platform`), or
+        ``None`` (default): the paper's manual platform, no axis.
     """
 
     capstan_radius_m: float
@@ -260,10 +398,15 @@ class Drive:
     over_pressure_bar: float = 15.0
     pressure_runaway_bar_per_s: float = 5.0
     signal_loss_mA: float = 3.6
+    platform: Platform | None = None
 
     def __post_init__(self) -> None:
         def at(key: str) -> str:
             return _where("drive", key)
+
+        if self.platform is not None and not isinstance(self.platform, Platform):
+            raise RobotFileError(f"drive: platform must be a Platform or None, got "
+                                 f"{self.platform!r}")
 
         _checks.positive(at("capstan_radius_m"), self.capstan_radius_m, error=_E)
         _checks.positive(at("gear_ratio"), self.gear_ratio, error=_E)
@@ -565,9 +708,15 @@ class Robot:
             sections.append(Section(**values))
         _check_keys(f"{source}: tendon", data["tendon"], _TENDON_KEYS, ())
         _check_keys(f"{source}: drive", data["drive"], _DRIVE_KEYS, tuple(_DRIVE_DEFAULTS))
+        drive_data = dict(data["drive"])
+        if "platform" in drive_data:
+            _check_keys(f"{source}: drive.platform", drive_data["platform"], _PLATFORM_KEYS,
+                        _PLATFORM_OPTIONAL)
         try:
+            if "platform" in drive_data:
+                drive_data["platform"] = Platform(**drive_data["platform"])
             tendon = TendonSpec(**data["tendon"])
-            drive = Drive(**data["drive"])
+            drive = Drive(**drive_data)
             return cls(
                 name=data["name"],
                 sections=tuple(sections),
@@ -610,6 +759,9 @@ class Robot:
         for k in _DRIVE_KEYS:
             value = getattr(self.drive, k)
             if k in _DRIVE_DEFAULTS and value == _DRIVE_DEFAULTS[k]:
+                continue
+            if k == "platform":
+                table[k] = {f: getattr(value, f) for f in _PLATFORM_KEYS}
                 continue
             table[k] = list(value) if k == "zero_counts" else value
         return table

@@ -22,9 +22,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hoseprint._types import F64
-from hoseprint.robot import Robot
+from hoseprint.robot import Platform, Robot
 
-__all__ = ["DriveMap", "LimitError", "zero"]
+__all__ = ["DriveMap", "LimitError", "PlatformMap", "zero"]
 
 I64 = NDArray[np.int64]
 
@@ -107,6 +107,8 @@ class DriveMap:
         Tendon speed and acceleration limits, m/s and m/s².
     max_speed_cps, max_accel_cps2
         The same in counts/s and counts/s², rounded down.
+    platform
+        The platform axis' mapping (:class:`PlatformMap`), or ``None`` without an axis.
     """
 
     straight_m: F64
@@ -123,6 +125,7 @@ class DriveMap:
     max_accel_mps2: float
     max_speed_cps: int
     max_accel_cps2: int
+    platform: PlatformMap | None = None
 
     @classmethod
     def from_robot(cls, robot: Robot) -> DriveMap:
@@ -170,6 +173,7 @@ class DriveMap:
             max_accel_mps2=d.max_accel_mps2,
             max_speed_cps=math.floor(d.max_tendon_speed_mps / mpc),
             max_accel_cps2=math.floor(d.max_accel_mps2 / mpc),
+            platform=None if d.platform is None else PlatformMap.from_platform(d.platform),
         )
 
     @property
@@ -420,6 +424,149 @@ class DriveMap:
         a = self._array("angle", angles_rad)
         return self.straight_m + self.direction * a * (self.metres_per_count
                                                        * self.counts_per_rev) / (2.0 * math.pi)
+
+
+# -- the platform axis -------------------------------------------------------------------
+PLATFORM = 0
+"""The ``tendon`` of a :class:`LimitError` about the platform axis (tendons are 1-based)."""
+
+
+@dataclass(frozen=True)
+class PlatformMap:
+    """The platform axis' metres (the mount's z, ``platform_z_m``) ↔ stepper steps.
+
+    ``steps = round(z · steps_per_m)``; the board counts them from the limit switch at
+    ``home_steps``. Build it with :meth:`from_platform` (or :attr:`DriveMap.platform`).
+
+    Attributes
+    ----------
+    steps_per_m
+        Steps per metre.
+    travel_min_m, travel_max_m, home_m
+        The travel and the switch, m.
+    min_steps, max_steps
+        The travel in steps, rounded inward (what the board enforces).
+    home_steps
+        The switch in steps (nearest).
+    max_speed_mps, max_accel_mps2, homing_speed_mps
+        The robot file's limits.
+    max_speed_sps, max_accel_sps2, homing_speed_sps
+        The same in steps/s and steps/s², rounded down (what the board enforces).
+    switch_at_max
+        The switch is beyond ``travel_max_m`` (else below ``travel_min_m``).
+    invert_direction
+        The DIR output is inverted (``direction = -1``).
+    pulse_us
+        Step pulse width, µs.
+    """
+
+    steps_per_m: float
+    travel_min_m: float
+    travel_max_m: float
+    home_m: float
+    min_steps: int
+    max_steps: int
+    home_steps: int
+    max_speed_mps: float
+    max_accel_mps2: float
+    homing_speed_mps: float
+    max_speed_sps: int
+    max_accel_sps2: int
+    homing_speed_sps: int
+    switch_at_max: bool
+    invert_direction: bool
+    pulse_us: int
+
+    @classmethod
+    def from_platform(cls, p: Platform) -> PlatformMap:
+        """The map of a robot file's ``[drive.platform]``."""
+        spm = p.steps_per_m
+        return cls(
+            steps_per_m=spm, travel_min_m=p.travel_min_m, travel_max_m=p.travel_max_m,
+            home_m=p.home_m,
+            min_steps=math.ceil(p.travel_min_m * spm - 1e-9),
+            max_steps=math.floor(p.travel_max_m * spm + 1e-9),
+            home_steps=round(p.home_m * spm),
+            max_speed_mps=p.max_speed_mps, max_accel_mps2=p.max_accel_mps2,
+            homing_speed_mps=p.homing_speed_mps,
+            max_speed_sps=math.floor(p.max_speed_mps * spm + 1e-9),
+            max_accel_sps2=math.floor(p.max_accel_mps2 * spm + 1e-9),
+            homing_speed_sps=math.floor(p.homing_speed_mps * spm + 1e-9),
+            switch_at_max=p.switch_end == "max", invert_direction=p.direction == -1,
+            pulse_us=p.step_pulse_us,
+        )
+
+    def _array(self, z_m: ArrayLike) -> F64:
+        a = np.asarray(z_m, dtype=np.float64)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            k = int(np.argmax(bad.ravel()))
+            raise LimitError(f"platform: platform_z_m must be finite, got "
+                             f"{float(a.ravel()[k])!r}", tendon=PLATFORM,
+                             value=float(a.ravel()[k]), limit=None,
+                             setpoint=k if a.ndim else None)
+        return a
+
+    def check_z(self, z_m: ArrayLike) -> F64:
+        """Refuse platform positions outside the travel (and its inward-rounded steps).
+
+        Raises
+        ------
+        LimitError
+            ``tendon`` = :data:`PLATFORM`, naming the set-point (in a batch), the value and
+            the travel.
+        """
+        a = self._array(z_m)
+        steps = np.rint(a * self.steps_per_m)
+        bad = ((a < self.travel_min_m - 1e-9) | (a > self.travel_max_m + 1e-9)
+               | (steps < self.min_steps) | (steps > self.max_steps))
+        if bad.any():
+            k = int(np.argmax(bad.ravel()))
+            v = float(a.ravel()[k])
+            where = f"set-point {k}, platform" if a.ndim else "platform"
+            raise LimitError(
+                f"{where}: platform_z_m {v!r} m is outside the platform's travel "
+                f"[{self.travel_min_m!r}, {self.travel_max_m!r}] m (steps "
+                f"[{self.min_steps}, {self.max_steps}])",
+                tendon=PLATFORM, value=v, limit=(self.travel_min_m, self.travel_max_m),
+                setpoint=k if a.ndim else None,
+            )
+        return a
+
+    def z_to_steps(self, z_m: ArrayLike) -> I64:
+        """Steps of platform positions (m), nearest step, after :meth:`check_z`."""
+        return np.rint(self.check_z(z_m) * self.steps_per_m).astype(np.int64)
+
+    def steps_to_z(self, steps: ArrayLike) -> F64:
+        """Platform positions, m, of steps (a measured position is converted, not judged)."""
+        return np.asarray(steps, dtype=np.float64) / self.steps_per_m
+
+    def check_steps_motion(self, steps: ArrayLike, t_ms: ArrayLike) -> None:
+        """Refuse platform targets ``(M,)`` at ``t_ms`` that the board would refuse for speed:
+        ``|Δsteps| · 1000 <= max_speed_sps · Δt_ms``.
+
+        Raises
+        ------
+        LimitError
+            ``tendon`` = :data:`PLATFORM`, naming the set-point, the speed and the limit.
+        """
+        s = np.asarray(steps, dtype=np.int64)
+        t = np.asarray(t_ms)
+        if s.ndim != 1 or t.shape != s.shape or t.dtype.kind not in "iu":
+            raise ValueError(f"steps and t_ms must be two (M,) integer arrays, got shapes "
+                             f"{s.shape} and {t.shape}")
+        dt = _time_steps("t_ms", t.astype(np.int64), lambda x: f"{int(x)}")
+        ds = np.abs(np.diff(s))
+        bad = ds * 1000 > self.max_speed_sps * dt
+        if bad.any():
+            k = int(np.argmax(bad))
+            sps = float(ds[k]) * 1000.0 / float(dt[k])
+            raise LimitError(
+                f"set-point {k + 1}, platform: {int(ds[k])} steps in {int(dt[k])} ms "
+                f"({sps:.6g} steps/s) exceed the board's limit {self.max_speed_sps} steps/s "
+                f"(max_speed_mps {self.max_speed_mps!r})",
+                tendon=PLATFORM, value=sps, limit=self.max_speed_sps, setpoint=k + 1,
+            )
 
 
 def zero(robot: Robot, measured_counts: ArrayLike) -> Robot:

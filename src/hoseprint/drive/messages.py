@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.mapping import DriveMap, PlatformMap
 from hoseprint.drive.wire import (
     MAX_TENDONS,
     PROTOCOL_VERSION,
@@ -89,6 +89,7 @@ Estop = _empty("Estop", Cmd.ESTOP, "``ESTOP``: latch the ``ESTOP`` fault.")
 Heartbeat = _empty("Heartbeat", Cmd.HEARTBEAT, "``HEARTBEAT``: keeps the watchdog fed.")
 Status = _empty("Status", Cmd.STATUS, "``STATUS``: ask for a ``STATUS_REPLY``.")
 Stats = _empty("Stats", Cmd.STATS, "``STATS``: ask for a ``STATS_REPLY``.")
+Home = _empty("Home", Cmd.HOME, "``HOME``: home the platform axis to its limit switch.")
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,7 @@ class Nak(_Payload):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.reason not in set(NakReason):
-            raise PayloadError(f"Nak.reason must be one of 1 … 9, got {self.reason!r}")
+            raise PayloadError(f"Nak.reason must be one of 1 … 10, got {self.reason!r}")
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,8 @@ class Setpoint(_Payload):
     """``SETPOINT``: absolute counts per tendon at program time ``t_ms``, pump and flags.
 
     ``flags``: bit 0 pump on, bit 1 vibrator 1, bit 2 vibrator 2 (other bits refused);
-    ``pump_permille`` 0 … 1000.
+    ``pump_permille`` 0 … 1000. ``platform_steps``: the platform axis' target in steps, sent
+    (after ``flags``) only to a board configured with the axis; ``None`` without one.
     """
 
     index: int
@@ -204,6 +206,7 @@ class Setpoint(_Payload):
     counts: tuple[int, ...]
     pump_permille: int = 0
     flags: int = 0
+    platform_steps: int | None = None
     CMD: ClassVar[Cmd] = Cmd.SETPOINT
     _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("index", "u32"), ("t_ms", "u32"))
     PUMP_ON: ClassVar[int] = 1
@@ -216,32 +219,47 @@ class Setpoint(_Payload):
                                                          None, "i32"))
         _int("Setpoint.pump_permille", self.pump_permille, 0, 1000)
         _int("Setpoint.flags", self.flags, 0, 7)
+        if self.platform_steps is not None:
+            _int("Setpoint.platform_steps", self.platform_steps, -0x80000000, 0x7FFFFFFF)
 
     def pack(self) -> bytes:
         n = len(self.counts)
-        return struct.pack(f"<II{n}iHB", self.index, self.t_ms, *self.counts,
-                           self.pump_permille, self.flags)
+        out = struct.pack(f"<II{n}iHB", self.index, self.t_ms, *self.counts,
+                          self.pump_permille, self.flags)
+        if self.platform_steps is not None:
+            out += struct.pack("<i", self.platform_steps)
+        return out
 
     @classmethod
     def sizes(cls) -> Callable[[int], bool]:
-        return lambda n: n >= 15 and (n - 11) % 4 == 0 and (n - 11) // 4 <= MAX_TENDONS
+        # n tendons, or n tendons and the platform target (n + 1 words)
+        return lambda n: n >= 15 and (n - 11) % 4 == 0 and (n - 11) // 4 <= MAX_TENDONS + 1
 
     @classmethod
-    def unpack(cls, payload: bytes) -> Setpoint:
-        if not cls.sizes()(len(payload)):
+    def unpack(cls, payload: bytes, n_tendons: int | None = None) -> Setpoint:
+        """Decode; a payload is ambiguous between ``n`` tendons with the platform target and
+        ``n + 1`` without: ``n_tendons`` (the configured count) decides, and without it the
+        payload has no platform target."""
+        size = len(payload)
+        platform = n_tendons is not None and size == 15 + 4 * n_tendons
+        n = (size - 11) // 4 - (1 if platform else 0)
+        if not cls.sizes()(size) or not 1 <= n <= MAX_TENDONS or (
+                n_tendons is not None and n != n_tendons):
             raise PayloadError(
-                f"SETPOINT payload must be 11 + 4 n bytes (n = 1 … {MAX_TENDONS} tendons), got "
-                f"{len(payload)}"
+                f"SETPOINT payload must be 11 + 4 n bytes (n = 1 … {MAX_TENDONS} tendons), or "
+                f"15 + 4 n with the platform target, got {size}"
+                + (f" for {n_tendons} tendons" if n_tendons is not None else "")
             )
-        n = (len(payload) - 11) // 4
-        v = struct.unpack(f"<II{n}iHB", payload)
-        return cls(v[0], v[1], tuple(v[2:2 + n]), v[2 + n], v[3 + n])
+        v = struct.unpack(f"<II{n}iHB", payload[:11 + 4 * n])
+        plat = struct.unpack("<i", payload[11 + 4 * n:])[0] if platform else None
+        return cls(v[0], v[1], tuple(v[2:2 + n]), v[2 + n], v[3 + n], plat)
 
 
 @dataclass(frozen=True)
 class StatusReply(_Payload):
     """``STATUS_REPLY`` to the ``STATUS`` ``seq``: clocks, state, faults, queue, pressure,
-    encoders and motor outputs."""
+    encoders and motor outputs; with the platform axis configured, its position (steps) and
+    ``platform_flags`` (:class:`~hoseprint.drive.wire.PlatformFlag`), else both ``None``."""
 
     seq: int
     board_ms: int
@@ -253,6 +271,8 @@ class StatusReply(_Payload):
     pressure_mbar: int
     encoder_counts: tuple[int, ...]
     motor_permille: tuple[int, ...]
+    platform_steps: int | None = None
+    platform_flags: int | None = None
     CMD: ClassVar[Cmd] = Cmd.STATUS_REPLY
     _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (
         ("seq", "u8"), ("board_ms", "u32"), ("job_ms", "u32"), ("state", "u8"), ("faults", "u32"),
@@ -269,30 +289,59 @@ class StatusReply(_Payload):
                             "i16")
         object.__setattr__(self, "encoder_counts", enc)
         object.__setattr__(self, "motor_permille", out)
+        if (self.platform_steps is None) != (self.platform_flags is None):
+            raise PayloadError(
+                f"StatusReply: platform_steps and platform_flags come together, got "
+                f"{self.platform_steps!r} and {self.platform_flags!r}"
+            )
+        if self.platform_steps is not None:
+            _int("StatusReply.platform_steps", self.platform_steps, -0x80000000, 0x7FFFFFFF)
+            _int("StatusReply.platform_flags", self.platform_flags, 0, 15)
+
+    @property
+    def has_platform(self) -> bool:
+        """True when the board reports the platform axis."""
+        return self.platform_steps is not None
 
     def pack(self) -> bytes:
         n = len(self.encoder_counts)
         head = struct.pack(self._fmt(), *(getattr(self, k) for k, _ in self._LAYOUT))
-        return head + struct.pack(f"<B{n}i{n}h", n, *self.encoder_counts, *self.motor_permille)
+        out = head + struct.pack(f"<B{n}i{n}h", n, *self.encoder_counts, *self.motor_permille)
+        if self.platform_steps is not None:
+            out += struct.pack("<iB", self.platform_steps, self.platform_flags)
+        return out
 
     @classmethod
     def sizes(cls) -> Callable[[int], bool]:
         head = struct.calcsize(cls._fmt()) + 1
-        return lambda n: n > head and (n - head) % 6 == 0 and (n - head) // 6 <= MAX_TENDONS
+
+        def ok(n: int) -> bool:
+            rest = n - head - (_PLATFORM_STATUS if (n - head) % 6 == _PLATFORM_STATUS else 0)
+            return rest > 0 and rest % 6 == 0 and rest // 6 <= MAX_TENDONS
+        return ok
 
     @classmethod
     def unpack(cls, payload: bytes) -> StatusReply:
         head = struct.calcsize(cls._fmt())
-        if not cls.sizes()(len(payload)) or payload[head] * 6 != len(payload) - head - 1:
+        size = len(payload)
+        platform = size > head and (size - head - 1) % 6 == _PLATFORM_STATUS
+        extra = _PLATFORM_STATUS if platform else 0
+        if not cls.sizes()(size) or payload[head] * 6 != size - head - 1 - extra:
             raise PayloadError(
-                f"STATUS_REPLY payload must be {head + 1} + 6 n bytes with n (byte {head}) = "
-                f"1 … {MAX_TENDONS} tendons, got {len(payload)} bytes"
-                + (f" with n = {payload[head]}" if len(payload) > head else "")
+                f"STATUS_REPLY payload must be {head + 1} + 6 n bytes (+ {_PLATFORM_STATUS} with "
+                f"the platform) with n (byte {head}) = 1 … {MAX_TENDONS} tendons, got "
+                f"{size} bytes" + (f" with n = {payload[head]}" if size > head else "")
             )
         fixed = struct.unpack(cls._fmt(), payload[:head])
         n = payload[head]
-        rest = struct.unpack(f"<{n}i{n}h", payload[head + 1:])
-        return cls(*fixed, tuple(rest[:n]), tuple(rest[n:]))
+        rest = struct.unpack(f"<{n}i{n}h", payload[head + 1:head + 1 + 6 * n])
+        plat: tuple[int | None, int | None] = (None, None)
+        if platform:
+            plat = struct.unpack("<iB", payload[head + 1 + 6 * n:])
+        return cls(*fixed, tuple(rest[:n]), tuple(rest[n:]), *plat)
+
+
+_PLATFORM_STATUS = 5  # i32 platform_steps, u8 platform_flags
 
 
 _CONFIG_TAIL = (("kp_q16", "i32"), ("ki_q16", "i32"), ("kd_q16", "i32"),
@@ -304,13 +353,67 @@ _PER_TENDON = ("min_counts", "max_counts", "max_speed_cps", "max_accel_cps2")
 
 
 @dataclass(frozen=True)
+class PlatformConfig(_Payload):
+    """The platform block of ``CONFIG`` (26 bytes after the tail; ``docs/protocol.md``, "The
+    platform axis"): travel and switch in steps, speeds in steps/s, acceleration in steps/s².
+
+    ``flags``: bit 0 the switch is beyond ``max_steps`` (else below ``min_steps``), bit 1 the
+    DIR output is inverted. Checked as the board does: ``min_steps < max_steps``, the switch
+    outside the travel at its end, ``1 <= max_speed_sps <=`` :data:`PLATFORM_SPS_MAX`,
+    ``max_accel_sps2`` in ``[1000, 10^7]``, ``1 <= homing_speed_sps <= max_speed_sps``,
+    ``pulse_us >= 1`` with ``2 · pulse_us · max_speed_sps <= 10^6``.
+    """
+
+    flags: int
+    min_steps: int
+    max_steps: int
+    home_steps: int
+    max_speed_sps: int
+    max_accel_sps2: int
+    homing_speed_sps: int
+    pulse_us: int
+    CMD: ClassVar[Cmd] = Cmd.CONFIG
+    _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("flags", "u8"), ("min_steps", "i32"), ("max_steps", "i32"), ("home_steps", "i32"),
+        ("max_speed_sps", "i32"), ("max_accel_sps2", "i32"), ("homing_speed_sps", "i32"),
+        ("pulse_us", "u8"),
+    )
+    SWITCH_AT_MAX: ClassVar[int] = 1
+    INVERT_DIR: ClassVar[int] = 2
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        name = "Config.platform"
+        _int(f"{name}.flags", self.flags, 0, 3)
+        if not self.min_steps < self.max_steps:
+            raise PayloadError(f"{name}: min_steps {self.min_steps} must be < max_steps "
+                               f"{self.max_steps}")
+        at_max = bool(self.flags & self.SWITCH_AT_MAX)
+        if (self.home_steps <= self.max_steps) if at_max else (self.home_steps >= self.min_steps):
+            end = "above max_steps" if at_max else "below min_steps"
+            raise PayloadError(f"{name}.home_steps must be {end} (the switch is outside the "
+                               f"travel), got {self.home_steps}")
+        _int(f"{name}.max_speed_sps", self.max_speed_sps, 1, PLATFORM_SPS_MAX)
+        _int(f"{name}.max_accel_sps2", self.max_accel_sps2, 1000, 10_000_000)
+        _int(f"{name}.homing_speed_sps", self.homing_speed_sps, 1, self.max_speed_sps)
+        _int(f"{name}.pulse_us", self.pulse_us, 1, 10**6 // (2 * self.max_speed_sps))
+
+
+PLATFORM_SPS_MAX = 10_000
+"""The board's largest platform step rate, steps/s (``HP_PLATFORM_SPS_MAX``)."""
+_PLATFORM_CFG = 26
+
+
+@dataclass(frozen=True)
 class Config(_Payload):
     """``CONFIG``: the drive configuration (per-tendon limits in counts, PID, safety).
 
     Per-tendon tuples are in paper order and of one length, 1 … 8. Values are checked
     against their wire types and the ranges of ``docs/protocol.md`` (``min_counts <=
     max_counts``, speeds and accelerations > 0, ``output_limit_permille`` <= 1000,
-    ``control_hz`` >= 1000, ``watchdog_ms`` >= 1).
+    ``control_hz`` >= 1000, ``watchdog_ms`` >= 1). ``platform``: the platform axis' block
+    (:class:`PlatformConfig`), appended to the payload; ``None``: no axis, the payload of a
+    board without one.
     """
 
     min_counts: tuple[int, ...]
@@ -327,6 +430,7 @@ class Config(_Payload):
     over_pressure_mbar: int
     runaway_mbar_per_s: int
     signal_loss_ua: int
+    platform: PlatformConfig | None = None
     CMD: ClassVar[Cmd] = Cmd.CONFIG
     _LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = _CONFIG_TAIL
 
@@ -352,6 +456,9 @@ class Config(_Payload):
         _int("Config.output_limit_permille", self.output_limit_permille, 0, 1000)
         _int("Config.control_hz", self.control_hz, 1000, 0xFFFF)
         _int("Config.watchdog_ms", self.watchdog_ms, 1, 0xFFFF)
+        if self.platform is not None and not isinstance(self.platform, PlatformConfig):
+            raise PayloadError(f"Config.platform must be a PlatformConfig or None, got "
+                               f"{self.platform!r}")
 
     @property
     def n_tendons(self) -> int:
@@ -363,7 +470,8 @@ class Config(_Payload):
         per = [v for i in range(n) for v in (self.min_counts[i], self.max_counts[i],
                                              self.max_speed_cps[i], self.max_accel_cps2[i])]
         return (struct.pack(f"<B{4 * n}i", n, *per)
-                + struct.pack(_TAIL_FMT, *(getattr(self, k) for k, _ in _CONFIG_TAIL)))
+                + struct.pack(_TAIL_FMT, *(getattr(self, k) for k, _ in _CONFIG_TAIL))
+                + (self.platform.pack() if self.platform is not None else b""))
 
     @property
     def crc32(self) -> int:
@@ -373,27 +481,36 @@ class Config(_Payload):
     @classmethod
     def sizes(cls) -> Callable[[int], bool]:
         tail = struct.calcsize(_TAIL_FMT)
-        return lambda n: n > 1 + tail and (n - 1 - tail) % 16 == 0 and (
-            (n - 1 - tail) // 16 <= MAX_TENDONS)
+
+        def ok(n: int) -> bool:
+            rest = n - 1 - tail
+            if rest % 16 == _PLATFORM_CFG % 16:
+                rest -= _PLATFORM_CFG
+            return rest > 0 and rest % 16 == 0 and rest // 16 <= MAX_TENDONS
+        return ok
 
     @classmethod
     def unpack(cls, payload: bytes) -> Config:
         tail = struct.calcsize(_TAIL_FMT)
-        if not cls.sizes()(len(payload)) or payload[0] * 16 != len(payload) - 1 - tail:
+        size = len(payload)
+        platform = (size - 1 - tail) % 16 == _PLATFORM_CFG % 16
+        extra = _PLATFORM_CFG if platform else 0
+        if not cls.sizes()(size) or payload[0] * 16 != size - 1 - tail - extra:
             raise PayloadError(
-                f"CONFIG payload must be {1 + tail} + 16 n bytes with n (byte 0) = 1 … "
-                f"{MAX_TENDONS} tendons, got {len(payload)} bytes"
+                f"CONFIG payload must be {1 + tail} + 16 n bytes (+ {_PLATFORM_CFG} with the "
+                f"platform) with n (byte 0) = 1 … {MAX_TENDONS} tendons, got {size} bytes"
                 + (f" with n = {payload[0]}" if payload else "")
             )
         n = payload[0]
         per = struct.unpack(f"<{4 * n}i", payload[1:1 + 16 * n])
-        rest = struct.unpack(_TAIL_FMT, payload[1 + 16 * n:])
-        return cls(*(tuple(per[k::4]) for k in range(4)), *rest)
+        rest = struct.unpack(_TAIL_FMT, payload[1 + 16 * n:1 + 16 * n + tail])
+        plat = PlatformConfig.unpack(payload[1 + 16 * n + tail:]) if platform else None
+        return cls(*(tuple(per[k::4]) for k in range(4)), *rest, plat)
 
 
 _PAYLOADS: dict[int, type[_Payload]] = {
     c.CMD: c for c in (Hello, Config, Setpoint, Run, Hold, Abort, Clear, Estop, Heartbeat,
-                       Status, Stats, Ack, HelloReply, StatusReply, StatsReply, Nak)
+                       Status, Stats, Home, Ack, HelloReply, StatusReply, StatsReply, Nak)
 }
 _SIZES = {cmd: cls.sizes() for cmd, cls in _PAYLOADS.items()}
 
@@ -413,7 +530,8 @@ def _q16(name: str, v: float) -> int:
 
 
 def config_from_robot(robot: Robot) -> Config:
-    """The ``CONFIG`` payload of ``robot``'s ``[drive]`` table (``docs/protocol.md``).
+    """The ``CONFIG`` payload of ``robot``'s ``[drive]`` table (``docs/protocol.md``), with the
+    platform block when the robot file has ``[drive.platform]``.
 
     Travel limits are the inward-rounded counts of :class:`~hoseprint.drive.mapping.DriveMap`,
     speeds and accelerations rounded down to whole counts/s and counts/s², gains rounded to
@@ -441,6 +559,18 @@ def config_from_robot(robot: Robot) -> Config:
         over_pressure_mbar=round(d.over_pressure_bar * 1000.0),
         runaway_mbar_per_s=round(d.pressure_runaway_bar_per_s * 1000.0),
         signal_loss_ua=round(d.signal_loss_mA * 1000.0),
+        platform=None if m.platform is None else platform_config(m.platform),
+    )
+
+
+def platform_config(p: PlatformMap) -> PlatformConfig:
+    """The ``CONFIG`` platform block of a platform map (steps, steps/s, steps/s², µs)."""
+    return PlatformConfig(
+        flags=(PlatformConfig.SWITCH_AT_MAX if p.switch_at_max else 0)
+        | (PlatformConfig.INVERT_DIR if p.invert_direction else 0),
+        min_steps=p.min_steps, max_steps=p.max_steps, home_steps=p.home_steps,
+        max_speed_sps=p.max_speed_sps, max_accel_sps2=p.max_accel_sps2,
+        homing_speed_sps=p.homing_speed_sps, pulse_us=p.pulse_us,
     )
 
 

@@ -10,7 +10,13 @@ import struct
 from dataclasses import dataclass
 from typing import Literal
 
-from hoseprint.drive.messages import _SIZES, _TAIL_FMT, StatusReply
+from hoseprint.drive.messages import (
+    _PLATFORM_CFG,
+    _PLATFORM_STATUS,
+    _SIZES,
+    _TAIL_FMT,
+    StatusReply,
+)
 from hoseprint.drive.wire import (
     BOARD_REPLIES,
     HOST_COMMANDS,
@@ -142,8 +148,14 @@ class Parser:
 def _counts_match(cmd: int, payload: bytes) -> bool:
     """The tendon count byte of ``CONFIG`` / ``STATUS_REPLY`` agrees with the length."""
     if cmd == Cmd.CONFIG:
-        return payload[0] * 16 == len(payload) - 1 - struct.calcsize(_TAIL_FMT)
+        rest = len(payload) - 1 - struct.calcsize(_TAIL_FMT)
+        if rest % 16 == _PLATFORM_CFG % 16:
+            rest -= _PLATFORM_CFG  # the platform block
+        return payload[0] * 16 == rest
     if cmd == Cmd.STATUS_REPLY:
         head = struct.calcsize(StatusReply._fmt())
-        return payload[head] * 6 == len(payload) - head - 1
+        rest = len(payload) - head - 1
+        if rest % 6 == _PLATFORM_STATUS:
+            rest -= _PLATFORM_STATUS  # the platform's position and flags
+        return payload[head] * 6 == rest
     return True

@@ -55,6 +55,7 @@ class Cmd(IntEnum):
     HEARTBEAT = 0x09
     STATUS = 0x0A
     STATS = 0x0B
+    HOME = 0x0C
     ACK = 0x80
     HELLO_REPLY = 0x81
     STATUS_REPLY = 0x8A
@@ -86,6 +87,7 @@ class NakReason(IntEnum):
     LIMIT = 7
     FAULTED = 8
     PAYLOAD_LENGTH = 9
+    NOT_HOMED = 10
 
 
 class State(IntEnum):
@@ -108,6 +110,16 @@ class Fault(IntEnum):
     PRESSURE_RUNAWAY = 1 << 5
     PRESSURE_SIGNAL = 1 << 6
     ENCODER = 1 << 7
+    PLATFORM = 1 << 8
+
+
+class PlatformFlag(IntEnum):
+    """Bits of ``platform_flags`` in ``STATUS_REPLY``."""
+
+    HOMED = 1 << 0
+    HOMING = 1 << 1
+    SWITCH = 1 << 2
+    MOVING = 1 << 3
 
 
 # -- frames -------------------------------------------------------------------------------
