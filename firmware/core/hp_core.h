@@ -119,6 +119,7 @@ uint16_t hp_core_control_hz(const hp_core_t *c);
 uint8_t hp_core_state(const hp_core_t *c);
 uint32_t hp_core_faults(const hp_core_t *c);
 uint32_t hp_core_last_applied_index(const hp_core_t *c); /* 0xFFFFFFFF: none */
+uint32_t hp_core_job_ms(const hp_core_t *c); /* the job clock, ms of the program */
 void hp_core_stats(const hp_core_t *c, hp_stats_t *out);
 size_t hp_core_sizeof(void); /* for ctypes/cffi, which cannot see the struct */
 /* The platform axis: position in steps, HP_PLAT_* flags (0, 0 without one). */

@@ -177,6 +177,11 @@ void hp_core_stats(const hp_core_t *c, hp_stats_t *out)
     out->tx_dropped = c->tx_dropped;
 }
 
+uint32_t hp_core_job_ms(const hp_core_t *c)
+{
+    return c->job_ms;
+}
+
 int32_t hp_core_platform_steps(const hp_core_t *c)
 {
     return hpi_has_platform(c) ? c->plat.pos : 0;

@@ -277,7 +277,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 # -- drive -------------------------------------------------------------------------------
 def _add_drive(sub: Any) -> None:
-    p = sub.add_parser("drive", help="talk to the board: status, zero, move, jog, clear")
+    p = sub.add_parser("drive", help="talk to the board: status, zero, move, jog, clear, home")
     dsub = p.add_subparsers(dest="drive_command", required=True, metavar="ACTION")
 
     def common(q: argparse.ArgumentParser) -> None:
@@ -307,6 +307,9 @@ def _add_drive(sub: Any) -> None:
     _model_arg(q)
     q.add_argument("--tol-m", type=float, default=5e-4,
                    help="encoder tolerance per tendon, m (default 0.0005)")
+    q.add_argument("--platform-z", type=float, default=None, metavar="Z_M",
+                   help="with [drive.platform]: move the platform axis to Z_M metres too "
+                        "(default: it stays)")
     common(q)
     q = dsub.add_parser("jog", help="move one tendon by DELTA_M metres")
     q.add_argument("tendon", type=int, metavar="TENDON", help="tendon number, 1-based")
@@ -314,6 +317,10 @@ def _add_drive(sub: Any) -> None:
     q.add_argument("--tol-m", type=float, default=5e-4, help="encoder tolerance, m")
     common(q)
     common(dsub.add_parser("clear", help="clear latched faults"))
+    common(dsub.add_parser(
+        "home", help="home the platform axis to its limit switch ([drive.platform])",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  hoseprint drive home --robot examples/robot_platform.toml --json"))
     p.set_defaults(func=_drive)
 
 
@@ -331,6 +338,9 @@ def _status_text(st: Any) -> str:
              f"{', '.join(st.faults) or 'none'}, pressure {st.pressure_bar:.3f} bar"]
     lines += [f"l_{i + 1}_m  {v:.6f}  ({c} counts)"
               for i, (v, c) in enumerate(zip(st.tendon_lengths_m, st.encoder_counts, strict=True))]
+    if st.platform_z_m is not None:
+        lines.append(f"platform_z_m  {st.platform_z_m:.6f}  ({st.platform_steps} steps, "
+                     f"{'homed' if st.platform_homed else 'not homed'})")
     return "\n".join(lines)
 
 
@@ -350,7 +360,9 @@ def _drive(args: argparse.Namespace) -> int:
         board = Board(link, robot)
         board.connect(configure=args.configure)
         if lengths is not None:
-            st = board.move_to_lengths(lengths, tol_m=args.tol_m)
+            st = board.move_to_lengths(lengths, tol_m=args.tol_m, platform_z_m=args.platform_z)
+        elif action == "home":
+            st = board.home_platform()
         elif action == "jog":
             st = board.jog(args.tendon, args.delta_m, tol_m=args.tol_m)
         elif action == "clear":

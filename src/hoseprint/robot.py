@@ -295,8 +295,9 @@ class Platform:
                                      f"of the wire, got {v!r}")
         if (max(ends) - min(ends)) * spm >= 2**21:
             raise RobotFileError(
-                f"drive.platform: the travel with the switch spans {(max(ends) - min(ends)) * spm:.6g}"
-                f" steps; the board takes at most 2^21 (fewer microsteps or a longer lead)"
+                f"drive.platform: the travel with the switch spans "
+                f"{(max(ends) - min(ends)) * spm:.6g} steps; the board takes at most 2^21 (fewer "
+                f"microsteps or a longer lead)"
             )
 
     @property

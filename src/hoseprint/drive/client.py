@@ -25,6 +25,7 @@ from hoseprint.drive.messages import (
     Heartbeat,
     Hello,
     HelloReply,
+    Home,
     Nak,
     Run,
     Setpoint,
@@ -40,6 +41,7 @@ from hoseprint.drive.wire import (
     Cmd,
     Fault,
     NakReason,
+    PlatformFlag,
     SessionError,
     State,
 )
@@ -79,6 +81,10 @@ class BoardStatus:
     queue_depth: int
     last_applied_index: int | None
     board_ms: int
+    platform_z_m: float | None = None
+    platform_homed: bool | None = None
+    platform_steps: int | None = None
+    platform_switch: bool | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The keys of ``hoseprint drive status --json``."""
@@ -120,6 +126,29 @@ def move_profile(start: np.ndarray, target: np.ndarray, v_max: float, a_max: flo
     t_ms = np.rint(t * 1000.0).astype(np.int64)
     keep = np.append(True, np.diff(t_ms) > 0)
     return t_ms[keep], counts[keep]
+
+
+def move_profile_axes(start: np.ndarray, target: np.ndarray, v_max: np.ndarray,
+                      a_max: np.ndarray, period_s: float = SETPOINT_PERIOD_S
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`move_profile` for channels with their own limits (tendons and the platform).
+
+    Every channel ``i`` moves along ``start_i + s(t) (target_i − start_i)``; ``s`` is the
+    trapezoid of :func:`move_profile` in units of seconds at full speed (each channel's travel
+    divided by its ``v_max``), with the acceleration of the most constrained channel, so that
+    every channel keeps its own ``v_max`` and ``a_max``.
+    """
+    v = np.asarray(v_max, dtype=np.float64)
+    a = np.asarray(a_max, dtype=np.float64)
+    span = np.abs(target - start) / v  # s at full speed
+    k = int(np.argmax(span))
+    if span[k] == 0.0:
+        return np.array([0]), np.rint(start[None, :]).astype(np.int64)
+    t_ms, sk = move_profile(np.array([0.0]), np.array([span[k] * 1e9]), 1e9,
+                            float(np.min(a / v)) * 1e9, period_s)
+    s = sk[:, 0] / (span[k] * 1e9)
+    s[-1] = 1.0
+    return t_ms, np.rint(start[None, :] + s[:, None] * (target - start)[None, :]).astype(np.int64)
 
 
 class Board:
@@ -170,8 +199,8 @@ class Board:
                     from e
             self._write(resend)
             for o in outcomes:
-                if o.cmd == Cmd.SETPOINT:
-                    self._sp_done[Setpoint.unpack(o.payload).index] = o.answer
+                if o.cmd == Cmd.SETPOINT:  # the index is its first field
+                    self._sp_done[int.from_bytes(o.payload[:4], "little")] = o.answer
                 else:
                     self._answers[o.seq] = o
         before = self.window.stats.go_backs
@@ -298,6 +327,15 @@ class Board:
         r = self.status_reply()
         n = self.map.n_tendons
         counts = np.asarray(r.encoder_counts[:n], dtype=np.int64)
+        plat: dict[str, Any] = {}
+        if self.map.platform is not None and r.platform_steps is not None:
+            flags = r.platform_flags or 0
+            plat = dict(
+                platform_z_m=float(self.map.platform.steps_to_z(r.platform_steps)),
+                platform_homed=bool(flags & PlatformFlag.HOMED),
+                platform_steps=r.platform_steps,
+                platform_switch=bool(flags & PlatformFlag.SWITCH),
+            )
         return BoardStatus(
             firmware_version=f"{hr.fw_major}.{hr.fw_minor}.{hr.fw_patch}",
             state=State(r.state).name.lower(),
@@ -310,7 +348,131 @@ class Board:
             last_applied_index=(None if r.last_applied_index == StatusReply.NONE_APPLIED
                                 else r.last_applied_index),
             board_ms=r.board_ms,
+            **plat,
         )
+
+    # -- the platform axis ----------------------------------------------------------------
+    def home_platform(self, timeout_s: float | None = None) -> BoardStatus:
+        """``HOME`` the platform axis to its limit switch and wait until it is homed.
+
+        A stepper has no absolute position: the board refuses set-points (``NAK NOT_HOMED``)
+        until it is homed. Homing seeks the switch at ``homing_speed_mps``, takes its position
+        there as ``home_m``, and parks the platform at the travel's end by the switch.
+
+        Parameters
+        ----------
+        timeout_s
+            The longest wait, s of the link's clock (default: the longest seek, the far end
+            of the travel to the switch and an eighth, at the homing speed, plus 5 s).
+
+        Raises
+        ------
+        BoardError
+            The robot has no platform axis, the board refused ``HOME`` (not idle, a fault),
+            a fault while homing (``PLATFORM``: the switch was not found), or the timeout.
+        """
+        pm = self.map.platform
+        if pm is None:
+            raise BoardError("the robot file has no [drive.platform]: there is no platform "
+                             "axis to home")
+        self._need_session()
+        st = self.status_reply()
+        self._check_faults(st.faults)
+        a = self.request(Home())
+        if isinstance(a, Ack) and a.code == AckCode.DUPLICATE:
+            r = self.status_reply()  # a resend after a lost answer: did it start?
+            if not (r.platform_flags or 0) & (PlatformFlag.HOMING | PlatformFlag.HOMED):
+                a = self.request(Home())
+        if not isinstance(a, Ack):
+            raise BoardError(f"the board refused HOME ({_answer_text(a)}): it homes only when "
+                             f"idle, without faults")
+        far = pm.max_steps if not pm.switch_at_max else pm.min_steps
+        longest = abs(far - pm.home_steps) * 9 / 8 / pm.homing_speed_sps
+        deadline = self.link.now() + (longest + 5.0 if timeout_s is None else timeout_s)
+        while True:
+            r = self.status_reply()
+            self._check_faults(r.faults)
+            flags = r.platform_flags or 0
+            if flags & PlatformFlag.HOMED and not flags & PlatformFlag.HOMING:
+                return self.status()
+            if self.link.now() > deadline:
+                raise BoardError(f"the platform did not home within {deadline:.1f} s of link "
+                                 f"time (at {r.platform_steps} steps)")
+            self._service(0.02)
+
+    def platform_steps(self, z_m: ArrayLike) -> np.ndarray:
+        """Steps of platform positions ``platform_z_m`` (m), refused outside the travel.
+
+        Raises
+        ------
+        BoardError
+            The robot has no platform axis.
+        LimitError
+            A position outside the travel (naming the value and the travel).
+        """
+        if self.map.platform is None:
+            raise BoardError("the robot file has no [drive.platform]: there is no platform axis")
+        return self.map.platform.z_to_steps(z_m)
+
+    def make_setpoint(self, index: int, t_ms: int, counts: ArrayLike, pump_permille: int = 0,
+                      flags: int = 0, platform_z_m: float | None = None) -> Setpoint:
+        """The ``SETPOINT`` of one program row for this robot's board.
+
+        ``counts`` (one per tendon) are checked against the travel, and the platform target
+        is required (and checked) exactly when the robot file has ``[drive.platform]``. Send
+        it with :meth:`send_setpoints` (or the window), in index order.
+
+        Raises
+        ------
+        LimitError
+            Counts or the platform position outside their travel.
+        ValueError
+            A platform position for a robot without the axis, or none for one with it.
+        """
+        c = self.map.check_counts(np.asarray(counts), travel=True)
+        if c.shape != (self.map.n_tendons,):
+            raise ValueError(f"counts must be {self.map.n_tendons} counts, got shape {c.shape}")
+        if (platform_z_m is None) != (self.map.platform is None):
+            raise ValueError(
+                "platform_z_m is required: the robot file has [drive.platform]"
+                if platform_z_m is None else
+                f"platform_z_m must be None: the robot file has no [drive.platform], got "
+                f"{platform_z_m!r}")
+        plat = None if platform_z_m is None else int(self.platform_steps(platform_z_m))
+        return Setpoint(int(index), int(t_ms), tuple(int(v) for v in c), int(pump_permille),
+                        int(flags), plat)
+
+    def send_setpoints(self, t_ms: ArrayLike, counts: ArrayLike,
+                       platform_steps: ArrayLike | None = None) -> None:
+        """Stream set-points ``0 … M−1`` (``RUN`` after the first) and wait for every answer.
+
+        ``t_ms`` ``(M,)`` integer ms, ``counts`` ``(M, n_tendons)``, ``platform_steps`` ``(M,)``
+        (required exactly when the robot has the platform axis). Checked against the board's
+        travel and speed limits first (:meth:`DriveMap.check_counts_motion`,
+        :meth:`PlatformMap.check_steps_motion`).
+
+        Raises
+        ------
+        LimitError
+            A set-point the board would refuse.
+        BoardError
+            A refusal or no answer.
+        """
+        t = np.asarray(t_ms)
+        c = self.map.check_counts(np.asarray(counts), travel=True)
+        self.map.check_counts_motion(c, t)
+        p = None
+        if self.map.platform is not None:
+            if platform_steps is None:
+                raise ValueError("platform_steps are required: the robot file has "
+                                 "[drive.platform]")
+            p = np.asarray(platform_steps, dtype=np.int64)
+            self.map.platform.check_z(self.map.platform.steps_to_z(p))
+            self.map.platform.check_steps_motion(p, t)
+        elif platform_steps is not None:
+            raise ValueError("platform_steps must be None: the robot file has no "
+                             "[drive.platform]")
+        self._stream(t, c, p)
 
     def clear(self) -> None:
         """``CLEAR`` the latched faults.
@@ -331,11 +493,14 @@ class Board:
 
     # -- moves ---------------------------------------------------------------------------
     def move_to_lengths(self, lengths_m: ArrayLike, tol_m: float = 5e-4,
-                        settle_s: float = 5.0) -> BoardStatus:
+                        settle_s: float = 5.0, platform_z_m: float | None = None) -> BoardStatus:
         """Move every tendon to ``lengths_m`` (m, paper order), wait until the encoders are
         within ``tol_m`` of it, and return the final status.
 
-        The lengths are checked against the drive's limits before any frame is sent.
+        With the platform axis, the platform moves to ``platform_z_m`` (m; ``None``: it stays
+        where it is) in the same move, and the move ends when its step count is there too.
+        The lengths and the platform position are checked against the drive's limits before
+        any frame is sent.
 
         Raises
         ------
@@ -351,25 +516,47 @@ class Board:
         if not tol_m > 0:
             raise ValueError(f"tol_m must be > 0, got {tol_m!r}")
         target = self.map.lengths_to_counts(lengths)
+        plat = None if platform_z_m is None else int(self.platform_steps(platform_z_m))
         return self.move_to_counts(target, tol_counts=tol_m / self.map.metres_per_count,
-                                   settle_s=settle_s)
+                                   settle_s=settle_s, platform_steps=plat)
 
     def move_to_counts(self, target: ArrayLike, tol_counts: float,
-                       settle_s: float = 5.0) -> BoardStatus:
-        """Move to absolute counts (checked against the travel first); see
-        :meth:`move_to_lengths`."""
+                       settle_s: float = 5.0, platform_steps: int | None = None) -> BoardStatus:
+        """Move to absolute counts (checked against the travel first) and the platform to
+        ``platform_steps`` (``None``: where it is); see :meth:`move_to_lengths`."""
         goal = self.map.check_counts(np.asarray(target), travel=True)
+        pm = self.map.platform
+        if platform_steps is not None and pm is None:
+            raise BoardError("the robot file has no [drive.platform]: there is no platform axis")
         st = self.status_reply()
         self._check_faults(st.faults)
+        if pm is not None:
+            if not (st.platform_flags or 0) & PlatformFlag.HOMED:
+                raise BoardError("the platform axis is not homed: the board refuses to move "
+                                 "before it is (hoseprint drive home)")
+            p_start = int(st.platform_steps or 0)
+            p_goal = p_start if platform_steps is None else int(platform_steps)
+            pm.check_z(pm.steps_to_z(p_goal))
         a = self.request(Abort())
         if not isinstance(a, Ack):
             raise BoardError(f"the board refused ABORT before the move ({_answer_text(a)})")
         start = np.asarray(st.encoder_counts[:self.map.n_tendons], dtype=np.int64)
-        t_ms, counts = move_profile(start.astype(np.float64), goal.astype(np.float64),
-                                    SPEED_MARGIN * self.map.max_speed_cps,
-                                    SPEED_MARGIN * self.map.max_accel_cps2)
+        plat = None
+        if pm is None:
+            t_ms, counts = move_profile(start.astype(np.float64), goal.astype(np.float64),
+                                        SPEED_MARGIN * self.map.max_speed_cps,
+                                        SPEED_MARGIN * self.map.max_accel_cps2)
+        else:
+            n = self.map.n_tendons
+            v = np.append(np.full(n, float(self.map.max_speed_cps)), pm.max_speed_sps)
+            a = np.append(np.full(n, float(self.map.max_accel_cps2)), pm.max_accel_sps2)
+            t_ms, both = move_profile_axes(np.append(start, p_start).astype(np.float64),
+                                           np.append(goal, p_goal).astype(np.float64),
+                                           SPEED_MARGIN * v, SPEED_MARGIN * a)
+            counts, plat = both[:, :n], both[:, n]
+            pm.check_steps_motion(plat, t_ms)
         self.map.check_counts_motion(counts, t_ms)
-        self._stream(t_ms, counts)
+        self._stream(t_ms, counts, plat)
         deadline = self.link.now() + t_ms[-1] / 1000.0 + settle_s
         last = len(t_ms) - 1
         while True:
@@ -377,10 +564,17 @@ class Board:
             self._check_faults(r.faults)
             enc = np.asarray(r.encoder_counts[:self.map.n_tendons], dtype=np.int64)
             off = np.abs(enc - goal)
-            if r.last_applied_index == last and off.max() <= tol_counts:
+            platform_there = pm is None or (
+                r.platform_steps == p_goal
+                and not (r.platform_flags or 0) & PlatformFlag.MOVING)
+            if r.last_applied_index == last and off.max() <= tol_counts and platform_there:
                 break
             if self.link.now() > deadline:
                 k = int(np.argmax(off))
+                if not platform_there:
+                    raise BoardError(
+                        f"the platform did not reach {p_goal} steps in {settle_s} s after the "
+                        f"move: it is at {r.platform_steps}")
                 raise BoardError(
                     f"the encoders did not settle within {tol_counts:.1f} counts of the target "
                     f"in {settle_s} s after the move: tendon {k + 1} is {int(off[k])} counts off"
@@ -405,9 +599,10 @@ class Board:
             raise BoardError(f"the board has latched faults {', '.join(fault_names(bits))}: "
                              f"clear them first (hoseprint drive clear)")
 
-    def _stream(self, t_ms: np.ndarray, counts: np.ndarray) -> None:
+    def _stream(self, t_ms: np.ndarray, counts: np.ndarray,
+                platform_steps: np.ndarray | None = None) -> None:
         """Queue the set-points through the window (``RUN`` after the first) and wait until
-        every one is answered."""
+        every one is answered; ``platform_steps`` ``(M,)``: the platform targets."""
         self._sp_done.clear()
         m = len(t_ms)
         ran = False
@@ -415,7 +610,9 @@ class Board:
         for i in range(m):
             deadline = self.link.now() + deadline_per + float(t_ms[-1]) / 1000.0
             self._wait_can_send(deadline, f"SETPOINT {i}")
-            sp = Setpoint(i, int(t_ms[i]), tuple(int(c) for c in counts[i]))
+            sp = Setpoint(i, int(t_ms[i]), tuple(int(c) for c in counts[i]),
+                          platform_steps=(None if platform_steps is None
+                                          else int(platform_steps[i])))
             self._write([self.window.send(sp, self.link.now())])
             self._refusals()
             if not ran:
@@ -480,4 +677,4 @@ def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
 
 
 __all__ = ["Board", "BoardError", "BoardStatus", "ConfigMismatchError", "fault_names",
-           "move_profile", "open_link"]
+           "move_profile", "move_profile_axes", "open_link"]

@@ -27,7 +27,7 @@ import numpy as np
 
 from hoseprint._types import F64
 from hoseprint.drive.link import LinkError
-from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.mapping import DriveMap, PlatformMap
 from hoseprint.robot import Robot
 from hoseprint.twin import Twin, TwinResult, TwinUnreachableError
 
@@ -45,6 +45,8 @@ _WRITE_VIB = C.CFUNCTYPE(None, C.c_void_p, C.c_uint8)
 _READ_UA = C.CFUNCTYPE(C.c_uint16, C.c_void_p)
 _READ_ESTOP = C.CFUNCTYPE(C.c_uint8, C.c_void_p)
 _UART_TX = C.CFUNCTYPE(C.c_uint8, C.c_void_p, C.c_uint8)
+_PLAT_STEPS = C.CFUNCTYPE(None, C.c_void_p, C.c_int16, C.c_uint8)  # the platform axis
+_READ_LIMIT = C.CFUNCTYPE(C.c_uint8, C.c_void_p)
 
 
 class _Hal(C.Structure):
@@ -55,6 +57,7 @@ class _Hal(C.Structure):
         ("read_encoders", _READ_ENC), ("write_motors", _WRITE_MOT), ("write_pump", _WRITE_PUMP),
         ("write_vibrators", _WRITE_VIB), ("read_loop_current_ua", _READ_UA),
         ("read_estop", _READ_ESTOP), ("uart_tx_byte", _UART_TX),
+        ("platform_steps", _PLAT_STEPS), ("read_platform_limit", _READ_LIMIT),
     ]
 
 
@@ -112,6 +115,12 @@ def load_core(lib: Path = CORE_LIB) -> C.CDLL:
         dll.hp_core_faults.restype = C.c_uint32
         dll.hp_core_last_applied_index.argtypes = [C.c_void_p]
         dll.hp_core_last_applied_index.restype = C.c_uint32
+        dll.hp_core_platform_steps.argtypes = [C.c_void_p]
+        dll.hp_core_platform_steps.restype = C.c_int32
+        dll.hp_core_platform_flags.argtypes = [C.c_void_p]
+        dll.hp_core_platform_flags.restype = C.c_uint8
+        dll.hp_core_job_ms.argtypes = [C.c_void_p]
+        dll.hp_core_job_ms.restype = C.c_uint32
         if lib == CORE_LIB:
             _LIB = dll
         return dll
@@ -305,6 +314,47 @@ class Plant:
         return int(min(max(round(ua), 0), 0xFFFF))
 
 
+# -- the platform axis' plant ------------------------------------------------------------------
+@dataclass
+class StepperPlant:
+    """The platform axis: a stepper driver that moves the carriage one step per pulse, and
+    the limit switch, closed (active) at and beyond ``home_steps`` on its side.
+
+    Positions in the axis' steps (``z · steps_per_m``). The driver takes every pulse (no
+    lost steps: the board keeps within the speed and acceleration the robot file gives);
+    ``invert_direction`` is the wiring of ``direction = -1``, which the board's inverted DIR
+    output undoes. :attr:`steps_per_ms` records the steps of every control period and
+    :attr:`job_ms` the board's job clock at it.
+    """
+
+    platform: PlatformMap
+    position_steps: int = 0
+    pulses: int = 0
+    switch_forced: bool = False  # a test's stuck (or hit) switch
+    steps_per_ms: list[int] = field(default_factory=list)
+    job_ms: list[int] = field(default_factory=list)
+
+    def take(self, steps: int, job_ms: int = 0) -> None:
+        """The pulses of one control period on the STEP output, signed by DIR."""
+        moved = -steps if self.platform.invert_direction else steps
+        self.position_steps += moved
+        self.pulses += abs(steps)
+        self.steps_per_ms.append(moved)
+        self.job_ms.append(job_ms)
+
+    def switch(self) -> bool:
+        """The limit switch's state (active = closed by the carriage, or forced)."""
+        p = self.platform
+        beyond = (self.position_steps >= p.home_steps if p.switch_at_max
+                  else self.position_steps <= p.home_steps)
+        return beyond or self.switch_forced
+
+    @property
+    def position_m(self) -> float:
+        """The carriage, m (the mount's z)."""
+        return self.position_steps / self.platform.steps_per_m
+
+
 PLANTS = ("ideal", "twin")
 """The plants a :class:`SimBoard` can have (``--plant``)."""
 
@@ -328,11 +378,14 @@ class SimBoard:
         gravity) at the lengths the encoders read, and load the motors (:class:`Plant`).
     twin
         The twin of the ``"twin"`` plant (for another mount's gravity, a filled hose ...).
+    platform_start_m
+        With ``[drive.platform]``: where the carriage stands at power-up, m (default: the
+        middle of the travel); the board does not know until it homes.
     """
 
     def __init__(self, robot: Robot, n_channels: int = 6, motor: MotorModel | None = None,
                  pump: PumpModel | None = None, plant: str = "ideal",
-                 twin: Twin | None = None) -> None:
+                 twin: Twin | None = None, platform_start_m: float | None = None) -> None:
         if plant not in PLANTS:
             raise LinkError(f"plant must be one of {', '.join(map(repr, PLANTS))}, got {plant!r}")
         if twin is not None and plant != "twin":
@@ -349,6 +402,7 @@ class SimBoard:
                            robot.drive.pressure_full_scale_bar * 1000.0, twin=twin)
         self.n = m.n_tendons
         self.n_channels = n_channels
+        self.platform = self._platform_plant(m, platform_start_m)
         self._lib = load_core()
         self._core = C.create_string_buffer(self._lib.hp_core_sizeof())
         self.t_s = 0.0
@@ -401,7 +455,42 @@ class SimBoard:
 
         return (_MILLIS(millis), _READ_ENC(read_encoders), _WRITE_MOT(write_motors),
                 _WRITE_PUMP(write_pump), _WRITE_VIB(write_vibrators), _READ_UA(read_ua),
-                _READ_ESTOP(read_estop), _UART_TX(uart_tx))
+                _READ_ESTOP(read_estop), _UART_TX(uart_tx), *self._platform_callbacks())
+
+    # -- the platform axis (its plant and HAL hooks) ------------------------------------------
+    @staticmethod
+    def _platform_plant(m: DriveMap, start_m: float | None) -> StepperPlant | None:
+        if m.platform is None:
+            if start_m is not None:
+                raise LinkError(f"platform_start_m needs a robot with [drive.platform], got "
+                                f"{start_m!r}")
+            return None
+        p = m.platform
+        z = 0.5 * (p.travel_min_m + p.travel_max_m) if start_m is None else start_m
+        return StepperPlant(p, position_steps=round(z * p.steps_per_m))
+
+    def _platform_callbacks(self) -> tuple[object, object]:
+        """The HAL's platform hooks: the board always has the outputs; without an axis in the
+        robot file nothing is wired to them (the core calls them only with one configured)."""
+
+        def platform_steps(_ctx: int, steps: int, _pulse_us: int) -> None:
+            if self.platform is not None:
+                self.platform.take(int(steps), int(self._lib.hp_core_job_ms(self._core)))
+
+        def read_limit(_ctx: int) -> int:
+            return int(self.platform is not None and self.platform.switch())
+
+        return _PLAT_STEPS(platform_steps), _READ_LIMIT(read_limit)
+
+    @property
+    def platform_steps(self) -> int:
+        """The core's platform position, steps (0 without the axis configured)."""
+        return int(self._lib.hp_core_platform_steps(self._core))
+
+    @property
+    def platform_flags(self) -> int:
+        """The core's platform flags (``PlatformFlag`` bits)."""
+        return int(self._lib.hp_core_platform_flags(self._core))
 
     @property
     def period_s(self) -> float:

@@ -1,0 +1,300 @@
+"""The motorised vertical platform axis: robot file, mapping, codec, and the sim board.
+
+``[drive.platform]`` (``docs/robot.md``), :class:`~hoseprint.drive.mapping.PlatformMap`,
+the protocol's platform fields (``docs/protocol.md``, "The platform axis") and the sim
+board's stepper plant (``hoseprint.drive.sim.StepperPlant``), which counts every step pulse
+the firmware's C core emits.
+"""
+
+from __future__ import annotations
+
+import binascii
+import dataclasses
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint.drive import protocol as P
+from hoseprint.drive.client import Board, BoardError, move_profile
+from hoseprint.drive.mapping import PLATFORM, DriveMap, LimitError
+from hoseprint.drive.sim import SimBoard, SimLink
+from hoseprint.robot import Platform, Robot, RobotFileError
+
+PLAT = Platform(lead_m=0.005, travel_min_m=0.0, travel_max_m=0.3, home_m=-0.005,
+                max_speed_mps=0.025, max_accel_mps2=0.1, homing_speed_mps=0.02)
+
+
+def with_platform(p: Platform = PLAT) -> Robot:
+    r = Robot.prototype()
+    return dataclasses.replace(r, drive=dataclasses.replace(r.drive, platform=p))
+
+
+# -- robot file ------------------------------------------------------------------------
+def test_robot_file_round_trip(tmp_path: Path) -> None:
+    r = with_platform()
+    r.to_file(tmp_path / "r.toml")
+    text = (tmp_path / "r.toml").read_text()
+    assert "[drive.platform]" in text and "lead_m = 0.005" in text
+    back = Robot.from_file(tmp_path / "r.toml")
+    assert back == r and back.drive.platform == PLAT
+    # absent: the paper's manual platform, and the file has no table
+    Robot.prototype().to_file(tmp_path / "p.toml")
+    assert "platform" not in (tmp_path / "p.toml").read_text()
+    assert Robot.from_file(tmp_path / "p.toml").drive.platform is None
+    # 200 steps x 8 microsteps per 5 mm
+    assert PLAT.steps_per_m == 320_000.0
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"home_m": 0.01}, r"drive.platform: home_m must be below travel_min_m \(0.0\).*got 0.01"),
+    ({"switch_end": "max"}, r"home_m must be above travel_max_m \(0.3\).*got -0.005"),
+    ({"switch_end": "top"}, r"drive.platform: switch_end must be one of .*'top'"),
+    ({"max_speed_mps": 0.04}, r"drive.platform: max_speed_mps must be in .*0.03125.*0.04"),
+    ({"max_accel_mps2": 0.001}, r"drive.platform: max_accel_mps2 must be in .*0.001"),
+    ({"homing_speed_mps": 0.03}, r"drive.platform: homing_speed_mps must be in .*0.025.*0.03"),
+    ({"step_pulse_us": 80}, r"drive.platform: step_pulse_us must be an integer in \[1, 62\].*80"),
+    ({"direction": 0}, r"drive.platform: direction must be 1 or -1, got 0"),
+    ({"travel_max_m": 0.0}, r"travel_min_m < travel_max_m is required, got travel_min_m=0.0"),
+    ({"home_m": -1e-6}, r"home_m must be at least a step .* beyond the travel's min end"),
+    ({"travel_max_m": 7.0}, r"the travel with the switch spans .* steps; the board takes at most"),
+])
+def test_robot_file_errors_name_key_value_and_allowed(change: dict, match: str) -> None:
+    with pytest.raises(RobotFileError, match=match):
+        dataclasses.replace(PLAT, **change)
+
+
+def test_robot_file_unknown_and_missing_keys(tmp_path: Path) -> None:
+    r = with_platform()
+    data = r.to_dict()
+    data["drive"]["platform"]["pitch_m"] = 0.005
+    with pytest.raises(RobotFileError, match=r"x: drive.platform: unknown key 'pitch_m'"):
+        Robot.from_dict(data, source="x")
+    data = r.to_dict()
+    del data["drive"]["platform"]["home_m"]
+    with pytest.raises(RobotFileError, match=r"x: drive.platform: missing key 'home_m'"):
+        Robot.from_dict(data, source="x")
+    data = r.to_dict()
+    data["drive"]["platform"]["lead_m"] = -1.0
+    with pytest.raises(RobotFileError, match=r"x: drive.platform: lead_m must be > 0.*-1.0"):
+        Robot.from_dict(data, source="x")
+
+
+# -- mapping ---------------------------------------------------------------------------
+def test_platform_map_metres_and_steps() -> None:
+    pm = DriveMap.from_robot(with_platform()).platform
+    assert pm is not None and DriveMap.from_robot(Robot.prototype()).platform is None
+    assert (pm.min_steps, pm.max_steps, pm.home_steps) == (0, 96_000, -1600)
+    assert (pm.max_speed_sps, pm.max_accel_sps2, pm.homing_speed_sps) == (8000, 32_000, 6400)
+    z = np.array([0.0, 0.1, 0.123456789, 0.3])
+    steps = pm.z_to_steps(z)
+    np.testing.assert_array_equal(steps, [0, 32_000, 39_506, 96_000])
+    assert np.max(np.abs(pm.steps_to_z(steps) - z)) <= 0.5 / 320_000
+    with pytest.raises(LimitError, match=r"set-point 2, platform: platform_z_m 0.31 m is "
+                                         r"outside the platform's travel \[0.0, 0.3\] m") as e:
+        pm.z_to_steps([0.1, 0.2, 0.31])
+    assert (e.value.tendon, e.value.value, e.value.setpoint) == (PLATFORM, 0.31, 2)
+    with pytest.raises(LimitError, match=r"platform: platform_z_m -0.001 m is outside"):
+        pm.check_z(-0.001)
+    with pytest.raises(LimitError, match=r"platform_z_m must be finite, got nan"):
+        pm.check_z(math.nan)
+    pm.check_steps_motion([0, 160], [0, 20])  # 8000 steps/s: the limit itself
+    with pytest.raises(LimitError, match=r"set-point 1, platform: 161 steps in 20 ms "
+                                         r"\(8050 steps/s\) exceed the board's limit 8000"):
+        pm.check_steps_motion([0, 161], [0, 20])
+
+
+# -- codec -----------------------------------------------------------------------------
+SP_GOLDEN = ("a5 27 2a 03 e8 03 00 00 20 4e 00 00 64 00 00 00 38 ff ff ff 2c 01 00 00 70 fe "
+             "ff ff f4 01 00 00 a8 fd ff ff fa 00 01 40 e2 01 00 ff 2f")
+
+
+def test_golden_setpoint_with_the_platform() -> None:
+    sp = P.Setpoint(1000, 20_000, (100, -200, 300, -400, 500, -600), 250, 1,
+                    platform_steps=123_456)
+    frame = sp.frame(42)
+    # independently: the fields with struct, the CRC with binascii
+    body = struct.pack("<BBB", 39, 42, 3) + struct.pack(
+        "<II6iHBi", 1000, 20_000, 100, -200, 300, -400, 500, -600, 250, 1, 123_456)
+    assert frame == b"\xa5" + body + struct.pack("<H", binascii.crc_hqx(body, 0xFFFF))
+    assert frame.hex(" ") == SP_GOLDEN
+    got = P.Parser("commands").feed(frame)
+    assert len(got) == 1
+    assert P.Setpoint.unpack(got[0].payload, n_tendons=6) == sp
+    # without the configured count a payload of 6 + 1 words reads as 7 tendons (the wire
+    # is the same; the board knows its configuration)
+    seven = P.Setpoint.unpack(got[0].payload)
+    assert len(seven.counts) == 7 and seven.platform_steps is None
+    # the old golden frame still decodes as before, without a platform target
+    old = P.Setpoint(1000, 20_000, (100, -200, 300, -400, 500, -600), 250, 1)
+    assert P.Setpoint.unpack(old.pack(), n_tendons=6).platform_steps is None
+
+
+def test_config_and_status_round_trip_with_the_platform() -> None:
+    cfg = P.config_from_robot(with_platform())
+    assert cfg.platform == P.PlatformConfig(0, 0, 96_000, -1600, 8000, 32_000, 6400, 5)
+    payload = cfg.pack()
+    plain = P.config_from_robot(Robot.prototype())
+    assert len(payload) == len(plain.pack()) + 26 and payload[:len(plain.pack())] == plain.pack()
+    assert P.Config.unpack(payload) == cfg and P.Config.unpack(plain.pack()) == plain
+    assert cfg.crc32 != plain.crc32  # the handshake tells the two robots apart
+    frames = P.Parser("commands").feed(cfg.frame(1) + plain.frame(2))
+    assert [P.decode(f) for f in frames] == [cfg, plain]
+    st = P.StatusReply(3, 10, 0, 0, 0, 0xFFFFFFFF, 0, 0, (1,) * 6, (0,) * 6, -1234,
+                       int(P.PlatformFlag.HOMED | P.PlatformFlag.SWITCH))
+    assert len(st.pack()) == 23 + 36 + 5
+    assert P.decode(P.Parser("replies").feed(st.frame(0))[0]) == st
+    with pytest.raises(P.PayloadError, match=r"Config.platform.home_steps must be below "
+                                             r"min_steps .* got 0"):
+        P.PlatformConfig(0, 0, 96_000, 0, 8000, 32_000, 6400, 5)
+    with pytest.raises(P.PayloadError, match=r"Config.platform.max_speed_sps must be an "
+                                             r"integer in \[1, 10000\], got 10001"):
+        P.PlatformConfig(0, 0, 96_000, -1, 10_001, 32_000, 6400, 5)
+
+
+# -- the sim board ---------------------------------------------------------------------
+def sim(start_m: float = 0.02, robot: Robot | None = None) -> tuple[Board, SimBoard]:
+    robot = robot or with_platform()
+    sb = SimBoard(robot, platform_start_m=start_m)
+    b = Board(SimLink(sb, speedup="max"), robot)
+    b.connect()
+    return b, sb
+
+
+def test_sim_board_homes_to_the_switch() -> None:
+    b, sb = sim(0.02)
+    st = b.status()
+    assert st.platform_homed is False and st.platform_steps == 0  # it cannot know
+    st = b.home_platform()
+    assert st.platform_homed and st.faults == [] and st.platform_switch is False
+    # parked at the travel's min end (0 steps) and the plant agrees within the step of the
+    # last control period before the switch was read (6.4 steps/ms at the homing speed)
+    assert st.platform_steps == 0 and st.platform_z_m == 0.0
+    assert abs(sb.platform.position_steps - 0) <= 7
+    # the seek ran at the homing speed: 6400 steps/s, 6.4 steps a ms at most
+    assert max(abs(s) for s in sb.platform.steps_per_ms) == 7
+    assert sb.platform.pulses >= 6400 + 1600 + 1600
+
+
+def test_sim_board_follows_a_platform_trapezoid() -> None:
+    b, sb = sim(0.02)
+    b.home_platform()
+    offset = sb.platform.position_steps - b.status().platform_steps  # the homing's error
+    before = len(sb.platform.steps_per_ms)
+    start = np.array([0.0])
+    d, v, a = 16_000.0, 0.8 * 8000, 0.8 * 32_000  # 0.05 m at 80 % of the limits
+    t_ms, steps = move_profile(start, np.array([d]), v, a)
+    counts = np.tile(np.asarray(b.status().encoder_counts), (len(t_ms), 1))
+    b.send_setpoints(t_ms, counts, steps[:, 0])
+    for _ in range(400):  # let the job end: 2.75 s of set-points
+        b._service(0.02)
+    hist = np.array(sb.platform.steps_per_ms[before:])
+    job = np.array(sb.platform.job_ms[before:])
+    pos = np.cumsum(hist)
+    t = job / 1000.0  # the board's job clock (it stops while the queue is dry)
+    t_acc = v / a
+    total = d / v + t_acc
+
+    def x(t: np.ndarray) -> np.ndarray:  # the closed-form trapezoid
+        up = 0.5 * a * np.minimum(t, t_acc) ** 2
+        cruise = v * np.clip(t - t_acc, 0.0, total - 2 * t_acc)
+        tail = np.clip(t - (total - t_acc), 0.0, t_acc)
+        return np.where(t > 0, up + cruise + v * tail - 0.5 * a * tail**2, 0.0)
+
+    err = np.abs(pos - x(t))
+    # the set-points are the closed form rounded to steps every 20 ms, interpolated
+    # linearly (chord a dt^2 / 8 = 1.3 steps), followed a period behind (6.4 steps)
+    running = np.nonzero(job)[0]
+    assert err[running].max() <= 10.0, err[running].max()
+    assert err[running].max() >= 1.0  # the plant is really compared
+    assert pos[-1] == d and sb.platform.position_steps - offset == d
+    assert np.max(np.abs(hist)) <= 7 and np.max(np.abs(np.diff(hist))) <= 1
+    st = b.status()
+    assert st.platform_steps == 16_000 and st.platform_z_m == pytest.approx(0.05)
+
+
+def test_sim_board_moves_tendons_and_platform_together() -> None:
+    b, _ = sim(0.01)
+    b.home_platform()
+    lengths = Board(SimLink(SimBoard(Robot.prototype()), speedup="max"),
+                    Robot.prototype()).map.straight_m + np.array([0.01, -0.01, 0, 0, 0, 0])
+    st = b.move_to_lengths(lengths, platform_z_m=0.02)
+    assert st.platform_steps == 6400 and st.platform_homed
+    assert np.max(np.abs(np.array(st.tendon_lengths_m) - lengths)) <= 5e-4
+
+
+def test_unhomed_platform_refused_on_host_and_board() -> None:
+    b, sb = sim(0.05)
+    with pytest.raises(BoardError, match="the platform axis is not homed"):
+        b.move_to_lengths(b.map.straight_m, platform_z_m=0.1)
+    here = tuple(b.status().encoder_counts)
+    answer = b.request(P.Setpoint(0, 0, here, platform_steps=0))
+    assert answer == P.Nak(answer.seq, P.NakReason.NOT_HOMED)
+    assert sb.platform.pulses == 0
+
+
+def test_platform_limits_refused_on_host_before_any_frame() -> None:
+    b, _ = sim(0.02)
+    b.home_platform()
+    sent = b.frames_written
+    with pytest.raises(LimitError, match=r"platform: platform_z_m 0.31 m is outside the "
+                                         r"platform's travel \[0.0, 0.3\] m"):
+        b.move_to_lengths(b.map.straight_m, platform_z_m=0.31)
+    counts = np.tile(np.asarray(b.status().encoder_counts), (2, 1))
+    sent = b.frames_written
+    with pytest.raises(LimitError, match=r"set-point 1, platform: 161 steps in 20 ms"):
+        b.send_setpoints(np.array([0, 20]), counts, np.array([0, 161]))
+    assert b.frames_written == sent
+
+
+def test_platform_travel_refused_by_the_board_raw_frame() -> None:
+    b, _ = sim(0.02)
+    b.home_platform()
+    here = tuple(b.status().encoder_counts)
+    # the host would refuse it: send the raw frame
+    answer = b.request(P.Setpoint(0, 0, here, platform_steps=96_001))
+    assert answer == P.Nak(answer.seq, P.NakReason.LIMIT)
+    assert b.status().faults == ["PLATFORM"]
+    b.clear()
+    assert b.status().platform_homed  # it never moved
+
+
+def test_limit_switch_hit_outside_homing_faults_and_unhomes() -> None:
+    b, sb = sim(0.02)
+    b.home_platform()
+    sb.platform.switch_forced = True
+    for _ in range(3):
+        b._service(0.005)
+    st = b.status()
+    assert st.faults == ["PLATFORM"] and st.platform_homed is False and st.platform_switch
+    sb.platform.switch_forced = False
+    b.clear()
+    st = b.home_platform()
+    assert st.platform_homed and st.faults == []
+
+
+def test_robot_without_platform_is_as_before() -> None:
+    robot = Robot.prototype()
+    sb = SimBoard(robot)
+    b = Board(SimLink(sb, speedup="max"), robot)
+    b.connect()
+    st = b.status()
+    assert st.platform_z_m is None and st.platform_homed is None
+    assert sb.platform is None and len(b.status_reply().pack()) == 23 + 36
+    with pytest.raises(BoardError, match=r"no \[drive.platform\]: there is no platform axis"):
+        b.home_platform()
+    with pytest.raises(ValueError, match="platform_z_m must be None"):
+        b.make_setpoint(0, 0, st.encoder_counts, platform_z_m=0.1)
+
+
+def test_make_setpoint_for_the_runner() -> None:
+    b, _ = sim(0.02)
+    counts = b.status().encoder_counts
+    sp = b.make_setpoint(7, 140, counts, 300, P.Setpoint.PUMP_ON, platform_z_m=0.1)
+    assert sp == P.Setpoint(7, 140, tuple(counts), 300, 1, platform_steps=32_000)
+    with pytest.raises(ValueError, match="platform_z_m is required"):
+        b.make_setpoint(7, 140, counts)
+    with pytest.raises(LimitError, match=r"platform_z_m 0\.5 m is outside"):
+        b.make_setpoint(7, 140, counts, platform_z_m=0.5)
