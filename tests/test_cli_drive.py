@@ -110,3 +110,37 @@ def test_the_twin_plant_needs_the_sim_port(capsys: pytest.CaptureFixture[str],
         main(["drive", "status", "--plant", "stiff"])
     err = capsys.readouterr().err  # argparse's wording of the choices varies by Python
     assert "--plant: invalid choice: 'stiff'" in err and "ideal" in err and "twin" in err
+
+
+def platform_robot(tmp_path: Path) -> Path:
+    """The prototype with a 0.3 m platform axis homing at 0.02 m/s (a short sim homing)."""
+    text = (Path(__file__).resolve().parents[1] / "examples/robot_platform.toml").read_text(
+        encoding="utf-8")
+    text = text.replace("travel_max_m = 1.5", "travel_max_m = 0.3").replace(
+        "homing_speed_mps = 0.005", "homing_speed_mps = 0.02")
+    path = tmp_path / "platform.toml"
+    path.write_text(text, encoding="utf-8")
+    assert Robot.from_file(path).drive.platform is not None
+    return path
+
+
+def test_home_and_the_platform_fields(capsys: pytest.CaptureFixture[str],
+                                      tmp_path: Path) -> None:
+    robot = platform_robot(tmp_path)
+    data = run_json(capsys, "status", "--robot", str(robot))
+    # a fresh sim board: the carriage mid-travel, but the board cannot know before homing
+    assert data["platform_homed"] is False and data["platform_z_m"] == 0.0
+    data = run_json(capsys, "home", "--robot", str(robot))
+    assert KEYS <= set(data) and data["faults"] == []
+    assert data["platform_homed"] is True and data["platform_switch"] is False
+    assert data["platform_z_m"] == 0.0 and data["platform_steps"] == 0  # parked at travel_min
+    # without [drive.platform]: the fields are there, null
+    data = run_json(capsys, "status")
+    assert data["platform_z_m"] is None and data["platform_homed"] is None
+    err = run_error(capsys, "home")
+    assert err == ("hoseprint drive: error: the robot file has no [drive.platform]: there is "
+                   "no platform axis to home")
+    # each command starts a fresh sim board: unhomed, so a move of the platform is refused
+    err = run_error(capsys, "move", "0", "0", "0", "0", "--robot", str(robot),
+                    "--platform-z", "0.1")
+    assert "the platform axis is not homed" in err and "hoseprint drive home" in err

@@ -368,3 +368,90 @@ def test_loop_current_and_encoder_faults(board: Board) -> None:
     board.sim("encfail 4 1")  # encoder 5 answers 0xFF: its parity check fails
     s = board.status_until(lambda s: s.faults != 0)
     assert s.faults == P.Fault.ENCODER
+
+
+# -- the platform axis (docs/hardware.md, "simavr": the stepper plant) -----------------------
+PLATFORM_ROBOT = Robot.from_file(ROOT / "examples/robot_platform.toml")
+PLATFORM_CONFIG = P.config_from_robot(PLATFORM_ROBOT)
+PM = PLATFORM_CONFIG.platform
+assert PM is not None
+
+
+def platform(b: Board) -> dict[str, float]:
+    """The harness's stepper plant: the carriage (steps), the switch, pulses, shortest pulse."""
+    words = b.sim("platform").split()
+    assert words[0] == "platform", words
+    kv = dict(w.split("=") for w in words[1:])
+    return {"pos": int(kv["pos"]), "switch": int(kv["switch"]), "pulses": int(kv["pulses"]),
+            "min_pulse_us": float(kv["min_pulse_us"])}
+
+
+def home(b: Board, start_steps: int) -> Any:
+    """CONFIG with the axis, the carriage ``start_steps`` above the switch's trip point,
+    HOME, and the STATUS once homed."""
+    b.hello()
+    assert b.ack(PLATFORM_CONFIG) == P.Ack(seq=b.seq - 1, code=P.AckCode.APPLIED)
+    assert b.sim(f"platform {PM.home_steps + start_steps} {PM.home_steps} min").startswith("ok")
+    assert b.ack(P.Home()).code == P.AckCode.APPLIED
+    done = P.PlatformFlag.HOMED
+
+    def homed(s: Any) -> bool:
+        return s.platform_flags is not None and s.platform_flags & 3 == done
+    # at the 0.005 m/s homing speed (1600 steps/s) and back by 1600 steps: ~2 s
+    s = b.status_until(homed, timeout_s=4.0 + start_steps / PM.homing_speed_sps)
+    assert homed(s), s
+    return s
+
+
+def test_platform_homes_to_the_switch(board: Board) -> None:
+    s = home(board, 1600)
+    assert s.faults == 0 and s.platform_steps == PM.min_steps == 0
+    p = platform(board)
+    # the board took the switch's position when its debounced input (3 reads, 1 ms apart)
+    # saw it: up to 4 ms at 1.6 steps/ms past the trip point
+    assert -8 <= p["pos"] <= 1 and p["switch"] == 0
+    # the pulses from timer 1: 5 µs wide (the robot file's step_pulse_us), one per step
+    assert p["min_pulse_us"] >= 5.0 and p["pulses"] >= 1600 + 1600
+
+
+def test_platform_follows_a_move(board: Board) -> None:
+    home(board, 800)
+    before = platform(board)["pos"]
+    here = board.status().encoder_counts
+    # 0.01 m (3200 steps) in 1 s: 3200 steps/s, within 0.025 m/s (8000 steps/s); the board
+    # ramps up and down within 0.1 m/s² (32 000 steps/s²)
+    for index, t_ms, steps in ((0, 0, 0), (1, 1000, 3200)):
+        assert board.ack(P.Setpoint(index, t_ms, here, platform_steps=steps)).code == 0
+    assert isinstance(board.ack(P.Run()), P.Ack)
+
+    def there(s: Any) -> bool:
+        return s.platform_steps == 3200 and not s.platform_flags & P.PlatformFlag.MOVING
+    s = board.status_until(there, timeout_s=4.0)
+    assert there(s) and s.faults == 0
+    assert platform(board)["pos"] - before == 3200  # every pulse on the pin, signed by DIR
+
+
+def test_platform_limit_switch_and_travel_faults(board: Board) -> None:
+    home(board, 400)
+    here = board.status().encoder_counts
+    # a platform target past the travel, as a raw frame (the host would refuse it)
+    payload = P.Setpoint(0, 0, here).pack() + struct.pack("<i", PM.max_steps + 1)
+    seq = board.raw(P.Cmd.SETPOINT, payload)
+    r = board.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
+    assert r == P.Nak(seq, P.NakReason.LIMIT)
+    assert board.status().faults == P.Fault.PLATFORM
+    assert board.ack(P.Clear()).code == P.AckCode.APPLIED
+    s = board.status()
+    assert s.faults == 0 and s.platform_flags & P.PlatformFlag.HOMED
+    # the switch hit outside homing (the harness moves it onto the carriage)
+    pos = platform(board)["pos"]
+    assert board.sim(f"platform {pos} {pos + 10} min").startswith("ok")
+    s = board.status_until(lambda s: s.faults != 0)
+    assert s.faults == P.Fault.PLATFORM
+    assert not s.platform_flags & P.PlatformFlag.HOMED and s.platform_flags & P.PlatformFlag.SWITCH
+    # refused until homed again
+    payload = P.Setpoint(5, 0, here).pack() + struct.pack("<i", 0)
+    assert board.ack(P.Clear()).code == P.AckCode.APPLIED
+    seq = board.raw(P.Cmd.SETPOINT, payload)
+    r = board.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
+    assert r == P.Nak(seq, P.NakReason.NOT_HOMED)

@@ -379,6 +379,24 @@ static void test_a_fault_in_motion_unhomes(void)
     CHECK((hp_core_platform_flags(&core) & HP_PLAT_HOMED) == 0);
 }
 
+/* docs/protocol.md, "Golden frames": SETPOINT with the platform target */
+static void test_golden_setpoint(void)
+{
+    static const uint8_t want[] = {
+        0xa5, 0x27, 0x2a, 0x03, 0xe8, 0x03, 0x00, 0x00, 0x20, 0x4e, 0x00, 0x00, 0x64, 0x00,
+        0x00, 0x00, 0x38, 0xff, 0xff, 0xff, 0x2c, 0x01, 0x00, 0x00, 0x70, 0xfe, 0xff, 0xff,
+        0xf4, 0x01, 0x00, 0x00, 0xa8, 0xfd, 0xff, 0xff, 0xfa, 0x00, 0x01, 0x40, 0xe2, 0x01,
+        0x00, 0xff, 0x2f};
+    const int32_t counts[6] = {100, -200, 300, -400, 500, -600};
+    uint8_t p[64], buf[HP_FRAME_MAX];
+    uint8_t len = setpoint_payload(p, 1000, 20000, 6, counts, 0, 250, 1);
+    size_t n;
+    hp_put_i32(p + len, 123456);
+    n = hp_frame_encode(buf, sizeof(buf), 42, HP_CMD_SETPOINT, p, (uint8_t)(len + 4u));
+    CHECK_EQ(n, sizeof(want));
+    CHECK(memcmp(buf, want, sizeof(want)) == 0);
+}
+
 static void test_isqrt(void)
 {
     uint32_t x;
@@ -393,6 +411,7 @@ static void test_isqrt(void)
 void suite_platform(void)
 {
     RUN(test_isqrt);
+    RUN(test_golden_setpoint);
     RUN(test_config_with_the_axis);
     RUN(test_refused_until_homed);
     RUN(test_homing);

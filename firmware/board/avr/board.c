@@ -4,7 +4,7 @@
  *
  * Timer0  CTC 1 kHz: millis and the control tick flag
  * Timer1  CTC, 2 MHz: the platform stepper's pulses (compare A raises STEP,
- *         compare B lowers it after the pulse width), a batch per control step
+ *         compare B lowers it a pulse width after the rise), a batch per control step
  * Timer2  fast PWM on OC2B: pump speed (RC-filtered, amplified to 0-10 V)
  * Timer4/5 phase-correct PWM, TOP 400 (20 kHz): the six H-bridge PWM inputs
  * UART0   250 000 baud 8N1 (U2X, UBRR 7: exact); RX interrupt into a 256-byte
@@ -284,7 +284,7 @@ static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n
 /* -- platform stepper ------------------------------------------------------------ */
 /* The core hands over the steps of each millisecond; timer 1 (prescaler 8:
  * 2 MHz) spreads them evenly over it: compare A (TOP, every period) raises
- * STEP and counts the pulse, compare B (pulse_us later) lowers it, and the
+ * STEP and counts the pulse, compare B (pulse_us after the rise) lowers it, and the
  * timer stops after the last one. Steps not yet emitted when the next batch
  * comes are carried into it, signed, so that the count stays exact. */
 static volatile uint16_t step_left; /* pulses still to start */
@@ -293,11 +293,18 @@ static volatile uint8_t step_up;    /* the direction of step_left: 1 = positive 
 #define T1_RUN ((1u << WGM12) | (1u << CS11)) /* CTC on OCR1A, clk / 8 */
 #define T1_STOP (1u << WGM12)
 
+static volatile uint16_t step_width; /* timer-1 ticks (0.5 us) of a pulse */
+
 ISR(TIMER1_COMPA_vect)
 {
     if (step_left) {
         STEP_PORT |= (uint8_t)(1u << STEP_BIT);
         step_left--;
+        /* the pulse ends step_width after it really began, whatever this
+         * interrupt's latency (another interrupt, a cli section): a compare B
+         * at a fixed count would shorten it by that much */
+        OCR1B = (uint16_t)(TCNT1 + step_width);
+        TIFR1 = (uint8_t)(1u << OCF1B); /* a match of the old OCR1B is stale */
     }
 }
 
@@ -334,7 +341,7 @@ static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
     top = (uint16_t)(2000u / mag); /* mag <= 2 x 10 per ms: top >= 100 */
     if (top < 4u * pulse_us + 2u)
         top = (uint16_t)(4u * pulse_us + 2u); /* a late batch: the rest goes next ms */
-    OCR1B = (uint16_t)(2u * pulse_us);
+    step_width = (uint16_t)(2u * pulse_us);
     if (TCNT1 >= top - 1u)
         TCNT1 = (uint16_t)(top - 2u); /* never past the new TOP (it would wrap) */
     OCR1A = (uint16_t)(top - 1u);
