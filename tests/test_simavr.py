@@ -455,3 +455,55 @@ def test_platform_limit_switch_and_travel_faults(board: Board) -> None:
     seq = board.raw(P.Cmd.SETPOINT, payload)
     r = board.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
     assert r == P.Nak(seq, P.NakReason.NOT_HOMED)
+
+
+def control_rate_with_the_platform(board: Board, sps: int) -> tuple[float, dict, int]:
+    """The six-tendon move of the test above with the platform moving at ``sps`` steps/s
+    (after a ramp at 80 % of its acceleration): the control steps per second, the last
+    harness state and the platform's pulses, over one second of simulated time."""
+    home(board, 200)
+    here = board.status().encoder_counts
+    sign = (1, -1, 1, -1, 1, -1)
+    acc = 0.8 * PM.max_accel_sps2
+    t_up = sps / acc if sps else 0.0
+    for k in range(61):  # 1.2 s
+        counts = tuple(c + s_ * 20 * k for c, s_ in zip(here, sign, strict=True))
+        t = 0.02 * k
+        plat = round(0.5 * acc * min(t, t_up) ** 2 + sps * max(0.0, t - t_up))
+        assert board.ack(P.Setpoint(k, 20 * k, counts, platform_steps=plat)).code == 0
+    assert isinstance(board.ack(P.Run()), P.Ack)
+    time.sleep(0.1)
+    board.sim("resetmax")
+    a, pa = board.state(), platform(board)
+    while True:
+        board.send(P.Heartbeat())
+        time.sleep(0.05)
+        b = board.state()
+        if b["t_us"] - a["t_us"] >= 1_000_000:
+            break
+    pb = platform(board)
+    assert all(d != 0 for d in b["duty"]), b
+    assert board.status().faults == 0
+    rate = (b["steps"] - a["steps"]) / ((b["t_us"] - a["t_us"]) / 1e6)
+    return rate, b, pb["pulses"] - pa["pulses"]
+
+
+# The control rate with the platform axis configured (simulated cycles: exact, not load
+# dependent). Standing, it holds the 1 kHz of the six loops; moving, the step generator
+# (32-bit arithmetic on an 8-bit CPU, ~700 cycles a step) and two timer interrupts a
+# platform step take the control step past 1 ms: measured 996 Hz standing, 923 Hz at
+# 4000 steps/s and 860 Hz at 8000 (docs/hardware.md, "Timing"). The core runs late steps
+# exactly (the job clock advances by the measured time, the ramps catch up), so these
+# floors guard against a regression; they are not the issue's 1 kHz.
+RATE_FLOOR = {0: 990.0, 4000: 900.0, 8000: 840.0}
+
+
+@pytest.mark.parametrize("sps", sorted(RATE_FLOOR))
+def test_control_rate_with_the_platform(board: Board, sps: int) -> None:
+    rate, b, pulses = control_rate_with_the_platform(board, sps)
+    if sps:
+        assert pulses > 0.6 * sps  # the stepper ran most of the second
+    else:
+        assert pulses == 0
+    assert rate >= RATE_FLOOR[sps], (rate, b["max_step_us"])
+    assert b["max_step_us"] < 2000, b

@@ -43,7 +43,7 @@ static hp_config_result_t parse_platform(hp_platform_cfg_t *pf, const uint8_t *p
     if (pf->homing_speed_sps < 1 || pf->homing_speed_sps > pf->max_speed_sps)
         return HP_CONFIG_BAD_VALUE;
     /* a pulse and its gap fit the period at full speed */
-    if (pf->pulse_us < 1 || (uint32_t)pf->pulse_us * 2u * (uint32_t)pf->max_speed_sps > 1000000ul)
+    if (pf->pulse_us < 1 || pf->pulse_us > 100u || (uint32_t)pf->pulse_us * 2u * (uint32_t)pf->max_speed_sps > 1000000ul)
         return HP_CONFIG_BAD_VALUE;
     return HP_CONFIG_OK;
 }

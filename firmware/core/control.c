@@ -300,8 +300,13 @@ static void platform_output(hp_core_t *c)
             p->phase = HP_HOME_NONE;
         }
     } else if (c->mode != HP_MODE_IDLE && p->homed) {
-        n = hp_platform_follow(p, c->target[c->cfg.n_tendons],
-                               c->mode == HP_MODE_RUNNING ? c->plat_vt : 0, pf->max_speed_sps);
+        int32_t vt = c->mode == HP_MODE_RUNNING ? c->plat_vt : 0;
+        int32_t goal = c->target[c->cfg.n_tendons];
+        if (goal == p->pos && vt == 0 && p->v == 0)
+            return; /* standing at its target: no steps, no call (the AVR's cycles) */
+        n = hp_platform_follow(p, goal, vt, pf->max_speed_sps);
+    } else {
+        return; /* idle: standing still (a stop has told the board already) */
     }
     if (pf->flags & HP_PCFG_INVERT_DIR)
         n = -n;

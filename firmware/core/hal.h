@@ -32,7 +32,8 @@ typedef struct {
      * board without one (a CONFIG with the axis is then refused).
      * Emit |steps| step pulses of pulse_us each, spread over the next control
      * period, direction by the sign (the DIR output high for > 0). Called at
-     * every control step, 0 included. */
+     * every control step while the axis moves or homes, and with 0 when it is
+     * stopped (not while it stands still). */
     void (*platform_steps)(void *ctx, int16_t steps, uint8_t pulse_us);
     /* 1 while the limit switch is active (pressed, or its wire broken),
      * debounced by the board. */

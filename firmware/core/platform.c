@@ -36,6 +36,13 @@ void hp_platform_limits(hp_platform_t *p, int32_t vmax, int32_t amax)
     p->a2r = a2 % 1000u;
     /* 2 a |e| >= (2 vmax)^2  <=>  |e| >= 2 vmax^2 / a */
     p->far = (uint32_t)(2u * (uint32_t)vmax * (uint32_t)vmax / (uint32_t)amax);
+    {
+        uint8_t k;
+        for (k = 0; k < 16u; k++) {
+            uint32_t r = hp_isqrt32(a2 * k); /* a2 <= 2e7: a2 * 15 < 2^32 */
+            p->brake[k] = (uint16_t)(r > 0xFFFFu ? 0xFFFFu : r);
+        }
+    }
 }
 
 /* Move by v milli-steps (one millisecond at v steps/s); the whole steps.
@@ -68,25 +75,27 @@ static int32_t limit_change(const hp_platform_t *p, int32_t v_goal)
 
 int32_t hp_platform_follow(hp_platform_t *p, int32_t target, int32_t v_target, int32_t vmax)
 {
-    int64_t d = (int64_t)target - p->pos;
+    int32_t d = target - p->pos; /* |d| < 2^22: CONFIG keeps the travel below 2^21 */
     int32_t e, corr, v;
-    uint32_t mag, q, r;
-    /* the error in milli-steps from the middle of the target's step; a
-     * distance over 2^21 steps is clamped (CONFIG keeps the travel below) */
+    uint32_t mag, steps;
+    if (d == 0 && v_target == 0 && p->v == 0)
+        return integrate(p, 0); /* standing in the target's step: nothing to do */
     if (d > 0x1FFFFF)
         d = 0x1FFFFF;
     if (d < -0x1FFFFF)
         d = -0x1FFFFF;
-    e = (int32_t)d * 1000 + 500 - p->frac;
+    /* the error in milli-steps from the middle of the target's step */
+    e = d * 1000 + 500 - p->frac;
     mag = (uint32_t)(e < 0 ? -e : e);
-    q = mag / 1000u; /* |e| = q + r / 1000 steps */
-    r = mag - q * 1000u;
-    if (q >= p->far) {
+    /* the braking speed sqrt(2 a |d|) on the whole steps of the error (the AVR has no
+     * time for a division a step), where it can matter: below 2 vmax */
+    steps = (uint32_t)(d < 0 ? -d : d);
+    if (steps >= p->far)
         corr = 2 * vmax;
-    } else { /* 2 a |e| = 2 a q + (2 a / 1000) r + (2 a % 1000) r / 1000 */
-        uint32_t x = (p->a2k * 1000u + p->a2r) * q + p->a2k * r + p->a2r * r / 1000u;
-        corr = (int32_t)hp_isqrt32(x);
-    }
+    else if (steps < 16u)
+        corr = p->brake[steps];
+    else
+        corr = (int32_t)hp_isqrt32((p->a2k * 1000u + p->a2r) * steps);
     if ((uint32_t)corr > mag) /* at most the error, closed within this millisecond */
         corr = (int32_t)mag;
     v = v_target + (e < 0 ? -corr : corr);

@@ -26,6 +26,7 @@ typedef struct {
      * sqrt(2 a |e|) exceeds 2 vmax (so 2 a |e| stays below 2^32) */
     int32_t dv;
     uint32_t a2k, a2r, far;
+    uint16_t brake[16]; /* sqrt(2 a k) for k = 0 .. 15 steps: no root while tracking */
 } hp_platform_t;
 
 /* floor(sqrt(x)) */
@@ -39,7 +40,8 @@ void hp_platform_limits(hp_platform_t *p, int32_t vmax, int32_t amax);
 
 /* One millisecond towards target (steps) moving at v_target (steps/s): the
  * speed commanded is v_target plus a correction that closes the error no
- * faster than a stop within max_accel allows (sqrt(2 a |e|)), then limited to
+ * faster than a stop within max_accel allows (sqrt(2 a |e|), |e| in whole
+ * steps, at most the error itself in a millisecond), then limited to
  * +-vmax and to a change of floor(amax / 1000) steps/s from the last millisecond.
  * Returns the steps to emit over this millisecond (the position moves by as
  * many). The target is the middle of its step. */

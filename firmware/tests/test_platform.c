@@ -305,7 +305,9 @@ static void test_limit_switch_fault(void)
     fb.limit_force = 0;
     home();
     CHECK_EQ(hp_core_platform_flags(&core), HP_PLAT_HOMED);
-    CHECK_EQ(fb.plat_pos, 1000);
+    /* from where the fault left it: the switch is read once a millisecond, so its trip
+     * point is known to the steps of one (2 at the homing speed) */
+    CHECK(abs(fb.plat_pos - 1000) <= 2);
 }
 
 static void test_travel_and_speed_refused(void)

@@ -289,11 +289,10 @@ static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n
  * comes are carried into it, signed, so that the count stays exact. */
 static volatile uint16_t step_left; /* pulses still to start */
 static volatile uint8_t step_up;    /* the direction of step_left: 1 = positive */
+static volatile uint8_t step_width; /* timer-1 ticks (0.5 us) of a pulse */
 
 #define T1_RUN ((1u << WGM12) | (1u << CS11)) /* CTC on OCR1A, clk / 8 */
 #define T1_STOP (1u << WGM12)
-
-static volatile uint16_t step_width; /* timer-1 ticks (0.5 us) of a pulse */
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -305,14 +304,15 @@ ISR(TIMER1_COMPA_vect)
          * at a fixed count would shorten it by that much */
         OCR1B = (uint16_t)(TCNT1 + step_width);
         TIFR1 = (uint8_t)(1u << OCF1B); /* a match of the old OCR1B is stale */
+    } else {
+        TCCR1B = T1_STOP; /* a period after the last pulse, which has ended */
     }
 }
 
+/* the falling edge only (one instruction): the cheapest interrupt there is */
 ISR(TIMER1_COMPB_vect)
 {
     STEP_PORT &= (uint8_t)~(1u << STEP_BIT);
-    if (!step_left)
-        TCCR1B = T1_STOP;
 }
 
 static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
@@ -324,7 +324,7 @@ static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
     cli();
     total = (int16_t)((step_up ? (int16_t)step_left : -(int16_t)step_left) + steps);
     if (total == 0) {
-        step_left = 0; /* compare B stops the timer after a pulse in flight */
+        step_left = 0; /* compare A stops the timer a period after the last pulse */
         SREG = s;
         return;
     }
@@ -338,10 +338,15 @@ static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
             STEP_PORT &= (uint8_t)~(1u << PDIR_BIT);
     }
     step_left = mag;
-    top = (uint16_t)(2000u / mag); /* mag <= 2 x 10 per ms: top >= 100 */
+    /* 2000 / mag, from a table for the usual batch (no division in the step) */
+    {
+        static const uint16_t per[21] = {0,   2000, 1000, 666, 500, 400, 333, 285, 250, 222, 200,
+                                         181, 166,  153,  142, 133, 125, 117, 111, 105, 100};
+        top = mag <= 20u ? per[mag] : (uint16_t)(2000u / mag);
+    }
     if (top < 4u * pulse_us + 2u)
         top = (uint16_t)(4u * pulse_us + 2u); /* a late batch: the rest goes next ms */
-    step_width = (uint16_t)(2u * pulse_us);
+    step_width = (uint8_t)(2u * pulse_us); /* pulse_us <= 100 (CONFIG) */
     if (TCNT1 >= top - 1u)
         TCNT1 = (uint16_t)(top - 2u); /* never past the new TOP (it would wrap) */
     OCR1A = (uint16_t)(top - 1u);
