@@ -218,8 +218,7 @@ def test_sim_board_follows_a_platform_trapezoid() -> None:
 def test_sim_board_moves_tendons_and_platform_together() -> None:
     b, _ = sim(0.01)
     b.home_platform()
-    lengths = Board(SimLink(SimBoard(Robot.prototype()), speedup="max"),
-                    Robot.prototype()).map.straight_m + np.array([0.01, -0.01, 0, 0, 0, 0])
+    lengths = b.map.straight_m + np.array([0.01, -0.01, 0, 0, 0, 0])
     st = b.move_to_lengths(lengths, platform_z_m=0.02)
     assert st.platform_steps == 6400 and st.platform_homed
     assert np.max(np.abs(np.array(st.tendon_lengths_m) - lengths)) <= 5e-4
@@ -298,3 +297,22 @@ def test_make_setpoint_for_the_runner() -> None:
         b.make_setpoint(7, 140, counts)
     with pytest.raises(LimitError, match=r"platform_z_m 0\.5 m is outside"):
         b.make_setpoint(7, 140, counts, platform_z_m=0.5)
+
+
+def test_queue_setpoint_streams_with_the_platform_target() -> None:
+    b, sb = sim(0.02)
+    b.home_platform()
+    here = b.status().encoder_counts
+    for i in range(11):  # 0.5 mm (160 steps) each 20 ms: 8000 steps/s, the speed limit itself
+        b.queue_setpoint(b.make_setpoint(i, 20 * i, here, platform_z_m=0.0005 * i))
+    assert b.request(P.Run()) == P.Ack(b.window.next_seq - 1, P.AckCode.APPLIED)
+    answers: dict = {}
+    for _ in range(100):
+        answers |= b.take_setpoint_answers()
+        b._service(0.01)
+    assert sorted(answers) == list(range(11))
+    assert all(a == P.Ack(a.seq, P.AckCode.APPLIED) for a in answers.values())
+    st = b.status()
+    assert st.platform_steps == 1600 and st.last_applied_index == 10
+    with pytest.raises(ValueError, match="SETPOINT 11: platform_steps is required"):
+        b.queue_setpoint(P.Setpoint(11, 240, tuple(here)))

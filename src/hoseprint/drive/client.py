@@ -442,6 +442,38 @@ class Board:
         return Setpoint(int(index), int(t_ms), tuple(int(v) for v in c), int(pump_permille),
                         int(flags), plat)
 
+    def queue_setpoint(self, sp: Setpoint) -> None:
+        """Send one ``SETPOINT`` through the window without waiting for its answer (a job
+        runner's streaming; waits only for room in the window, within ``timeout_s``). Its
+        answer arrives in :meth:`take_setpoint_answers`; a refused or ``QUEUE_FULL`` one is
+        resent by the window as ``docs/protocol.md`` says.
+
+        Raises
+        ------
+        ValueError
+            A platform target for a robot without the axis, or none for one with it (build
+            set-points with :meth:`make_setpoint`).
+        BoardError
+            No room in the window within ``timeout_s``.
+        """
+        if (sp.platform_steps is None) != (self.map.platform is None):
+            raise ValueError(
+                f"SETPOINT {sp.index}: platform_steps "
+                + ("is required: the robot file has [drive.platform]" if sp.platform_steps is None
+                   else f"must be None: the robot file has no [drive.platform], got "
+                        f"{sp.platform_steps}"))
+        self._need_session()
+        self._wait_can_send(self.link.now() + self.timeout_s, f"SETPOINT {sp.index}")
+        self._write([self.window.send(sp, self.link.now())])
+
+    def take_setpoint_answers(self) -> dict[int, Any]:
+        """The answers (:class:`Ack` / :class:`Nak`) to queued set-points that arrived, by
+        index, since the last call (reads the link once)."""
+        self._service(0.0)
+        out = dict(self._sp_done)
+        self._sp_done.clear()
+        return out
+
     def send_setpoints(self, t_ms: ArrayLike, counts: ArrayLike,
                        platform_steps: ArrayLike | None = None) -> None:
         """Stream set-points ``0 … M−1`` (``RUN`` after the first) and wait for every answer.
