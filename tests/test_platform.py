@@ -300,7 +300,7 @@ def test_make_setpoint_for_the_runner() -> None:
 
 
 def test_queue_setpoint_streams_with_the_platform_target() -> None:
-    b, sb = sim(0.02)
+    b, _ = sim(0.02)
     b.home_platform()
     here = b.status().encoder_counts
     for i in range(11):  # 0.5 mm (160 steps) each 20 ms: 8000 steps/s, the speed limit itself
