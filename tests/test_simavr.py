@@ -466,11 +466,11 @@ def control_rate_with_the_platform(board: Board, sps: int) -> tuple[float, dict,
     sign = (1, -1, 1, -1, 1, -1)
     acc = 0.8 * PM.max_accel_sps2
     t_up = sps / acc if sps else 0.0
-    for k in range(61):  # 1.2 s
+    for k in range(61):  # 1.8 s (a set-point every 30 ms: 61 fill the queue), 667 counts/s
         counts = tuple(c + s_ * 20 * k for c, s_ in zip(here, sign, strict=True))
-        t = 0.02 * k
+        t = 0.03 * k
         plat = round(0.5 * acc * min(t, t_up) ** 2 + sps * max(0.0, t - t_up))
-        assert board.ack(P.Setpoint(k, 20 * k, counts, platform_steps=plat)).code == 0
+        assert board.ack(P.Setpoint(k, 30 * k, counts, platform_steps=plat)).code == 0
     assert isinstance(board.ack(P.Run()), P.Ack)
     time.sleep(0.1)
     board.sim("resetmax")
@@ -491,8 +491,8 @@ def control_rate_with_the_platform(board: Board, sps: int) -> tuple[float, dict,
 # The control rate with the platform axis configured (simulated cycles: exact, not load
 # dependent). Standing, it holds the 1 kHz of the six loops; moving, the step generator
 # (32-bit arithmetic on an 8-bit CPU, ~700 cycles a step) and two timer interrupts a
-# platform step take the control step past 1 ms: measured 996 Hz standing, 923 Hz at
-# 4000 steps/s and 860 Hz at 8000 (docs/hardware.md, "Timing"). The core runs late steps
+# platform step take the control step past 1 ms: measured 1000 Hz standing, 927 Hz at
+# 4000 steps/s and 863 Hz at 8000 (docs/hardware.md, "Timing"). The core runs late steps
 # exactly (the job clock advances by the measured time, the ramps catch up), so these
 # floors guard against a regression; they are not the 1 kHz.
 RATE_FLOOR = {0: 990.0, 4000: 900.0, 8000: 840.0}
