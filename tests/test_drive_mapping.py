@@ -235,7 +235,7 @@ def test_old_robot_files_load_unchanged_with_the_documented_defaults(
     assert (d.encoder_kind, d.encoder_turn_bits, d.encoder_direction, d.zero_counts) == (
         "amt22", 14, 1, None)
     assert (d.kp_permille_per_count, d.ki_permille_per_count_s, d.kd_permille_s_per_count) == (
-        2.0, 10.0, 0.0)
+        10.0, 10.0, 0.0)
     assert (d.output_limit_permille, d.control_hz, d.watchdog_ms) == (1000, 1000, 200)
     assert (d.pressure_full_scale_bar, d.over_pressure_bar, d.pressure_runaway_bar_per_s,
             d.signal_loss_mA) == (25.0, 15.0, 5.0, 3.6)

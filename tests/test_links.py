@@ -407,11 +407,11 @@ def test_the_twin_plant_tensions_are_the_twins_at_the_encoder_lengths() -> None:
 
 def test_a_loaded_tendon_held_by_the_pi_loop_settles_at_the_load_duty() -> None:
     """Tendon 1 hauled in 60 counts and held (RUNNING, the last set-point held) against the
-    twin's tensions. The loop is u = kp e + ki/f Σe (kp 2 per mille/count, ki 10 per
-    mille/(count s)): with a P term alone a constant load duty l would leave e = l / kp counts
-    (about 170 counts here); the integral drives e to 0, up to the encoder's whole count (the
-    floor of a position that creeps by less than a count). At rest the duty therefore equals
-    the load duty on average, within the 1 per mille PWM quantisation."""
+    twin's tensions. The loop is u = kp e + ki/f Σe (the robot's gains: kp 10 per mille/count,
+    ki 10 per mille/(count s)): with a P term alone a constant load duty l would leave
+    e = l / kp counts (about 17 counts here); the integral drives e to 0, up to the encoder's
+    whole count (the floor of a position that creeps by less than a count). At rest the duty
+    therefore equals the load duty on average, within the 1 per mille PWM quantisation."""
     robot, sb, link = twin_sim()
     board = Board(link, robot)
     board.connect()
@@ -436,8 +436,8 @@ def test_a_loaded_tendon_held_by_the_pi_loop_settles_at_the_load_duty() -> None:
     rest = t_a >= t_a[0] + 6.0  # the last 2 s
     kp = robot.drive.kp_permille_per_count
     l_rest = l_a[rest].mean(axis=0)
-    assert l_rest[0] < -0.2  # a large load: P alone would sit |l| / kp counts off
-    assert abs(l_rest[0]) * 1000.0 / kp > 100.0
+    assert l_rest[0] < -0.1  # a large load: P alone would sit |l| / kp counts off
+    assert abs(l_rest[0]) * 1000.0 / kp > 10.0
     assert np.abs(e_a[rest]).max() <= 1  # the integral settled, to the encoder's count
     np.testing.assert_array_less(np.abs((u_a[rest] - l_a[rest]).mean(axis=0)), 1e-3)
     print(f"held: tensions {np.round(sb.plant.tensions_n, 1).tolist()} N, load duty "
@@ -487,4 +487,5 @@ def test_a_constant_tension_slows_the_motor_as_the_torque_term_says() -> None:
     np.testing.assert_allclose(p.speed_cps, wf * (1 - math.exp(-t / m.tau_s)), rtol=1e-9)
     np.testing.assert_allclose(p.position - x0, wf * (t - m.tau_s * (1 - math.exp(-t / m.tau_s))),
                                rtol=1e-9)
-    assert ell[3] == pytest.approx(-0.45)  # 1500 N x 0.03 m / 100 / 1 N m
+    assert m.stall_torque_nm == robot.drive.motor_stall_torque_Nm  # the robot file's motor
+    assert ell[3] == pytest.approx(-0.225)  # 1500 N x 0.03 m / 100 / 2 N m

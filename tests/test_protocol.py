@@ -235,7 +235,7 @@ def test_config_from_the_prototype(prototype: Robot) -> None:
     assert cfg.max_counts == (mid + math.floor(0.3 / mpc),) * 6
     assert cfg.max_speed_cps == (math.floor(5300 / 60 / 100 * 4096),) * 6
     assert cfg.max_accel_cps2 == (math.floor(0.5 / mpc),) * 6
-    assert (cfg.kp_q16, cfg.ki_q16, cfg.kd_q16) == (2 * 65536, 10 * 65536, 0)
+    assert (cfg.kp_q16, cfg.ki_q16, cfg.kd_q16) == (10 * 65536, 10 * 65536, 0)
     assert (cfg.output_limit_permille, cfg.control_hz, cfg.watchdog_ms) == (1000, 1000, 200)
     assert (cfg.pressure_full_scale_mbar, cfg.over_pressure_mbar, cfg.runaway_mbar_per_s,
             cfg.signal_loss_ua) == (25_000, 15_000, 5_000, 3_600)

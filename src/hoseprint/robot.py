@@ -352,8 +352,13 @@ class Drive:
         tells; a real hose is zeroed before it moves).
     kp_permille_per_count, ki_permille_per_count_s, kd_permille_s_per_count
         Board PID gains on the error ``target − encoder`` in counts: motor duty in per mille
-        per count, per count·s and per count/s (defaults 2.0, 10.0, 0.0; assumed, to be tuned
+        per count, per count·s and per count/s (defaults 10.0, 10.0, 0.0; assumed, to be tuned
         on the rig). Each in ``[0, 32768)`` (sent as Q16.16).
+    motor_stall_torque_Nm
+        The motor's stall torque at full voltage, N·m, motor shaft (default 2.0; assumed: the
+        paper gives speed and ratio only). With the gear ratio, the capstan radius and the
+        output limit it sets the tension a motor can hold (:attr:`hold_tension_N`), which the
+        twin's planning checks and the sim plant uses.
     output_limit_permille
         Largest motor duty, 1 … 1000 ‰ (default 1000).
     control_hz
@@ -389,9 +394,10 @@ class Drive:
     encoder_turn_bits: int = 14
     encoder_direction: int = 1
     zero_counts: tuple[int, ...] | None = None
-    kp_permille_per_count: float = 2.0
+    kp_permille_per_count: float = 10.0
     ki_permille_per_count_s: float = 10.0
     kd_permille_s_per_count: float = 0.0
+    motor_stall_torque_Nm: float = 2.0
     output_limit_permille: int = 1000
     control_hz: int = 1000
     watchdog_ms: int = 200
@@ -457,6 +463,8 @@ class Drive:
             v = _checks.in_range(at(key), getattr(self, key), 0.0, 32768.0, high_open=True,
                                  error=_E)
             object.__setattr__(self, key, v)
+        object.__setattr__(self, "motor_stall_torque_Nm", _checks.positive(
+            at("motor_stall_torque_Nm"), self.motor_stall_torque_Nm, error=_E))
         for key, low, high in (("output_limit_permille", 1, 1000), ("control_hz", 1000, 65535),
                                ("watchdog_ms", 1, 65535)):
             v = _checks.integer(at(key), getattr(self, key), low, error=_E)
@@ -480,6 +488,13 @@ class Drive:
     def max_tendon_speed_mps(self) -> float:
         """Largest tendon speed, m/s: motor speed through the gearbox onto the capstan."""
         return self.motor_speed_rpm / 60.0 / self.gear_ratio * 2.0 * math.pi * self.capstan_radius_m
+
+    @property
+    def hold_tension_N(self) -> float:
+        """Largest tendon tension a motor can hold still, N: the stall torque at the output
+        limit through the gearbox (taken as lossless) onto the capstan."""
+        return (self.motor_stall_torque_Nm * self.output_limit_permille / 1000.0
+                * self.gear_ratio / self.capstan_radius_m)
 
     @property
     def metres_per_count(self) -> float:

@@ -28,7 +28,7 @@ import numpy as np
 from hoseprint._types import F64
 from hoseprint.drive.link import LinkError
 from hoseprint.drive.mapping import DriveMap, PlatformMap
-from hoseprint.robot import Robot
+from hoseprint.robot import Drive, Robot
 from hoseprint.twin import Twin, TwinResult, TwinUnreachableError
 
 _ROOT = Path(__file__).resolve().parents[3]
@@ -140,9 +140,9 @@ class MotorModel:
     (the gearbox taken as lossless). The capstan turns at ``ω / gear_ratio``; the absolute
     encoder on it reads whole counts.
 
-    ``no_load_rpm`` (5300) and ``gear_ratio`` (100:1) are the paper's; ``tau_s``,
-    ``supply_v`` and ``stall_torque_nm`` are **assumed** (a small 24 V gearmotor with its
-    capstan).
+    ``no_load_rpm`` (5300) and ``gear_ratio`` (100:1) are the paper's; ``tau_s`` and
+    ``supply_v`` are **assumed**, and so is ``stall_torque_nm``, which a sim board takes from
+    the robot file's ``[drive] motor_stall_torque_Nm`` (:meth:`from_drive`).
     """
 
     no_load_rpm: float = 5300.0
@@ -150,6 +150,12 @@ class MotorModel:
     tau_s: float = 0.02  # assumed: mechanical time constant incl. the reflected capstan
     supply_v: float = 24.0  # assumed
     stall_torque_nm: float = 1.0  # assumed: motor shaft, at full voltage
+
+    @classmethod
+    def from_drive(cls, drive: Drive) -> MotorModel:
+        """The motor of a robot file's ``[drive]`` table (speed, ratio, stall torque)."""
+        return cls(no_load_rpm=drive.motor_speed_rpm, gear_ratio=drive.gear_ratio,
+                   stall_torque_nm=drive.motor_stall_torque_Nm)
 
     def capstan_speed_cps(self, duty: float, counts_per_rev: int) -> float:
         """Steady capstan speed at ``duty`` (−1 … 1) without load, counts/s."""
@@ -398,8 +404,9 @@ class SimBoard:
                             f"{m.n_tendons} tendons")
         section_of = tuple(int(s) for s in robot.tendon_end_section)
         offsets = robot.offsets_m[np.asarray(section_of)]
-        self.plant = Plant(m, offsets, section_of, motor or MotorModel(), pump or PumpModel(),
-                           robot.drive.pressure_full_scale_bar * 1000.0, twin=twin)
+        self.plant = Plant(m, offsets, section_of, motor or MotorModel.from_drive(robot.drive),
+                           pump or PumpModel(), robot.drive.pressure_full_scale_bar * 1000.0,
+                           twin=twin)
         self.n = m.n_tendons
         self.n_channels = n_channels
         self.platform = self._platform_plant(m, platform_start_m)

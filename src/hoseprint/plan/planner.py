@@ -421,6 +421,10 @@ def _twin_predicted(s: _Setup, twin_info: dict[str, Any] | None) -> dict[str, An
     return None
 
 
+def _with(d: dict[str, Any] | None, **more: Any) -> dict[str, Any] | None:
+    return None if d is None else {**d, **{k: v for k, v in more.items() if v is not None}}
+
+
 def _tee(windows: Iterator[_Window], keep: Callable[[_Window], None]) -> Iterator[_Window]:
     for w in windows:
         keep(w)
@@ -458,6 +462,22 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
                 f"{err['max_axis_rad']:.3g} rad from the path at a set-point (set-point "
                 f"{err['worst_setpoint']}), more than the tolerance {s.twin.tol_m:g} m / "
                 f"{s.twin.tol_rad:g} rad"
+            )
+    twin_stats = s.twin.stats if s.twin is not None else (
+        s.predictor.stats if s.predictor is not None else None)
+    tensions = (twin_stats.tensions(job.robot.drive.hold_tension_N)
+                if twin_stats is not None else None)
+    if tensions is not None:
+        if twin_info is not None:
+            twin_info["tensions"] = tensions
+        if not tensions["within_hold"]:
+            top = np.asarray(tensions["max_tension_N"])
+            i = int(np.argmax(top))
+            warn.append(
+                f"the twin puts up to {top[i]:.0f} N on tendon {i + 1}, more than the "
+                f"{tensions['hold_tension_N']:.0f} N its motor can hold ([drive] "
+                f"motor_stall_torque_Nm, gear_ratio, capstan_radius_m): the tendon would pay "
+                f"out and the nozzle miss the path (docs/compensation.md)"
             )
     reports = stats.layer_reports(layer_z, job.material.open_time_s)
     late = [r for r in reports if not r.within_open_time]
@@ -560,7 +580,7 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
         estimated_setpoints=float(s.waypoints.estimate.setpoints),
         planning_time_s=time.perf_counter() - s.t_start,
         twin=twin_info,
-        twin_predicted=_twin_predicted(s, twin_info),
+        twin_predicted=_with(_twin_predicted(s, twin_info), tensions=tensions),
     )
     return summary, reports
 

@@ -92,7 +92,24 @@ class TwinStats:
     max_axis_rad: float = 0.0
     sum_axis2: float = 0.0
     worst_setpoint: int = 0
+    max_tension_n: F64 | None = None  # per tendon, over the predicted set-points
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def add_tensions(self, tensions_n: F64) -> None:
+        """Fold ``(n, n_tendons)`` tendon tensions (N) into the per-tendon maxima."""
+        if tensions_n.size == 0:
+            return
+        top = np.asarray(tensions_n, dtype=np.float64).max(axis=0)
+        self.max_tension_n = top if self.max_tension_n is None else np.maximum(
+            self.max_tension_n, top)
+
+    def tensions(self, hold_tension_n: float) -> dict[str, Any] | None:
+        """The largest tension per tendon against what a motor can hold (N)."""
+        if self.max_tension_n is None:
+            return None
+        top = self.max_tension_n
+        return {"max_tension_N": [float(v) for v in top], "hold_tension_N": hold_tension_n,
+                "within_hold": bool(np.all(top <= hold_tension_n))}
 
     def add_rows(self, first: int, pos_err: F64, axis_err: F64) -> None:
         if pos_err.size == 0:
@@ -190,6 +207,7 @@ class TwinPredictor:
             j = min(i + PREDICT_CHUNK, lengths.shape[0])
             tw = self.twin.solve(lengths_m=lengths[i:j], warm_start=self._warm)
             self.stats.twin_solves += j - i
+            self.stats.add_tensions(np.asarray(tw.tensions_n).reshape(j - i, -1))
             pos[i:j] = platforms[i:j] + tw.position_b @ R_WB.T
             ax[i:j] = tw.axis_b @ R_WB.T
             self._warm = tw

@@ -290,7 +290,9 @@ def collect(plan_dir: str | Path, journal: str | Path | None = None, *,
         raise ReportError(f"{program}: no such file (the plan's program)")
     m_total = summary.n_setpoints
     n = rob.n_tendons
-    kin = model(summary.model, rob)
+    # A twin-planned program's shape columns hold the equivalent constant-curvature shape
+    # (docs/planning.md, "Planning with the twin"): its backbone snapshots are drawn with CC.
+    kin = model("constant" if summary.model == "twin" else summary.model, rob)
     limits = ChannelLimits.tendons(rob)
     check = RateCheck(limits, summary.rate_hz)
     b_len, b_speed, b_acc = _Binned(m_total, n), _Binned(m_total, n), _Binned(m_total, n)
