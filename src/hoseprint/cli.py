@@ -194,7 +194,9 @@ def _demo(args: argparse.Namespace) -> int:
 # -- calibrate ---------------------------------------------------------------------------
 def _add_calibrate(sub: Any) -> None:
     p = sub.add_parser(
-        "calibrate", help="fit the calibrated model (n, g per section) to measured tip poses"
+        "calibrate", help="fit the calibrated model (n, g per section) to measured tip poses, "
+        "or identify the twin's mechanics (--model twin)",
+        epilog="example: hoseprint calibrate meas.csv --model twin -o identified.toml",
     )
     p.add_argument("measurements", metavar="MEASUREMENTS.csv", help="measurement CSV file")
     p.add_argument("-o", "--out", required=True, metavar="CALIBRATED.toml",
@@ -206,12 +208,38 @@ def _add_calibrate(sub: Any) -> None:
     p.add_argument("--axis-sigma-deg", type=float, default=0.5, metavar="DEG",
                    help="nozzle-axis noise per component, degrees (residual weight; default 0.5)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    # -- calibrate --model twin (docs/calibration.md, "Identifying the twin") --
+    p.add_argument("--model", choices=("calibrated", "twin"), default="calibrated",
+                   help="'calibrated' (the kinematic family, default) or 'twin' (identify the "
+                        "mechanics: stiffnesses, tendon offsets, tip mass)")
+    p.add_argument("--holdout-every", type=int, default=5, metavar="K",
+                   help="twin only: hold out every K-th row and report its errors (default 5; "
+                        "0: none)")
     _add_robot(p)
     p.set_defaults(func=_calibrate)
 
 
+def _calibrate_twin(args: argparse.Namespace) -> int:
+    from hoseprint.calibrate import calibrate_twin_file
+
+    if args.fit_offset:
+        raise CliError("--fit-offset is for --model calibrated; the twin fits tendon offsets "
+                       "itself")
+    result = calibrate_twin_file(
+        args.measurements, args.out, robot_path=args.robot, holdout_every=args.holdout_every,
+        position_sigma_m=args.position_sigma_m, axis_sigma_rad=np.deg2rad(args.axis_sigma_deg),
+    )
+    tail = (f"wrote {args.out}" if result.converged else
+            f"the identification did not converge: nothing written to {args.out}")
+    _print(args, result.to_dict(), f"{result.to_text()}\n{tail}")
+    return 0 if result.converged else 1
+
+
 def _calibrate(args: argparse.Namespace) -> int:
     from hoseprint.calibrate import calibrate_file
+
+    if args.model == "twin":
+        return _calibrate_twin(args)
 
     result = calibrate_file(
         args.measurements, args.out, robot_path=args.robot, fit_offset=args.fit_offset,
@@ -314,7 +342,61 @@ def _add_drive(sub: Any) -> None:
     q.add_argument("--tol-m", type=float, default=5e-4, help="encoder tolerance, m")
     common(q)
     common(dsub.add_parser("clear", help="clear latched faults"))
+    _add_drive_measure(dsub, common)
     p.set_defaults(func=_drive)
+
+
+# -- drive measure (docs/calibration.md, "Identifying the twin") ---------------------------
+def _add_drive_measure(dsub: Any, common: Any) -> None:
+    q = dsub.add_parser(
+        "measure", help="move through the excitation set and record nozzle poses (CSV)",
+        epilog="example: hoseprint drive measure --port sim --plant twin --plant-robot "
+               "TRUE.toml --poses 60 --noise-mm 1 --noise-deg 0.5 -o meas.csv",
+    )
+    q.add_argument("-o", "--out", required=True, metavar="MEAS.csv", help="file to write")
+    q.add_argument("--poses", type=int, default=60, metavar="N",
+                   help="poses of the excitation set (default 60; at least 13 on the prototype)")
+    q.add_argument("--theta-max-deg", type=float, default=15.0, metavar="DEG",
+                   help="largest commanded bend per section, degrees (default 15)")
+    q.add_argument("--pretension-mm", type=float, default=0.5, metavar="MM",
+                   help="every tendon hauled in by this much, mm (default 0.5)")
+    q.add_argument("--command-model", default="constant",
+                   help="model whose IK gives the commanded lengths (default constant)")
+    q.add_argument("--plant-robot", metavar="FILE",
+                   help="sim only: the simulated machine's own robot file (default: --robot)")
+    q.add_argument("--noise-mm", type=float, default=0.0, metavar="MM",
+                   help="sim only: position noise per coordinate, mm (default 0)")
+    q.add_argument("--noise-deg", type=float, default=0.0, metavar="DEG",
+                   help="sim only: nozzle-axis noise per component, degrees (default 0)")
+    q.add_argument("--seed", type=int, default=0, help="sim only: noise seed (default 0)")
+    q.add_argument("--tracker-cmd", metavar="CMD",
+                   help="command printing 'x y z [zx zy zz]' (m, base frame) at each held pose; "
+                        "without it on a real board, Enter at each pose and fill in the CSV")
+    common(q)
+    q.set_defaults(func=_drive_measure, plant="twin", speedup="max")
+
+
+def _drive_measure(args: argparse.Namespace) -> int:
+    from hoseprint.drive.measure import measure_file
+
+    robot = _robot(args)
+    plant_robot = None if args.plant_robot is None else Robot.from_file(args.plant_robot)
+    res = measure_file(
+        args.out, robot, port=args.port, plant=args.plant, plant_robot=plant_robot,
+        n_poses=args.poses, theta_max_rad=np.deg2rad(args.theta_max_deg),
+        pretension_m=args.pretension_mm * 1e-3, command_model=args.command_model,
+        noise_m=args.noise_mm * 1e-3, noise_rad=np.deg2rad(args.noise_deg), seed=args.seed,
+        tracker_cmd=args.tracker_cmd, speedup=_speedup(args.speedup), configure=args.configure,
+        progress=None if args.json else
+        lambda i, n: print(f"\rpose {i}/{n}", end="\n" if i == n else "", file=sys.stderr,
+                           flush=True),
+    )
+    data = {"out": str(args.out), "poses": len(res.labels),
+            "largest_settle_error_m": res.largest_settle_error_m}
+    text = (f"wrote {args.out}: {len(res.labels)} poses (encoder-read lengths within "
+            f"{1e3 * res.largest_settle_error_m:.3f} mm of the commanded ones)")
+    _print(args, data, text)
+    return 0
 
 
 def _speedup(text: str) -> float | str:

@@ -3,7 +3,9 @@
 - :mod:`~hoseprint.calibrate.measurements`: the measurement CSV (:class:`Measurements`);
 - :mod:`~hoseprint.calibrate.prediction`: a model's errors on measurements;
 - :mod:`~hoseprint.calibrate.fit`: the least-squares fit (:func:`fit`, :func:`calibrate_file`);
-- :mod:`~hoseprint.calibrate.twin_demo`: the fit demonstrated on mechanics-twin poses.
+- :mod:`~hoseprint.calibrate.twin_demo`: the fit demonstrated on mechanics-twin poses;
+- :mod:`~hoseprint.calibrate.twin_fit`: identify the twin's mechanics (:func:`fit_twin`,
+  :func:`calibrate_twin_file`).
 
 What the data can identify, the file format and the numbers: ``docs/calibration.md``.
 """
@@ -17,6 +19,7 @@ from hoseprint.calibrate.measurements import (
     MeasurementFileError,
     Measurements,
     read_measurements,
+    write_measurement_template,
     write_measurements,
 )
 from hoseprint.calibrate.prediction import PredictionErrors, prediction_errors
@@ -28,11 +31,22 @@ from hoseprint.calibrate.twin_demo import (
     generate_twin_measurements,
     twin_calibration_demo,
 )
+from hoseprint.calibrate.twin_fit import (
+    PARAMETER_GROUPS,
+    TwinFitError,
+    TwinFitResult,
+    TwinParameter,
+    calibrate_twin_file,
+    check_excitation,
+    fit_twin,
+    twin_prediction_errors,
+)
 
 __all__ = [
     "AXIS_COLUMNS",
     "AXIS_NORM_TOLERANCE",
     "ID_COLUMN",
+    "PARAMETER_GROUPS",
     "POSITION_COLUMNS",
     "CalibrationResult",
     "HoldoutRow",
@@ -40,13 +54,21 @@ __all__ = [
     "Measurements",
     "PredictionErrors",
     "TwinCalibrationReport",
+    "TwinFitError",
+    "TwinFitResult",
     "TwinMeasurementError",
+    "TwinParameter",
     "TwinSamples",
     "calibrate_file",
+    "calibrate_twin_file",
+    "check_excitation",
     "fit",
+    "fit_twin",
     "generate_twin_measurements",
     "prediction_errors",
     "read_measurements",
     "twin_calibration_demo",
+    "twin_prediction_errors",
+    "write_measurement_template",
     "write_measurements",
 ]

@@ -29,6 +29,7 @@ __all__ = [
     "MeasurementFileError",
     "Measurements",
     "read_measurements",
+    "write_measurement_template",
     "write_measurements",
 ]
 
@@ -326,6 +327,34 @@ def write_measurements(path: str | Path, measurements: Measurements, *, comment:
     writer.writerow(header)
     for i, row in enumerate(data):
         cells = [repr(float(v)) for v in row]
+        if m.ids is not None:
+            cells.append(m.ids[i])
+        writer.writerow(cells)
+    Path(path).write_text(out.getvalue(), encoding="utf-8")
+
+
+def write_measurement_template(
+    path: str | Path, lengths_m: F64, *, ids: Sequence[str] | None = None, comment: str = ""
+) -> None:
+    """Write the tendon-length columns of a measurement file with empty pose cells.
+
+    The user fills in ``tip_x_m, tip_y_m, tip_z_m`` and ``tip_zx, tip_zy, tip_zz`` (or deletes
+    the group not measured) from their tracker; :func:`read_measurements` refuses a cell left
+    empty, naming its line and column. ``ids`` (a label per row) go last, as in
+    :func:`write_measurements`.
+    """
+    lengths = np.asarray(lengths_m, dtype=np.float64)
+    m = Measurements(lengths, tip_position_m=np.zeros((lengths.shape[0], 3)), ids=ids)
+    header = [*_length_columns(m.n_tendons), *POSITION_COLUMNS, *AXIS_COLUMNS]
+    if m.ids is not None:
+        header.append(ID_COLUMN)
+    out = io.StringIO()
+    for c in comment.splitlines():
+        out.write(f"# {c}\n")
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    for i, row in enumerate(m.lengths_m):
+        cells = [repr(float(v)) for v in row] + [""] * 6
         if m.ids is not None:
             cells.append(m.ids[i])
         writer.writerow(cells)

@@ -215,6 +215,9 @@ class Board:
         while True:
             self._wait_can_send(deadline, name, payload.CMD)
             seq = self.window.next_seq
+            # a heartbeat's answer is never collected: drop what an earlier frame with this
+            # sequence number (256 frames ago) left, or it would answer this one
+            self._answers.pop(seq, None)
             self._write([self.window.send(payload, self.link.now())])
             while seq not in self._answers:
                 if self.link.now() > deadline:
@@ -331,9 +334,13 @@ class Board:
 
     # -- moves ---------------------------------------------------------------------------
     def move_to_lengths(self, lengths_m: ArrayLike, tol_m: float = 5e-4,
-                        settle_s: float = 5.0) -> BoardStatus:
+                        settle_s: float = 5.0, hold: bool = False) -> BoardStatus:
         """Move every tendon to ``lengths_m`` (m, paper order), wait until the encoders are
         within ``tol_m`` of it, and return the final status.
+
+        With ``hold`` the job is not ended (no ``ABORT``): the board keeps holding the
+        target, and the caller keeps the session alive (:meth:`keep_alive`) while it
+        measures, then ends it (``request(Abort())``) or moves on.
 
         The lengths are checked against the drive's limits before any frame is sent.
 
@@ -352,10 +359,10 @@ class Board:
             raise ValueError(f"tol_m must be > 0, got {tol_m!r}")
         target = self.map.lengths_to_counts(lengths)
         return self.move_to_counts(target, tol_counts=tol_m / self.map.metres_per_count,
-                                   settle_s=settle_s)
+                                   settle_s=settle_s, hold=hold)
 
     def move_to_counts(self, target: ArrayLike, tol_counts: float,
-                       settle_s: float = 5.0) -> BoardStatus:
+                       settle_s: float = 5.0, hold: bool = False) -> BoardStatus:
         """Move to absolute counts (checked against the travel first); see
         :meth:`move_to_lengths`."""
         goal = self.map.check_counts(np.asarray(target), travel=True)
@@ -386,8 +393,17 @@ class Board:
                     f"in {settle_s} s after the move: tendon {k + 1} is {int(off[k])} counts off"
                 )
             self._service(0.02)
+        if hold:  # the board holds the last set-point (drive measure reads the pose now)
+            return self.status()
         self.request(Abort())  # the move is done: idle, the job and its index rule end
         return self.status()
+
+    def keep_alive(self, seconds: float) -> None:
+        """Serve the link for ``seconds`` of its clock (answers, resends, heartbeats), e.g.
+        while a held pose is measured, so the board's watchdog does not stop the motors."""
+        end = self.link.now() + max(0.0, float(seconds))
+        while self.link.now() < end:
+            self._service(0.01)
 
     def jog(self, tendon: int, delta_m: float, tol_m: float = 5e-4) -> BoardStatus:
         """Move one tendon (1-based, paper order) by ``delta_m`` from where it is."""
@@ -461,15 +477,20 @@ def _answer_text(a: Any) -> str:
 
 
 def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
-              plant: str = "ideal") -> Link:
+              plant: str = "ideal", plant_robot: Robot | None = None) -> Link:
     """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
     ``speedup`` × real time, ``"max"``: as fast as it can, with the ``plant`` ``"ideal"`` or
-    ``"twin"`` of :class:`~hoseprint.drive.sim.SimBoard`), ``"simavr"`` (the firmware's ELF
-    in simavr, real time) or a serial device path."""
+    ``"twin"`` of :class:`~hoseprint.drive.sim.SimBoard`; ``plant_robot``: the simulated
+    machine's own robot, see ``SimBoard``), ``"simavr"`` (the firmware's ELF in simavr,
+    real time) or a serial device path."""
+    if plant_robot is not None and port != "sim":
+        from hoseprint.drive.link import LinkError
+
+        raise LinkError(f"a plant robot is only simulated with port 'sim', got port {port!r}")
     if port == "sim":
         from hoseprint.drive.sim import SimBoard, SimLink
 
-        return SimLink(SimBoard(robot, plant=plant), speedup=speedup)
+        return SimLink(SimBoard(robot, plant=plant, plant_robot=plant_robot), speedup=speedup)
     if port == "simavr":
         from hoseprint.drive.simavr import SimavrLink
 

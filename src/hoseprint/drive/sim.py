@@ -328,18 +328,30 @@ class SimBoard:
         gravity) at the lengths the encoders read, and load the motors (:class:`Plant`).
     twin
         The twin of the ``"twin"`` plant (for another mount's gravity, a filled hose ...).
+    plant_robot
+        The simulated machine's own robot (``drive measure --plant-robot``), default
+        ``robot``: the plant's drive map (capstans, ``zero_counts``) and its default twin
+        come from it, while the host configures the board from ``robot``, so the machine
+        can differ from the robot file (mechanics, zeroing). Needs ``plant="twin"``.
     """
 
     def __init__(self, robot: Robot, n_channels: int = 6, motor: MotorModel | None = None,
                  pump: PumpModel | None = None, plant: str = "ideal",
-                 twin: Twin | None = None) -> None:
+                 twin: Twin | None = None, plant_robot: Robot | None = None) -> None:
         if plant not in PLANTS:
             raise LinkError(f"plant must be one of {', '.join(map(repr, PLANTS))}, got {plant!r}")
         if twin is not None and plant != "twin":
             raise LinkError(f"a twin is only used by plant='twin', got plant={plant!r}")
+        # -- plant_robot (drive measure): the machine itself may differ from `robot` --
+        truth = robot if plant_robot is None else plant_robot
+        if plant_robot is not None and (plant != "twin"
+                                        or plant_robot.n_tendons != robot.n_tendons):
+            raise LinkError(f"a plant robot needs plant='twin' and {robot.n_tendons} tendons, "
+                            f"got plant={plant!r} and {plant_robot.n_tendons} tendons")
         if plant == "twin" and twin is None:
-            twin = Twin(robot)
-        m = DriveMap.from_robot(robot)
+            twin = Twin(truth)
+        m = DriveMap.from_robot(truth)
+        # -- end plant_robot --
         if m.n_tendons > n_channels:
             raise LinkError(f"the sim board has {n_channels} channels, the robot has "
                             f"{m.n_tendons} tendons")
