@@ -413,7 +413,7 @@ def fit_twin(
     fit: tuple[str, ...] = PARAMETER_GROUPS,
     position_sigma_m: float = 1e-3,
     axis_sigma_rad: float = math.radians(0.5),
-    determined_fraction: float = 0.1,
+    determined_fraction: float = 0.5,
     offset_bound_m: float = 0.02,
     fd_step: float = 1e-4,
     max_nfev: int = 60,
@@ -434,10 +434,11 @@ def fit_twin(
     position_sigma_m, axis_sigma_rad
         Residual weights: the sensors' noise per coordinate (m) and per axis component (rad).
     determined_fraction
-        A parameter is determined when its standard error (the others fitted too) is at most
-        this fraction of its prior uncertainty (a factor ``e^0.5`` for stiffnesses, 2 mm for
-        offsets, 0.5 kg for the tip mass); otherwise the least determined one is held, and
-        the test repeated.
+        A parameter is determined when its standard error (the others fitted too, at the
+        prior) is at most this fraction of its prior uncertainty (a factor ``e^0.5`` for
+        stiffnesses, 2 mm for offsets, 0.5 kg for the tip mass); otherwise a parameter of the
+        least determined direction (SVD of the scaled Jacobian) is held, tip mass first, then
+        torsion, cable, bending, offsets, and the test repeated.
     offset_bound_m
         Bound of the length offsets, ±m. Stiffnesses are bounded to 0.1–10× the prior; the
         tip mass to ``[0, 10 max(m0, 1 kg)]``.

@@ -318,6 +318,29 @@ class MeasureResult:
         return float(np.max(np.abs(self.lengths_m - self.commanded_m)))
 
 
+def _settle(board: Board, lengths_m: F64, tol: float, dwell: float, settle_s: float,
+            where: str) -> BoardStatus:
+    """Wait until two readings ``dwell`` apart are within a count of each other and within
+    ``tol`` counts of the target; the last status."""
+    target = board.map.lengths_to_counts(lengths_m)
+    deadline = board.link.now() + settle_s
+    prev = None
+    while True:
+        board.keep_alive(dwell)
+        st = board.status()
+        enc = np.asarray(st.encoder_counts, dtype=np.int64)
+        off = np.abs(enc - target)
+        if prev is not None and np.max(np.abs(enc - prev)) <= 1 and off.max() <= tol:
+            return st
+        if board.link.now() > deadline:
+            k = int(np.argmax(off))
+            raise MeasureError(
+                f"{where}: the encoders did not settle within {tol:g} counts of the target in "
+                f"{settle_s} s (tendon {k + 1} is {int(off[k])} counts off): the drive cannot "
+                "hold this pose (smaller bends: --theta-max-deg)")
+        prev = enc
+
+
 def measure(
     board: Board,
     commanded_m: F64,
@@ -334,9 +357,10 @@ def measure(
     """Move through ``commanded_m`` (``(N, n_tendons)``, m), hold each pose, record it.
 
     At each pose the board moves and holds (:meth:`Board.move_to_lengths` with ``hold``)
-    until every encoder is within ``tol_counts`` of its target, then the pose is held
-    ``dwell_s`` more (link time) and the tracker measures it; the row records the lengths the
-    encoders read then. The job ends with ``ABORT`` after the last pose (or an error).
+    until every encoder is within ``tol_counts`` of its target, then until two readings
+    ``dwell_s`` apart (link time) agree within a count and are within ``tol_counts`` (at most
+    ``settle_s``), and the tracker measures it; the row records the lengths the encoders read
+    then. The job ends with ``ABORT`` after the last pose (or an error).
 
     Raises
     ------
@@ -367,8 +391,7 @@ def measure(
                                       hold=True)
             except ValueError as exc:
                 raise type(exc)(f"pose {i} ({labels[i]}): {exc}") from exc
-            board.keep_alive(dwell)
-            st = board.status()
+            st = _settle(board, lengths[i], tol, dwell, settle_s, f"pose {i} ({labels[i]})")
             read[i] = st.tendon_lengths_m
             p, a = tracker.measure(i, st, board.keep_alive)
             if p is not None:
