@@ -331,4 +331,7 @@ def test_cli_refusals_are_one_line(tmp_path, capsys) -> None:
     assert main(["calibrate", str(path), "--model", "twin", "--holdout-every", "1", "-o",
                  str(tmp_path / "x.toml")]) == 2
     assert "holdout_every must be 0 (none) or >= 2" in capsys.readouterr().err
+    assert main(["calibrate", str(path), "--holdout-every", "3", "-o",
+                 str(tmp_path / "x.toml")]) == 2
+    assert "--holdout-every is for --model twin" in capsys.readouterr().err
     assert not (tmp_path / "x.toml").exists()

@@ -212,7 +212,7 @@ def _add_calibrate(sub: Any) -> None:
     p.add_argument("--model", choices=("calibrated", "twin"), default="calibrated",
                    help="'calibrated' (the kinematic family, default) or 'twin' (identify the "
                         "mechanics: stiffnesses, tendon offsets, tip mass)")
-    p.add_argument("--holdout-every", type=int, default=5, metavar="K",
+    p.add_argument("--holdout-every", type=int, default=None, metavar="K",
                    help="twin only: hold out every K-th row and report its errors (default 5; "
                         "0: none)")
     _add_robot(p)
@@ -226,7 +226,8 @@ def _calibrate_twin(args: argparse.Namespace) -> int:
         raise CliError("--fit-offset is for --model calibrated; the twin fits tendon offsets "
                        "itself")
     result = calibrate_twin_file(
-        args.measurements, args.out, robot_path=args.robot, holdout_every=args.holdout_every,
+        args.measurements, args.out, robot_path=args.robot,
+        holdout_every=5 if args.holdout_every is None else args.holdout_every,
         position_sigma_m=args.position_sigma_m, axis_sigma_rad=np.deg2rad(args.axis_sigma_deg),
     )
     tail = (f"wrote {args.out}" if result.converged else
@@ -240,6 +241,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     if args.model == "twin":
         return _calibrate_twin(args)
+    if args.holdout_every is not None:
+        raise CliError("--holdout-every is for --model twin")
 
     result = calibrate_file(
         args.measurements, args.out, robot_path=args.robot, fit_offset=args.fit_offset,

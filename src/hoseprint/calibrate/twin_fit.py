@@ -502,7 +502,7 @@ def fit_twin(
         jac = np.empty((r0.size, len(xs)))
         for c in range(len(xs)):
             xp = xs.copy()
-            xp[c] += h if xp[c] + h <= _upper(params[active[c]]) else -h
+            xp[c] += h if xp[c] + h <= params[active[c]].upper else -h
             rp, _ = evaluate(xp, active, keep=False)
             jac[:, c] = (rp - r0) / (xp[c] - xs[c])
         return jac
@@ -599,10 +599,6 @@ def fit_twin(
         position_floor_m=math.sqrt(3.0) * sp, axis_floor_rad=math.sqrt(2.0) * sa,
         n_fit=len(m), n_holdout=0 if holdout is None else len(holdout),
     )
-
-
-def _upper(p: _Param) -> float:
-    return p.upper
 
 
 def _poses_from(ev: _Evaluator, rob: Robot, params: list[_Param] | None,

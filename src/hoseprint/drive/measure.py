@@ -16,6 +16,8 @@ import os
 import shlex
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -246,8 +248,6 @@ class CommandTracker:
                                     stderr=subprocess.PIPE, text=True, env=env)
         except OSError as exc:
             raise MeasureError(f"{where} cannot run: {exc.strerror or exc}") from None
-        import time
-
         t0 = time.monotonic()
         while proc.poll() is None:
             if time.monotonic() - t0 > self.timeout_s:
@@ -280,13 +280,15 @@ class ManualTracker:
 
     def measure(self, index: int, status: BoardStatus, keep_alive: Callable[[float], None]
                 ) -> tuple[F64 | None, F64 | None]:
-        """Prompt and wait (the board holds the pose; a real board's watchdog is fed between
-        lines only, so the prompt is answered promptly or the motors stop)."""
+        """Prompt and wait for Enter; the board is kept alive (heartbeats) meanwhile."""
         self.stderr.write(f"pose {index} held: record the nozzle pose (row {index + 1} of the "
                           f"file), then press Enter\n")
         self.stderr.flush()
-        keep_alive(0.05)
-        self.stdin.readline()
+        reader = threading.Thread(target=self.stdin.readline, daemon=True)
+        reader.start()
+        while reader.is_alive():
+            keep_alive(0.05)
+            reader.join(0.01)
         return None, None
 
 
