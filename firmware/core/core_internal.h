@@ -27,5 +27,16 @@ void hpi_end_job(hp_core_t *c);
 /* Fault conditions present right now (what CLEAR must not clear). */
 uint32_t hpi_conditions(hp_core_t *c);
 void hpi_outputs_off(hp_core_t *c);
+/* 1 when the configuration has the platform axis. */
+int hpi_has_platform(const hp_core_t *c);
+/* Set-point channel i: tendon i (< n_tendons), the platform at n_tendons. */
+int32_t hpi_sp_value(const hp_core_t *c, const hp_setpoint_t *sp, uint8_t i);
+
+/* clock.c: the job clock's rate (HOLD slows it to a stop, RUN speeds it up) */
+void hpi_clock_reset(hp_core_t *c);
+void hpi_clock_hold(hp_core_t *c);
+void hpi_clock_run(hp_core_t *c);
+uint32_t hpi_clock_advance(hp_core_t *c, uint32_t dt); /* job ms for dt board ms */
+uint16_t hpi_clock_scale(const hp_core_t *c, uint16_t permille);
 
 #endif

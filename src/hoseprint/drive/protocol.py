@@ -19,7 +19,9 @@ from hoseprint.drive.messages import (
     Hello,
     HelloReply,
     Hold,
+    Home,
     Nak,
+    PlatformConfig,
     Run,
     Setpoint,
     Stats,
@@ -29,6 +31,7 @@ from hoseprint.drive.messages import (
     config_crc,
     config_from_robot,
     decode,
+    platform_config,
 )
 from hoseprint.drive.parser import (
     Parser,
@@ -53,6 +56,7 @@ from hoseprint.drive.wire import (
     LinkDownError,
     NakReason,
     PayloadError,
+    PlatformFlag,
     ProtocolError,
     SessionError,
     State,
@@ -81,6 +85,7 @@ __all__ = [
     "Hello",
     "HelloReply",
     "Hold",
+    "Home",
     "LinkDownError",
     "Nak",
     "NakReason",
@@ -88,6 +93,8 @@ __all__ = [
     "Parser",
     "ParserStats",
     "PayloadError",
+    "PlatformConfig",
+    "PlatformFlag",
     "ProtocolError",
     "Run",
     "SendWindow",
@@ -105,4 +112,5 @@ __all__ = [
     "crc16",
     "decode",
     "encode",
+    "platform_config",
 ]
