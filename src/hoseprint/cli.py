@@ -371,10 +371,37 @@ def _drive(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- view ------------------------------------------------------------------------------
+def _add_view(sub: Any) -> None:
+    p = sub.add_parser(
+        "view", help="the live 3D viewer in the browser: models, twin, program, job",
+        epilog="example: hoseprint view --program out/demo/program.csv --port 8080 "
+               "(then open the printed URL)",
+    )
+    _add_robot(p)
+    p.add_argument("--program", metavar="DIR/program.csv", help="planned program to play")
+    p.add_argument("--journal", metavar="FILE", help="job journal (SQLite) to follow")
+    p.add_argument("--port", type=int, default=8080, help="port to listen on (default 8080; "
+                   "0: any free port)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1: this machine only)")
+    p.set_defaults(func=_view)
+
+
+def _view(args: argparse.Namespace) -> int:
+    from hoseprint.view.live import open_viewer
+
+    viewer = open_viewer(args.robot, program=args.program, journal=args.journal,
+                         host=args.host, port=args.port)
+    print(f"hoseprint view: serving on {viewer.url} (Ctrl-C to stop)", flush=True)
+    viewer.serve_forever()
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------------
 _COMMANDS = (
     _add_ik, _add_fk, _add_shape, _add_compare, _add_demo, _add_calibrate, _add_plan,
-    _add_experiment, _add_drive,
+    _add_experiment, _add_drive, _add_view,
 )
 
 

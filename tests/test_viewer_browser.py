@@ -1,0 +1,203 @@
+"""`hoseprint view` in a real browser: headless Chromium (WebGL on SwiftShader) driven over the
+DevTools protocol opens the page the command serves; the screenshots must show the hose, change
+when a slider moves, and show the bead growing while a program plays."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import re
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint.runner.journal import JobIdentity, Journal, read_journal, rows_from_arrays
+from hoseprint.view.live_browser import Browser
+
+pytestmark = pytest.mark.slow
+
+PANEL_X = 930  # the GUI panel's left edge at 1280 px; the canvas is left of it
+NOTE = (320, 160)  # viser's "software WebGL" notice, top left
+GIZMO = 90  # the axes gizmo, bottom left
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class _Viewer:
+    def __init__(self, *args: str) -> None:
+        self.port = _free_port()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "hoseprint.cli", "view", "--port", str(self.port), *args],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        m = re.search(r"serving on (http://127\.0\.0\.1:(\d+)/)", line)
+        assert m, f"no URL printed: {line!r}"
+        assert int(m.group(2)) == self.port
+        self.url = m.group(1)
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _canvas(img: np.ndarray) -> np.ndarray:
+    """The 3D canvas part of a screenshot, less the GUI panel and viser's notice."""
+    out = img[:, :PANEL_X].astype(int).copy()
+    out[: NOTE[1], : NOTE[0]] = 255
+    out[-GIZMO:, :GIZMO] = 255
+    return out
+
+
+def tube_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the hose tube's blue (lit, so shaded): blue well above red and green."""
+    c = _canvas(img)
+    r, g, b = c[..., 0], c[..., 1], c[..., 2]
+    return (b > r + 60) & (b > g + 40)
+
+
+def bead_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the planned bead's orange (240, 120, 20), drawn unlit."""
+    c = _canvas(img)
+    r, g, b = c[..., 0], c[..., 1], c[..., 2]
+    return (r > 190) & (g > 70) & (g < 170) & (b < 90)
+
+
+def printed_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the as-printed bead's red (200, 30, 30)."""
+    c = _canvas(img)
+    r, g, b = c[..., 0], c[..., 1], c[..., 2]
+    return (r > 150) & (g < 80) & (b < 80)
+
+
+def _wait_shot(browser: Browser, ok, timeout_s: float = 90.0) -> np.ndarray:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        img = browser.screenshot()
+        if ok(img):
+            return img
+        if time.monotonic() > deadline:
+            raise AssertionError("the page never showed what was expected")
+        time.sleep(0.5)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with Browser(1280, 800) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def program(tmp_path_factory) -> Path:
+    from hoseprint.plan.program import plan_job
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "examples" / "cylinder.toml").read_text()
+    text = text.replace("count = 100", "count = 3").replace("rate_hz = 50", "rate_hz = 20")
+    out = tmp_path_factory.mktemp("viewer_job")
+    (out / "job.toml").write_text(text)
+    plan_job(out / "job.toml", out / "plan", preview=None)
+    return out / "plan" / "program.csv"
+
+
+def test_hose_drawn_and_slider_changes_it(browser):
+    viewer = _Viewer()
+    try:
+        browser.open(viewer.url)
+        browser.wait_for("document.body.innerText.includes('Connected')")
+        with_hose = _wait_shot(browser, lambda im: tube_mask(im).sum() > 1000)
+        n_tube = int(tube_mask(with_hose).sum())
+
+        browser.click_control("hose")  # hide the hose: the background-only frame
+        background = _wait_shot(browser, lambda im: tube_mask(im).sum() < 20)
+        assert tube_mask(background).sum() < 20 < n_tube
+        # the hose is what differs: many pixels change, all where the tube was
+        diff = np.abs(_canvas(with_hose) - _canvas(background)).max(axis=-1) > 40
+        assert diff.sum() > 0.8 * n_tube
+        ys, xs = np.nonzero(tube_mask(with_hose))
+        box = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
+        assert diff[box].sum() > 0.9 * diff.sum() - 2000  # the backbone lines may poke out
+
+        browser.click_control("hose")
+        before = _wait_shot(browser, lambda im: tube_mask(im).sum() > 0.9 * n_tube)
+        browser.slider_to_end("θ2 (deg)")
+        browser.wait_for(
+            "[...document.querySelectorAll('[role=slider]')]"
+            ".some(e => e.getAttribute('aria-valuenow') === '150')", timeout_s=20)
+        m0 = tube_mask(before)
+        after = _wait_shot(browser, lambda im: (tube_mask(im) ^ m0).sum() > 1500)
+        moved = tube_mask(after) ^ m0
+        assert moved.sum() > 0.2 * m0.sum()
+    finally:
+        viewer.close()
+
+
+def test_program_plays_bead_grows(browser, program):
+    with program.open() as fh:  # the duration, by the csv module
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    duration = float(rows[-1]["t_s"])
+    viewer = _Viewer("--program", str(program))
+    try:
+        browser.open(viewer.url)
+        browser.wait_for("document.body.innerText.includes('Connected')")
+        _wait_shot(browser, lambda im: tube_mask(im).sum() > 500)
+        start = int(bead_mask(browser.screenshot()).sum())
+        assert browser.evaluate(f"document.body.innerText.includes('of {duration:.1f} s')")
+        browser.click_control("Play", "button")
+        counts = []
+        end = f"t = {duration:.1f} s of {duration:.1f} s"
+        while not browser.evaluate(f"document.body.innerText.includes({end!r})"):
+            counts.append(int(bead_mask(browser.screenshot()).sum()))
+            assert len(counts) < 200, "the program never reached its end"
+        final = int(bead_mask(browser.screenshot()).sum())
+        assert start < 50
+        assert len(counts) >= 3
+        assert final > 1000
+        # the bead grows as the program plays: later frames have more bead pixels
+        assert counts[0] < counts[len(counts) // 2] < final
+        assert sum(b > a + 20 for a, b in itertools.pairwise(counts)) >= 2
+    finally:
+        viewer.close()
+
+
+def test_journal_shows_printed_bead(browser, program, tmp_path):
+    from hoseprint.plan.programfile import read_program
+
+    prog = read_program(program)
+    n = prog.n_setpoints // 2
+    idx = np.arange(n)
+    offset = np.array([0.03, 0.0, 0.0])  # a known perturbation: 30 mm along x
+    path = tmp_path / "job.sqlite"
+    ident = JobIdentity(program_sha256="ab" * 32, robot_sha256="cd" * 32,
+                        firmware_version="0.1.0", n_tendons=6, program_path=str(program))
+    with Journal.create(path, ident) as j:
+        j.record(rows_from_arrays(
+            idx, 6, t_s=prog.t_s[:n], host_time_s=1.7e9 + prog.t_s[:n], layer=prog.layer[:n],
+            printing=prog.printing[:n], flow_lpm=prog.flow_lpm[:n],
+            pressure_bar=np.full(n, 3.5), commanded_m=prog.tendon_lengths_m[:n],
+            measured_m=prog.tendon_lengths_m[:n], nozzle_w=prog.nozzle_w[:n],
+            printed_w=prog.nozzle_w[:n] + offset, platform_z_m=prog.platform_w[:n, 2]))
+        j.event("fault", "over-pressure 15.2 bar")
+    assert read_journal(path).rows.index.size == n
+    viewer = _Viewer("--program", str(program), "--journal", str(path))
+    try:
+        browser.open(viewer.url)
+        browser.wait_for("document.body.innerText.includes('over-pressure 15.2 bar')")
+        img = _wait_shot(browser, lambda im: printed_mask(im).sum() > 1000)
+        assert printed_mask(img).sum() > 1000
+        assert browser.evaluate("document.body.innerText.includes('3.50 bar')")
+    finally:
+        viewer.close()
