@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean firmware-test firmware-host-lib firmware simavr-harness avr-toolchain simavr-dev
+.PHONY: demo test lint bench clean firmware-test firmware-host-lib firmware simavr-harness avr-toolchain simavr-dev chromium
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests bench examples
 	$(BIN)/lint-imports --no-cache
 
-test: $(STAMP) lint firmware-test firmware simavr-harness
+test: $(STAMP) lint firmware-test firmware simavr-harness chromium
 	$(BIN)/python -m pytest -q
 
 # The board's portable C core (firmware/core) and its host tests: the system
@@ -98,6 +98,13 @@ $(FW_BUILD)/sim/hoseprint_sim: $(wildcard firmware/sim/*.c firmware/sim/*.h)
 	mkdir -p $(FW_BUILD)/sim
 	$(FW_CC) -std=gnu99 -O2 -Wall -Wextra -Werror $(filter %.c,$^) -o $@ \
 	  -lsimavr -lutil -lm
+
+# Headless Chromium for the viewer's browser tests (tests/test_viewer_browser.py): Debian's
+# chromium, installed when missing (WebGL runs on its bundled SwiftShader; nothing else).
+chromium:
+	@command -v chromium >/dev/null || { \
+	  $(MAKE) --no-print-directory $(APT_UPDATED) && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y chromium; }
 
 bench: $(STAMP)
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done

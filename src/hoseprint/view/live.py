@@ -145,6 +145,8 @@ class LiveViewer:
         self._twin_result: TwinResult | None = None
         self._twin_message = "twin: starting (the first solve compiles, ~1 min when cold)"
         self._pose: _Pose | None = None
+        #: The last arrays sent for each line drawing (scene name -> ``(S, 2, 3)``, W, m).
+        self.drawn: dict[str, F64] = {}
         self._t_s = 0.0
         self._playing = False
         self._last_tick = time.monotonic()
@@ -327,10 +329,13 @@ class LiveViewer:
         d = self.robot.sections[0].tendon_offset_m
         s.add_box("/platform", color=COLORS["platform"], dimensions=(6 * d, 6 * d, d),
                   position=tuple(pose.platform_w + np.array([0.0, 0.0, 0.5 * d])))
+        self.drawn["/hose/backbone"] = geo.backbone_w
+        self.drawn["/hose/tendons"] = geo.tendon_segments_w
         for name, other in self.models.items():
             pts = to_world(other.backbone(pose.shape, 24), pose.platform_w)
-            s.add_line_segments(f"/backbone/{name}",
-                                np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32),
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            self.drawn[f"/backbone/{name}"] = segs
+            s.add_line_segments(f"/backbone/{name}", segs.astype(np.float32),
                                 COLORS[name], thickness=0.008,
                                 visible=bool(self.gui_show[name].value))
 
@@ -349,6 +354,7 @@ class LiveViewer:
             + (" · platform moves" if tr.platform_moves else ""))
 
     def _lines(self, name: str, segs: F64, color: tuple[int, int, int], width: float) -> None:
+        self.drawn[name] = segs
         if segs.shape[0] == 0:
             segs = np.zeros((1, 2, 3))  # an empty drawing: one degenerate segment
         self.server.scene.add_line_segments(name, segs.astype(np.float32), color,
@@ -395,6 +401,16 @@ class LiveViewer:
         self.gui_readout.content = text
 
     # -- the twin (worker thread) ---------------------------------------------------------
+    @property
+    def pose_lengths_m(self) -> F64 | None:
+        """Tendon lengths of the pose drawn now, m (the twin is solved at these)."""
+        return None if self._pose is None else self._pose.lengths_m.copy()
+
+    @property
+    def twin_result(self) -> TwinResult | None:
+        """The twin's latest equilibrium (None before the first solve)."""
+        return self._twin_result
+
     def _request_twin(self, lengths: F64) -> None:
         self._twin_request = np.array(lengths, dtype=float)
         self._twin_wanted.set()
@@ -425,6 +441,9 @@ class LiveViewer:
                     self._readout()
                 continue
             ms = 1e3 * (time.perf_counter() - t0)
+            if self._twin_wanted.is_set():
+                self._twin_result = res  # a newer pose is waiting: solve that one first
+                continue
             with self._lock:
                 pose = self._pose
                 self._twin_result = res

@@ -1,0 +1,196 @@
+"""The live viewer's server side, in process (no browser): what it draws for a pose, a program
+and a journal written by the real journal writer while it is followed; the twin at the drawn
+tendon lengths; `hoseprint view`'s one-line errors."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoseprint.cli import build_parser, main
+from hoseprint.models import model
+from hoseprint.robot import Robot
+from hoseprint.runner.journal import JobIdentity, Journal, rows_from_arrays
+from hoseprint.view.live import LiveViewer, PortInUseError, default_speed
+from hoseprint.view.live_geometry import to_world
+
+R_WB = np.diag([1.0, -1.0, -1.0])
+OFFSET = np.array([0.0, 0.02, -0.005])  # the as-printed bead's known perturbation, m
+
+
+@pytest.fixture(scope="module")
+def program(tmp_path_factory) -> Path:
+    from hoseprint.plan.program import plan_job
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "examples" / "cylinder.toml").read_text()
+    text = text.replace("count = 100", "count = 2").replace("rate_hz = 50", "rate_hz = 10")
+    out = tmp_path_factory.mktemp("live_job")
+    (out / "job.toml").write_text(text)
+    plan_job(out / "job.toml", out / "plan", preview=None)
+    return out / "plan" / "program.csv"
+
+
+def _record(j: Journal, prog, lo: int, hi: int) -> None:
+    idx = np.arange(lo, hi)
+    sl = slice(lo, hi)
+    j.record(rows_from_arrays(
+        idx, 6, t_s=prog.t_s[sl], host_time_s=1.7e9 + prog.t_s[sl], layer=prog.layer[sl],
+        printing=prog.printing[sl], flow_lpm=prog.flow_lpm[sl],
+        pressure_bar=np.linspace(1.0, 2.0, hi - lo), commanded_m=prog.tendon_lengths_m[sl],
+        measured_m=prog.tendon_lengths_m[sl], nozzle_w=prog.nozzle_w[sl],
+        printed_w=prog.nozzle_w[sl] + OFFSET, platform_z_m=prog.platform_w[sl, 2]))
+
+
+def _until(cond, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def _printed_by_loop(prog, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    p = prog.nozzle_w[:n] + OFFSET
+    return [(p[i], p[i + 1]) for i in range(n - 1)
+            if prog.printing[i] and prog.printing[i + 1] and prog.layer[i] == prog.layer[i + 1]]
+
+
+def test_journal_followed_while_written(program, tmp_path):
+    from hoseprint.plan.programfile import read_program
+
+    prog = read_program(program)
+    half = prog.n_setpoints // 2
+    path = tmp_path / "job.sqlite"
+    ident = JobIdentity(program_sha256="ab" * 32, robot_sha256="cd" * 32,
+                        firmware_version="0.1.0", n_tendons=6, program_path=str(program))
+    j = Journal.create(path, ident)
+    _record(j, prog, 0, half)
+    viewer = LiveViewer(Robot.prototype(), program=program, journal=path, port=0, twin=False,
+                        journal_poll_s=0.05)
+    try:
+        assert viewer.journal is not None and viewer.journal.n_rows == half
+        expected = _printed_by_loop(prog, half)
+        got = viewer.drawn["/journal/printed"]
+        assert got.shape == (len(expected), 2, 3) and len(expected) > 100
+        np.testing.assert_allclose(got, np.array(expected), atol=1e-12)
+        assert "faults: 0" in viewer.gui_job.content
+        # the job goes on: more rows and a fault, picked up by polling the file
+        _record(j, prog, half, prog.n_setpoints)
+        j.event("fault", "over-pressure 15.2 bar")
+        j.set_state("faulted")
+        _until(lambda: "over-pressure 15.2 bar" in viewer.gui_job.content)
+        assert viewer.journal.n_rows == prog.n_setpoints
+        expected = _printed_by_loop(prog, prog.n_setpoints)
+        np.testing.assert_allclose(viewer.drawn["/journal/printed"], np.array(expected),
+                                   atol=1e-12)
+        text = viewer.gui_job.content
+        assert "state **faulted**" in text and "pressure 2.00 bar (max 2.00)" in text
+        err_mm = 1e3 * np.linalg.norm(OFFSET)
+        assert f"RMS {err_mm:.1f} mm, max {err_mm:.1f} mm" in text
+        # the hose follows the journal: its last commanded lengths, through the model
+        viewer.gui_source.value = "journal"
+        np.testing.assert_allclose(viewer.pose_lengths_m, prog.tendon_lengths_m[-1])
+    finally:
+        viewer.close()
+        j.close()
+
+
+def test_program_bead_grows_and_platform_moves(program):
+    viewer = LiveViewer(Robot.prototype(), program=program, port=0, twin=False)
+    try:
+        tr = viewer.track
+        assert tr is not None and tr.platform_moves
+        counts = []
+        for t in np.linspace(0.0, tr.duration_s, 5):
+            viewer.gui_time.value = float(t)
+            counts.append(viewer.drawn["/bead/planned"].shape[0])
+        assert counts[0] == 0 and all(b > a for a, b in itertools.pairwise(counts))
+        m = model(tr.meta["model"], viewer.robot)
+        f = tr.index.size - 1
+        np.testing.assert_allclose(viewer.drawn["/hose/backbone"][-1], tr.nozzle_w[f], atol=2e-6)
+        top = viewer.drawn["/hose/backbone"][0]
+        np.testing.assert_allclose(top, tr.platform_w[f])
+        assert tr.platform_w[f, 2] != tr.platform_w[0, 2]
+        assert m.name == "euler"
+        assert default_speed(77.0) == "5" and default_speed(60.0) == "2"
+        assert default_speed(10.0) == "0.5"
+        assert default_speed(1e9) == "500"
+    finally:
+        viewer.close()
+
+
+@pytest.mark.slow
+def test_sliders_pose_the_models_and_the_twin_solves_at_their_lengths():
+    from hoseprint.twin import Twin
+
+    robot = Robot.prototype()
+    viewer = LiveViewer(robot, port=0)
+    try:
+        viewer.gui_theta[1].value = 60.0
+        viewer.gui_phi[1].value = -45.0
+        shape = np.array([[math.radians(30.0), 0.0], [math.radians(60.0), math.radians(-45.0)]])
+        platform = np.array([0.0, 0.0, robot.total_length_m])
+        cc = model("constant", robot)
+        np.testing.assert_allclose(viewer.pose_lengths_m, cc.tendon_lengths(shape))
+        np.testing.assert_allclose(viewer.drawn["/hose/backbone"],
+                                   platform + cc.backbone(shape, 24) @ R_WB.T, atol=1e-12)
+        eu = model("euler", robot).backbone(shape, 24)
+        np.testing.assert_allclose(viewer.drawn["/backbone/euler"][:, 0],
+                                   to_world(eu[:-1], platform), atol=1e-12)
+        _until(lambda: viewer.twin_result is not None and np.allclose(
+            viewer.twin_result.tendon_lengths_m, cc.tendon_lengths(shape)), timeout_s=300)
+        ref = Twin(robot).solve(lengths_m=cc.tendon_lengths(shape), raise_on_unreachable=False)
+        np.testing.assert_allclose(viewer.twin_result.position_b, ref.position_b, atol=1e-6)
+        np.testing.assert_allclose(viewer.twin_result.tensions_n, ref.tensions_n,
+                                   rtol=1e-5, atol=1e-3)
+        _until(lambda: "twin: equilibrium" in viewer.gui_readout.content)
+        assert f"| 4 | {1e3 * cc.tendon_lengths(shape)[3]:.2f} |" in viewer.gui_readout.content
+        assert f"{ref.tensions_n[3]:.0f} |" in viewer.gui_readout.content
+    finally:
+        viewer.close()
+
+
+def test_port_in_use_is_refused():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(PortInUseError, match=f"--port {port}: already in use on 127.0.0.1"):
+            LiveViewer(Robot.prototype(), port=port, twin=False)
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n')
+    cases = [
+        (["--program", str(tmp_path / "none.csv")], "--program .*none.csv: no such file"),
+        (["--journal", str(tmp_path / "none.sqlite")], "--journal .*none.sqlite: no such file"),
+        (["--robot", str(tmp_path / "none.toml")], "--robot .*none.toml: no such file"),
+        (["--robot", str(bad)], "bad.toml"),
+        (["--port", "70000"], "--port must be an integer in 0 ... 65535, got 70000"),
+    ]
+    for extra, pattern in cases:
+        assert main(["view", *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("hoseprint view: error: ")
+        assert re.search(pattern, err), err
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["view", "--port", str(port)]) == 2
+        err = capsys.readouterr().err
+        assert err == f"hoseprint view: error: --port {port}: already in use on 127.0.0.1\n"
+
+
+def test_view_help_has_an_example():
+    sub = build_parser()._subparsers._group_actions[0].choices["view"]  # type: ignore[union-attr]
+    text = sub.format_help()
+    assert "example: hoseprint view --program" in text and "--host" in text
