@@ -157,6 +157,7 @@ def test_program_plays_bead_grows(browser, program):
         start = int(bead_mask(browser.screenshot()).sum())
         assert browser.evaluate(f"document.body.innerText.includes('of {duration:.1f} s')")
         browser.click_control("Play", "button")
+        browser.wait_for("document.body.innerText.includes('Pause')", timeout_s=10)
         counts = []
         end = f"t = {duration:.1f} s of {duration:.1f} s"
         while not browser.evaluate(f"document.body.innerText.includes({end!r})"):

@@ -145,7 +145,8 @@ class Browser:
                       windowsVirtualKeyCode=key_code, nativeVirtualKeyCode=key_code)
 
     def click(self, x: float, y: float) -> None:
-        """A left click at page coordinates (CSS pixels)."""
+        """A left click at page coordinates (CSS pixels): move there, press, release."""
+        self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y)
         for kind in ("mousePressed", "mouseReleased"):
             self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left",
                       clickCount=1)
