@@ -94,6 +94,18 @@ def _wait_shot(browser: Browser, ok, timeout_s: float = 90.0) -> np.ndarray:
         time.sleep(0.5)
 
 
+def _click_until(browser: Browser, label: str, selector: str, done) -> np.ndarray:
+    """Click a control until the page shows its effect (``done(screenshot)``); a click that
+    lands while the page is busy may be lost, so up to three tries of 20 s."""
+    for _ in range(3):
+        browser.click_control(label, selector)
+        try:
+            return _wait_shot(browser, done, timeout_s=20)
+        except AssertionError:
+            continue
+    raise AssertionError(f"clicking {label!r} never had its effect")
+
+
 @pytest.fixture(scope="module")
 def browser():
     with Browser(1280, 800) as b:
@@ -121,8 +133,9 @@ def test_hose_drawn_and_slider_changes_it(browser):
         with_hose = _wait_shot(browser, lambda im: tube_mask(im).sum() > 1000)
         n_tube = int(tube_mask(with_hose).sum())
 
-        browser.click_control("hose")  # hide the hose: the background-only frame
-        background = _wait_shot(browser, lambda im: tube_mask(im).sum() < 20)
+        # hide the hose: the background-only frame
+        background = _click_until(browser, "hose", "input[type=checkbox]",
+                                  lambda im: tube_mask(im).sum() < 20)
         assert tube_mask(background).sum() < 20 < n_tube
         # the hose is what differs: many pixels change, all where the tube was
         diff = np.abs(_canvas(with_hose) - _canvas(background)).max(axis=-1) > 40
@@ -131,8 +144,8 @@ def test_hose_drawn_and_slider_changes_it(browser):
         box = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         assert diff[box].sum() > 0.9 * diff.sum() - 2000  # the backbone lines may poke out
 
-        browser.click_control("hose")
-        before = _wait_shot(browser, lambda im: tube_mask(im).sum() > 0.9 * n_tube)
+        before = _click_until(browser, "hose", "input[type=checkbox]",
+                              lambda im: tube_mask(im).sum() > 0.9 * n_tube)
         browser.slider_to_end("θ2 (deg)")
         browser.wait_for(
             "[...document.querySelectorAll('[role=slider]')]"
@@ -156,8 +169,8 @@ def test_program_plays_bead_grows(browser, program):
         _wait_shot(browser, lambda im: tube_mask(im).sum() > 500)
         start = int(bead_mask(browser.screenshot()).sum())
         assert browser.evaluate(f"document.body.innerText.includes('of {duration:.1f} s')")
-        browser.click_control("Play", "button")
-        browser.wait_for("document.body.innerText.includes('Pause')", timeout_s=10)
+        _click_until(browser, "Play", "button",
+                     lambda im: browser.evaluate("document.body.innerText.includes('Pause')"))
         counts = []
         end = f"t = {duration:.1f} s of {duration:.1f} s"
         while not browser.evaluate(f"document.body.innerText.includes({end!r})"):

@@ -151,9 +151,7 @@ class Browser:
             self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left",
                       clickCount=1)
 
-    def control_center(self, label: str, selector: str) -> tuple[float, float]:
-        """Page coordinates of the control matching ``selector`` in the GUI row labelled
-        ``label`` (the nearest ancestor of the label's text that holds one)."""
+    def _control(self, label: str, selector: str, action: str) -> Any:
         js = f"""(() => {{
           const label = {json.dumps(label)}, sel = {json.dumps(selector)};
           const all = [...document.querySelectorAll('body *')].filter(
@@ -162,14 +160,20 @@ class Browser:
             let e = leaf;
             for (let up = 0; up < 6 && e; up++, e = e.parentElement) {{
               const c = e.matches(sel) ? e : e.querySelector(sel);
-              if (c) {{ const r = c.getBoundingClientRect();
-                        return [r.left + r.width / 2, r.top + r.height / 2]; }}
+              if (c) {{ {action} }}
             }}
           }}
           return null; }})()"""
-        xy = self.evaluate(js)
-        if not xy:
+        out = self.evaluate(js)
+        if not out:
             raise BrowserError(f"no control {selector!r} labelled {label!r} in the page")
+        return out
+
+    def control_center(self, label: str, selector: str) -> tuple[float, float]:
+        """Page coordinates of the control matching ``selector`` in the GUI row labelled
+        ``label`` (the nearest ancestor of the label's text that holds one)."""
+        xy = self._control(label, selector, "const r = c.getBoundingClientRect(); "
+                           "return [r.left + r.width / 2, r.top + r.height / 2];")
         return float(xy[0]), float(xy[1])
 
     def click_control(self, label: str, selector: str = "input[type=checkbox]") -> None:
@@ -178,8 +182,9 @@ class Browser:
 
     def slider_to_end(self, label: str, key: str = "End") -> None:
         """Focus the slider of the GUI row ``label`` and press ``End`` (its maximum) or
-        ``Home`` (its minimum), as a keyboard user would."""
-        self.click(*self.control_center(label, "[role=slider]"))
+        ``Home`` (its minimum), as a keyboard user would (tabbing to it: a click on the thumb
+        would send its value too, and viser's client sends one value per 50 ms)."""
+        self._control(label, "[role=slider]", "c.focus(); return true;")
         codes = {"End": 35, "Home": 36}
         self.press_key(key, key, codes[key])
 
