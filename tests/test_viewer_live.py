@@ -144,8 +144,11 @@ def test_sliders_pose_the_models_and_the_twin_solves_at_their_lengths():
         eu = model("euler", robot).backbone(shape, 24)
         np.testing.assert_allclose(viewer.drawn["/backbone/euler"][:, 0],
                                    to_world(eu[:-1], platform), atol=1e-12)
-        _until(lambda: viewer.twin_result is not None and np.allclose(
-            viewer.twin_result.tendon_lengths_m, cc.tendon_lengths(shape)), timeout_s=300)
+        try:
+            _until(lambda: viewer.twin_result is not None and np.allclose(
+                viewer.twin_result.tendon_lengths_m, cc.tendon_lengths(shape)), timeout_s=300)
+        except AssertionError:
+            raise AssertionError(f"no twin result: {viewer.gui_readout.content}") from None
         ref = Twin(robot).solve(lengths_m=cc.tendon_lengths(shape), raise_on_unreachable=False)
         np.testing.assert_allclose(viewer.twin_result.position_b, ref.position_b, atol=1e-6)
         np.testing.assert_allclose(viewer.twin_result.tensions_n, ref.tensions_n,

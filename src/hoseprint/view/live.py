@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -432,8 +433,10 @@ class LiveViewer:
             try:
                 res = twin.solve(lengths_m=lengths, warm_start=self._twin_result,
                                  raise_on_unreachable=False, raise_on_failure=False)
-            except ValueError as exc:
-                self._twin_message = f"twin: {' '.join(str(exc).split())}"
+            except Exception as exc:  # shown in the page; the viewer goes on
+                self._twin_result = None  # the next solve starts cold
+                self._twin_message = (f"twin: {type(exc).__name__}: "
+                                      f"{' '.join(str(exc).split())}")
                 self.server.scene.add_line_segments(
                     "/backbone/twin", np.zeros((1, 2, 3), np.float32), COLORS["twin"],
                     visible=False)
@@ -462,28 +465,35 @@ class LiveViewer:
 
     # -- playback and the journal (ticker thread) --------------------------------------
     def _tick_loop(self) -> None:
-        next_poll = time.monotonic()
+        next_poll = [time.monotonic()]
         while not self._stop.wait(0.1):
-            now = time.monotonic()
-            if self._playing and self.track is not None:
+            try:
+                self._tick(next_poll)
+            except Exception as exc:  # one bad frame must not stop playback or polling
+                print(f"hoseprint view: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+    def _tick(self, next_poll: list[float]) -> None:
+        """One step: advance the playback, poll the journal (``next_poll[0]``: when)."""
+        now = time.monotonic()
+        if self._playing and self.track is not None:
+            with self._lock:
+                dt = now - self._last_tick
+                self._last_tick = now
+                t = min(self._t_s + dt * float(self.gui_speed.value), self.track.duration_s)
+                done = t >= self.track.duration_s
+            self.gui_time.value = t  # redraws through the slider's callback
+            if done:
+                self._toggle_play()
+        if self.follower is not None and now >= next_poll[0]:
+            next_poll[0] = now + self.journal_poll_s
+            try:
+                jv = self.follower.poll()
+            except ValueError:
+                jv = None  # a journal caught mid-creation: read it next time
+            if jv is not None:
                 with self._lock:
-                    dt = now - self._last_tick
-                    self._last_tick = now
-                    t = min(self._t_s + dt * float(self.gui_speed.value), self.track.duration_s)
-                    done = t >= self.track.duration_s
-                self.gui_time.value = t  # redraws through the slider's callback
-                if done:
-                    self._toggle_play()
-            if self.follower is not None and now >= next_poll:
-                next_poll = now + self.journal_poll_s
-                try:
-                    jv = self.follower.poll()
-                except ValueError:
-                    jv = None  # a journal caught mid-creation: read it next time
-                if jv is not None:
-                    with self._lock:
-                        self.journal = jv
-                    self._redraw()
+                    self.journal = jv
+                self._redraw()
 
     def serve_forever(self) -> None:
         """Block until interrupted (Ctrl-C), then stop the server."""
