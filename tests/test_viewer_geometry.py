@@ -255,3 +255,21 @@ def test_program_of_another_robot_is_refused(tmp_path):
     with pytest.raises(ViewerDataError, match="the program has 1 sections and 3 tendons, "
                                               "the robot 2 and 6"):
         load_program(path, 2, 6)
+
+
+def test_decimation_of_a_million_rows_is_bounded():
+    n, chunk, budget = 1_000_000, 65_536, 4000
+    layer_len = 25_000  # 40 layers, a travel move at the start of each
+    dec = Decimator(budget)
+    for lo in range(0, n, chunk):
+        i = np.arange(lo, min(lo + chunk, n))
+        dec.feed(i // layer_len, (i % layer_len) >= 50)
+    dec.finish()
+    kept = dec.kept()
+    must = 2 + 4 * 40  # the ends; both sides of each layer change and travel end
+    assert kept.size <= budget + must
+    assert kept.size > budget // 2
+    assert kept[0] == 0 and kept[-1] == n - 1
+    starts = np.arange(1, 40) * layer_len
+    assert set(starts) <= set(kept) and set(starts - 1) <= set(kept)
+    assert set(starts + 50) <= set(kept) and set(starts + 49) <= set(kept)

@@ -197,3 +197,25 @@ def test_view_help_has_an_example():
     sub = build_parser()._subparsers._group_actions[0].choices["view"]  # type: ignore[union-attr]
     text = sub.format_help()
     assert "example: hoseprint view --program" in text and "--host" in text
+
+
+def test_journal_without_program(program, tmp_path):
+    from hoseprint.plan.programfile import read_program
+
+    prog = read_program(program)
+    path = tmp_path / "job.sqlite"
+    ident = JobIdentity(program_sha256="ab" * 32, robot_sha256="cd" * 32,
+                        firmware_version="0.1.0", n_tendons=6)
+    with Journal.create(path, ident) as j:
+        _record(j, prog, 0, 120)
+    viewer = LiveViewer(Robot.prototype(), journal=path, port=0, twin=False)
+    try:
+        assert viewer.gui_source.value == "journal" and viewer.track is None
+        np.testing.assert_allclose(viewer.drawn["/journal/printed"],
+                                   np.array(_printed_by_loop(prog, 120)), atol=1e-12)
+        np.testing.assert_allclose(viewer.pose_lengths_m, prog.tendon_lengths_m[119])
+        # the hose hangs from the journalled platform height
+        np.testing.assert_allclose(viewer.drawn["/hose/backbone"][0],
+                                   [0.0, 0.0, prog.platform_w[119, 2]])
+    finally:
+        viewer.close()
