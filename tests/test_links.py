@@ -488,4 +488,4 @@ def test_a_constant_tension_slows_the_motor_as_the_torque_term_says() -> None:
     np.testing.assert_allclose(p.position - x0, wf * (t - m.tau_s * (1 - math.exp(-t / m.tau_s))),
                                rtol=1e-9)
     assert m.stall_torque_nm == robot.drive.motor_stall_torque_Nm  # the robot file's motor
-    assert ell[3] == pytest.approx(-0.225)  # 1500 N x 0.03 m / 100 / 2 N m
+    assert ell[3] == pytest.approx(-0.15)  # 1500 N x 0.03 m / 100 / 3 N m

@@ -355,7 +355,7 @@ class Drive:
         per count, per count·s and per count/s (defaults 10.0, 10.0, 0.0; assumed, to be tuned
         on the rig). Each in ``[0, 32768)`` (sent as Q16.16).
     motor_stall_torque_Nm
-        The motor's stall torque at full voltage, N·m, motor shaft (default 2.0; assumed: the
+        The motor's stall torque at full voltage, N·m, motor shaft (default 3.0; assumed: the
         paper gives speed and ratio only). With the gear ratio, the capstan radius and the
         output limit it sets the tension a motor can hold (:attr:`hold_tension_N`), which the
         twin's planning checks and the sim plant uses.
@@ -397,7 +397,7 @@ class Drive:
     kp_permille_per_count: float = 10.0
     ki_permille_per_count_s: float = 10.0
     kd_permille_s_per_count: float = 0.0
-    motor_stall_torque_Nm: float = 2.0
+    motor_stall_torque_Nm: float = 3.0
     output_limit_permille: int = 1000
     control_hz: int = 1000
     watchdog_ms: int = 200

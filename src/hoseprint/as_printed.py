@@ -1,0 +1,220 @@
+"""Print what you mean, checked: plan a job with a model, run it on the sim drive whose plant is
+the twin, and measure how far the as-printed bead lies from the planned path.
+
+:func:`print_on_sim` does one job (plan → ``hoseprint run --port sim --plant twin`` →
+report); :func:`compare_models` does it for each model on one plant, with the calibrated
+kinematic model fitted to measurements of that plant; :func:`identify_and_print` prints on a
+plant that differs from the planning robot before and after identifying the twin from
+``drive measure`` data. The numbers and what they show: ``docs/compensation.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoseprint.calibrate.fit import calibrate_file
+from hoseprint.calibrate.twin_fit import TwinFitResult, calibrate_twin_file
+from hoseprint.drive.client import open_link
+from hoseprint.drive.measure import measure_file
+from hoseprint.plan.job import job_from_dict
+from hoseprint.plan.program import plan_job
+from hoseprint.report import write_job_report
+from hoseprint.robot import Robot
+from hoseprint.runner import RunOptions, run_job
+
+__all__ = ["MODELS", "PrintRun", "compare_models", "identify_and_print", "mismatched_plant",
+           "print_on_sim"]
+
+#: The models compared, in the order of docs/compensation.md's table.
+MODELS = ("constant", "euler", "calibrated", "twin")
+
+Say = Callable[[str], None]
+
+#: Per tendon, how far the mismatched plant's zero lies from the robot file's, m (a zeroing
+#: and pretension error of 0.4–1.2 mm).
+PLANT_ZERO_ERROR_M = (0.8e-3, -0.5e-3, 1.2e-3, -1.0e-3, 0.4e-3, 0.9e-3)
+
+
+def mismatched_plant(robot: Robot | None = None) -> Robot:
+    """A plant that differs from ``robot`` (the prototype) as a real hose would from its file:
+    EI +40 % / −30 % (sections 1 / 2), GJ −30 % / +30 %, tip mass +30 %, and the zeros of
+    :data:`PLANT_ZERO_ERROR_M`."""
+    r = Robot.prototype() if robot is None else robot
+    s = r.sections
+    d = r.drive
+    mpc = d.metres_per_count
+    zero = np.asarray(d.zero_counts_for(r.n_tendons)) + np.round(
+        np.asarray(PLANT_ZERO_ERROR_M[: r.n_tendons]) / mpc).astype(np.int64)
+    return replace(
+        r, name=f"{r.name}, mismatched plant", tip_mass_kg=1.3 * r.tip_mass_kg,
+        sections=(replace(s[0], bending_stiffness_Nm2=1.4 * s[0].bending_stiffness_Nm2,
+                          torsional_stiffness_Nm2=0.7 * s[0].torsional_stiffness_Nm2),
+                  replace(s[1], bending_stiffness_Nm2=0.7 * s[1].bending_stiffness_Nm2,
+                          torsional_stiffness_Nm2=1.3 * s[1].torsional_stiffness_Nm2),
+                  *s[2:]),
+        drive=replace(d, zero_counts=tuple(int(z) for z in zero)))
+
+
+@dataclass(frozen=True)
+class PrintRun:
+    """One job planned with one model and run on the sim drive with the twin as plant.
+
+    Attributes
+    ----------
+    label
+        What was printed (the model, and the plant when it differs).
+    model
+        The planning model.
+    plan_dir
+        The folder with ``program.csv``, ``summary.json``, ``job.sqlite``, ``report.json``.
+    setpoints
+        Set-points run.
+    path_error_rms_m, path_error_max_m
+        The as-printed nozzle's distance from the planned path (``report.json``), m.
+    predicted_rms_m, predicted_max_m
+        What the planning robot's twin predicted for the program's lengths (``summary.json``
+        ``twin`` / ``twin_predicted``), m; None when it was not asked for.
+    max_tension_n
+        The largest tendon tension the planning twin predicted, N (None as above).
+    run_s
+        Host seconds of the run.
+    """
+
+    label: str
+    model: str
+    plan_dir: str
+    setpoints: int
+    path_error_rms_m: float
+    path_error_max_m: float
+    predicted_rms_m: float | None
+    predicted_max_m: float | None
+    max_tension_n: float | None
+    run_s: float
+
+    def row(self) -> str:
+        """One line of the comparison table (mm)."""
+        pred = ("" if self.predicted_rms_m is None else
+                f"{self.predicted_rms_m * 1e3:9.2f} {self.predicted_max_m * 1e3:9.2f}")
+        return (f"{self.label:<34} {self.path_error_rms_m * 1e3:9.2f} "
+                f"{self.path_error_max_m * 1e3:9.2f}   {pred}")
+
+
+HEADER = (f"{'planned with':<34} {'printed':>9} {'(mm)':>9}   {'twin pred':>9} {'(mm)':>9}\n"
+          f"{'':<34} {'RMS':>9} {'max':>9}   {'RMS':>9} {'max':>9}")
+
+
+def print_on_sim(table: dict[str, Any], out_dir: str | Path, *, model: str,
+                 robot: str | Path = "prototype", plant_robot: Robot | None = None,
+                 label: str | None = None, speedup: float | str = "max",
+                 say: Say | None = None) -> PrintRun:
+    """Plan ``table`` (a job table, as in a job file) with ``model`` for ``robot``, run it on the
+    sim drive with the twin as plant (``plant_robot``'s twin when given), and report.
+
+    Returns
+    -------
+    PrintRun
+        The as-printed path error and the planning twin's prediction.
+    """
+    out = Path(out_dir)
+    t = copy.deepcopy(table)
+    t["model"] = model
+    t["robot"] = str(robot)
+    if model != "twin":
+        t.pop("twin", None)  # [twin] is the twin planner's table only
+    job = job_from_dict(t, source=f"{label or model} job")
+    summary = plan_job(job, out, predict=None if model == "twin" else "twin")
+    rob = job.robot
+    link = open_link("sim", rob, speedup=speedup, plant="twin", plant_robot=plant_robot)
+    t0 = time.perf_counter()
+    try:
+        run_job(out / "program.csv", rob, link, out / "job.sqlite",
+                options=RunOptions(printed=True))
+    finally:
+        link.close()
+    run_s = time.perf_counter() - t0
+    write_job_report(out, out / "job.sqlite", robot=rob)
+    rep = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    d = summary.to_dict()
+    pred = (d.get("twin") or {}).get("predicted_nozzle_error") or d.get("twin_predicted")
+    tens = ((d.get("twin") or {}).get("tensions") or (d.get("twin_predicted") or {})
+            .get("tensions"))
+    run = PrintRun(
+        label=label or model, model=model, plan_dir=str(out), setpoints=summary.n_setpoints,
+        path_error_rms_m=float(rep["path_error_rms_m"]),
+        path_error_max_m=float(rep["path_error_max_m"]),
+        predicted_rms_m=None if pred is None else float(pred["rms_position_m"]),
+        predicted_max_m=None if pred is None else float(pred["max_position_m"]),
+        max_tension_n=None if tens is None else float(max(tens["max_tension_N"])),
+        run_s=run_s)
+    if say is not None:
+        say(run.row())
+    return run
+
+
+def measure_and_fit(out_dir: str | Path, robot: Robot, robot_path: str | Path | None, *,
+                    plant_robot: Robot | None, n_poses: int = 60, noise_m: float = 1e-3,
+                    noise_rad: float = 0.5 * 3.141592653589793 / 180.0, seed: int = 0,
+                    kinematic: bool = True) -> tuple[Path, Path | None, TwinFitResult]:
+    """``drive measure`` on the sim (plant ``plant_robot``), then ``calibrate --model twin``
+    (and ``--model calibrated``): the identified twin's and the calibrated model's robot files.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meas = out / "meas.csv"
+    measure_file(meas, robot, plant_robot=plant_robot, n_poses=n_poses, noise_m=noise_m,
+                 noise_rad=noise_rad, seed=seed)
+    fit = calibrate_twin_file(meas, out / "robot_twin.toml", robot_path=robot_path)
+    kin = None
+    if kinematic:
+        calibrate_file(meas, out / "robot_calibrated.toml", robot_path=robot_path)
+        kin = out / "robot_calibrated.toml"
+    return out / "robot_twin.toml", kin, fit
+
+
+def compare_models(table: dict[str, Any], out_dir: str | Path, *,
+                   models: Sequence[str] = MODELS, n_poses: int = 60,
+                   speedup: float | str = "max", say: Say | None = None) -> list[PrintRun]:
+    """The job planned with each model for the prototype and printed on the prototype's own
+    twin (a matched plant). The calibrated model is first fitted to ``drive measure`` data of
+    that plant (``n_poses``, 1 mm + 0.5° noise)."""
+    out = Path(out_dir)
+    proto = Robot.prototype()
+    runs = []
+    calibrated = None
+    if "calibrated" in models:
+        _, calibrated, _ = measure_and_fit(out / "measure", proto, None, plant_robot=None,
+                                           n_poses=n_poses)
+    for m in models:
+        robot: str | Path = calibrated if m == "calibrated" and calibrated else "prototype"
+        runs.append(print_on_sim(table, out / m, model=m, robot=robot, speedup=speedup,
+                                 say=say))
+    return runs
+
+
+def identify_and_print(table: dict[str, Any], out_dir: str | Path, plant_robot: Robot, *,
+                       n_poses: int = 60, speedup: float | str = "max",
+                       say: Say | None = None) -> tuple[PrintRun, PrintRun, TwinFitResult]:
+    """On a plant that differs from the prototype: the twin-planned print before (planned with
+    the prototype) and after identifying the twin from ``drive measure`` data of the plant."""
+    out = Path(out_dir)
+    before = print_on_sim(table, out / "before", model="twin", plant_robot=plant_robot,
+                          label="twin, prototype (mismatched plant)", speedup=speedup, say=say)
+    ident, _, fit = measure_and_fit(out / "measure", Robot.prototype(), None,
+                                    plant_robot=plant_robot, n_poses=n_poses, kinematic=False)
+    after = print_on_sim(table, out / "after", model="twin", robot=ident,
+                         plant_robot=plant_robot, label="twin, identified (mismatched plant)",
+                         speedup=speedup, say=say)
+    return before, after, fit
+
+
+def runs_to_json(runs: Sequence[PrintRun]) -> list[dict[str, Any]]:
+    """The runs as JSON-ready dicts."""
+    return [asdict(r) for r in runs]
