@@ -82,6 +82,7 @@ def test_user_errors_exit_2_with_message(capsys, tmp_path: Path) -> None:
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
     """Through the installed console script, as a user runs it."""
     exe = Path(sys.executable).with_name("hoseprint")
@@ -117,3 +118,27 @@ def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
         expected[3:] += 0.7 - 2 * td * D * np.cos(beta[3:] - pd)
         got = [float(row[f"l_{i}_m"]) for i in range(1, 7)]
         np.testing.assert_allclose(got, expected, atol=2e-9)
+    # the main print: planned with the twin, run on the sim drive with the twin as plant,
+    # every set-point of the program journaled once, and the report of the run
+    from hoseprint.runner.journal import read_journal
+
+    run_dir = tmp_path / "print_cylinder_twin"
+    with (run_dir / "program.csv").open() as fh:
+        n_rows = sum(1 for line in fh if line and not line.startswith("#")) - 1
+    data = read_journal(run_dir / "job.sqlite")
+    assert data.state == "done"
+    np.testing.assert_array_equal(data.rows.index, np.arange(n_rows))
+    rep = json.loads((run_dir / "report.json").read_text())
+    assert rep["executed"] and rep["path_error_rms_m"] < 1e-3
+    assert (run_dir / "report.html").stat().st_size > 50_000
+    assert (run_dir / "run.mcap").stat().st_size > 0
+    assert "hoseprint view --program" in proc.stdout
+    # the brief comparison: the kinematic plans miss by what the twin predicted from their
+    # lengths (an independent route: the plan's own twin solve vs the drive and the plant)
+    runs = {r["model"]: r for r in json.loads(
+        (tmp_path / "as_printed" / "as_printed.json").read_text())}
+    assert runs["twin"]["path_error_rms_m"] < 1e-3
+    for m in ("constant", "euler"):
+        assert runs[m]["path_error_rms_m"] > 10e-3
+        assert runs[m]["path_error_rms_m"] == pytest.approx(runs[m]["predicted_rms_m"], rel=0.1)
+    assert (tmp_path / "as_printed" / "as_printed.png").stat().st_size > 20_000

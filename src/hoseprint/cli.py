@@ -186,9 +186,43 @@ def _add_demo(sub: Any) -> None:
 def _demo(args: argparse.Namespace) -> int:
     from hoseprint.demo import run_demo
 
-    for line in run_demo(Path(args.out)):
-        print(line)
+    with _StepBars() as bars:
+        for line in run_demo(Path(args.out), progress=bars.update):
+            bars.print(line)
     return 0
+
+
+class _StepBars:
+    """One rich progress bar per named step (``update(step, fraction)``), on stderr when it
+    is a terminal; lines printed through :meth:`print` go above the bars."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._console = Console(stderr=True)
+        self._bars = Progress(TextColumn("{task.description}"), BarColumn(),
+                              TextColumn("{task.percentage:>3.0f} %"), TimeElapsedColumn(),
+                              console=self._console, disable=not self._console.is_terminal)
+        self._tasks: dict[str, Any] = {}
+
+    def __enter__(self) -> _StepBars:
+        self._bars.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._bars.__exit__(None, None, None)
+
+    def update(self, step: str, fraction: float) -> None:
+        if step not in self._tasks:
+            self._tasks[step] = self._bars.add_task(step, total=1.0)
+        self._bars.update(self._tasks[step], completed=min(max(fraction, 0.0), 1.0))
+
+    def print(self, line: str) -> None:
+        if self._console.is_terminal:
+            self._bars.console.print(line, markup=False, highlight=False, soft_wrap=True)
+        else:
+            print(line, flush=True)
 
 
 # -- calibrate ---------------------------------------------------------------------------

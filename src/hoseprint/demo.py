@@ -7,6 +7,12 @@
    pretension, cable stiffness and EI (``hoseprint experiment paper`` runs the full ones).
 3. Two prints planned end to end into timed programs of tendon set-points: the paper's
    shape-space sweep (its printing experiment) and a cylinder under a vertical axis.
+4. The main print: a cylinder planned with the mechanics twin, run on the simulated drive
+   (the board's own C core, the twin as plant) and reported (``report.html``, ``run.mcap``),
+   with the one command that opens the viewer on it.
+5. Printing what you mean, briefly: one layer of the cylinder planned with each model and run
+   on the same plant, the as-printed path error side by side (one table, one figure;
+   ``docs/compensation.md`` has the whole comparison).
 4. The cylinder's report (``report.html``, ``report.json``; ``docs/report.md``) and the
    command that opens the viewer on it.
 
@@ -17,11 +23,13 @@ Everything lands in ``out/demo`` (or the folder given). The paper's definitions 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from hoseprint.as_printed import HEADER, print_on_sim
 from hoseprint.compare import compare_models
+from hoseprint.drive.client import open_link
 from hoseprint.experiment import run_paper_experiment
 from hoseprint.paper import (
     PAPER_EXPERIMENTS,
@@ -33,11 +41,17 @@ from hoseprint.plan.job import job_from_dict
 from hoseprint.plan.program import plan_job
 from hoseprint.report import write_job_report
 from hoseprint.robot import Robot
+from hoseprint.runner import RunOptions, run_job
+from hoseprint.runner.run import Progress as RunProgress
+from hoseprint.view.as_printed_plot import as_printed_figure
 from hoseprint.view.experiment_report import write_report
 from hoseprint.view.plots import backbone_figure
 from hoseprint.view.preview import preview_figures
 
-__all__ = ["DEMO_JOBS", "REPORT_JOB", "report_step", "run_demo"]
+__all__ = ["COMPARE_MODELS", "DEMO_JOBS", "REPORT_JOB", "RUN_JOB", "report_step", "run_demo"]
+
+#: A progress sink: ``(step, fraction done)``; the bar lives in the CLI.
+Progress = Callable[[str, float], None]
 
 
 #: The prints the demo plans (job tables as in a job file; see docs/planning.md).
@@ -66,11 +80,27 @@ DEMO_JOBS: dict[str, dict[str, Any]] = {
                     "rate_hz": 50},
         "material": {"preset": "paper", "open_time_s": 1200},
     },
+    "print_cylinder_twin": {
+        "name": "cylinder, 4 layers, planned with the twin",
+        "robot": "prototype",
+        "model": "twin",
+        "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 2.0], "z_range_m": [1.2, 3.5]},
+        "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.2},
+        "layers": {"count": 4, "height_m": 0.015},
+        "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
+                    "rate_hz": 50},
+        "material": {"preset": "paper", "open_time_s": 1200},
+        "twin": {"pretension_m": 0.003},
+    },
 }
 
 
-#: The demo job whose report ``run_demo`` writes (the main job's print).
-REPORT_JOB = "print_cylinder"
+#: The demo job ``run_demo`` runs on the sim drive and reports (the main job's print).
+RUN_JOB = "print_cylinder_twin"
+REPORT_JOB = RUN_JOB
+
+#: The models of the brief comparison (one layer of the run job each).
+COMPARE_MODELS = ("constant", "euler", "twin")
 
 
 def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
@@ -98,8 +128,51 @@ def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
     yield f"\nreport: {rep.html}\nopen the viewer on it: {view}"
 
 
-def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
-    """Write the demo outputs into ``out_dir``; yields the lines it reports."""
+def run_step(plan_dir: Path, robot: Robot, progress: Progress | None = None) -> Iterator[str]:
+    """Run a planned job on the sim board (the twin as plant, as fast as it goes), journaled
+    in ``plan_dir/job.sqlite``; yields the summary."""
+    journal = plan_dir / "job.sqlite"
+    journal.unlink(missing_ok=True)  # the demo starts afresh
+    link = open_link("sim", robot, speedup="max", plant="twin")
+
+    def tick(p: RunProgress) -> None:
+        if progress is not None:
+            progress("run on the sim drive", min(1.0, (p.last_row + 1) / max(p.n_setpoints, 1)))
+
+    try:
+        summary = run_job(plan_dir / "program.csv", robot, link, journal,
+                          options=RunOptions(printed=True), progress=tick)
+    finally:
+        link.close()
+    yield (f"ran {summary.applied} set-points ({summary.program_s:.0f} s of print) on the sim "
+           f"board in {summary.host_s:.1f} s: state {summary.state}, journal {journal}")
+
+
+def compare_step(out_dir: Path, table: dict[str, Any], progress: Progress | None = None
+                 ) -> Iterator[str]:
+    """One layer of ``table`` planned with each of :data:`COMPARE_MODELS`, run on the same
+    plant, the as-printed path error side by side; writes ``out_dir/as_printed.png`` and
+    ``out_dir/as_printed.json``."""
+    one = {**table, "layers": {**table["layers"], "count": 1}}
+    rows = [HEADER]
+    runs = []
+    for i, m in enumerate(COMPARE_MODELS):
+        if progress is not None:
+            progress("compare the models", i / len(COMPARE_MODELS))
+        runs.append(print_on_sim(one, out_dir / m, model=m, say=rows.append))
+    if progress is not None:
+        progress("compare the models", 1.0)
+    png = as_printed_figure([(r.label, r.model, Path(r.plan_dir) / "job.sqlite") for r in runs],
+                            out_dir / "as_printed.png")
+    (out_dir / "as_printed.json").write_text(
+        json.dumps([r.__dict__ for r in runs], indent=2), encoding="utf-8")
+    yield "\n".join(rows) + f"\nfigure: {png}"
+
+
+def run_demo(out_dir: Path, robot: Robot | None = None, progress: Progress | None = None
+             ) -> Iterator[str]:
+    """Write the demo outputs into ``out_dir``; yields the lines it reports (``progress``:
+    the planner's, the run's and the comparison's progress, for a bar)."""
     robot = Robot.prototype() if robot is None else robot
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -120,10 +193,19 @@ def run_demo(out_dir: Path, robot: Robot | None = None) -> Iterator[str]:
 
     for name, table in DEMO_JOBS.items():
         job = job_from_dict(table, source=f"demo job {name!r}")
-        result = plan_job(job, out_dir / name, preview=preview_figures)
+
+        def planned(done: int, total: int, name: str = name) -> None:
+            if progress is not None:
+                progress(f"plan {name}", done / max(total, 1))
+
+        result = plan_job(job, out_dir / name, preview=preview_figures, progress=planned)
         summary[name] = result.to_dict()
         yield f"\n== {name} ==\n{result.to_text()}"
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     yield f"\nsummary: {out_dir / 'summary.json'}"
+    yield f"\n== {RUN_JOB}: run on the simulated drive (the twin as plant) =="
+    yield from run_step(out_dir / RUN_JOB, robot, progress)
+    yield "\n== printing what you mean: one layer planned with each model, as printed =="
+    yield from compare_step(out_dir / "as_printed", DEMO_JOBS[RUN_JOB], progress)
     yield f"\n== report of {REPORT_JOB} =="
-    yield from report_step(out_dir / REPORT_JOB)
+    yield from report_step(out_dir / REPORT_JOB, out_dir / REPORT_JOB / "job.sqlite", mcap=True)

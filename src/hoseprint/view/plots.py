@@ -17,7 +17,8 @@ from hoseprint.compare import ModelComparison
 
 __all__ = ["backbone_figure", "equal_axes", "model_colour"]
 
-_COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green"}
+_COLOURS = {"constant": "tab:blue", "euler": "tab:red", "calibrated": "tab:green",
+            "twin": "tab:purple"}
 
 
 def model_colour(name: str, i: int) -> str:
