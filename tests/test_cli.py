@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -142,3 +143,38 @@ def test_demo_writes_the_paper_experiments(tmp_path: Path) -> None:
         assert runs[m]["path_error_rms_m"] > 10e-3
         assert runs[m]["path_error_rms_m"] == pytest.approx(runs[m]["predicted_rms_m"], rel=0.1)
     assert (tmp_path / "as_printed" / "as_printed.png").stat().st_size > 20_000
+
+
+def _subcommands(parser: Any) -> list[tuple[tuple[str, ...], Any]]:
+    import argparse
+
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                out.append(((name,), sub))
+                out += [((name, *k), p) for k, p in _subcommands(sub)]
+    return out
+
+
+def test_every_command_has_an_example_in_its_help() -> None:
+    """Issue 11: every command's --help shows an example; the examples on the built-in
+    prototype (no board, no file of the user's) run as written and exit 0."""
+    import shlex
+
+    from hoseprint.cli import build_parser
+
+    commands = _subcommands(build_parser())
+    assert len(commands) >= 20
+    runnable = []
+    for names, p in commands:
+        epilog = p.epilog or ""
+        assert "example" in epilog, f"hoseprint {' '.join(names)} --help has no example"
+        for line in epilog.splitlines():
+            line = line.strip()
+            if line.startswith(("hoseprint ik ", "hoseprint fk ", "hoseprint shape ",
+                                "hoseprint compare ")):
+                runnable.append(line)
+    assert len(runnable) == 4
+    for line in runnable:
+        assert main(shlex.split(line)[1:]) == 0, line

@@ -28,6 +28,13 @@ class CliError(Exception):
 
 
 # -- shared argument handling -------------------------------------------------------------
+def _ex(*commands: str) -> dict[str, Any]:
+    """``add_parser`` keywords for an epilog of example command lines, kept as written."""
+    head = "examples:" if len(commands) > 1 else "example:"
+    return {"formatter_class": argparse.RawDescriptionHelpFormatter,
+            "epilog": "\n".join([head, *(f"  {c}" for c in commands)])}
+
+
 def _robot(args: argparse.Namespace) -> Robot:
     return Robot.prototype() if args.robot is None else Robot.from_file(args.robot)
 
@@ -83,7 +90,8 @@ def _fmt(values: np.ndarray, digits: int = 6) -> str:
 
 # -- ik / fk / shape --------------------------------------------------------------------
 def _add_ik(sub: Any) -> None:
-    p = sub.add_parser("ik", help="shape -> tendon lengths (the actuator-space IK)")
+    p = sub.add_parser("ik", help="shape -> tendon lengths (the actuator-space IK)",
+                       **_ex("hoseprint ik 0.3 0 0.2 1.0 --model euler --json"))
     _add_shape_args(p)
     _model_arg(p)
     p.set_defaults(func=_ik)
@@ -100,7 +108,8 @@ def _ik(args: argparse.Namespace) -> int:
 
 
 def _add_fk(sub: Any) -> None:
-    p = sub.add_parser("fk", help="shape -> nozzle pose in the base frame")
+    p = sub.add_parser("fk", help="shape -> nozzle pose in the base frame",
+                       **_ex("hoseprint fk 0 0 1.5708 1.0472 --model constant"))
     _add_shape_args(p)
     _model_arg(p)
     p.set_defaults(func=_fk)
@@ -120,7 +129,9 @@ def _fk(args: argparse.Namespace) -> int:
 
 
 def _add_shape(sub: Any) -> None:
-    p = sub.add_parser("shape", help="tendon lengths -> shape (what encoder readings mean)")
+    p = sub.add_parser("shape", help="tendon lengths -> shape (what encoder readings mean)",
+                       **_ex("hoseprint shape 0.667 0.7165 0.7165 1.361524 1.444887 1.393589 "
+                             "--model euler"))
     p.add_argument("lengths", nargs="+", type=float, metavar="L_M", help="l_1 ... l_n in metres")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument(
@@ -154,7 +165,8 @@ def _shape_cmd(args: argparse.Namespace) -> int:
 
 # -- compare -----------------------------------------------------------------------------
 def _add_compare(sub: Any) -> None:
-    p = sub.add_parser("compare", help="constant curvature vs Euler curve for one shape")
+    p = sub.add_parser("compare", help="constant curvature vs Euler curve for one shape",
+                       **_ex("hoseprint compare 0 0 1.5708 1.0472 --json"))
     _add_shape_args(p)
     p.add_argument(
         "--png", metavar="FILE", default="compare.png",
@@ -178,7 +190,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 # -- demo --------------------------------------------------------------------------------
 def _add_demo(sub: Any) -> None:
-    p = sub.add_parser("demo", help="the main job on the built-in prototype: writes out/demo/")
+    p = sub.add_parser("demo", help="the main job on the built-in prototype: writes out/demo/",
+                       **_ex("hoseprint demo -o out/demo"))
     p.add_argument("-o", "--out", default="out/demo", metavar="DIR", help="output folder")
     p.set_defaults(func=_demo)
 
@@ -289,7 +302,10 @@ def _calibrate(args: argparse.Namespace) -> int:
 # -- plan --------------------------------------------------------------------------------
 def _add_plan(sub: Any) -> None:
     p = sub.add_parser(
-        "plan", help="job TOML -> timed program (DIR/program.csv, summary.json, figures)"
+        "plan", help="job TOML -> timed program (DIR/program.csv, summary.json, figures)",
+        **_ex("hoseprint plan examples/cylinder.toml -o out/cylinder",
+              "hoseprint plan examples/cylinder_twin.toml -o out/cylinder_twin --progress on",
+              "hoseprint plan examples/cylinder.toml -o out/cyl --predict twin --json")
     )
     p.add_argument("job", metavar="JOB.toml", help="job file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
@@ -333,7 +349,8 @@ def _plan(args: argparse.Namespace) -> int:
 # -- experiment --------------------------------------------------------------------------
 def _add_experiment(sub: Any) -> None:
     p = sub.add_parser(
-        "experiment", help="the paper's experiments (Figs. 6, 7) in the mechanics twin"
+        "experiment", help="the paper's experiments (Figs. 6, 7) in the mechanics twin",
+        **_ex("hoseprint experiment paper -o out/experiment --quick")
     )
     p.add_argument("name", choices=["paper"], help="which experiment (paper: Figs. 6 and 7)")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
@@ -364,7 +381,9 @@ def _experiment(args: argparse.Namespace) -> int:
 
 # -- drive -------------------------------------------------------------------------------
 def _add_drive(sub: Any) -> None:
-    p = sub.add_parser("drive", help="talk to the board: status, zero, move, jog, clear, home")
+    p = sub.add_parser("drive", help="talk to the board: status, zero, move, jog, clear, home",
+                       **_ex("hoseprint drive status --port sim --json",
+                             "hoseprint drive move 0.3 0 0.2 1.0 --port /dev/ttyACM0"))
     dsub = p.add_subparsers(dest="drive_command", required=True, metavar="ACTION")
 
     def common(q: argparse.ArgumentParser) -> None:
@@ -382,12 +401,15 @@ def _add_drive(sub: Any) -> None:
         q.add_argument("--json", action="store_true", help="machine-readable output")
         _add_robot(q)
 
-    common(dsub.add_parser("status", help="handshake and the board's report"))
-    q = dsub.add_parser("zero", help="record the counts at the straight, pretensioned hose")
+    common(dsub.add_parser("status", help="handshake and the board's report",
+                           **_ex("hoseprint drive status --port /dev/ttyACM0 --json")))
+    q = dsub.add_parser("zero", help="record the counts at the straight, pretensioned hose",
+                        **_ex("hoseprint drive zero --port /dev/ttyACM0 --robot rig.toml"))
     q.add_argument("-o", "--out", required=True, metavar="ROBOT.toml",
                    help="write the zeroed robot file here")
     common(q)
-    q = dsub.add_parser("move", help="move to a shape (THETA PHI per section) through the IK")
+    q = dsub.add_parser("move", help="move to a shape (THETA PHI per section) through the IK",
+                        **_ex("hoseprint drive move 0.3 0 0.2 1.0 --port sim --json"))
     q.add_argument("shape", nargs="+", type=float, metavar="THETA_PHI",
                    help="THETA_1 PHI_1 THETA_2 PHI_2 ... one (theta, phi) pair per section, rad")
     q.add_argument("--deg", action="store_true", help="angles are in degrees")
@@ -398,16 +420,17 @@ def _add_drive(sub: Any) -> None:
                    help="with [drive.platform]: move the platform axis to Z_M metres too "
                         "(default: it stays)")
     common(q)
-    q = dsub.add_parser("jog", help="move one tendon by DELTA_M metres")
+    q = dsub.add_parser("jog", help="move one tendon by DELTA_M metres",
+                        **_ex("hoseprint drive jog 1 -0.002 --port sim"))
     q.add_argument("tendon", type=int, metavar="TENDON", help="tendon number, 1-based")
     q.add_argument("delta_m", type=float, metavar="DELTA_M", help="length change, m")
     q.add_argument("--tol-m", type=float, default=5e-4, help="encoder tolerance, m")
     common(q)
-    common(dsub.add_parser("clear", help="clear latched faults"))
+    common(dsub.add_parser("clear", help="clear latched faults",
+                           **_ex("hoseprint drive clear --port /dev/ttyACM0")))
     common(dsub.add_parser(
         "home", help="home the platform axis to its limit switch ([drive.platform])",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="example:\n  hoseprint drive home --robot examples/robot_platform.toml --json"))
+        **_ex("hoseprint drive home --robot examples/robot_platform.toml --json")))
     _add_drive_measure(dsub, common)
     p.set_defaults(func=_drive)
 
