@@ -2,7 +2,10 @@
  * see firmware/README.md, "Cost on the AVR"). A configured six-tendon job
  * runs 500 control steps; Timer 1 at clk/1 counts the cycles of each.
  * Results land in bench_out[], which sim_run.c reads after the program
- * sleeps with interrupts off. */
+ * sleeps with interrupts off. With -DBENCH_PLATFORM_SPS=N the job has the
+ * platform axis too (homed by hand, no switch), its target ramping up within
+ * 80 % of its acceleration to N steps/s and then cruising: the step
+ * generator's cost is in the step (the board's step timer is not). */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -13,8 +16,9 @@
 
 /* 0 mean step, 1 worst step, 2 state, 3 last applied index, 4 STATUS
  * round trip, 5 one PID step, 6 one interpolation (divided), 7 done marker,
- * 8 the step (k) of the worst, 9 the worst later step that applied a set-point */
-volatile uint32_t bench_out[10];
+ * 8 the step (k) of the worst, 9 the worst later step that applied a set-point,
+ * 10 the platform steps emitted (signed) */
+volatile uint32_t bench_out[11];
 
 static volatile uint8_t sink;
 static uint32_t now_ms = 1000;
@@ -32,7 +36,24 @@ static void b_vib(void *c, uint8_t v) { (void)c; sink = v; }
 static uint16_t b_ua(void *c) { (void)c; return 6000; }
 static uint8_t b_estop(void *c) { (void)c; return 0; }
 static uint8_t b_tx(void *c, uint8_t b) { (void)c; sink = b; return 1; }
+#ifdef BENCH_PLATFORM_SPS
+static volatile int32_t plat_emitted;
+static void b_steps(void *c, int16_t n, uint8_t us) { (void)c; (void)us; plat_emitted += n; }
+static uint8_t b_limit(void *c) { (void)c; return 0; }
+static const hp_hal_t hal = {0, 6, b_millis, b_enc, b_motors, b_pump, b_vib, b_ua, b_estop, b_tx,
+                             b_steps, b_limit};
+/* the platform target at t ms: 0.8 of 32 000 steps/s^2 up to the speed, then cruising */
+static int32_t plat_at(uint32_t t)
+{
+    const uint32_t sps = BENCH_PLATFORM_SPS, acc = 25600;
+    uint32_t t_up = sps * 1000u / acc; /* ms */
+    if (t <= t_up)
+        return (int32_t)((uint64_t)acc * t * t / 2000000u);
+    return (int32_t)((uint64_t)acc * t_up * t_up / 2000000u + (uint64_t)sps * (t - t_up) / 1000u);
+}
+#else
 static const hp_hal_t hal = {0, 6, b_millis, b_enc, b_motors, b_pump, b_vib, b_ua, b_estop, b_tx};
+#endif
 static hp_core_t core;
 static uint8_t seq;
 
@@ -67,7 +88,18 @@ int main(void)
     w = hp_put_u16(w, 1000); w = hp_put_u16(w, 1000); w = hp_put_u16(w, 200);
     w = hp_put_u16(w, 16000); w = hp_put_u16(w, 15000); w = hp_put_u16(w, 5000);
     w = hp_put_u16(w, 3600);
+#ifdef BENCH_PLATFORM_SPS
+    /* the examples/robot_platform.toml axis: travel 0 .. 480 000, switch at
+     * -1600, 8000 steps/s, 32 000 steps/s^2, homing 1600 steps/s, 5 us */
+    w = hp_put_u8(w, 0);
+    w = hp_put_i32(w, 0); w = hp_put_i32(w, 480000); w = hp_put_i32(w, -1600);
+    w = hp_put_i32(w, 8000); w = hp_put_i32(w, 32000); w = hp_put_i32(w, 1600);
+    w = hp_put_u8(w, 5);
+#endif
     send(HP_CMD_CONFIG, p, (uint8_t)(w - p));
+#ifdef BENCH_PLATFORM_SPS
+    core.plat.homed = 1; /* as if HOME had found the switch */
+#endif
     for (k = 0; k < 40; k++) { /* 50 set-points per second, 15000 counts/s */
         w = p;
         w = hp_put_u32(w, k);
@@ -76,6 +108,9 @@ int main(void)
             w = hp_put_i32(w, (int32_t)(k * 300 + i) * (i & 1 ? -1 : 1));
         w = hp_put_u16(w, 500);
         w = hp_put_u8(w, 1);
+#ifdef BENCH_PLATFORM_SPS
+        w = hp_put_i32(w, plat_at(20 * k));
+#endif
         send(HP_CMD_SETPOINT, p, (uint8_t)(w - p));
     }
     send(HP_CMD_RUN, 0, 0);
@@ -116,6 +151,9 @@ int main(void)
     (void)r;
     bench_out[8] = worst_k;
     bench_out[9] = worst_sp;
+#ifdef BENCH_PLATFORM_SPS
+    bench_out[10] = (uint32_t)plat_emitted;
+#endif
     bench_out[7] = 0xC0FFEEul;
     cli();
     sleep_enable();

@@ -41,8 +41,10 @@ void hp_ramp_step(hp_ramp_t *r, uint32_t span)
     }
 }
 
+/* a +- q lies between a and b, both int32: the sum modulo 2^32 is the value
+ * (32-bit on the AVR, not a 64-bit sum; gcc converts modulo 2^32) */
 int32_t hp_ramp_value(const hp_ramp_t *r)
 {
-    int64_t v = r->neg ? (int64_t)r->a - r->q : (int64_t)r->a + r->q;
+    uint32_t v = r->neg ? (uint32_t)r->a - r->q : (uint32_t)r->a + r->q;
     return (int32_t)v;
 }

@@ -410,9 +410,81 @@ static void test_isqrt(void)
     CHECK_EQ(hp_isqrt32(1600000000ul), 40000);
 }
 
+/* The generator's speed from its definition (platform.h), in 64 bits with a
+ * root of doubles: the board's windowed root must give the same. */
+static int64_t ref_root(int64_t x)
+{
+    int64_t r = (int64_t)sqrt((double)x);
+    while (r * r > x)
+        r--;
+    while ((r + 1) * (r + 1) <= x)
+        r++;
+    return r;
+}
+
+static int32_t ref_follow_v(const hp_platform_t *p, int32_t target, int32_t vt, int32_t vmax,
+                            int32_t amax)
+{
+    int64_t d = (int64_t)target - p->pos, e, mag, steps, corr, v;
+    if (d == 0 && vt == 0 && p->v == 0)
+        return 0;
+    if (d > 0x1FFFFF)
+        d = 0x1FFFFF;
+    if (d < -0x1FFFFF)
+        d = -0x1FFFFF;
+    e = d * 1000 + 500 - p->frac;
+    mag = e < 0 ? -e : e;
+    steps = d < 0 ? -d : d;
+    corr = steps >= (int64_t)2 * vmax * vmax / amax ? 2 * vmax : ref_root(2 * (int64_t)amax * steps);
+    if (corr > mag)
+        corr = mag;
+    v = vt + (e < 0 ? -corr : corr);
+    v = v > vmax ? vmax : (v < -vmax ? -vmax : v);
+    if (v > p->v + amax / 1000)
+        v = p->v + amax / 1000;
+    if (v < p->v - amax / 1000)
+        v = p->v - amax / 1000;
+    return (int32_t)v;
+}
+
+static uint32_t lcg(uint32_t *s)
+{
+    *s = *s * 1664525u + 1013904223u;
+    return *s >> 8;
+}
+
+static void test_generator_against_its_definition(void)
+{
+    static const int32_t vmaxes[] = {1, 500, 8000, 10000};
+    static const int32_t amaxes[] = {1000, 32000, 999999, 10000000};
+    uint32_t seed = 12345u, k, bad = 0;
+    for (k = 0; k < 400000u; k++) {
+        int32_t vmax = vmaxes[k % 4u], amax = amaxes[(k / 4u) % 4u];
+        int32_t target, vt, want, n, pos0;
+        uint32_t spread = (k / 16u) % 3u == 0 ? 40u : ((k / 16u) % 3u == 1 ? 20000u : 4200000u);
+        hp_platform_t p;
+        hp_platform_reset(&p);
+        hp_platform_limits(&p, vmax, amax);
+        p.pos = (int32_t)(lcg(&seed) % 2000000u);
+        p.frac = (int32_t)(lcg(&seed) % 1000u);
+        p.v = (int32_t)(lcg(&seed) % (uint32_t)(2 * vmax + 1)) - vmax;
+        vt = (int32_t)(lcg(&seed) % (uint32_t)(2 * vmax + 1)) - vmax;
+        target = p.pos + (int32_t)(lcg(&seed) % (2u * spread + 1u)) - (int32_t)spread;
+        if (k % 7u == 0)
+            target = p.pos; /* in the target's step */
+        want = ref_follow_v(&p, target, vt, vmax, amax);
+        pos0 = p.pos;
+        n = hp_platform_follow(&p, target, vt, vmax);
+        if (p.v != want || p.pos != pos0 + n || p.frac < 0 || p.frac > 999)
+            bad++;
+    }
+    CHECK_EQ(bad, 0);
+}
+
 void suite_platform(void)
 {
     RUN(test_isqrt);
+    RUN(test_generator_against_its_definition);
     RUN(test_golden_setpoint);
     RUN(test_config_with_the_axis);
     RUN(test_refused_until_homed);

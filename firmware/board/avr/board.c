@@ -449,6 +449,8 @@ static const hp_hal_t board_hal = {
 int main(void)
 {
     uint32_t last = 0;
+    uint16_t period_hz = 0;
+    uint16_t period = 1;
     board_init();
     hp_core_init(&core, &board_hal);
     sei();
@@ -461,8 +463,11 @@ int main(void)
         if (tick_flag) {
             uint32_t now = hal_millis(0);
             uint16_t hz = hp_core_control_hz(&core);
-            uint32_t period = hz ? 1000u / hz : 1u;
             tick_flag = 0;
+            if (hz != period_hz) { /* a division when the rate changes, not a tick */
+                period_hz = hz;
+                period = hz ? 1000u / hz : 1u;
+            }
             if (now - last >= period) {
                 last = now;
                 hp_core_control_step(&core);
