@@ -38,8 +38,7 @@ void hp_platform_limits(hp_platform_t *p, int32_t vmax, int32_t amax)
 {
     uint32_t a2 = 2u * (uint32_t)amax;
     p->dv = amax / 1000;
-    p->a2k = a2 / 1000u;
-    p->a2r = a2 % 1000u;
+    p->a2 = a2;
     /* 2 a |e| >= (2 vmax)^2  <=>  |e| >= 2 vmax^2 / a */
     p->far = (uint32_t)(2u * (uint32_t)vmax * (uint32_t)vmax / (uint32_t)amax);
     {
@@ -161,7 +160,7 @@ int32_t hp_platform_follow(hp_platform_t *p, int32_t target, int32_t v_target, i
         return integrate(p, corr < lo ? lo : (corr > hi ? hi : corr));
     }
     {
-        uint32_t x = (p->a2k * 1000u + p->a2r) * steps; /* 2 a steps < (2 vmax)^2 */
+        uint32_t x = p->a2 * steps; /* 2 a steps < (2 vmax)^2 */
         if (neg) /* mirrored: -v = clamp(-vt + c, -hi, -lo) */
             return integrate(p, -toward(-v_target, x, mag, -hi, -lo));
         return integrate(p, toward(v_target, x, mag, lo, hi));

@@ -21,11 +21,11 @@ typedef struct {
     uint8_t phase;      /* hp_home_phase_t */
     uint8_t sw;         /* the limit switch input at the last control step */
     int32_t seek_moved; /* steps moved while seeking the switch */
-    /* from hp_platform_limits: the acceleration's step per ms, 2 a as
-     * 1000 a2k + a2r, and the error (steps) beyond which the braking speed
-     * sqrt(2 a |e|) exceeds 2 vmax (so 2 a |e| stays below 2^32) */
+    /* from hp_platform_limits: the acceleration's step per ms, 2 a, and the
+     * error (steps) beyond which the braking speed sqrt(2 a |e|) exceeds
+     * 2 vmax (so 2 a |e| stays below 2^32) */
     int32_t dv;
-    uint32_t a2k, a2r, far;
+    uint32_t a2, far;
     uint16_t brake[16]; /* sqrt(2 a k) for k = 0 .. 15 steps: no root while tracking */
 } hp_platform_t;
 

@@ -5,6 +5,7 @@
  * Timer0  CTC 1 kHz: millis and the control tick flag
  * Timer1  CTC, 2 MHz: the platform stepper's pulses (compare A raises STEP,
  *         compare B lowers it a pulse width after the rise), a batch per control step
+ * Timer3  free-running at clk/1: the encoders' select-to-clock wait
  * Timer2  fast PWM on OC2B: pump speed (RC-filtered, amplified to 0-10 V)
  * Timer4/5 phase-correct PWM, TOP 400 (20 kHz): the six H-bridge PWM inputs
  * UART0   250 000 baud 8N1 (U2X, UBRR 7: exact); RX interrupt into a 256-byte
@@ -96,6 +97,9 @@ static uint8_t hal_uart_tx_byte(void *ctx, uint8_t b)
     return 1;
 }
 
+/* 1 << i for a channel (the AVR shifts by a variable one bit at a time) */
+static const uint8_t enc_bit[HP_BOARD_CHANNELS] = {1u, 2u, 4u, 8u, 16u, 32u};
+
 /* -- motors --------------------------------------------------------------- */
 static void hal_write_motors(void *ctx, const int16_t *permille, uint8_t n)
 {
@@ -111,7 +115,7 @@ static void hal_write_motors(void *ctx, const int16_t *permille, uint8_t n)
         } else {
             mag = (uint16_t)p;
             if (p > 0)
-                dir |= (uint8_t)(1u << i);
+                dir |= enc_bit[i]; /* the direction pins are bits 0-5 too */
         }
         if (mag > 1000u)
             mag = 1000u;
@@ -206,29 +210,30 @@ static uint8_t spi_xfer(uint8_t b)
 }
 
 /* AMT22 check bits: K1 (bit 15) makes bits 15,13,..,1 odd, K0 (bit 14) bits
- * 14,12,..,0. Returns 1 if the word is consistent. Byte folds, no variable
- * shifts (the AVR has no barrel shifter): ~40 cycles. */
-static uint8_t parity16(uint16_t w)
+ * 14,12,..,0. Returns 1 if the word is consistent. One fold of the two bytes
+ * and two of the halves leave the odd bits' parity in bit 1 and the even
+ * bits' in bit 0 (folds by even distances keep the classes apart): ~12
+ * cycles, no variable shift (the AVR has no barrel shifter). */
+static uint8_t amt_check(uint16_t w)
 {
     uint8_t x = (uint8_t)((uint8_t)w ^ (uint8_t)(w >> 8));
     x ^= (uint8_t)(x >> 4);
     x ^= (uint8_t)(x >> 2);
-    x ^= (uint8_t)(x >> 1);
-    return (uint8_t)(x & 1u);
+    return (uint8_t)((x & 3u) == 3u);
 }
 
-static uint8_t amt_check(uint16_t w)
-{
-    return (uint8_t)(parity16(w & 0xAAAAu) && parity16(w & 0x5555u));
-}
+/* Timer 3 runs free at clk/1 (no interrupt, no pin): the CS-to-clock wait of
+ * the next encoder is spent on the last encoder's words, then topped up to
+ * its 2.5 us (40 cycles) on this count, never shorter. */
+#define CS_TO_CLOCK_CYCLES 40u
 
-/* One read of channel i: 0x00 0x00 (position) or 0x00 0xA0 0x00 0x00
- * (position, turns). Returns 1 and the words if every check bit is right. */
-static uint8_t amt_read(uint8_t i, uint8_t full, uint16_t *pos, uint16_t *turns)
+/* Channel i's words (select already low for CS_TO_CLOCK_CYCLES since t0):
+ * 0x00 0x00 (position) or 0x00 0xA0 0x00 0x00 (position, turns); select high. */
+static void amt_transfer(uint8_t i, uint8_t full, uint16_t t0, uint16_t *pos, uint16_t *turns)
 {
     uint16_t p, t = 0;
-    ENC_CS_PORT &= (uint8_t)~(1u << i);
-    _delay_us(2.5); /* CS low to the first clock */
+    while ((uint16_t)(TCNT3 - t0) < CS_TO_CLOCK_CYCLES)
+        ; /* CS low to the first clock */
     p = (uint16_t)spi_xfer(0x00) << 8;
     _delay_us(3); /* between bytes */
     p |= spi_xfer(full ? 0xA0 : 0x00);
@@ -239,44 +244,69 @@ static uint8_t amt_read(uint8_t i, uint8_t full, uint16_t *pos, uint16_t *turns)
         t |= spi_xfer(0x00);
     }
     _delay_us(3); /* last clock to CS high */
-    ENC_CS_PORT |= (uint8_t)(1u << i);
+    ENC_CS_PORT |= enc_bit[i];
     *pos = p;
     *turns = t;
-    /* a missing encoder reads 0xFFFF (MISO pulled up): fails the check bits */
-    return (uint8_t)(amt_check(p) && (!full || amt_check(t)));
+}
+
+/* Channel i's count from its words, or ok = 0 if a check bit is wrong (a
+ * missing encoder reads 0xFFFF, MISO pulled up: it fails them). */
+static void amt_count(uint8_t i, uint8_t full, uint16_t w, uint16_t tw, int32_t *counts,
+                      uint8_t *ok)
+{
+    uint16_t p;
+    if (!amt_check(w) || (full && !amt_check(tw))) {
+        ok[i] = 0;
+        enc_valid &= (uint8_t)~enc_bit[i];
+        return;
+    }
+    p = (uint16_t)(w & 0x3FFFu) >> (14 - HP_ENC_BITS);
+    if (full) {
+        enc_turns[i] = (int16_t)(tw << 2) >> 2; /* 14-bit two's complement */
+    } else {
+        int16_t d = (int16_t)(p - enc_pos[i]);
+        if (d > (int16_t)(ENC_REV / 2u))
+            enc_turns[i]--; /* wrapped backwards through 0 */
+        else if (d < -(int16_t)(ENC_REV / 2u))
+            enc_turns[i]++;
+    }
+    enc_pos[i] = p;
+    enc_valid |= enc_bit[i];
+    {
+        /* (turns + 8192) 2^HP_ENC_BITS + p from its 16-bit halves (register
+         * moves, not a 32-bit product); the high half sign-extended (gcc
+         * shifts a negative int16 arithmetically), so a count below the
+         * encoder's range stays negative as the product was */
+        int16_t t = (int16_t)(enc_turns[i] + (int16_t)ENC_TURN_OFFSET);
+        uint16_t hi = (uint16_t)(int16_t)(t >> (16 - HP_ENC_BITS));
+        uint16_t lo = (uint16_t)((uint16_t)((uint16_t)t << HP_ENC_BITS) | p);
+        counts[i] = (int32_t)(((uint32_t)hi << 16) | lo);
+    }
+    ok[i] = 1;
 }
 
 static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n)
 {
-    uint8_t i;
+    uint8_t i, m = n < HP_BOARD_CHANNELS ? n : HP_BOARD_CHANNELS;
+    uint8_t full = 0, last_full = 0;
+    uint16_t w = 0, tw = 0;
     (void)ctx;
-    for (i = 0; i < n; i++) {
-        uint16_t w, tw, p;
-        uint8_t full = (uint8_t)(i == enc_rr || !(enc_valid & (1u << i)));
-        if (i >= HP_BOARD_CHANNELS) {
-            counts[i] = 0;
-            ok[i] = 0;
-            continue;
-        }
-        if (!amt_read(i, full, &w, &tw)) {
-            ok[i] = 0;
-            enc_valid &= (uint8_t)~(1u << i);
-            continue;
-        }
-        p = (uint16_t)(w & 0x3FFFu) >> (14 - HP_ENC_BITS);
-        if (full) {
-            enc_turns[i] = (int16_t)(tw << 2) >> 2; /* 14-bit two's complement */
-        } else {
-            int16_t d = (int16_t)(p - enc_pos[i]);
-            if (d > (int16_t)(ENC_REV / 2u))
-                enc_turns[i]--; /* wrapped backwards through 0 */
-            else if (d < -(int16_t)(ENC_REV / 2u))
-                enc_turns[i]++;
-        }
-        enc_pos[i] = p;
-        enc_valid |= (uint8_t)(1u << i);
-        counts[i] = ((int32_t)enc_turns[i] + ENC_TURN_OFFSET) * (int32_t)ENC_REV + (int32_t)p;
-        ok[i] = 1;
+    for (i = 0; i < m; i++) {
+        uint16_t t0;
+        uint16_t lw = w, ltw = tw;
+        last_full = full;
+        full = (uint8_t)(i == enc_rr || !(enc_valid & enc_bit[i]));
+        ENC_CS_PORT &= (uint8_t)~enc_bit[i];
+        t0 = TCNT3;
+        if (i) /* the last channel's count while this one's select settles */
+            amt_count((uint8_t)(i - 1u), last_full, lw, ltw, counts, ok);
+        amt_transfer(i, full, t0, &w, &tw);
+    }
+    if (m)
+        amt_count((uint8_t)(m - 1u), full, w, tw, counts, ok);
+    for (; i < n; i++) {
+        counts[i] = 0;
+        ok[i] = 0;
     }
     enc_rr = (uint8_t)(enc_rr + 1u >= HP_BOARD_CHANNELS ? 0u : enc_rr + 1u);
 }
@@ -309,10 +339,13 @@ ISR(TIMER1_COMPA_vect)
     }
 }
 
-/* the falling edge only (one instruction): the cheapest interrupt there is */
-ISR(TIMER1_COMPB_vect)
+/* the falling edge only: one instruction that touches neither a register nor
+ * SREG (cbi), so no prologue: 13 cycles with the vector's jump and reti
+ * instead of 22 (ISR_NAKED) */
+ISR(TIMER1_COMPB_vect, ISR_NAKED)
 {
     STEP_PORT &= (uint8_t)~(1u << STEP_BIT);
+    reti();
 }
 
 static void hal_platform_steps(void *ctx, int16_t steps, uint8_t pulse_us)
@@ -387,6 +420,11 @@ static void board_init(void)
     STEP_DDR |= (uint8_t)((1u << STEP_BIT) | (1u << PDIR_BIT));
     LIMIT_DDR &= (uint8_t)~(1u << LIMIT_BIT);
     LIMIT_PORT |= (uint8_t)(1u << LIMIT_BIT); /* pull-up */
+
+    /* timer 3 free-running at clk/1, no interrupt, no pin: the encoders'
+     * select-to-clock wait (hal_read_encoders) */
+    TCCR3A = 0;
+    TCCR3B = (1u << CS30);
 
     /* platform steps: timer 1 CTC, stopped until the core asks for steps */
     TCCR1A = 0;
