@@ -35,11 +35,8 @@ static uint32_t in_max(int32_t k)
 static int32_t term(int32_t k, uint32_t xmax, int32_t x)
 {
     uint32_t ax = x < 0 ? -(uint32_t)x : (uint32_t)x;
-    if (ax <= xmax) {
-        if (ax <= 0x7FFFu) /* the usual error: a 32 x 16-bit product on the AVR */
-            return k * (int16_t)x;
+    if (ax <= xmax)
         return k * x;
-    }
     return ((k < 0) != (x < 0)) ? -TERM_MAX : TERM_MAX;
 }
 

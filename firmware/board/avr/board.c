@@ -288,22 +288,23 @@ static void amt_count(uint8_t i, uint8_t full, uint16_t w, uint16_t tw, int32_t 
 static void hal_read_encoders(void *ctx, int32_t *counts, uint8_t *ok, uint8_t n)
 {
     uint8_t i, m = n < HP_BOARD_CHANNELS ? n : HP_BOARD_CHANNELS;
-    uint8_t full = 0, last_full = 0;
+    uint8_t full = 0;
     uint16_t w = 0, tw = 0;
     (void)ctx;
-    for (i = 0; i < m; i++) {
-        uint16_t t0;
-        uint16_t lw = w, ltw = tw;
-        last_full = full;
-        full = (uint8_t)(i == enc_rr || !(enc_valid & enc_bit[i]));
-        ENC_CS_PORT &= (uint8_t)~enc_bit[i];
-        t0 = TCNT3;
+    for (i = 0; i <= m; i++) { /* one call site each: gcc inlines both */
+        uint16_t t0 = 0, lw = w, ltw = tw;
+        uint8_t last_full = full;
+        if (i < m) {
+            full = (uint8_t)(i == enc_rr || !(enc_valid & enc_bit[i]));
+            ENC_CS_PORT &= (uint8_t)~enc_bit[i];
+            t0 = TCNT3;
+        }
         if (i) /* the last channel's count while this one's select settles */
             amt_count((uint8_t)(i - 1u), last_full, lw, ltw, counts, ok);
-        amt_transfer(i, full, t0, &w, &tw);
+        if (i < m)
+            amt_transfer(i, full, t0, &w, &tw);
     }
-    if (m)
-        amt_count((uint8_t)(m - 1u), full, w, tw, counts, ok);
+    i = m;
     for (; i < n; i++) {
         counts[i] = 0;
         ok[i] = 0;
