@@ -492,14 +492,14 @@ def control_rate_with_the_platform(board: Board, sps: int) -> tuple[float, dict,
     return rate, b, pb["pulses"] - pa["pulses"]
 
 
-# The control rate with the platform axis configured (simulated cycles: exact, not load
-# dependent). Standing, it holds the 1 kHz of the six loops; moving, the step generator
-# (32-bit arithmetic on an 8-bit CPU, ~700 cycles a step) and two timer interrupts a
-# platform step take the control step past 1 ms: measured 1000 Hz standing, 927 Hz at
-# 4000 steps/s and 863 Hz at 8000 (docs/hardware.md, "Timing"). The core runs late steps
-# exactly (the job clock advances by the measured time, the ramps catch up), so these
-# floors guard against a regression; they are not the issue's 1 kHz.
-RATE_FLOOR = {0: 990.0, 4000: 900.0, 8000: 840.0}
+# The control rate with the platform axis configured (simulated cycles), standing and moving
+# at half and full speed: the issue's 1 kHz of the six loops, as in the tendon-only test. The
+# step generator (a root only inside the speed window, 16-bit integration) and the board's
+# step timer (two interrupts a platform step, ~75 cycles) fit beside the loops since the
+# encoder reads (~3 050 cycles, from ~3 800) and the ramps were made cheaper: measured 1000.0
+# steps a second at 0, 4000 and 8000 steps/s (927 and 863 before; docs/hardware.md, "Timing
+# with the platform axis").
+RATE_FLOOR = {0: 990.0, 4000: 990.0, 8000: 990.0}
 
 
 @pytest.mark.parametrize("sps", sorted(RATE_FLOOR))
