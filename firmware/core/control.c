@@ -170,6 +170,8 @@ static void advance_job(hp_core_t *c, uint32_t dt)
         c->prev = *next;
         c->have_prev = 1;
         c->last_applied_index = next->index;
+        if (c->hal->applied)
+            c->hal->applied(c->hal->ctx, next->index);
         hp_queue_pop(&c->queue);
     }
     if (!next) {

@@ -27,6 +27,10 @@ typedef struct {
     uint8_t (*read_estop)(void *ctx);
     /* Offer one byte to the UART; returns 1 if taken, 0 if busy (try later). */
     uint8_t (*uart_tx_byte)(void *ctx, uint8_t byte);
+    /* Optional, NULL: not called. The job clock reached set-point `index` and
+     * the core applied it (called in index order, once per set-point, from
+     * hp_core_control_step; the sim's record of what the board applied). */
+    void (*applied)(void *ctx, uint32_t index);
 } hp_hal_t;
 
 #endif

@@ -67,7 +67,7 @@ static uint8_t f_uart_tx(void *ctx, uint8_t b)
 
 static const hp_hal_t hal = {
     NULL, 6, f_millis, f_read_encoders, f_write_motors, f_write_pump,
-    f_write_vibrators, f_loop_ua, f_estop, f_uart_tx,
+    f_write_vibrators, f_loop_ua, f_estop, f_uart_tx, NULL,
 };
 
 void fb_reset(void)

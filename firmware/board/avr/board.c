@@ -340,6 +340,7 @@ static hp_core_t core;
 static const hp_hal_t board_hal = {
     0, HP_BOARD_CHANNELS, hal_millis, hal_read_encoders, hal_write_motors, hal_write_pump,
     hal_write_vibrators, hal_read_loop_current_ua, hal_read_estop, hal_uart_tx_byte,
+    0, /* applied: no hook on the board */
 };
 
 int main(void)

@@ -215,6 +215,7 @@ class Board:
         while True:
             self._wait_can_send(deadline, name, payload.CMD)
             seq = self.window.next_seq
+            self._answers.pop(seq, None)  # a stale answer to this SEQ 256 frames ago
             self._write([self.window.send(payload, self.link.now())])
             while seq not in self._answers:
                 if self.link.now() > deadline:

@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +46,7 @@ _WRITE_VIB = C.CFUNCTYPE(None, C.c_void_p, C.c_uint8)
 _READ_UA = C.CFUNCTYPE(C.c_uint16, C.c_void_p)
 _READ_ESTOP = C.CFUNCTYPE(C.c_uint8, C.c_void_p)
 _UART_TX = C.CFUNCTYPE(C.c_uint8, C.c_void_p, C.c_uint8)
+_APPLIED = C.CFUNCTYPE(None, C.c_void_p, C.c_uint32)
 
 
 class _Hal(C.Structure):
@@ -55,6 +57,7 @@ class _Hal(C.Structure):
         ("read_encoders", _READ_ENC), ("write_motors", _WRITE_MOT), ("write_pump", _WRITE_PUMP),
         ("write_vibrators", _WRITE_VIB), ("read_loop_current_ua", _READ_UA),
         ("read_estop", _READ_ESTOP), ("uart_tx_byte", _UART_TX),
+        ("applied", _APPLIED),  # optional hook: the sim's applied record (AppliedLog)
     ]
 
 
@@ -176,6 +179,66 @@ class PumpModel:
         return friction * (1.0 + self.bend_fraction * bend_rad / math.pi)
 
 
+@dataclass(frozen=True)
+class PressureFaults:
+    """Pressure faults of the sim plant, each at a simulated time (``None``: not injected);
+    the models and their **assumed** constants: ``docs/hardware.md``, "Pressure faults".
+
+    - ``blockage_at_s``: the line blocks. While the pump runs, the pressure rises towards
+      ``blocked_bar`` with the short time constant ``blocked_tau_s`` (a rise far faster than
+      the runaway rate: ``PRESSURE_RUNAWAY``).
+    - ``overpressure_at_s``: the line stiffens slowly (a setting mix, a kinking hose). While
+      the pump runs, its steady pressure gains ``overpressure_rate_bar_per_s`` per second
+      since then; the pressure follows with the pump's time constant, so it rises at most at
+      that rate (below the runaway rate) and passes 15 bar: ``OVER_PRESSURE``.
+    - ``signal_loss_at_s``: the transducer's loop breaks: the loop current reads
+      ``lost_signal_ua`` (below 3.6 mA: ``PRESSURE_SIGNAL``).
+
+    When the pump stops, the pressure falls towards 0 with the pump's time constant.
+    """
+
+    blockage_at_s: float | None = None
+    overpressure_at_s: float | None = None
+    signal_loss_at_s: float | None = None
+    blocked_bar: float = 30.0  # assumed: what the pump pushes a blocked line to
+    blocked_tau_s: float = 0.2  # assumed
+    overpressure_rate_bar_per_s: float = 2.0  # assumed: under the 5 bar/s runaway default
+    lost_signal_ua: int = 0  # a broken loop carries no current
+
+    def __post_init__(self) -> None:
+        for key in ("blockage_at_s", "overpressure_at_s", "signal_loss_at_s"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)
+                                      and v >= 0):
+                raise LinkError(f"{key} must be a time >= 0 s or None, got {v!r}")
+        for key in ("blocked_bar", "blocked_tau_s", "overpressure_rate_bar_per_s"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise LinkError(f"{key} must be > 0, got {v!r}")
+        if not (isinstance(self.lost_signal_ua, int) and 0 <= self.lost_signal_ua < 4000):
+            raise LinkError(f"lost_signal_ua must be an integer in [0, 4000) µA, got "
+                            f"{self.lost_signal_ua!r}")
+
+    @staticmethod
+    def _since(at: float | None, t: float) -> float | None:
+        return None if at is None or t < at - 1e-9 else max(0.0, t - at)
+
+    def signal_lost(self, t_s: float) -> bool:
+        """Whether the loop is broken at simulated time ``t_s``."""
+        return self._since(self.signal_loss_at_s, t_s) is not None
+
+    def target(self, t_s: float, steady_bar: float, tau_s: float) -> tuple[float, float, float]:
+        """While the pump runs, from ``t_s``: the pressure's target (bar), the target's slope
+        (bar/s) and the time constant (s) of its first-order response."""
+        if self._since(self.blockage_at_s, t_s) is not None:
+            return self.blocked_bar, 0.0, self.blocked_tau_s
+        u = self._since(self.overpressure_at_s, t_s)
+        if u is not None:
+            r = self.overpressure_rate_bar_per_s
+            return steady_bar + r * u, r, tau_s
+        return steady_bar, 0.0, tau_s
+
+
 @dataclass
 class Plant:
     """Six (``n``) capstans and the pump; positions in encoder counts (float), time in s.
@@ -196,6 +259,7 @@ class Plant:
     twin: Twin | None = None
     twin_period_s: float = 0.01
     twin_threshold_counts: float = 5.0
+    pressure_faults: PressureFaults | None = None
 
     def __post_init__(self) -> None:
         n = self.drive.n_tendons
@@ -296,17 +360,88 @@ class Plant:
             if (self._since_solve_s >= self.twin_period_s - 1e-12
                     or moved > self.twin_threshold_counts):
                 self.solve_twin()
-        steady = self.pump.steady_bar(self.pump_permille, self.bend_rad()) if self.pump_on else 0.0
-        self.pressure_bar = steady + (self.pressure_bar - steady) * math.exp(-h / self.pump.tau_s)
+        self._advance_pressure(h)
 
     def loop_current_ua(self) -> int:
         """The transducer's 4–20 mA loop current, µA."""
+        pf = self.pressure_faults
+        if pf is not None and pf.signal_lost(self.pressure_t_s):
+            return pf.lost_signal_ua
         ua = 4000.0 + self.pressure_bar * 1000.0 * 16000.0 / self.full_scale_mbar
         return int(min(max(round(ua), 0), 0xFFFF))
+
+    # -- pressure faults (PressureFaults) -------------------------------------------------
+    @property
+    def pressure_t_s(self) -> float:
+        """Simulated time of the pressure model, s (the sum of the steps advanced)."""
+        return getattr(self, "_pressure_t_s", 0.0)
+
+    def _advance_pressure(self, h: float) -> None:
+        """Line pressure over ``h`` s: first order towards the pump's steady value, or, with
+        :attr:`pressure_faults` active, towards what they say (exact for each)."""
+        t = self.pressure_t_s
+        steady = self.pump.steady_bar(self.pump_permille, self.bend_rad()) if self.pump_on else 0.0
+        pf = self.pressure_faults
+        target, slope, tau = steady, 0.0, self.pump.tau_s
+        if pf is not None and self.pump_on:
+            target, slope, tau = pf.target(t, steady, tau)
+        # x' = (target + slope·s − x) / tau over s in [0, h]
+        e = math.exp(-h / tau)
+        x0 = self.pressure_bar
+        self.pressure_bar = target + slope * h - slope * tau + (x0 - target + slope * tau) * e
+        self._pressure_t_s = t + h
 
 
 PLANTS = ("ideal", "twin")
 """The plants a :class:`SimBoard` can have (``--plant``)."""
+
+
+# -- the board's applied record -------------------------------------------------------------
+FAULT_EVENTS = 256
+"""Changes of the latched fault bits a :class:`SimBoard` keeps (``fault_events``)."""
+
+
+class AppliedLog:
+    """What the sim board's core applied, as its ``applied`` HAL hook reports it: per
+    set-point the index, the board's millisecond clock and the encoder counts at that instant.
+
+    A ring of ``capacity`` rows (memory fixed whatever the job's length): :meth:`drain` takes
+    the rows recorded since the last drain; rows not drained before the ring wraps are lost
+    and counted in :attr:`lost`. :attr:`total` counts every set-point ever applied.
+    """
+
+    def __init__(self, n_tendons: int, capacity: int = 65536) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.capacity = capacity
+        self.index = np.zeros(capacity, dtype=np.int64)
+        self.board_ms = np.zeros(capacity, dtype=np.int64)
+        self.counts = np.zeros((capacity, n_tendons), dtype=np.int64)
+        self.total = 0
+        self.lost = 0
+        self._drained = 0  # rows of total already taken
+
+    def __len__(self) -> int:
+        """Rows waiting to be drained."""
+        return self.total - self._drained
+
+    def record(self, index: int, board_ms: int, counts: np.ndarray) -> None:
+        """One applied set-point (called by the core's hook)."""
+        k = self.total % self.capacity
+        if self.total - self._drained >= self.capacity:  # the oldest undrained row is lost
+            self._drained += 1
+            self.lost += 1
+        self.index[k] = index
+        self.board_ms[k] = board_ms
+        self.counts[k] = counts
+        self.total += 1
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(index (m,), board_ms (m,), counts (m, n))`` of the rows since the last drain,
+        oldest first (copies); the log is then empty."""
+        rows = (np.arange(self._drained, self.total) % self.capacity)
+        self._drained = self.total
+        return self.index[rows], self.board_ms[rows], self.counts[rows]
 
 
 # -- the board -------------------------------------------------------------------------------
@@ -354,7 +489,9 @@ class SimBoard:
         self.t_s = 0.0
         self.ms = 0
         self._tx = bytearray()
-        self._cb = self._callbacks()
+        self.applied_log = AppliedLog(self.n)
+        self.fault_events: deque[tuple[int, int]] = deque(maxlen=FAULT_EVENTS)
+        self._cb = (*self._callbacks(), self._applied_callback())
         self._hal = _Hal(None, n_channels, *self._cb)
         self._lib.hp_core_init(self._core, C.byref(self._hal))
         self.steps = 0
@@ -403,6 +540,22 @@ class SimBoard:
                 _WRITE_PUMP(write_pump), _WRITE_VIB(write_vibrators), _READ_UA(read_ua),
                 _READ_ESTOP(read_estop), _UART_TX(uart_tx))
 
+    # -- the board's own records: applied set-points, fault changes -------------------------
+    def _applied_callback(self) -> object:
+        log = self.applied_log
+        p = self.plant
+
+        def applied(_ctx: int, index: int) -> None:
+            log.record(index, self.ms, p.encoder_counts())
+
+        return _APPLIED(applied)
+
+    def _record_faults(self) -> None:
+        f = self.faults
+        if not self.fault_events or self.fault_events[-1][1] != f:
+            if f or self.fault_events:
+                self.fault_events.append((self.ms, f))
+
     @property
     def period_s(self) -> float:
         """The control period, s (``1 / control_hz`` of the core)."""
@@ -427,6 +580,7 @@ class SimBoard:
         k = int(self._lib.hp_core_last_applied_index(self._core))
         if k != 0xFFFFFFFF and (not self.applied or self.applied[-1] != k):
             self.applied.append(k)
+        self._record_faults()
 
     def take(self) -> bytes:
         """The reply bytes the board has sent since the last call."""

@@ -338,9 +338,12 @@ class SendWindow:
                 return self._send_again(k, self.backoff_s, now), []
             if answer.code == AckCode.DUPLICATE:
                 self.stats.duplicates += 1
-                if f.sends > 1 and f.cmd == Cmd.SETPOINT:
+                if f.cmd == Cmd.SETPOINT and (f.sends > 1 or not f.again):
                     # queued, or refused with the QUEUE_FULL lost: the window cannot tell;
-                    # the index rule can (a new SEQ: DUPLICATE if queued, else queued now)
+                    # the index rule can (a new SEQ: DUPLICATE if queued, else queued now).
+                    # Sent once: the frame reached the board twice (a duplicated frame) and
+                    # this answers the copy; the first copy's answer (maybe QUEUE_FULL) may
+                    # come later or never, so the same holds.
                     return self._send_again(k, 0.0, now), []
                 if f.sends == 1 and not f.again:
                     self.stats.unexpected_duplicates += 1

@@ -1,0 +1,247 @@
+"""Fault injection (hoseprint.drive.faults): the spec, the per-frame faults counted by an
+independent receiver, delays and the outage in link time, and a long stream through the REAL
+C core checked against the board's own applied record."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from hoseprint.drive.client import Board
+from hoseprint.drive.faults import FaultSpec, FaultSpecError, FaultyLink, FrameSplitter
+from hoseprint.drive.sim import SimBoard, SimLink
+from hoseprint.drive.wire import Cmd, Fault, LinkDownError, encode
+from hoseprint.robot import Robot
+
+
+# -- the spec ---------------------------------------------------------------------------------
+def test_a_spec_parses_every_key_and_defaults_to_nothing() -> None:
+    s = FaultSpec.parse("drop=0.1, corrupt=0.1,duplicate=0.1,reorder=0.05,delay_ms=30,"
+                        "disconnect_s=2,seed=1")
+    assert (s.drop, s.corrupt, s.duplicate, s.reorder) == (0.1, 0.1, 0.1, 0.05)
+    assert (s.delay_ms, s.disconnect_s, s.seed, s.disconnect_at_s) == (30.0, 2.0, 1, None)
+    assert s.link_faults and s.pressure_faults is None
+    empty = FaultSpec.parse("")
+    assert not empty.link_faults and empty == FaultSpec()
+    p = FaultSpec.parse("blockage_at_s=5,signal_loss_at_s=7.5").pressure_faults
+    assert p is not None and (p.blockage_at_s, p.signal_loss_at_s, p.overpressure_at_s) == (
+        5.0, 7.5, None)
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("drop=1", r"drop must be a probability in \[0, 1\), got 1\.0"),
+    ("corrupt=-0.1", r"corrupt must be a probability in \[0, 1\), got -0\.1"),
+    ("reorder=nan", r"reorder must be a probability in \[0, 1\), got nan"),
+    ("delay_ms=-5", r"delay_ms must be a finite number >= 0 \(ms\), got -5\.0"),
+    ("drop=lots", r"drop must be a number, got 'lots'"),
+    ("seed=1.5", r"seed must be an integer >= 0, got '1\.5'"),
+    ("jitter=3", r"unknown key 'jitter' \(value '3'\); the keys are drop, corrupt, duplicate"),
+    ("drop", r"'drop' is not key=value"),
+    ("drop=0.1,drop=0.2", r"drop given twice"),
+    ("disconnect_at_s=3", r"disconnect_at_s=3 needs disconnect_s > 0"),
+])
+def test_a_bad_spec_names_the_key_the_value_and_what_is_allowed(text: str, match: str) -> None:
+    with pytest.raises(FaultSpecError, match=match):
+        FaultSpec.parse(text)
+
+
+# -- per-frame faults, counted by the receiver ------------------------------------------------
+class Loopback:
+    """An inner link with a manual clock: writes are parsed as they arrive; reads hand out
+    the frames queued in ``to_host`` one write-sized piece at a time."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.splitter = FrameSplitter()
+        self.got: list[tuple[float, int]] = []  # (arrival time, frame number)
+        self.to_host: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        for is_frame, f in self.splitter.feed(data):
+            if is_frame:  # CRC-good: a corrupted frame is not one
+                self.got.append((self.t, number(f)))
+
+    def read(self, timeout_s: float) -> bytes:
+        if self.to_host:
+            return self.to_host.pop(0)
+        self.t += timeout_s
+        return b""
+
+    def now(self) -> float:
+        return self.t
+
+    def close(self) -> None:
+        pass
+
+
+def frame(k: int) -> bytes:
+    return encode(k % 256, Cmd.SETPOINT, struct.pack("<I", k))
+
+
+def number(f: bytes) -> int:
+    return int(struct.unpack("<I", f[4:8])[0])
+
+
+def received(splitter: FrameSplitter, data: bytes) -> list[int]:
+    return [number(f) for is_frame, f in splitter.feed(data) if is_frame]
+
+
+def binomial_ok(k: int, n: int, p: float) -> bool:
+    """``k`` within 4.5 standard deviations of ``n p`` (a seeded run; 4.5 σ: ~7e-6)."""
+    return abs(k - n * p) <= 4.5 * math.sqrt(n * p * (1 - p))
+
+
+def receiver_view(numbers: list[int], n: int) -> tuple[int, int, int]:
+    """From what arrived, in order: frames missing, extra copies, adjacent swaps."""
+    seen = set(numbers)
+    missing = n - len(seen)
+    extra = len(numbers) - len(seen)
+    firsts: list[int] = []
+    for k in numbers:
+        if not firsts or firsts[-1] != k:
+            firsts.append(k)
+    swaps = sum(1 for a, b in zip(firsts, firsts[1:], strict=False) if b < a)
+    return missing, extra, swaps
+
+
+@pytest.mark.parametrize("direction", ["out", "in"])
+def test_injected_rates_are_binomial_and_the_receiver_sees_exactly_the_counters(
+        direction: str) -> None:
+    n = 20_000
+    spec = FaultSpec(drop=0.1, corrupt=0.1, duplicate=0.1, reorder=0.05, seed=7)
+    inner = Loopback()
+    link = FaultyLink(inner, spec)
+    if direction == "out":
+        for k in range(n):
+            link.write(frame(k))
+            inner.t += 0.01
+            link.read(0.0)  # releases a frame held back too long
+        link.read(1.0)
+        numbers = [k for _, k in inner.got]
+        st = link.stats_out
+    else:
+        inner.to_host = [frame(k) for k in range(n)]
+        host = FrameSplitter()
+        numbers = []
+        while inner.to_host:
+            numbers += received(host, link.read(0.01))
+        numbers += received(host, link.read(1.0))
+        st = link.stats_in
+    assert st.frames == n
+    for key, p in (("dropped", 0.1), ("corrupted", 0.9 * 0.1), ("duplicated", 0.9 * 0.1)):
+        assert binomial_ok(getattr(st, key), n, p), (key, getattr(st, key))
+    assert binomial_ok(st.reordered, n, 0.9 * 0.05 * 0.95), st.reordered
+    missing, extra, swaps = receiver_view(numbers, n)
+    # a corrupted frame fails its CRC at the receiver: lost like a dropped one; a duplicated
+    # corrupted frame is lost twice
+    assert missing == st.dropped + st.corrupted
+    duplicated_good = extra
+    assert duplicated_good <= st.duplicated and binomial_ok(duplicated_good, n, 0.9 * 0.9 * 0.1)
+    assert swaps <= st.reordered and binomial_ok(swaps, n, 0.9 * 0.9 * 0.05 * 0.95)
+
+
+def test_the_same_seed_gives_the_same_faults_and_another_seed_others() -> None:
+    def run(seed: int) -> list[int]:
+        inner = Loopback()
+        link = FaultyLink(inner, FaultSpec(drop=0.2, reorder=0.1, seed=seed))
+        for k in range(500):
+            link.write(frame(k))
+            inner.t += 0.1
+        link.read(1.0)
+        return [k for _, k in inner.got]
+
+    assert run(3) == run(3) != run(4)
+
+
+def test_every_frame_arrives_delay_ms_later_in_the_inner_links_time_and_in_order() -> None:
+    inner = Loopback()
+    link = FaultyLink(inner, FaultSpec(delay_ms=30))
+    sent = {}
+    for k in range(50):
+        sent[k] = inner.t
+        link.write(frame(k))
+        link.read(0.007)  # the host waits 7 ms between frames
+    link.read(0.1)
+    assert [k for _, k in inner.got] == list(range(50))
+    lag = np.array([t - sent[k] for t, k in inner.got])
+    assert lag.min() >= 0.030 - 1e-9 and lag.max() <= 0.030 + 0.0071  # read slices of 7 ms
+    assert link.stats_out.delayed == 50
+
+
+def test_the_splitter_passes_the_bytes_between_frames_and_keeps_a_partial_one() -> None:
+    a, b = frame(1), frame(2)
+    sp = FrameSplitter()
+    pieces = sp.feed(b"\x00\x00" + a + b[:5])
+    assert pieces == [(False, b"\x00\x00"), (True, a)] and sp.pending == 5
+    assert sp.feed(b[5:] + bytes([0xA5, 250])) == [(True, b), (False, bytes([0xA5, 250]))]
+
+
+# -- against the real core ----------------------------------------------------------------
+def stream_and_check(spec: FaultSpec, n: int) -> tuple[FaultyLink, SimBoard]:
+    robot = Robot.prototype()
+    sb = SimBoard(robot)
+    link = FaultyLink(SimLink(sb, speedup="max"), spec)
+    board = Board(link, robot, timeout_s=5.0)
+    board.window.timeout_s = 0.15  # above the round trip of 2 × delay_ms
+    board.connect()
+    zero = np.asarray(board.status().encoder_counts)
+    t_ms = np.arange(n) * 10  # 100 set-points per second
+    counts = np.tile(zero, (n, 1))
+    counts[:, 0] += np.rint(200 * np.sin(2 * np.pi * t_ms / 10_000)).astype(np.int64)
+    sb.applied_log.drain()
+    board._stream(t_ms, counts)
+    while board.status_reply().last_applied_index != n - 1:
+        board._service(0.02)
+    index, board_ms, enc = sb.applied_log.drain()
+    assert sb.applied_log.lost == 0
+    assert index.tolist() == list(range(n)), "every index applied once, in order"
+    # the board applies a set-point when its clock reaches t_ms: its own clock says so, in
+    # order (the job clock only freezes when the queue runs dry)
+    assert np.all(np.diff(board_ms) >= 0)
+    assert sb.faults == 0
+    return link, sb
+
+
+@pytest.mark.slow
+def test_ten_thousand_setpoints_through_lost_corrupted_reordered_delayed_frames() -> None:
+    spec = FaultSpec(drop=0.1, corrupt=0.1, reorder=0.1, delay_ms=30, seed=1)
+    link, sb = stream_and_check(spec, 10_000)
+    for st in (link.stats_out, link.stats_in):
+        assert st.dropped > 0.08 * st.frames and st.corrupted > 0.07 * st.frames
+        assert st.reordered > 0.05 * st.frames and st.delayed >= st.frames
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "protocol v1: the board answers a SEQ duplicate and an index-rule duplicate alike (ACK "
+    "DUPLICATE); when a duplicated SETPOINT's first answer (QUEUE_FULL) is lost or arrives "
+    "after the copy's DUPLICATE, the host takes the set-point as queued and the board skips "
+    "its index (docs/protocol.md, 'Fault injection')"))
+def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -> None:
+    stream_and_check(FaultSpec(drop=0.1, corrupt=0.1, duplicate=0.1, reorder=0.1, seed=1),
+                     3_000)
+
+
+def test_the_outage_starves_the_board_and_its_watchdog_stops_it_within_200_ms() -> None:
+    robot = Robot.prototype()
+    sb = SimBoard(robot)
+    link = FaultyLink(SimLink(sb, speedup="max"), FaultSpec(disconnect_s=2.0,
+                                                             disconnect_at_s=1.0))
+    board = Board(link, robot, timeout_s=5.0)
+    board.connect()
+    start = link.disconnect_at_s
+    assert start is not None and start == pytest.approx(1.0 + 5 * sb.period_s)
+    with pytest.raises(LinkDownError):
+        while link.now() < start + 2.5:
+            board._service(0.01)  # heartbeats every 50 ms until the outage
+    (ms, bits), *_ = sb.fault_events
+    assert bits == Fault.WATCHDOG
+    # the last frame got through before the outage began; 200 ms later the board stopped
+    assert start * 1000 < ms <= start * 1000 + 200 + 1
+    assert ms >= start * 1000 + 200 - 50 - 1  # heartbeats every 50 ms
+    assert not sb.plant.pump_on and np.all(sb.plant.duty == 0)
+    st = link.stats_out
+    assert st.outage_frames > 0
