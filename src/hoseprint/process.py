@@ -12,6 +12,8 @@ flow_lpm, speed_mps
     Volumetric flow <-> nozzle travel speed for a bead, ``Q = v * A``, batched.
 Pump
     The progressive-cavity pump's operating range (paper: 2-15 L/min, 15 bar max).
+PumpLine
+    Dead time and volume between pump and nozzle: the pump's lead and priming.
 MixDesign, MixProportions, PAPER_MIX
     Mortar proportions by the absolute-volume method, per cubic metre and per job.
 """
@@ -29,12 +31,16 @@ from hoseprint._types import F64
 
 __all__ = [
     "BEAD_SHAPES",
+    "DELIVERY_LINE_M",
+    "LINE_BORE_M",
     "LPM_PER_M3S",
     "PAPER_MIX",
+    "PUMP_DEAD_TIME_S",
     "Bead",
     "MixDesign",
     "MixProportions",
     "Pump",
+    "PumpLine",
     "flow_lpm",
     "speed_mps",
 ]
@@ -508,3 +514,90 @@ class MixDesign:
 
 #: The paper's mortar with the stated (assumed) air content and densities.
 PAPER_MIX: MixDesign = MixDesign()
+
+
+# --------------------------------------------------------------------------------------------
+# Pump line: dead time, volume, lead (docs/planning.md, "Process")
+# --------------------------------------------------------------------------------------------
+
+#: The pump's dead time, s: from a speed command to the flow change at the nozzle of a
+#: primed (full) line: the drive's ramp, the rotor/stator and the hose's compliance.
+#: ASSUMED (not measured on the rig).
+PUMP_DEAD_TIME_S: float = 1.0
+
+#: Delivery line from the pump to the hose's base, m. ASSUMED (the robot file does not say).
+DELIVERY_LINE_M: float = 5.0
+
+#: Bore of the delivery line and of the hose, m: a 2" line (the sim's PumpModel). ASSUMED.
+LINE_BORE_M: float = 0.0508
+
+
+@dataclass(frozen=True)
+class PumpLine:
+    """The mortar's way from the pump to the nozzle: the pump's dead time and the volume of
+    the delivery line and the hose.
+
+    Mortar is taken as incompressible plug flow. In a primed (full) line a speed change at
+    the pump shows at the nozzle after the dead time only, so the pump is commanded
+    :attr:`lead_s` ahead of the program's flow; an empty line first takes
+    :attr:`volume_l` (the priming volume) before anything comes out, :meth:`priming_s`.
+
+    Parameters
+    ----------
+    hose_length_m : float
+        Length of the hose from its base to the nozzle, m (``Robot.total_length_m``).
+    delivery_line_m : float
+        Delivery line from the pump to the hose's base, m (default
+        :data:`DELIVERY_LINE_M`, assumed).
+    bore_m : float
+        Inner diameter of line and hose, m (default :data:`LINE_BORE_M`, assumed).
+    dead_time_s : float
+        The pump's dead time, s (default :data:`PUMP_DEAD_TIME_S`, assumed).
+    """
+
+    hose_length_m: float
+    delivery_line_m: float = DELIVERY_LINE_M
+    bore_m: float = LINE_BORE_M
+    dead_time_s: float = PUMP_DEAD_TIME_S
+
+    def __post_init__(self) -> None:
+        _checks.positive("hose_length_m", self.hose_length_m)
+        _checks.nonnegative("delivery_line_m", self.delivery_line_m)
+        _checks.positive("bore_m", self.bore_m)
+        _checks.nonnegative("dead_time_s", self.dead_time_s)
+
+    @classmethod
+    def from_robot(cls, robot: object, **kw: float) -> PumpLine:
+        """The line of a robot (``robot.total_length_m``: the hose); the rest assumed or
+        given as keywords."""
+        length = getattr(robot, "total_length_m", None)
+        if not isinstance(length, (int, float)):
+            raise ValueError(f"robot must have a total_length_m (m), got {robot!r}")
+        return cls(hose_length_m=float(length), **kw)
+
+    @property
+    def length_m(self) -> float:
+        """Pump to nozzle, m."""
+        return float(self.delivery_line_m + self.hose_length_m)
+
+    @property
+    def volume_m3(self) -> float:
+        """Volume between pump and nozzle, m³: ``π/4 · bore² · length``."""
+        return math.pi / 4.0 * self.bore_m**2 * self.length_m
+
+    @property
+    def volume_l(self) -> float:
+        """The priming volume, L (what fills the empty line)."""
+        return self.volume_m3 * 1000.0
+
+    @property
+    def lead_s(self) -> float:
+        """How early the pump is commanded (start, stop, change) for the nozzle of a primed
+        line to follow the program: the dead time, s."""
+        return float(self.dead_time_s)
+
+    def priming_s(self, flow_lpm: float) -> float:
+        """Time from the pump's start on an empty line until mortar reaches the nozzle at
+        ``flow_lpm``, s: ``dead_time_s + volume_l / flow_lpm · 60``."""
+        q = _checks.positive("flow_lpm", flow_lpm)
+        return float(self.dead_time_s + self.volume_l / q * 60.0)

@@ -237,6 +237,10 @@ class Drive:
     signal_loss_mA
         A loop current below this is a lost sensor signal, mA, in ``(0, 4)`` (default 3.6, the
         NAMUR NE 43 limit).
+    pump_full_flow_lpm
+        The pump's flow at 1000 ‰ speed, L/min (default 50: the sim's ``PumpModel`` q_max of
+        3 m³/h; set it from the real pump's curve). ``DriveMap.pump_permille`` maps a
+        program's ``flow_lpm`` through it.
     """
 
     capstan_radius_m: float
@@ -260,6 +264,7 @@ class Drive:
     over_pressure_bar: float = 15.0
     pressure_runaway_bar_per_s: float = 5.0
     signal_loss_mA: float = 3.6
+    pump_full_flow_lpm: float = 50.0
 
     def __post_init__(self) -> None:
         def at(key: str) -> str:
@@ -331,6 +336,8 @@ class Drive:
         for key, v in (("pressure_full_scale_bar", fs), ("over_pressure_bar", over),
                        ("pressure_runaway_bar_per_s", rate), ("signal_loss_mA", loss)):
             object.__setattr__(self, key, v)
+        object.__setattr__(self, "pump_full_flow_lpm", _checks.positive(
+            at("pump_full_flow_lpm"), self.pump_full_flow_lpm, error=_E))
 
     @property
     def max_tendon_speed_mps(self) -> float:

@@ -123,6 +123,7 @@ class DriveMap:
     max_accel_mps2: float
     max_speed_cps: int
     max_accel_cps2: int
+    pump_full_flow_lpm: float = 50.0
 
     @classmethod
     def from_robot(cls, robot: Robot) -> DriveMap:
@@ -170,7 +171,29 @@ class DriveMap:
             max_accel_mps2=d.max_accel_mps2,
             max_speed_cps=math.floor(d.max_tendon_speed_mps / mpc),
             max_accel_cps2=math.floor(d.max_accel_mps2 / mpc),
+            pump_full_flow_lpm=d.pump_full_flow_lpm,
         )
+
+    # -- the pump ----------------------------------------------------------------------
+    def pump_permille(self, flow_lpm: ArrayLike) -> NDArray[np.int64]:
+        """Pump speed for a flow: ``round(1000 · flow_lpm / pump_full_flow_lpm)`` ‰
+        (``[drive] pump_full_flow_lpm`` of the robot file), batched (same shape out).
+
+        Raises
+        ------
+        ValueError
+            A flow that is not finite, negative, or above ``pump_full_flow_lpm`` (the value,
+            its index in a batch, and the limit named).
+        """
+        q = np.asarray(flow_lpm, dtype=np.float64)
+        bad = ~np.isfinite(q) | (q < 0) | (q > self.pump_full_flow_lpm)
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0]) if q.ndim else ()
+            at = f"flow_lpm[{', '.join(map(str, idx))}]" if idx else "flow_lpm"
+            raise ValueError(f"{at} must be in [0, {self.pump_full_flow_lpm:g}] L/min (the "
+                             f"pump's flow at 1000 ‰, [drive] pump_full_flow_lpm), got "
+                             f"{float(q[idx])!r}")
+        return np.rint(q * (1000.0 / self.pump_full_flow_lpm)).astype(np.int64)
 
     @property
     def n_tendons(self) -> int:
