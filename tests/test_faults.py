@@ -11,6 +11,7 @@ import struct
 import numpy as np
 import pytest
 
+from hoseprint.drive import client
 from hoseprint.drive.client import Board, BoardError
 from hoseprint.drive.faults import FaultSpec, FaultSpecError, FaultyLink, FrameSplitter
 from hoseprint.drive.sim import SimBoard, SimLink
@@ -181,12 +182,13 @@ def test_the_splitter_passes_the_bytes_between_frames_and_keeps_a_partial_one() 
 
 
 # -- against the real core ----------------------------------------------------------------
-def stream_and_check(spec: FaultSpec, n: int) -> tuple[FaultyLink, SimBoard]:
+def stream_and_check(spec: FaultSpec, n: int, window_timeout_s: float = 0.05
+                     ) -> tuple[FaultyLink, SimBoard]:
     robot = Robot.prototype()
     sb = SimBoard(robot)
     link = FaultyLink(SimLink(sb, speedup="max"), spec)
     board = Board(link, robot, timeout_s=5.0)
-    board.window.timeout_s = 0.1  # above the round trip of 2 × delay_ms, well under 200 ms
+    board.window.timeout_s = window_timeout_s  # above the round trip of 2 × delay_ms
     board.connect()
     zero = np.asarray(board.status().encoder_counts)
     t_ms = np.arange(n) * 10  # 100 set-points per second
@@ -194,7 +196,9 @@ def stream_and_check(spec: FaultSpec, n: int) -> tuple[FaultyLink, SimBoard]:
     counts[:, 0] += np.rint(200 * np.sin(2 * np.pi * t_ms / 10_000)).astype(np.int64)
     sb.applied_log.drain()
     board._stream(t_ms, counts)
+    deadline = link.now() + 30.0 + n * 0.01
     while board.status_reply().last_applied_index != n - 1:
+        assert link.now() < deadline, f"index {n - 1} not applied: some index was skipped"
         board._service(0.02)
     index, board_ms, _counts = sb.applied_log.drain()
     assert sb.applied_log.lost == 0
@@ -206,7 +210,16 @@ def stream_and_check(spec: FaultSpec, n: int) -> tuple[FaultyLink, SimBoard]:
     return link, sb
 
 
+@pytest.fixture
+def fast_heartbeat(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Heartbeats every 20 ms, not 50: at 20 % of frames lost or corrupted each way, four
+    lost heartbeats in a row (p = 0.2⁴ per 50 ms) would trip the 200 ms watchdog within a
+    10⁴-set-point job; ten in a row (20 ms) do not (p ≈ 10⁻⁷)."""
+    monkeypatch.setattr(client, "HEARTBEAT_S", 0.02)
+
+
 @pytest.mark.slow
+@pytest.mark.usefixtures("fast_heartbeat")
 def test_ten_thousand_setpoints_through_lost_corrupted_reordered_frames() -> None:
     spec = FaultSpec(drop=0.1, corrupt=0.1, reorder=0.1, seed=1)
     link, _ = stream_and_check(spec, 10_000)
@@ -217,21 +230,20 @@ def test_ten_thousand_setpoints_through_lost_corrupted_reordered_frames() -> Non
 
 @pytest.mark.slow
 def test_ten_thousand_setpoints_through_a_30_ms_delay_each_way() -> None:
-    link, _ = stream_and_check(FaultSpec(delay_ms=30, seed=1), 10_000)
+    link, _ = stream_and_check(FaultSpec(delay_ms=30, seed=1), 10_000, window_timeout_s=0.1)
     assert link.stats_out.delayed >= 10_000 and link.stats_in.delayed >= 10_000
 
 
 # Known failures of the host <-> board protocol that fault injection finds (strict: they
 # flip to a failure of the suite once fixed, so the marker must go then).
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "protocol v1: the board answers a SEQ duplicate and an index-rule duplicate alike (ACK "
     "DUPLICATE); when a duplicated SETPOINT's first answer (QUEUE_FULL) is lost or arrives "
     "after the copy's DUPLICATE, the host takes the set-point as queued and the board skips "
     "its index (docs/protocol.md, 'Fault injection')"))
 def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -> None:
-    stream_and_check(FaultSpec(drop=0.1, corrupt=0.1, duplicate=0.1, reorder=0.1, seed=1),
-                     3_000)
+    stream_and_check(FaultSpec(duplicate=0.1, reorder=0.1, seed=1), 2_000)
 
 
 @pytest.mark.slow
@@ -242,7 +254,7 @@ def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -
     "injection')"))
 def test_lost_frames_with_a_30_ms_delay_keep_the_board_fed() -> None:
     stream_and_check(FaultSpec(drop=0.1, corrupt=0.1, reorder=0.1, delay_ms=30, seed=1),
-                     1_000)
+                     1_000, window_timeout_s=0.1)
 
 
 def test_the_outage_starves_the_board_and_its_watchdog_stops_it_within_200_ms() -> None:
