@@ -38,6 +38,10 @@ typedef struct {
     /* 1 while the limit switch is active (pressed, or its wire broken),
      * debounced by the board. */
     uint8_t (*read_platform_limit)(void *ctx);
+    /* Optional, NULL: not called. The job clock reached set-point `index` and
+     * the core applied it (called in index order, once per set-point, from
+     * hp_core_control_step; the sim's record of what the board applied). */
+    void (*applied)(void *ctx, uint32_t index);
 } hp_hal_t;
 
 #endif

@@ -88,6 +88,7 @@ static uint8_t f_platform_limit(void *ctx)
 static const hp_hal_t hal = {
     NULL, 6, f_millis, f_read_encoders, f_write_motors, f_write_pump,
     f_write_vibrators, f_loop_ua, f_estop, f_uart_tx, f_platform_steps, f_platform_limit,
+    NULL,
 };
 
 void fb_reset(void)

@@ -483,6 +483,7 @@ static const hp_hal_t board_hal = {
     0, HP_BOARD_CHANNELS, hal_millis, hal_read_encoders, hal_write_motors, hal_write_pump,
     hal_write_vibrators, hal_read_loop_current_ua, hal_read_estop, hal_uart_tx_byte,
     hal_platform_steps, hal_read_platform_limit,
+    0, /* applied: no hook on the board */
 };
 
 int main(void)
