@@ -237,12 +237,10 @@ def test_ten_thousand_setpoints_through_a_30_ms_delay_each_way() -> None:
 # Known failures of the host <-> board protocol that fault injection finds (strict: they
 # flip to a failure of the suite once fixed, so the marker must go then).
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "protocol v1: the board answers a SEQ duplicate and an index-rule duplicate alike (ACK "
-    "DUPLICATE); when a duplicated SETPOINT's first answer (QUEUE_FULL) is lost or arrives "
-    "after the copy's DUPLICATE, the host takes the set-point as queued and the board skips "
-    "its index (docs/protocol.md, 'Fault injection')"))
 def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -> None:
+    # A copy of a SETPOINT is answered what the first got (QUEUE_FULL again, not DUPLICATE),
+    # so a host that sees only the copy's answer still resends (docs/protocol.md). This seed
+    # skipped indices 508, 709 and 815 when copies were answered DUPLICATE.
     stream_and_check(FaultSpec(duplicate=0.1, reorder=0.1, seed=1), 2_000)
 
 

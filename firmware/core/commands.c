@@ -322,7 +322,10 @@ void hpi_execute(hp_core_t *c, const hp_frame_t *f, int duplicate)
      * that change nothing anyway are answered as usual. */
     if (duplicate && f->cmd != HP_CMD_STATUS && f->cmd != HP_CMD_STATS &&
         f->cmd != HP_CMD_HEARTBEAT) {
-        hpi_ack(c, f->seq, HP_ACK_DUPLICATE);
+        /* the answer it got the first time (a lost QUEUE_FULL must not turn into
+         * "taken"); DUPLICATE when that answer is gone */
+        if (!hpi_answer_again(c, f->seq, f->cmd))
+            hpi_ack(c, f->seq, HP_ACK_DUPLICATE);
         return;
     }
     switch (f->cmd) {

@@ -9,6 +9,9 @@
 void hpi_send(hp_core_t *c, uint8_t cmd, const uint8_t *payload, uint8_t len);
 void hpi_ack(hp_core_t *c, uint8_t seq, uint8_t code);
 void hpi_nak(hp_core_t *c, uint8_t seq, uint8_t reason);
+/* A duplicate of command `cmd` with SEQ `seq`: send the ACK/NAK it got the first time
+ * (1), or 0 when that answer is not remembered (not in the last HP_WINDOW, or no ACK/NAK). */
+int hpi_answer_again(hp_core_t *c, uint8_t seq, uint8_t cmd);
 uint16_t hpi_watchdog_ms(const hp_core_t *c);
 
 /* commands.c */

@@ -51,6 +51,11 @@ typedef struct {
     /* link */
     uint8_t expected; /* next host SEQ to apply */
     uint32_t unknown_commands, bad_payloads, out_of_window, duplicates;
+    /* the ACK/NAK each of the last HP_WINDOW commands got, by SEQ % HP_WINDOW: a
+     * duplicate (a resend, or a copy the line made) gets the same answer again */
+    uint8_t ans_seq[HP_WINDOW], ans_cmd[HP_WINDOW], ans_reply[HP_WINDOW], ans_code[HP_WINDOW];
+    uint16_t ans_valid; /* a bit per slot */
+    uint8_t rec, rec_seq, rec_cmd; /* recording the answer of the command being executed */
     uint8_t wd_armed; /* set by the first good frame */
     uint32_t wd_last_ms;
 

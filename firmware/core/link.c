@@ -54,11 +54,24 @@ void hpi_send(hp_core_t *c, uint8_t cmd, const uint8_t *payload, uint8_t len)
     tx_put(c, (uint8_t)(crc >> 8));
 }
 
+static void remember(hp_core_t *c, uint8_t seq, uint8_t reply, uint8_t code)
+{
+    uint8_t k = (uint8_t)(seq % HP_WINDOW);
+    if (!c->rec || seq != c->rec_seq)
+        return;
+    c->ans_seq[k] = seq;
+    c->ans_cmd[k] = c->rec_cmd;
+    c->ans_reply[k] = reply;
+    c->ans_code[k] = code;
+    c->ans_valid |= (uint16_t)(1u << k);
+}
+
 void hpi_ack(hp_core_t *c, uint8_t seq, uint8_t code)
 {
     uint8_t p[2];
     p[0] = seq;
     p[1] = code;
+    remember(c, seq, HP_REPLY_ACK, code);
     hpi_send(c, HP_REPLY_ACK, p, 2);
 }
 
@@ -67,7 +80,20 @@ void hpi_nak(hp_core_t *c, uint8_t seq, uint8_t reason)
     uint8_t p[2];
     p[0] = seq;
     p[1] = reason;
+    remember(c, seq, HP_REPLY_NAK, reason);
     hpi_send(c, HP_REPLY_NAK, p, 2);
+}
+
+int hpi_answer_again(hp_core_t *c, uint8_t seq, uint8_t cmd)
+{
+    uint8_t k = (uint8_t)(seq % HP_WINDOW);
+    if (!((c->ans_valid >> k) & 1u) || c->ans_seq[k] != seq || c->ans_cmd[k] != cmd)
+        return 0;
+    if (c->ans_reply[k] == HP_REPLY_ACK)
+        hpi_ack(c, seq, c->ans_code[k]);
+    else
+        hpi_nak(c, seq, c->ans_code[k]);
+    return 1;
 }
 
 int hp_core_tx_pop(hp_core_t *c, uint8_t *byte)
@@ -113,13 +139,18 @@ static void on_frame(hp_core_t *c, const hp_frame_t *f)
     }
     if (f->cmd == HP_CMD_HELLO) {
         c->expected = (uint8_t)(f->seq + 1u);
+        c->ans_valid = 0; /* a new session: no answer of the old one is repeated */
         hpi_execute(c, f, 0);
         return;
     }
     d = (uint8_t)(f->seq - c->expected);
     if (d == 0) {
         c->expected++;
+        c->rec = 1;
+        c->rec_seq = f->seq;
+        c->rec_cmd = f->cmd;
         hpi_execute(c, f, 0);
+        c->rec = 0;
     } else if (d >= 256u - HP_WINDOW) {
         c->duplicates++;
         hpi_execute(c, f, 1);

@@ -98,9 +98,9 @@ static void test_window(void)
     fb_send(2, HP_CMD_SETPOINT, p, len);
     EXPECT_ACK(2, HP_ACK_APPLIED);
     CHECK_EQ(queue_depth(), 1);
-    /* the same frame again (its ACK was lost): acknowledged, not queued */
+    /* the same frame again (its ACK was lost): the same answer, not queued twice */
     fb_send(2, HP_CMD_SETPOINT, p, len);
-    EXPECT_ACK(2, HP_ACK_DUPLICATE);
+    EXPECT_ACK(2, HP_ACK_APPLIED);
     CHECK_EQ(queue_depth(), 1);
     /* ahead of expected (3): a frame in between was lost */
     fb_send(4, HP_CMD_HEARTBEAT, NULL, 0);
@@ -114,14 +114,14 @@ static void test_window(void)
     CHECK_EQ(queue_depth(), 17);
     /* d = 256 - 16 (SEQ 3) is still a duplicate, d = 256 - 17 (SEQ 2) is not */
     fb_send(3, HP_CMD_SETPOINT, p, len);
-    EXPECT_ACK(3, HP_ACK_DUPLICATE);
+    EXPECT_ACK(3, HP_ACK_APPLIED); /* what SEQ 3 got, though this payload differs */
     fb_send(2, HP_CMD_SETPOINT, p, len);
     EXPECT_NAK(2, HP_NAK_OUT_OF_WINDOW);
     CHECK_EQ(queue_depth(), 17);
     /* a duplicate STATUS is answered with a status */
     fb_send(18, HP_CMD_STATUS, NULL, 0);
     CHECK(fb_reply(&r) && r.cmd == HP_REPLY_STATUS && r.payload[0] == 18);
-    fb_send(10, HP_CMD_ESTOP, NULL, 0); /* a duplicate ESTOP is not applied */
+    fb_send(10, HP_CMD_ESTOP, NULL, 0); /* SEQ 10 was a SETPOINT: not applied, DUPLICATE */
     EXPECT_ACK(10, HP_ACK_DUPLICATE);
     CHECK_EQ(hp_core_faults(&core), 0);
     stats(&s);
@@ -133,6 +133,44 @@ static void test_window(void)
     CHECK_EQ(hp_get_u32(r.payload + 1), s.frames_ok + 1);
     CHECK_EQ(hp_get_u32(r.payload + 21), 2);
     CHECK_EQ(hp_get_u32(r.payload + 25), 4);
+}
+
+/* A copy of a SETPOINT that was refused QUEUE_FULL (the line duplicated it, or the host
+ * resent it because the answer was lost) is answered QUEUE_FULL again, not DUPLICATE: a
+ * host that only sees the copy's answer must resend, or the index is skipped. */
+static void test_duplicate_of_a_refused_setpoint_is_refused_again(void)
+{
+    uint8_t p[64], len;
+    uint32_t k;
+    uint8_t s = 2;
+    fb_reset();
+    fb_configure(); /* next SEQ 2 */
+    for (k = 0; k < HP_QUEUE_CAPACITY; k++, s++) {
+        len = setpoint_payload(p, k, 100 + 10 * k, 6, NULL, 0, 0, 0);
+        fb_send(s, HP_CMD_SETPOINT, p, len);
+        EXPECT_ACK(s, HP_ACK_APPLIED);
+    }
+    len = setpoint_payload(p, k, 100 + 10 * k, 6, NULL, 0, 0, 0);
+    fb_send(s, HP_CMD_SETPOINT, p, len);
+    EXPECT_ACK(s, HP_ACK_QUEUE_FULL);
+    fb_send(s, HP_CMD_SETPOINT, p, len); /* the copy */
+    EXPECT_ACK(s, HP_ACK_QUEUE_FULL);
+    CHECK_EQ(queue_depth(), HP_QUEUE_CAPACITY);
+    /* a NAK is remembered as well: a pump speed past 1000 per mille, then its copy */
+    s++;
+    len = setpoint_payload(p, k + 1, 200 + 10 * k, 6, NULL, 0, 1001, 0);
+    fb_send(s, HP_CMD_SETPOINT, p, len);
+    EXPECT_NAK(s, HP_NAK_BAD_PAYLOAD);
+    fb_send(s, HP_CMD_SETPOINT, p, len);
+    EXPECT_NAK(s, HP_NAK_BAD_PAYLOAD);
+    /* a new session forgets the answers of the old one */
+    {
+        uint8_t v = 1;
+        fb_send(40, HP_CMD_HELLO, &v, 1);
+        fb_discard();
+    }
+    fb_send(s, HP_CMD_SETPOINT, p, len); /* now out of window: not answered as before */
+    EXPECT_NAK(s, HP_NAK_OUT_OF_WINDOW);
 }
 
 static void test_wrap(void)
@@ -308,6 +346,7 @@ void suite_link(void)
     RUN(test_hello_reply);
     RUN(test_replies_to_malformed);
     RUN(test_window);
+    RUN(test_duplicate_of_a_refused_setpoint_is_refused_again);
     RUN(test_wrap);
     RUN(test_hello_keeps_session_state);
     RUN(test_config_validation);
