@@ -50,7 +50,7 @@ from hoseprint.robot import Robot
 FIRMWARE_MAJOR = 0  # the firmware major version this host speaks to
 SETPOINT_PERIOD_S = 0.02  # set-points of a move, 50 per second
 SPEED_MARGIN = 0.8  # moves plan at 80 % of the drive's speed and acceleration limits
-HEARTBEAT_S = 0.05
+HEARTBEAT_S = 0.02
 FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
 
 

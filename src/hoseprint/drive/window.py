@@ -32,6 +32,10 @@ _GO_BACK = (NakReason.CRC, NakReason.LENGTH, NakReason.OUT_OF_WINDOW)
 _MISMATCH = (NakReason.UNKNOWN_COMMAND, NakReason.PAYLOAD_LENGTH)
 
 
+#: The longest resend timeout the round-trip estimate may set, s.
+MAX_RTO_S = 1.0
+
+
 @dataclass
 class _InFlight:
     seq: int
@@ -129,6 +133,9 @@ class SendWindow:
             raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
         if not self.backoff_s >= 0:
             raise ValueError(f"backoff_s must be >= 0, got {self.backoff_s!r}")
+        self._srtt_s: float | None = None  # smoothed round trip (RFC 6298), link clock
+        self._rttvar_s = 0.0
+        self._rx_now = 0.0
         self._q: deque[_InFlight] = deque()
         self._again: deque[tuple[int, bytes]] = deque()  # (cmd, payload) to send anew
         self._again_at_s = -float("inf")
@@ -232,7 +239,7 @@ class SendWindow:
             When a frame would be sent more than ``1 + max_resends`` times.
         """
         out: list[bytes] = []
-        if self._q and now - self._q[0].sent_s >= self.timeout_s:
+        if self._q and now - self._q[0].sent_s >= self.rto_s:
             out += self._go_back(now)
         # a round of resends waits until no set-point is in flight: every set-point sent
         # after a refused one comes back refused (or duplicate) first, so the round holds
@@ -259,9 +266,27 @@ class SendWindow:
             at -= 1
         self._again.insert(at, (f.cmd, f.payload))
 
+    @property
+    def rto_s(self) -> float:
+        """The resend timeout: ``timeout_s``, or more on a slow line — the smoothed round
+        trip plus four deviations (RFC 6298, samples of frames sent once only), at most
+        :data:`MAX_RTO_S`."""
+        if self._srtt_s is None:
+            return self.timeout_s
+        return min(MAX_RTO_S, max(self.timeout_s, self._srtt_s + 4.0 * self._rttvar_s))
+
+    def _rtt_sample(self, r: float) -> None:
+        if self._srtt_s is None:
+            self._srtt_s, self._rttvar_s = r, r / 2.0
+        else:
+            self._rttvar_s = 0.75 * self._rttvar_s + 0.25 * abs(self._srtt_s - r)
+            self._srtt_s = 0.875 * self._srtt_s + 0.125 * r
+
     def _complete(self, k: int, answer: Any) -> list[Outcome]:
         out = self._before(k)
         f = self._q.popleft()
+        if f.sends == 1:  # Karn: a resent frame's answer does not say which send it answers
+            self._rtt_sample(max(0.0, self._rx_now - f.sent_s))
         out.append(Outcome(f.seq, f.cmd, f.payload, answer))
         self.stats.acked += len(out)
         if any(o.cmd == Cmd.HELLO for o in out):
@@ -313,6 +338,7 @@ class SendWindow:
         LinkDownError
             When a go-back-N would pass ``max_resends``.
         """
+        self._rx_now = now
         answer = decode(frame)
         if isinstance(answer, Nak) and answer.reason in _GO_BACK:
             # a frame of ours was lost or corrupted: go back, once per timeout_s (the NAKs of
@@ -320,7 +346,7 @@ class SendWindow:
             if answer.reason == NakReason.OUT_OF_WINDOW and self._position(answer.seq) is None:
                 self.stats.stale_answers += 1
                 return [], []
-            if not self._q or now - self._last_go_back_s < self.timeout_s:
+            if not self._q or now - self._last_go_back_s < self.rto_s:
                 self.stats.stale_answers += 1
                 return [], []
             return [], self._go_back(now)
