@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import subprocess
 import sys
 import tempfile
@@ -60,18 +60,21 @@ def write_long_program(path: Path, robot: Robot, rows: int) -> None:
 
 
 def run(program: Path, journal: Path, plant: str = "ideal") -> tuple[dict, float, float]:
-    """``hoseprint run`` in a child; (summary, wall s, the child's peak RSS in MB)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    """``hoseprint run`` in a child; (summary, wall s, that child's peak RSS in MB, from
+    its own ``wait4`` rusage)."""
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "hoseprint.cli", "run", str(program),
-                        "--speedup", "max", "--json", "--journal", str(journal),
-                        "--plant", plant], capture_output=True, text=True,
-                       stdin=subprocess.DEVNULL)
+    out_path, err_path = journal.with_suffix(".out"), journal.with_suffix(".err")
+    with open(out_path, "w") as out, open(err_path, "w") as err:
+        p = subprocess.Popen([sys.executable, "-m", "hoseprint.cli", "run", str(program),
+                              "--speedup", "max", "--json", "--journal", str(journal),
+                              "--plant", plant], stdout=out, stderr=err,
+                             stdin=subprocess.DEVNULL)
+        _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise SystemExit(f"hoseprint run failed: {r.stderr}")
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return json.loads(r.stdout), wall, max(rss, before) / 1024.0
+    if p.returncode != 0:
+        raise SystemExit(f"hoseprint run failed: {err_path.read_text()}")
+    return json.loads(out_path.read_text()), wall, usage.ru_maxrss / 1024.0
 
 
 def main() -> None:
