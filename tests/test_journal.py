@@ -112,3 +112,44 @@ def test_bad_input(tmp_path):
         read_journal(tmp_path / "x.sqlite")
     with pytest.raises(JournalError, match="nozzle_w has"):
         rows_from_arrays([0, 1], N, nozzle_w=np.zeros((3, 3)))
+
+
+def test_control_commands_status_and_meta(tmp_path):
+    import os
+
+    from hoseprint.runner.journal import journal_status, post_command
+
+    path = tmp_path / "job.sqlite"
+    rng = np.random.default_rng(3)
+    with Journal.create(path, IDENT) as j:
+        assert j.last_measured() is None and j.last_command_id() == 0
+        rows = _rows(0, 12, rng)
+        j.record(rows)
+        t, meas = j.last_measured()
+        assert t == pytest.approx(11 * 0.02)
+        np.testing.assert_array_equal(meas, rows.measured_m[-1])
+        j.set_meta("n_setpoints", "40")
+        j.set_meta("runner_pid", str(os.getpid()))
+        with pytest.raises(JournalError, match="meta key 'state' is written by the journal"):
+            j.set_meta("state", "done")
+        post_command(path, "pause")  # another process's connection
+        post_command(path, "resume")
+        assert j.commands(0) == [(1, "pause"), (2, "resume")]
+        assert j.commands(1) == [(2, "resume")]
+        with pytest.raises(JournalError, match="job command must be one of pause, resume, "
+                                               "abort, got 'stop'"):
+            post_command(path, "stop")
+        j.event("pause", "after 11")
+        st = journal_status(path)
+        assert st["state"] == "running" and st["applied"] == 12 and st["last_index"] == 11
+        assert st["n_setpoints"] == 40 and st["runner_alive"] is True
+        assert st["runner_pid"] == os.getpid()
+        assert st["events"][-1]["kind"] == "pause" and st["events"][-1]["index"] == 11
+    # SQLite itself: the commands are rows of the control table
+    con = sqlite3.connect(path)
+    assert con.execute("SELECT command FROM control ORDER BY id").fetchall() == [
+        ("pause",), ("resume",)]
+    con.close()
+    assert read_journal(path).meta["n_setpoints"] == "40"
+    with pytest.raises(JournalError, match="does not exist"):
+        post_command(tmp_path / "none.sqlite", "pause")
