@@ -339,3 +339,91 @@ def test_twin_plant_journals_the_as_printed_nozzle(tmp_path: Path, robot: Robot)
     # by millimetres to centimetres, never metres
     gap = np.linalg.norm(j.rows.printed_w - j.rows.nozzle_w, axis=1)
     assert 1e-4 < gap.max() < 0.05
+
+
+class _CutLink:
+    """A link whose cable can be pulled: while cut, nothing passes either way (the board runs
+    on: its time advances as the host waits)."""
+
+    def __init__(self, inner: SimLink) -> None:
+        self.inner = inner
+        self.cut_until = -1.0
+
+    def write(self, data: bytes) -> None:
+        if self.inner.now() >= self.cut_until:
+            self.inner.write(data)
+
+    def read(self, timeout_s: float) -> bytes:
+        data = self.inner.read(timeout_s)
+        return data if self.inner.now() >= self.cut_until else b""
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_a_link_down_past_the_watchdog_faults_the_board_and_is_reported_on_reconnect(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = _CutLink(SimLink(board, "max"))
+    jpath = tmp_path / "j.sqlite"
+
+    def pull(p: Progress) -> None:
+        if p.last_row >= 30 and link.cut_until < 0:
+            link.cut_until = link.now() + 3.0  # 3 s without a cable
+
+    with pytest.raises(RunFaultError, match="latched WATCHDOG after the link was lost") as e:
+        run_job(path, robot, link, jpath, options=FAST, progress=pull)
+    j = read_journal(jpath)
+    kinds = [ev.kind for ev in j.events]
+    assert kinds.index("disconnect") < kinds.index("reconnect") < kinds.index("fault")
+    assert j.state == "faulted" and e.value.last_row == j.last_index
+    assert j.last_index == _rows_applied(board)[-1]  # journal and board agree
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                              manual_platform=False))
+    assert s.state == "done"
+    np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(len(prog.t_s)))
+    assert _rows_applied(board) == list(range(len(prog.t_s)))
+
+
+@pytest.mark.parametrize(("fault", "drive"), [
+    ("OVER_PRESSURE", "over"), ("PRESSURE_RUNAWAY", "runaway"),
+    ("PRESSURE_SIGNAL", "signal")])
+def test_pressure_stops_end_the_job_naming_the_fault(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object], fault: str,
+        drive: str) -> None:
+    path, _ = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    plant = board.plant
+    advance = plant.advance
+
+    def blocked(h: float) -> None:  # a blockage: the line pressure climbs at 10 bar/s
+        advance(h)
+        plant.pressure_bar = plant.pressure_bar + 10.0 * h
+
+    def stuck(h: float) -> None:  # past over_pressure_bar 15, and it stays there
+        advance(h)
+        plant.pressure_bar = 16.0
+
+    def on(p: Progress) -> None:
+        if p.last_row < 30:
+            return
+        if drive == "over":
+            plant.advance = stuck  # type: ignore[method-assign]
+        elif drive == "runaway":
+            plant.advance = blocked  # type: ignore[method-assign]
+        else:
+            plant.loop_current_ua = lambda: 3000  # type: ignore[method-assign]  # < 3.6 mA
+
+    with pytest.raises(RunFaultError, match=fault) as e:
+        run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST, progress=on)
+    # a jump to 16 bar is a runaway as well (both latch at the same sample)
+    assert fault in e.value.faults and set(e.value.faults) <= {fault, "PRESSURE_RUNAWAY"}
+    assert board.state == State.FAULTED and not plant.pump_on
+    j = read_journal(tmp_path / "j.sqlite")
+    assert j.state == "faulted" and j.last_index == _rows_applied(board)[-1]
+    assert any(ev.kind == "fault" and fault in ev.detail for ev in j.events)
