@@ -427,3 +427,62 @@ def test_pressure_stops_end_the_job_naming_the_fault(
     j = read_journal(tmp_path / "j.sqlite")
     assert j.state == "faulted" and j.last_index == _rows_applied(board)[-1]
     assert any(ev.kind == "fault" and fault in ev.detail for ev in j.events)
+
+
+class _LossyLink:
+    """Frames dropped, corrupted and duplicated at random (seeded) both ways: the window's
+    job, not the runner's; the job must go on, exactly once."""
+
+    def __init__(self, inner: SimLink, p: float, seed: int = 7) -> None:
+        self.inner = inner
+        self.p = p
+        self.rng = np.random.default_rng(seed)
+        self.counts = {"drop": 0, "corrupt": 0, "duplicate": 0}
+
+    def _mangle(self, data: bytes) -> list[bytes]:
+        u = self.rng.random()
+        if not data or u >= 3 * self.p:
+            return [data]
+        if u < self.p:
+            self.counts["drop"] += 1
+            return []
+        if u < 2 * self.p:
+            self.counts["corrupt"] += 1
+            b = bytearray(data)
+            k = int(self.rng.integers(len(b)))
+            b[k] ^= 1 << int(self.rng.integers(8))
+            return [bytes(b)]
+        self.counts["duplicate"] += 1
+        return [data, data]
+
+    def write(self, data: bytes) -> None:
+        for piece in self._mangle(data):
+            self.inner.write(piece)
+
+    def read(self, timeout_s: float) -> bytes:
+        return b"".join(self._mangle(self.inner.read(timeout_s)))
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@pytest.mark.slow
+def test_ten_thousand_setpoints_through_a_lossy_link_exactly_once(
+        tmp_path: Path, robot: Robot) -> None:
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=100.0, rate_hz=100.0, layers=4,
+                          theta_rad=0.05)
+    m = len(prog.t_s)
+    assert m >= 10_000
+    board = SimBoard(robot)
+    link = _LossyLink(SimLink(board, "max"), p=0.10)  # 10 % each: drop, corrupt, duplicate
+    s = run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert s.state == "done"
+    assert min(link.counts.values()) > 1000  # the faults did happen, thousands of each
+    assert s.window["resent"] > 0 and s.window["duplicates"] > 0
+    np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.index,
+                                  np.arange(m))
+    assert _rows_applied(board) == list(range(m))
