@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -59,22 +58,29 @@ def write_long_program(path: Path, robot: Robot, rows: int) -> None:
                 speed_mps=np.zeros(m), axes=np.zeros((m, 0)), axis_names=(), meta=meta))
 
 
+# a small launcher runs the child: a child forked from this process would count this
+# process's pages (the program writer's) in its own ru_maxrss until it execs
+_LAUNCH = """
+import resource, subprocess, sys
+r = subprocess.run(sys.argv[2:], stdin=subprocess.DEVNULL, stdout=open(sys.argv[1] + '.out', 'w'),
+                   stderr=open(sys.argv[1] + '.err', 'w'))
+open(sys.argv[1] + '.rss', 'w').write(str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))
+sys.exit(r.returncode)
+"""
+
+
 def run(program: Path, journal: Path, plant: str = "ideal") -> tuple[dict, float, float]:
-    """``hoseprint run`` in a child; (summary, wall s, that child's peak RSS in MB, from
-    its own ``wait4`` rusage)."""
+    """``hoseprint run`` in a child; (summary, wall s, that child's peak RSS in MB)."""
     t0 = time.perf_counter()
-    out_path, err_path = journal.with_suffix(".out"), journal.with_suffix(".err")
-    with open(out_path, "w") as out, open(err_path, "w") as err:
-        p = subprocess.Popen([sys.executable, "-m", "hoseprint.cli", "run", str(program),
-                              "--speedup", "max", "--json", "--journal", str(journal),
-                              "--plant", plant], stdout=out, stderr=err,
-                             stdin=subprocess.DEVNULL)
-        _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
+    base = str(journal.with_suffix(""))
+    r = subprocess.run([sys.executable, "-c", _LAUNCH, base, sys.executable, "-m",
+                        "hoseprint.cli", "run", str(program), "--speedup", "max", "--json",
+                        "--journal", str(journal), "--plant", plant])
     wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        raise SystemExit(f"hoseprint run failed: {err_path.read_text()}")
-    return json.loads(out_path.read_text()), wall, usage.ru_maxrss / 1024.0
+    if r.returncode != 0:
+        raise SystemExit(f"hoseprint run failed: {Path(base + '.err').read_text()}")
+    rss = int(Path(base + ".rss").read_text()) / 1024.0
+    return json.loads(Path(base + ".out").read_text()), wall, rss
 
 
 def main() -> None:
