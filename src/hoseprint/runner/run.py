@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,240 +46,26 @@ from hoseprint.runner.journal import (
     JournalMismatchError,
     rows_from_arrays,
 )
+from hoseprint.runner.options import (
+    T0_MS,
+    Progress,
+    RunControl,
+    RunError,
+    RunFaultError,
+    RunOptions,
+    RunSummary,
+    board_index,
+    row_of_board_index,
+)
 from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
 from hoseprint.runner.printed import PrintedTracker
-from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM, pump_command
+from hoseprint.runner.pump import pump_command
 
-__all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
-           "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
-
-#: Added to every set-point's ``t_ms`` so that an approach before the first row fits.
-T0_MS = 60_000
 _NONE = StatusReply.NONE_APPLIED
 _HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
 
-
-def board_index(row: int) -> int:
-    """The board's set-point index of program row ``row`` (``-1``: the gap before row 0)."""
-    return (row + 1) * INDEX_STRIDE
-
-
-def row_of_board_index(index: int) -> int:
-    """The last program row applied when the board reports ``index`` applied (an approach
-    index in the gap after row ``k`` gives ``k``; ``-1`` before row 0)."""
-    return index // INDEX_STRIDE - 1
-
-
-class RunError(ValueError):
-    """A job that cannot start or go on (a refused journal, a board that does not answer)."""
-
-
-class RunFaultError(RunError):
-    """The board latched a fault: the job stopped (state ``faulted``), resumable.
-
-    Attributes
-    ----------
-    faults
-        The fault names (``WATCHDOG``, ``ESTOP``, ...).
-    last_row
-        The last program row the board applied (``-1``: none).
-    """
-
-    def __init__(self, message: str, faults: list[str], last_row: int) -> None:
-        super().__init__(message)
-        self.faults = faults
-        self.last_row = last_row
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """How :func:`run_job` runs a job.
-
-    Attributes
-    ----------
-    resume
-        Continue the job of an existing journal (else the journal must not exist).
-    clear
-        ``CLEAR`` latched faults other than ``WATCHDOG`` before starting (an e-stop, a limit, a
-        pressure stop: the operator has dealt with the cause). ``WATCHDOG`` (the host or the
-        link went away) is cleared whenever the runner starts or resumes.
-    configure
-        Configure a board that holds another robot's configuration.
-    manual_platform
-        True: stop at each layer change where the platform moves and wait for the operator;
-        False: a motorised (simulated) platform; None: manual unless the link is the sim.
-    printed
-        Journal the as-printed nozzle (the twin at the measured lengths).
-    status_hz
-        ``STATUS`` polls per second of link time.
-    flush_s, flush_rows
-        Journal a batch when it is this old (host s) or this long.
-    chunk_rows
-        Program rows read at a time.
-    lookahead
-        Set-points sent and not yet applied, at most (default: the board's queue capacity).
-    pump_full_scale_lpm
-        Flow at 1000 ‰, L/min.
-    reconnect_s
-        After a link failure, how long to try to reconnect (host s) before giving up.
-    """
-
-    resume: bool = False
-    clear: bool = False
-    configure: bool = False
-    manual_platform: bool | None = None
-    printed: bool = False
-    status_hz: float = 25.0
-    flush_s: float = 1.0
-    flush_rows: int = 2048
-    chunk_rows: int = 4096
-    lookahead: int | None = None
-    pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM
-    reconnect_s: float = 30.0
-
-    def __post_init__(self) -> None:
-        for name in ("status_hz", "flush_s", "pump_full_scale_lpm"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise RunError(f"RunOptions.{name} must be > 0, got {v!r}")
-        for name in ("flush_rows", "chunk_rows"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise RunError(f"RunOptions.{name} must be an integer >= 1, got {v!r}")
-        if self.lookahead is not None and (isinstance(self.lookahead, bool)
-                                           or not isinstance(self.lookahead, int)
-                                           or self.lookahead < 1):
-            raise RunError(f"RunOptions.lookahead must be an integer >= 1, got "
-                           f"{self.lookahead!r}")
-
-
-@dataclass(frozen=True)
-class Progress:
-    """What :func:`run_job` reports at every status poll (and at each event)."""
-
-    state: str
-    last_row: int
-    n_setpoints: int
-    t_s: float
-    t_first_s: float
-    t_last_s: float
-    layer: int
-    n_layers: int
-    flow_lpm: float
-    pressure_bar: float
-    elapsed_s: float
-    message: str | None = None
-
-    @property
-    def remaining_s(self) -> float:
-        """Program time left, s."""
-        return max(0.0, self.t_last_s - self.t_s)
-
-
-class RunControl:
-    """Requests to a running job from other threads (a signal handler, a stdin reader):
-    :meth:`pause`, :meth:`resume`, :meth:`abort`, :meth:`interrupt` (pauses a running job,
-    aborts a paused one). The runner takes them between frames."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._q: deque[str] = deque()
-
-    def _put(self, cmd: str) -> None:
-        with self._lock:
-            self._q.append(cmd)
-
-    def pause(self) -> None:
-        """Pause (``HOLD``) at the next chance."""
-        self._put("pause")
-
-    def resume(self) -> None:
-        """Resume a pause or a platform wait."""
-        self._put("resume")
-
-    def abort(self) -> None:
-        """Abort (``ABORT``): the job stops, resumable with ``resume=True``."""
-        self._put("abort")
-
-    def interrupt(self) -> None:
-        """A Ctrl-C: pauses a running job, aborts a paused or waiting one (signal-handler
-        safe: one atomic append)."""
-        self._q.append("interrupt")
-
-    def take(self) -> list[str]:
-        """The requests since the last call, oldest first."""
-        with self._lock:
-            out = list(self._q)
-            self._q.clear()
-        return out
-
-
-@dataclass
-class RunSummary:
-    """The end of a run (a whole job, or one session of a resumed one)."""
-
-    state: str
-    program: str
-    journal: str
-    n_setpoints: int
-    first_row: int
-    last_row: int
-    applied: int
-    reconciled: int
-    approach_setpoints: int
-    pauses: int
-    platform_waits: int
-    faults: list[str]
-    faults_cleared: list[str]
-    program_s: float
-    link_s: float
-    host_s: float
-    journal_s: float
-    printed_s: float
-    status_polls: int
-    max_pressure_bar: float
-    window: dict[str, int] = field(default_factory=dict)
-    message: str = ""
-
-    @property
-    def journal_fraction(self) -> float:
-        """Journal writes' share of the host time of the session."""
-        return self.journal_s / self.host_s if self.host_s > 0 else 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready (``hoseprint run --json``)."""
-        d = asdict(self)
-        d["journal_fraction"] = self.journal_fraction
-        return d
-
-    def to_text(self) -> str:
-        """A one-screen summary."""
-        rows = f"{self.first_row}…{self.last_row}" if self.last_row >= self.first_row else "none"
-        lines = [
-            f"job {self.state}: {self.program}",
-            f"  set-points  {self.last_row + 1} of {self.n_setpoints} applied "
-            f"(this session: rows {rows}, {self.applied} journaled"
-            + (f", {self.reconciled} reconciled from the board" if self.reconciled else "")
-            + ")",
-            f"  journal     {self.journal}",
-            f"  time        {self.program_s:.2f} s of program, {self.link_s:.2f} s on the link, "
-            f"{self.host_s:.2f} s on the host",
-            f"  journal     writes {self.journal_s:.3f} s ({100 * self.journal_fraction:.1f} % of "
-            f"the host time)" + (f", as-printed twin {self.printed_s:.2f} s"
-                                 if self.printed_s else ""),
-            f"  approach    {self.approach_setpoints} set-points; pauses {self.pauses}; "
-            f"platform waits {self.platform_waits}",
-            f"  pressure    max {self.max_pressure_bar:.2f} bar; status polls "
-            f"{self.status_polls}",
-            f"  faults      {', '.join(self.faults) or 'none'}"
-            + (f" (cleared at start: {', '.join(self.faults_cleared)})"
-               if self.faults_cleared else ""),
-            "  link        " + ", ".join(f"{k} {v}" for k, v in self.window.items() if v),
-        ]
-        if self.message:
-            lines.append(f"  {self.message}")
-        return "\n".join(lines)
-
+__all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
+           "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
 
 @dataclass
 class _Item:
