@@ -236,11 +236,7 @@ class Board:
         while True:
             self._wait_can_send(deadline, name, payload.CMD)
             seq = self.window.next_seq
-<<<<<<< ours
-            self._answers.pop(seq, None)  # a heartbeat's answer 256 frames ago, never read
-=======
             self._answers.pop(seq, None)  # a stale answer to this SEQ 256 frames ago
->>>>>>> theirs
             self._write([self.window.send(payload, self.link.now())])
             while seq not in self._answers:
                 if self.link.now() > deadline:
