@@ -486,3 +486,59 @@ def test_ten_thousand_setpoints_through_a_lossy_link_exactly_once(
     np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.index,
                                   np.arange(m))
     assert _rows_applied(board) == list(range(m))
+
+
+def test_the_pump_is_commanded_the_lines_dead_time_ahead(
+        tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.process import PumpLine
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=6.0, layers=1, flow_lpm=10.0)
+    first = int(np.flatnonzero(prog.printing)[0])
+    board = _RecordingBoard(robot)
+    on_at: list[float] = []
+    applied_at: dict[int, float] = {}
+    step = board.step
+
+    def watch() -> None:
+        n = len(board.applied)
+        step()
+        if board.plant.pump_on and not on_at:
+            on_at.append(board.t_s)
+        if len(board.applied) > n:
+            applied_at[board.applied[-1]] = board.t_s
+
+    board.step = watch  # type: ignore[method-assign]
+    run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite", options=FAST)
+    lead = PumpLine.from_robot(robot).lead_s
+    t_first = applied_at[(first + 1) * INDEX_STRIDE]  # board time row `first` was applied
+    # on at the set-point `lead` before the first printing one (50 Hz: within 20 ms + 1 ms)
+    assert abs((t_first - on_at[0]) - lead) <= 0.021
+    # and at the flow's per mille: 10 L/min of 50 at 1000 ‰ (the plant's pump_permille)
+    assert board.plant.pump_permille in (0, 200)
+
+
+@pytest.mark.slow
+def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
+        tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.drive.faults import FaultSpec, FaultyLink
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=100.0, rate_hz=100.0, layers=4,
+                          theta_rad=0.05)
+    m = len(prog.t_s)
+    board = SimBoard(robot)
+    spec = FaultSpec.parse("drop=0.1,corrupt=0.1,duplicate=0.1,reorder=0.05,delay_ms=5,"
+                           "disconnect_s=2,disconnect_at_s=30,seed=3")
+    link = FaultyLink(SimLink(board, "max"), spec)
+    jpath = tmp_path / "j.sqlite"
+    # the 2 s outage outlasts the watchdog: the board faults, the runner reports it on
+    # reconnect and stops at a journaled point; the resume completes the job
+    with pytest.raises(RunFaultError, match="WATCHDOG after the link was lost"):
+        run_job(path, robot, link, jpath, options=FAST)
+    assert read_journal(jpath).last_index == _rows_applied(board)[-1]
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                              manual_platform=False))
+    assert s.state == "done" and s.window["resent"] > 0
+    np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(m))
+    assert _rows_applied(board) == list(range(m))  # exactly once, in order, on the board

@@ -303,3 +303,21 @@ def test_a_short_program_on_simavr_end_to_end(tmp_path: Path) -> None:
     np.testing.assert_array_equal(j.rows.index, np.arange(m))
     # the firmware's encoders (its own plant in the harness) follow the commanded lengths
     assert np.abs(j.rows.measured_m - j.rows.commanded_m).max() < 0.01
+
+
+def test_run_with_faults_on_the_sim_link(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=2.0)
+    assert cli.main(["run", str(tmp_path / "program.csv"), "--speedup", "max", "--json",
+                     "--faults", "drop=0.1,corrupt=0.1,duplicate=0.1,seed=2"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["state"] == "done" and s["applied"] == len(prog.t_s)
+    assert s["window"]["resent"] > 0
+    np.testing.assert_array_equal(read_journal(tmp_path / "job.sqlite").rows.index,
+                                  np.arange(len(prog.t_s)))
+    assert cli.main(["run", str(tmp_path / "program.csv"), "--journal",
+                     str(tmp_path / "x.sqlite"), "--faults", "drop=2"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "drop must be a probability" in err

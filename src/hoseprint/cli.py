@@ -402,6 +402,10 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--manual-platform", action="store_true",
                    help="stop at each layer change for the operator to move the platform "
                         "(the default on serial and simavr links)")
+    p.add_argument("--faults", metavar="SPEC", default="",
+                   help="sim only: inject faults, e.g. 'drop=0.1,corrupt=0.1,duplicate=0.1,"
+                        "reorder=0.05,delay_ms=30,disconnect_s=2,seed=1' (docs/protocol.md, "
+                        "\"Fault injection\")")
     p.add_argument("--configure", action="store_true",
                    help="configure a board that holds another robot's configuration")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -421,12 +425,16 @@ def _run(args: argparse.Namespace) -> int:
     journal = Path(args.journal) if args.journal else program.with_name("job.sqlite")
     if args.plant != "ideal" and args.port != "sim":
         raise CliError(f"--plant {args.plant} needs --port sim, got --port {args.port}")
+    from hoseprint.drive.faults import FaultSpec, apply_faults
+
+    faults = FaultSpec.parse(args.faults)
+    if args.faults and args.port != "sim":
+        raise CliError(f"--faults needs --port sim, got --port {args.port}")
     speedup = _speedup(args.speedup)
     options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
                          manual_platform=True if args.manual_platform else None,
                          printed=args.plant == "twin")
-    info = check_program(program, robot, chunk_rows=8192,
-                         pump_full_scale_lpm=options.pump_full_scale_lpm)
+    info = check_program(program, robot)
     control = RunControl()
 
     def read_stdin() -> None:  # Enter resumes a pause or a platform wait
@@ -440,7 +448,7 @@ def _run(args: argparse.Namespace) -> int:
         threading.Thread(target=read_stdin, daemon=True).start()
     show = _run_display(args, info)
     old = signal.signal(signal.SIGINT, lambda *_: control.interrupt())
-    link = open_link(args.port, robot, speedup=speedup, plant=args.plant)
+    link = apply_faults(open_link(args.port, robot, speedup=speedup, plant=args.plant), faults)
     try:
         summary = run_job(program, robot, link, journal, options=options, progress=show,
                           control=control, checked=info)

@@ -19,7 +19,6 @@ import numpy as np
 from hoseprint.drive.mapping import DriveMap
 from hoseprint.plan.programfile import iter_program
 from hoseprint.robot import Robot
-from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM
 
 __all__ = ["INDEX_STRIDE", "MAX_SETPOINTS", "ProgramCheckError", "ProgramInfo", "check_program",
            "program_sha256", "robot_sha256"]
@@ -88,8 +87,7 @@ def robot_sha256(robot: Robot) -> str:
     return hashlib.sha256(tomli_w.dumps(robot.to_dict()).encode("utf-8")).hexdigest()
 
 
-def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
-                  pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM) -> ProgramInfo:
+def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> ProgramInfo:
     """Check a whole program against ``robot`` (one pass over the file, in chunks).
 
     Raises
@@ -99,7 +97,8 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
     ProgramCheckError
         A program for another robot (its name in the header, the tendon count), a length past
         a tendon's travel, a speed or acceleration past the drive's limits, a step shorter
-        than the board's millisecond, a flow outside ``[0, pump_full_scale_lpm]`` L/min, more
+        than the board's millisecond, a flow outside ``[0, pump_full_flow_lpm]`` L/min (the
+        robot file's ``[drive]``), more
         set-points than :data:`MAX_SETPOINTS`.
     """
     p = Path(path)
@@ -140,12 +139,13 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
                 f"{p}: set-point {offset + k}, tendon {i + 1}: length {L[k, i]!r} m is "
                 f"outside the travel [{lo[i]:.6f}, {hi[i]:.6f}] m of robot {robot.name!r}")
         flow = chunk.flow_lpm
-        fbad = (flow < 0) | (flow > pump_full_scale_lpm)
+        full = dmap.pump_full_flow_lpm
+        fbad = (flow < 0) | (flow > full)
         if fbad.any():
             k = int(np.argmax(fbad))
             raise ProgramCheckError(
                 f"{p}: set-point {offset + k}: flow_lpm {float(flow[k])!r} L/min is outside "
-                f"the pump's [0, {pump_full_scale_lpm:g}] L/min")
+                f"the pump's [0, {full:g}] L/min ([drive] pump_full_flow_lpm)")
         t = chunk.t_s
         t_ms = np.rint(t * 1000.0).astype(np.int64)
         counts = dmap.lengths_to_counts(L)

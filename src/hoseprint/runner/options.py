@@ -10,7 +10,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from hoseprint.runner.check import INDEX_STRIDE
-from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM
 
 __all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
            "RunOptions", "RunSummary", "board_index", "row_of_board_index"]
@@ -78,8 +77,6 @@ class RunOptions:
         Program rows read at a time.
     lookahead
         Set-points sent and not yet applied, at most (default: the board's queue capacity).
-    pump_full_scale_lpm
-        Flow at 1000 ‰, L/min.
     reconnect_s
         After a link failure, how long to try to reconnect (host s) before giving up.
     """
@@ -94,11 +91,10 @@ class RunOptions:
     flush_rows: int = 2048
     chunk_rows: int = 4096
     lookahead: int | None = None
-    pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM
     reconnect_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ("status_hz", "flush_s", "pump_full_scale_lpm"):
+        for name in ("status_hz", "flush_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise RunError(f"RunOptions.{name} must be > 0, got {v!r}")

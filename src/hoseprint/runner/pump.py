@@ -1,42 +1,27 @@
-"""The pump command of each set-point: on/off and per mille from the program's flow.
+"""The pump commands of the set-points: one function, :func:`pump_scheduler`, gives the
+scheduler every set-point's pump bit and per mille come from.
 
-One function, :func:`pump_command`, so that the pump's scheduling (dead-time lead, the
-drive's own flow map) can replace it in one place. ``docs/runner.md``, "Pump".
+It is the drive's :class:`~hoseprint.drive.pump.PumpScheduler` (the program's ``flow_lpm``
+and ``printing`` through ``DriveMap.pump_permille``, the robot file's ``[drive]
+pump_full_flow_lpm``), commanded the line's dead time early
+(:class:`~hoseprint.process.PumpLine`, ``lead_s``). ``docs/runner.md``, "Pump".
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.pump import PumpScheduler
+from hoseprint.process import PumpLine
+from hoseprint.robot import Robot
 
-__all__ = ["PUMP_FULL_SCALE_LPM", "pump_command"]
-
-#: Flow at 1000 ‰, L/min: the sim's pump (3 m³/h, ``docs/protocol.md``, "The sim board");
-#: **assumed** for a real pump until the drive maps flow itself.
-PUMP_FULL_SCALE_LPM = 50.0
+__all__ = ["pump_line", "pump_scheduler"]
 
 
-def pump_command(flow_lpm: ArrayLike, printing: ArrayLike,
-                 full_scale_lpm: float = PUMP_FULL_SCALE_LPM
-                 ) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
-    """Pump bit and ``pump_permille`` per set-point.
+def pump_line(robot: Robot) -> PumpLine:
+    """The robot's pump line (volume, dead time, lead; ``docs/planning.md``, "Pump")."""
+    return PumpLine.from_robot(robot)
 
-    Parameters
-    ----------
-    flow_lpm
-        ``(M,)`` the program's flow, L/min (checked ``0 … full_scale_lpm`` before the run).
-    printing
-        ``(M,)`` the program's printing flag.
-    full_scale_lpm
-        Flow at 1000 ‰, L/min.
 
-    Returns
-    -------
-    on, permille
-        ``(M,)`` pump on where printing with a positive flow; ``round(1000 Q / Q_full)`` ‰
-        there, 0 elsewhere.
-    """
-    q = np.asarray(flow_lpm, dtype=np.float64)
-    on = np.asarray(printing, dtype=bool) & (q > 0.0)
-    permille = np.where(on, np.rint(1000.0 * q / full_scale_lpm), 0).astype(np.int64)
-    return on, np.clip(permille, 0, 1000)
+def pump_scheduler(robot: Robot, drive: DriveMap) -> PumpScheduler:
+    """A new scheduler for one pass over a program (from the row a session starts at)."""
+    return PumpScheduler(drive, pump_line(robot).lead_s)

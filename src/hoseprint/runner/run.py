@@ -59,7 +59,7 @@ from hoseprint.runner.options import (
 )
 from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
 from hoseprint.runner.printed import PrintedTracker
-from hoseprint.runner.pump import pump_command
+from hoseprint.runner.pump import pump_scheduler
 
 _NONE = StatusReply.NONE_APPLIED
 _HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
@@ -107,28 +107,43 @@ def _is_sim(link: Any) -> bool:
     return False
 
 
-def _program_rows(path: Path, start: int, dmap: DriveMap, chunk_rows: int,
-                  full_scale_lpm: float) -> Iterator[_Item]:
-    """The program's set-points from row ``start``, as items to send (one chunk in memory)."""
+def _program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
+                  chunk_rows: int) -> Iterator[_Item]:
+    """The program's set-points from row ``start``, as items to send (one chunk in memory);
+    their pump commands from the scheduler (:func:`~hoseprint.runner.pump.pump_scheduler`),
+    which resolves a row once the rows ``lead_s`` after it have been read."""
+    scheduler = pump_scheduler(robot, dmap)
+    waiting: deque[_Item] = deque()
+
+    def resolved(on: np.ndarray, permille: np.ndarray) -> Iterator[_Item]:
+        for k in range(len(on)):
+            it = waiting.popleft()
+            it.permille = int(permille[k])
+            it.flags = Setpoint.PUMP_ON if on[k] else 0
+            yield it
+
     offset = 0
     for chunk in iter_program(path, chunk_rows):
         m = chunk.n_setpoints
         if offset + m <= start:
             offset += m
             continue
+        a = max(0, start - offset)
         counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
         t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
-        on, permille = pump_command(chunk.flow_lpm, chunk.printing, full_scale_lpm)
-        for k in range(max(0, start - offset), m):
+        for k in range(a, m):
             row = offset + k
-            yield _Item(index=board_index(row), t_ms=int(t_ms[k]),
-                        counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
-                        flags=Setpoint.PUMP_ON if on[k] else 0, row=row,
-                        t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
-                        printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
-                        lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
-                        platform_w=chunk.platform_w[k])
+            waiting.append(_Item(
+                index=board_index(row), t_ms=int(t_ms[k]),
+                counts=tuple(int(c) for c in counts[k]), permille=0, flags=0, row=row,
+                t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
+                printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
+                lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
+                platform_w=chunk.platform_w[k]))
+        yield from resolved(*scheduler.feed(chunk.t_s[a:], chunk.flow_lpm[a:],
+                                            chunk.printing[a:]))
         offset += m
+    yield from resolved(*scheduler.finish())
 
 
 class _Job:
@@ -318,8 +333,7 @@ def _reconcile(job: _Job, r: StatusReply) -> None:
 
 
 def _take_rows(job: _Job, a: int, b: int) -> Iterator[_Item]:
-    for it in _program_rows(job.info.path, a, job.map, job.options.chunk_rows,
-                            job.options.pump_full_scale_lpm):
+    for it in _program_rows(job.info.path, a, job.robot, job.map, job.options.chunk_rows):
         if it.row > b:
             return
         yield it
@@ -419,8 +433,7 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
     """
     opts = options or RunOptions()
     journal_path = Path(journal_path)
-    info = checked or check_program(program_path, robot,
-                                    pump_full_scale_lpm=opts.pump_full_scale_lpm)
+    info = checked or check_program(program_path, robot)
     rsha = robot_sha256(robot)
     if opts.resume:
         if not journal_path.is_file():
@@ -482,8 +495,7 @@ def _session(job: _Job) -> RunSummary:
     job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r),
                          r.pressure_mbar / 1000.0,
                          time.time())
-    rows = _program_rows(job.info.path, nxt, job.map, job.options.chunk_rows,
-                         job.options.pump_full_scale_lpm)
+    rows = _program_rows(job.info.path, nxt, job.robot, job.map, job.options.chunk_rows)
     first = next(rows)
     approach = _approach(job, r, first)
     job.approach_n = len(approach)
