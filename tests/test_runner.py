@@ -34,7 +34,7 @@ from hoseprint.runner.check import INDEX_STRIDE
 from hoseprint.runner.run import T0_MS
 from runner_programs import circle_program
 
-FAST = RunOptions(manual_platform=False)
+FAST = RunOptions(manual_platform=False, prime=False)
 
 
 def _rows_applied(board: SimBoard) -> list[int]:
@@ -258,7 +258,8 @@ def test_manual_platform_waits_at_each_layer_change_with_the_pump_stopped(
             control.resume()  # the operator pressed Enter
 
     s = run_job(path, robot, link, tmp_path / "j.sqlite",
-                options=RunOptions(manual_platform=True), control=control, progress=on)
+                options=RunOptions(manual_platform=True, prime=False), control=control,
+                progress=on)
     assert s.state == "done" and s.platform_waits == 2
     last_of_layer = [int(np.flatnonzero(prog.layer == k)[-1]) for k in (0, 1)]
     assert [w[1] for w in waits] == last_of_layer  # held at the layer's last set-point
@@ -323,7 +324,7 @@ def test_twin_plant_journals_the_as_printed_nozzle(tmp_path: Path, robot: Robot)
     prog = circle_program(path, robot, seconds=1.5, theta_rad=0.03, layers=1)
     board = SimBoard(robot, plant="twin")
     s = run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite",
-                options=RunOptions(manual_platform=False, printed=True))
+                options=RunOptions(manual_platform=False, printed=True, prime=False))
     assert s.state == "done" and s.printed_s > 0
     j = read_journal(tmp_path / "j.sqlite")
     assert np.isfinite(j.rows.printed_w).all()
@@ -542,3 +543,42 @@ def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
     assert s.state == "done" and s.window["resent"] > 0
     np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(m))
     assert _rows_applied(board) == list(range(m))  # exactly once, in order, on the board
+
+
+def test_a_new_job_primes_the_empty_line_at_its_first_set_point(
+        tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.process import PumpLine
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=2.0, layers=1, flow_lpm=10.0)
+    board = SimBoard(robot)
+    runs: list[tuple[float, float]] = []  # (start, end) board time of each pump run
+    step = board.step
+
+    row0_at: list[float] = []
+
+    def watch() -> None:
+        was = board.plant.pump_on
+        step()
+        if not row0_at and board.applied and board.applied[-1] == INDEX_STRIDE:
+            row0_at.append(board.t_s)
+        if board.plant.pump_on and not was:
+            runs.append((board.t_s, board.t_s))
+        elif board.plant.pump_on:
+            runs[-1] = (runs[-1][0], board.t_s)
+
+    board.step = watch  # type: ignore[method-assign]
+    s = run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite",
+                options=RunOptions(manual_platform=False))
+    line = PumpLine.from_robot(robot)
+    want = line.priming_s(10.0)  # dead time + 12.97 L at 10 L/min: 78.8 s
+    assert s.state == "done" and s.priming_s == pytest.approx(want)
+    # the pump starts the priming time (+ the 20 ms hold) before row 0 is applied, and runs
+    # on into the program (which prints from its start, the dead time ahead)
+    start, end = runs[0]
+    assert row0_at[0] - start == pytest.approx(want + 0.020, abs=0.003)
+    assert end > row0_at[0]
+    j = read_journal(tmp_path / "j.sqlite")
+    assert [e.kind for e in j.events][:3] == ["start", "prime", "approach"]
+    np.testing.assert_array_equal(j.rows.index, np.arange(len(prog.t_s)))
+    assert _rows_applied(board) == list(range(len(prog.t_s)))

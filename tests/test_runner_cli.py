@@ -102,7 +102,7 @@ def test_sigkill_mid_job_then_resume_no_gap_no_repeat(
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=4.0, layers=1)
     journal = tmp_path / "job.sqlite"
     cmd = [*HOSEPRINT, "run", str(tmp_path / "program.csv"), "--port", pty,
-           "--journal", str(journal), "--robot", str(robot_file)]
+           "--journal", str(journal), "--robot", str(robot_file), "--no-prime"]
     host = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _wait(lambda: _applied_rows(journal) >= 5, 60, "the first journaled rows")
     host.send_signal(signal.SIGKILL)
@@ -137,7 +137,7 @@ def test_sigint_pauses_job_resume_continues_second_sigint_aborts(
     circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=3.0, layers=1)
     journal = tmp_path / "job.sqlite"
     cmd = [*HOSEPRINT, "run", str(tmp_path / "program.csv"), "--journal", str(journal),
-           "--speedup", "1", "--robot", str(robot_file)]
+           "--speedup", "1", "--robot", str(robot_file), "--no-prime"]
     host = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -266,7 +266,8 @@ def test_run_on_the_sim_prints_a_summary_json(tmp_path: Path,
     import json
 
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=2.0)
-    assert cli.main(["run", str(tmp_path / "program.csv"), "--speedup", "max", "--json"]) == 0
+    assert cli.main(["run", str(tmp_path / "program.csv"), "--speedup", "max", "--json",
+                     "--no-prime"]) == 0
     s = json.loads(capsys.readouterr().out)
     m = len(prog.t_s)
     assert s["state"] == "done" and s["last_row"] == m - 1 and s["applied"] == m
@@ -294,7 +295,8 @@ def test_a_short_program_on_simavr_end_to_end(tmp_path: Path) -> None:
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=2.0, layers=1)
     journal = tmp_path / "job.sqlite"
     r = subprocess.run([*HOSEPRINT, "run", str(tmp_path / "program.csv"), "--port", "simavr",
-                        "--journal", str(journal), "--json"], capture_output=True, text=True,
+                        "--journal", str(journal), "--json", "--no-prime"],
+                       capture_output=True, text=True,
                        timeout=180, stdin=subprocess.DEVNULL, env={**os.environ})
     assert r.returncode == 0, r.stderr
     j = read_journal(journal)
@@ -311,7 +313,7 @@ def test_run_with_faults_on_the_sim_link(tmp_path: Path,
 
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=2.0)
     assert cli.main(["run", str(tmp_path / "program.csv"), "--speedup", "max", "--json",
-                     "--faults", "drop=0.1,corrupt=0.1,duplicate=0.1,seed=2"]) == 0
+                     "--no-prime", "--faults", "drop=0.1,corrupt=0.1,duplicate=0.1,seed=2"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["state"] == "done" and s["applied"] == len(prog.t_s)
     assert s["window"]["resent"] > 0

@@ -406,6 +406,8 @@ def _add_run(sub: Any) -> None:
                    help="sim only: inject faults, e.g. 'drop=0.1,corrupt=0.1,duplicate=0.1,"
                         "reorder=0.05,delay_ms=30,disconnect_s=2,seed=1' (docs/protocol.md, "
                         "\"Fault injection\")")
+    p.add_argument("--no-prime", action="store_true",
+                   help="do not prime the empty line before a new job's first printing row")
     p.add_argument("--configure", action="store_true",
                    help="configure a board that holds another robot's configuration")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -433,7 +435,7 @@ def _run(args: argparse.Namespace) -> int:
     speedup = _speedup(args.speedup)
     options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
                          manual_platform=True if args.manual_platform else None,
-                         printed=args.plant == "twin")
+                         printed=args.plant == "twin", prime=not args.no_prime)
     info = check_program(program, robot)
     control = RunControl()
 

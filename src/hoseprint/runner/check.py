@@ -53,6 +53,9 @@ class ProgramInfo:
         ``max(layer) + 1``.
     sha256
         SHA-256 (hex) of the file's bytes.
+    first_printing_row, first_printing_flow_lpm
+        The first row that prints with a positive flow and its flow, L/min (-1 and 0.0 when
+        none does).
     meta
         The header's values.
     """
@@ -63,6 +66,8 @@ class ProgramInfo:
     t_last_s: float
     n_layers: int
     sha256: str
+    first_printing_row: int = -1
+    first_printing_flow_lpm: float = 0.0
     meta: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -114,6 +119,7 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> Pro
     t_first = math.nan
     t_last = math.nan
     layers = 0
+    first_print = (-1, 0.0)
     meta: dict[str, str] = {}
     for chunk in iter_program(p, chunk_rows):
         if offset == 0:
@@ -146,6 +152,10 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> Pro
             raise ProgramCheckError(
                 f"{p}: set-point {offset + k}: flow_lpm {float(flow[k])!r} L/min is outside "
                 f"the pump's [0, {full:g}] L/min ([drive] pump_full_flow_lpm)")
+        if first_print[0] < 0:
+            pr = np.flatnonzero(chunk.printing & (flow > 0))
+            if pr.size:
+                first_print = (offset + int(pr[0]), float(flow[pr[0]]))
         t = chunk.t_s
         t_ms = np.rint(t * 1000.0).astype(np.int64)
         counts = dmap.lengths_to_counts(L)
@@ -167,7 +177,9 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> Pro
         raise ProgramCheckError(f"{p}: {offset} set-points, more than the runner's "
                                 f"{MAX_SETPOINTS} (the board's 32-bit index)")
     return ProgramInfo(path=p, n_setpoints=offset, t_first_s=t_first, t_last_s=t_last,
-                       n_layers=layers, sha256=program_sha256(p), meta=meta)
+                       n_layers=layers, sha256=program_sha256(p),
+                       first_printing_row=first_print[0], first_printing_flow_lpm=first_print[1],
+                       meta=meta)
 
 
 def _check_motion(p: Path, dmap: DriveMap, L: np.ndarray, t: np.ndarray, t_ms: np.ndarray,

@@ -14,8 +14,9 @@ from hoseprint.runner.check import INDEX_STRIDE
 __all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
            "RunOptions", "RunSummary", "board_index", "row_of_board_index"]
 
-#: Added to every set-point's ``t_ms`` so that an approach before the first row fits.
-T0_MS = 60_000
+#: Added to every set-point's ``t_ms`` so that an approach and a priming before the first
+#: row fit (15 min: priming the prototype's line at the pump's lowest 2 L/min takes 6.5 min).
+T0_MS = 900_000
 
 
 def board_index(row: int) -> int:
@@ -79,6 +80,10 @@ class RunOptions:
         Set-points sent and not yet applied, at most (default: the board's queue capacity).
     reconnect_s
         After a link failure, how long to try to reconnect (host s) before giving up.
+    prime
+        Prime the empty line before a new job's first printing row: the pump runs at that
+        row's flow for ``PumpLine.priming_s`` with the hose held at the job's first set-point
+        (``docs/runner.md``, "Pump").
     """
 
     resume: bool = False
@@ -92,6 +97,7 @@ class RunOptions:
     chunk_rows: int = 4096
     lookahead: int | None = None
     reconnect_s: float = 30.0
+    prime: bool = True
 
     def __post_init__(self) -> None:
         for name in ("status_hz", "flush_s"):
@@ -183,6 +189,7 @@ class RunSummary:
     applied: int
     reconciled: int
     approach_setpoints: int
+    priming_s: float
     pauses: int
     platform_waits: int
     faults: list[str]
@@ -223,7 +230,8 @@ class RunSummary:
             f"  journal     writes {self.journal_s:.3f} s ({100 * self.journal_fraction:.1f} % of "
             f"the host time)" + (f", as-printed twin {self.printed_s:.2f} s"
                                  if self.printed_s else ""),
-            f"  approach    {self.approach_setpoints} set-points; pauses {self.pauses}; "
+            f"  approach    {self.approach_setpoints} set-points; priming "
+            f"{self.priming_s:.1f} s; pauses {self.pauses}; "
             f"platform waits {self.platform_waits}",
             f"  pressure    max {self.max_pressure_bar:.2f} bar; status polls "
             f"{self.status_polls}",

@@ -59,7 +59,7 @@ from hoseprint.runner.options import (
 )
 from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
 from hoseprint.runner.printed import PrintedTracker
-from hoseprint.runner.pump import pump_scheduler
+from hoseprint.runner.pump import pump_line, pump_scheduler
 
 _NONE = StatusReply.NONE_APPLIED
 _HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
@@ -171,6 +171,7 @@ class _Job:
         self.applied = 0
         self.reconciled = 0
         self.approach_n = 0
+        self.priming_s = 0.0
         self.pauses = 0
         self.platform_waits = 0
         self.status_polls = 0
@@ -262,7 +263,7 @@ class _Job:
             state=state, program=str(self.info.path), journal=str(self.journal.path),
             n_setpoints=self.info.n_setpoints, first_row=self.first_row,
             last_row=self.last_row, applied=self.applied, reconciled=self.reconciled,
-            approach_setpoints=self.approach_n, pauses=self.pauses,
+            approach_setpoints=self.approach_n, priming_s=self.priming_s, pauses=self.pauses,
             platform_waits=self.platform_waits, faults=self.faults,
             faults_cleared=self.cleared,
             program_s=self._program_s(),
@@ -364,24 +365,36 @@ def _start(job: _Job, r: StatusReply) -> StatusReply:
     return job.status()
 
 
-def _approach(job: _Job, r: StatusReply, row: _Item) -> list[_Item]:
+def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
+              prime_permille: int = 0) -> list[_Item]:
     """Set-points from the encoders to ``row``, in the index gap below it, ending
-    ``_HOLD_MS`` before it (pump off)."""
+    ``_HOLD_MS`` before it (pump off); with ``prime_ms``, then two more at ``row``'s counts
+    that run the pump at ``prime_permille`` that long (the line's priming)."""
     n = job.map.n_tendons
     start = np.asarray(r.encoder_counts[:n], dtype=np.float64)
     target = np.asarray(row.counts, dtype=np.float64)
     t_ms, counts = move_profile(start, target, SPEED_MARGIN * job.map.max_speed_cps,
                                 SPEED_MARGIN * job.map.max_accel_cps2)
-    if len(t_ms) > INDEX_STRIDE - 1:  # keep within the gap: coarser steps, same profile
-        keep = np.unique(np.linspace(0, len(t_ms) - 1, INDEX_STRIDE - 1).round().astype(int))
+    room = INDEX_STRIDE - 3
+    if len(t_ms) > room:  # keep within the gap: coarser steps, same profile
+        keep = np.unique(np.linspace(0, len(t_ms) - 1, room).round().astype(int))
         t_ms, counts = t_ms[keep], counts[keep]
+    permille = np.zeros(len(t_ms), dtype=np.int64)
+    if prime_ms > 0:
+        t_ms = np.append(t_ms, [t_ms[-1] + _HOLD_MS, t_ms[-1] + _HOLD_MS + prime_ms])
+        counts = np.vstack([counts, counts[-1:], counts[-1:]])
+        permille = np.append(permille, [prime_permille, prime_permille])
     shift = row.t_ms - _HOLD_MS - int(t_ms[-1])
+    if int(t_ms[0]) + shift < 0:
+        raise RunError(f"the approach and the priming take {(t_ms[-1] - t_ms[0]) / 1000:.1f} s, "
+                       f"more than the {T0_MS / 1000:g} s before the first set-point")
     base = row.index - len(t_ms)
     job.map.check_counts(counts, travel=True)
     job.map.check_counts_motion(np.vstack([counts, target[None].astype(np.int64)]),
                                 np.append(t_ms + shift, row.t_ms))
     return [_Item(index=base + k, t_ms=int(t_ms[k] + shift),
-                  counts=tuple(int(c) for c in counts[k]), permille=0, flags=0)
+                  counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
+                  flags=Setpoint.PUMP_ON if permille[k] > 0 else 0)
             for k in range(len(t_ms))]
 
 
@@ -497,8 +510,19 @@ def _session(job: _Job) -> RunSummary:
                          time.time())
     rows = _program_rows(job.info.path, nxt, job.robot, job.map, job.options.chunk_rows)
     first = next(rows)
-    approach = _approach(job, r, first)
-    job.approach_n = len(approach)
+    prime_ms, prime_pm = 0, 0
+    info = job.info
+    if (job.options.prime and job.journal.last_index() < 0 and info.first_printing_row >= 0
+            and nxt <= info.first_printing_row):
+        line = pump_line(job.robot)
+        q = info.first_printing_flow_lpm
+        job.priming_s = line.priming_s(q)
+        prime_ms = math.ceil(job.priming_s * 1000.0)
+        prime_pm = int(job.map.pump_permille(q))
+        job.event("prime", f"{line.volume_l:.2f} L at {q:g} L/min: the pump runs "
+                           f"{job.priming_s:.1f} s at set-point {nxt}'s position before it")
+    approach = _approach(job, r, first, prime_ms, prime_pm)
+    job.approach_n = len(approach) - (2 if prime_ms else 0)
     d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
         r.encoder_counts[:job.map.n_tendons]))))
     job.event("approach", f"{len(approach)} set-points to set-point {nxt} ({d} counts, "
