@@ -521,8 +521,13 @@ def test_the_pump_is_commanded_the_lines_dead_time_ahead(
 
 @pytest.mark.slow
 def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
-        tmp_path: Path, robot: Robot) -> None:
+        tmp_path: Path, robot: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hoseprint.drive import client
     from hoseprint.drive.faults import FaultSpec, FaultyLink
+
+    # on a lossy line the host beats every 20 ms (docs/protocol.md, "Fault injection"): with
+    # the default 50 ms a streak of lost heartbeats trips the 200 ms watchdog by itself
+    monkeypatch.setattr(client, "HEARTBEAT_S", 0.02)
 
     path = tmp_path / "program.csv"
     prog = circle_program(path, robot, seconds=100.0, rate_hz=100.0, layers=4,

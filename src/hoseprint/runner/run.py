@@ -485,7 +485,17 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
                   f"{'manual' if manual else 'motorised (sim)'} platform")
         job.set_state("running")
         try:
-            return _session(job)
+            restarts = 0
+            while True:
+                try:
+                    return _session(job, reconcile=opts.resume or restarts > 0)
+                except _Restart:
+                    restarts += 1
+                    if restarts > _MAX_RESTARTS:
+                        job.set_state("faulted")
+                        raise RunError(
+                            f"the link failed {restarts} times in this run (last after set-point "
+                            f"{job.last_row}): stopped; continue with --resume") from None
         finally:
             job.flush()
             journal.set_meta("runner_pid", "")
@@ -493,10 +503,17 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
         journal.close()
 
 
-def _session(job: _Job) -> RunSummary:
+class _Restart(Exception):
+    """The link failed and came back without a fault: start a new session."""
+
+
+_MAX_RESTARTS = 10
+
+
+def _session(job: _Job, reconcile: bool) -> RunSummary:
     board = job.board
     r = job.status()
-    if job.options.resume:
+    if reconcile:
         _reconcile(job, r)
     nxt = job.last_row + 1
     if nxt >= job.info.n_setpoints:
@@ -522,7 +539,7 @@ def _session(job: _Job) -> RunSummary:
         job.event("prime", f"{line.volume_l:.2f} L at {q:g} L/min: the pump runs "
                            f"{job.priming_s:.1f} s at set-point {nxt}'s position before it")
     approach = _approach(job, r, first, prime_ms, prime_pm)
-    job.approach_n = len(approach) - (2 if prime_ms else 0)
+    job.approach_n += len(approach) - (2 if prime_ms else 0)
     d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
         r.encoder_counts[:job.map.n_tendons]))))
     job.event("approach", f"{len(approach)} set-points to set-point {nxt} ({d} counts, "
@@ -716,7 +733,7 @@ def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
     job.sample = cur
 
 
-def _link_lost(job: _Job, exc: BaseException) -> RunError:
+def _link_lost(job: _Job, exc: BaseException) -> Exception:
     """The link failed mid-job: journal what is known, reconnect when it returns, read the
     board's report (a fault, the applied index), journal it, and stop."""
     job.flush()
@@ -737,10 +754,10 @@ def _link_lost(job: _Job, exc: BaseException) -> RunError:
         _reconcile(job, r)
         if r.faults:
             return _stop_faulted(job, r.faults, "after the link was lost")
-        job.set_state("faulted")
-        return RunError(f"the link was lost ({' '.join(str(exc).split())}) after set-point "
-                        f"{job.last_row}; the board reconnected without a fault: continue "
-                        f"with --resume")
+        job.event("resume", f"the link came back without a fault: the job goes on after "
+                            f"set-point {job.last_row}")
+        job.report(f"link back after set-point {job.last_row}: the job goes on")
+        return _Restart()
     job.set_state("faulted")
     return RunError(f"the link was lost after set-point {job.last_row} and did not come back "
                     f"within {job.options.reconnect_s:g} s ({' '.join(str(last).split())}); "
