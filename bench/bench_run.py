@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import tempfile
@@ -59,19 +58,29 @@ def write_long_program(path: Path, robot: Robot, rows: int) -> None:
                 speed_mps=np.zeros(m), axes=np.zeros((m, 0)), axis_names=(), meta=meta))
 
 
+# a small launcher runs the child: a child forked from this process would count this
+# process's pages (the program writer's) in its own ru_maxrss until it execs
+_LAUNCH = """
+import resource, subprocess, sys
+r = subprocess.run(sys.argv[2:], stdin=subprocess.DEVNULL, stdout=open(sys.argv[1] + '.out', 'w'),
+                   stderr=open(sys.argv[1] + '.err', 'w'))
+open(sys.argv[1] + '.rss', 'w').write(str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))
+sys.exit(r.returncode)
+"""
+
+
 def run(program: Path, journal: Path, plant: str = "ideal") -> tuple[dict, float, float]:
-    """``hoseprint run`` in a child; (summary, wall s, the child's peak RSS in MB)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    """``hoseprint run`` in a child; (summary, wall s, that child's peak RSS in MB)."""
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "hoseprint.cli", "run", str(program),
-                        "--speedup", "max", "--json", "--journal", str(journal),
-                        "--plant", plant], capture_output=True, text=True,
-                       stdin=subprocess.DEVNULL)
+    base = str(journal.with_suffix(""))
+    r = subprocess.run([sys.executable, "-c", _LAUNCH, base, sys.executable, "-m",
+                        "hoseprint.cli", "run", str(program), "--speedup", "max", "--json",
+                        "--journal", str(journal), "--plant", plant])
     wall = time.perf_counter() - t0
     if r.returncode != 0:
-        raise SystemExit(f"hoseprint run failed: {r.stderr}")
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return json.loads(r.stdout), wall, max(rss, before) / 1024.0
+        raise SystemExit(f"hoseprint run failed: {Path(base + '.err').read_text()}")
+    rss = int(Path(base + ".rss").read_text()) / 1024.0
+    return json.loads(Path(base + ".out").read_text()), wall, rss
 
 
 def main() -> None:

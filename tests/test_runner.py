@@ -34,7 +34,7 @@ from hoseprint.runner.check import INDEX_STRIDE
 from hoseprint.runner.run import T0_MS
 from runner_programs import circle_program
 
-FAST = RunOptions(manual_platform=False)
+FAST = RunOptions(manual_platform=False, prime=False)
 
 
 def _rows_applied(board: SimBoard) -> list[int]:
@@ -258,7 +258,8 @@ def test_manual_platform_waits_at_each_layer_change_with_the_pump_stopped(
             control.resume()  # the operator pressed Enter
 
     s = run_job(path, robot, link, tmp_path / "j.sqlite",
-                options=RunOptions(manual_platform=True), control=control, progress=on)
+                options=RunOptions(manual_platform=True, prime=False), control=control,
+                progress=on)
     assert s.state == "done" and s.platform_waits == 2
     last_of_layer = [int(np.flatnonzero(prog.layer == k)[-1]) for k in (0, 1)]
     assert [w[1] for w in waits] == last_of_layer  # held at the layer's last set-point
@@ -323,7 +324,7 @@ def test_twin_plant_journals_the_as_printed_nozzle(tmp_path: Path, robot: Robot)
     prog = circle_program(path, robot, seconds=1.5, theta_rad=0.03, layers=1)
     board = SimBoard(robot, plant="twin")
     s = run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite",
-                options=RunOptions(manual_platform=False, printed=True))
+                options=RunOptions(manual_platform=False, printed=True, prime=False))
     assert s.state == "done" and s.printed_s > 0
     j = read_journal(tmp_path / "j.sqlite")
     assert np.isfinite(j.rows.printed_w).all()
@@ -339,3 +340,250 @@ def test_twin_plant_journals_the_as_printed_nozzle(tmp_path: Path, robot: Robot)
     # by millimetres to centimetres, never metres
     gap = np.linalg.norm(j.rows.printed_w - j.rows.nozzle_w, axis=1)
     assert 1e-4 < gap.max() < 0.05
+
+
+class _CutLink:
+    """A link whose cable can be pulled: while cut, nothing passes either way (the board runs
+    on: its time advances as the host waits)."""
+
+    def __init__(self, inner: SimLink) -> None:
+        self.inner = inner
+        self.cut_until = -1.0
+
+    def write(self, data: bytes) -> None:
+        if self.inner.now() >= self.cut_until:
+            self.inner.write(data)
+
+    def read(self, timeout_s: float) -> bytes:
+        data = self.inner.read(timeout_s)
+        return data if self.inner.now() >= self.cut_until else b""
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_a_link_down_past_the_watchdog_faults_the_board_and_is_reported_on_reconnect(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    path, prog = program
+    board = SimBoard(robot)
+    link = _CutLink(SimLink(board, "max"))
+    jpath = tmp_path / "j.sqlite"
+
+    def pull(p: Progress) -> None:
+        if p.last_row >= 30 and link.cut_until < 0:
+            link.cut_until = link.now() + 3.0  # 3 s without a cable
+
+    with pytest.raises(RunFaultError, match="latched WATCHDOG after the link was lost") as e:
+        run_job(path, robot, link, jpath, options=FAST, progress=pull)
+    j = read_journal(jpath)
+    kinds = [ev.kind for ev in j.events]
+    assert kinds.index("disconnect") < kinds.index("reconnect") < kinds.index("fault")
+    assert j.state == "faulted" and e.value.last_row == j.last_index
+    assert j.last_index == _rows_applied(board)[-1]  # journal and board agree
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                              manual_platform=False))
+    assert s.state == "done"
+    np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(len(prog.t_s)))
+    assert _rows_applied(board) == list(range(len(prog.t_s)))
+
+
+@pytest.mark.parametrize(("fault", "drive"), [
+    ("OVER_PRESSURE", "over"), ("PRESSURE_RUNAWAY", "runaway"),
+    ("PRESSURE_SIGNAL", "signal")])
+def test_pressure_stops_end_the_job_naming_the_fault(
+        tmp_path: Path, robot: Robot, program: tuple[Path, object], fault: str,
+        drive: str) -> None:
+    path, _ = program
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    plant = board.plant
+    advance = plant.advance
+
+    def blocked(h: float) -> None:  # a blockage: the line pressure climbs at 10 bar/s
+        advance(h)
+        plant.pressure_bar = plant.pressure_bar + 10.0 * h
+
+    def stuck(h: float) -> None:  # past over_pressure_bar 15, and it stays there
+        advance(h)
+        plant.pressure_bar = 16.0
+
+    def on(p: Progress) -> None:
+        if p.last_row < 30:
+            return
+        if drive == "over":
+            plant.advance = stuck  # type: ignore[method-assign]
+        elif drive == "runaway":
+            plant.advance = blocked  # type: ignore[method-assign]
+        else:
+            plant.loop_current_ua = lambda: 3000  # type: ignore[method-assign]  # < 3.6 mA
+
+    with pytest.raises(RunFaultError, match=fault) as e:
+        run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST, progress=on)
+    # a jump to 16 bar is a runaway as well (both latch at the same sample)
+    assert fault in e.value.faults and set(e.value.faults) <= {fault, "PRESSURE_RUNAWAY"}
+    assert board.state == State.FAULTED and not plant.pump_on
+    j = read_journal(tmp_path / "j.sqlite")
+    assert j.state == "faulted" and j.last_index == _rows_applied(board)[-1]
+    assert any(ev.kind == "fault" and fault in ev.detail for ev in j.events)
+
+
+class _LossyLink:
+    """Frames dropped, corrupted and duplicated at random (seeded) both ways: the window's
+    job, not the runner's; the job must go on, exactly once."""
+
+    def __init__(self, inner: SimLink, p: float, seed: int = 7) -> None:
+        self.inner = inner
+        self.p = p
+        self.rng = np.random.default_rng(seed)
+        self.counts = {"drop": 0, "corrupt": 0, "duplicate": 0}
+
+    def _mangle(self, data: bytes) -> list[bytes]:
+        u = self.rng.random()
+        if not data or u >= 3 * self.p:
+            return [data]
+        if u < self.p:
+            self.counts["drop"] += 1
+            return []
+        if u < 2 * self.p:
+            self.counts["corrupt"] += 1
+            b = bytearray(data)
+            k = int(self.rng.integers(len(b)))
+            b[k] ^= 1 << int(self.rng.integers(8))
+            return [bytes(b)]
+        self.counts["duplicate"] += 1
+        return [data, data]
+
+    def write(self, data: bytes) -> None:
+        for piece in self._mangle(data):
+            self.inner.write(piece)
+
+    def read(self, timeout_s: float) -> bytes:
+        return b"".join(self._mangle(self.inner.read(timeout_s)))
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@pytest.mark.slow
+def test_ten_thousand_setpoints_through_a_lossy_link_exactly_once(
+        tmp_path: Path, robot: Robot) -> None:
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=100.0, rate_hz=100.0, layers=4,
+                          theta_rad=0.05)
+    m = len(prog.t_s)
+    assert m >= 10_000
+    board = SimBoard(robot)
+    link = _LossyLink(SimLink(board, "max"), p=0.10)  # 10 % each: drop, corrupt, duplicate
+    s = run_job(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert s.state == "done"
+    assert min(link.counts.values()) > 1000  # the faults did happen, thousands of each
+    assert s.window["resent"] > 0 and s.window["duplicates"] > 0
+    np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.index,
+                                  np.arange(m))
+    assert _rows_applied(board) == list(range(m))
+
+
+def test_the_pump_is_commanded_the_lines_dead_time_ahead(
+        tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.process import PumpLine
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=6.0, layers=1, flow_lpm=10.0)
+    first = int(np.flatnonzero(prog.printing)[0])
+    board = _RecordingBoard(robot)
+    on_at: list[float] = []
+    applied_at: dict[int, float] = {}
+    step = board.step
+
+    def watch() -> None:
+        n = len(board.applied)
+        step()
+        if board.plant.pump_on and not on_at:
+            on_at.append(board.t_s)
+        if len(board.applied) > n:
+            applied_at[board.applied[-1]] = board.t_s
+
+    board.step = watch  # type: ignore[method-assign]
+    run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite", options=FAST)
+    lead = PumpLine.from_robot(robot).lead_s
+    t_first = applied_at[(first + 1) * INDEX_STRIDE]  # board time row `first` was applied
+    # on at the set-point `lead` before the first printing one (50 Hz: within 20 ms + 1 ms)
+    assert abs((t_first - on_at[0]) - lead) <= 0.021
+    # and at the flow's per mille: 10 L/min of 50 at 1000 ‰ (the plant's pump_permille)
+    assert board.plant.pump_permille in (0, 200)
+
+
+@pytest.mark.slow
+def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
+        tmp_path: Path, robot: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hoseprint.drive import client
+    from hoseprint.drive.faults import FaultSpec, FaultyLink
+
+    # on a lossy line the host beats every 20 ms (docs/protocol.md, "Fault injection"): with
+    # the default 50 ms a streak of lost heartbeats trips the 200 ms watchdog by itself
+    monkeypatch.setattr(client, "HEARTBEAT_S", 0.02)
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=100.0, rate_hz=100.0, layers=4,
+                          theta_rad=0.05)
+    m = len(prog.t_s)
+    board = SimBoard(robot)
+    spec = FaultSpec.parse("drop=0.1,corrupt=0.1,duplicate=0.1,reorder=0.05,delay_ms=5,"
+                           "disconnect_s=2,disconnect_at_s=30,seed=3")
+    link = FaultyLink(SimLink(board, "max"), spec)
+    jpath = tmp_path / "j.sqlite"
+    # the 2 s outage outlasts the watchdog: the board faults, the runner reports it on
+    # reconnect and stops at a journaled point; the resume completes the job
+    with pytest.raises(RunFaultError, match="WATCHDOG after the link was lost"):
+        run_job(path, robot, link, jpath, options=FAST)
+    assert read_journal(jpath).last_index == _rows_applied(board)[-1]
+    s = run_job(path, robot, link, jpath, options=RunOptions(resume=True,
+                                                              manual_platform=False))
+    assert s.state == "done" and s.window["resent"] > 0
+    np.testing.assert_array_equal(read_journal(jpath).rows.index, np.arange(m))
+    assert _rows_applied(board) == list(range(m))  # exactly once, in order, on the board
+
+
+def test_a_new_job_primes_the_empty_line_at_its_first_set_point(
+        tmp_path: Path, robot: Robot) -> None:
+    from hoseprint.process import PumpLine
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=2.0, layers=1, flow_lpm=10.0)
+    board = SimBoard(robot)
+    runs: list[tuple[float, float]] = []  # (start, end) board time of each pump run
+    step = board.step
+
+    row0_at: list[float] = []
+
+    def watch() -> None:
+        was = board.plant.pump_on
+        step()
+        if not row0_at and board.applied and board.applied[-1] == INDEX_STRIDE:
+            row0_at.append(board.t_s)
+        if board.plant.pump_on and not was:
+            runs.append((board.t_s, board.t_s))
+        elif board.plant.pump_on:
+            runs[-1] = (runs[-1][0], board.t_s)
+
+    board.step = watch  # type: ignore[method-assign]
+    s = run_job(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite",
+                options=RunOptions(manual_platform=False))
+    line = PumpLine.from_robot(robot)
+    want = line.priming_s(10.0)  # dead time + 12.97 L at 10 L/min: 78.8 s
+    assert s.state == "done" and s.priming_s == pytest.approx(want)
+    # the pump starts the priming time (+ the 20 ms hold) before row 0 is applied, and runs
+    # on into the program (which prints from its start, the dead time ahead)
+    start, end = runs[0]
+    assert row0_at[0] - start == pytest.approx(want + 0.020, abs=0.003)
+    assert end > row0_at[0]
+    j = read_journal(tmp_path / "j.sqlite")
+    assert [e.kind for e in j.events][:3] == ["start", "prime", "approach"]
+    np.testing.assert_array_equal(j.rows.index, np.arange(len(prog.t_s)))
+    assert _rows_applied(board) == list(range(len(prog.t_s)))

@@ -42,7 +42,7 @@ from hoseprint.plan.program import plan_job
 from hoseprint.report import write_job_report
 from hoseprint.robot import Robot
 from hoseprint.runner import RunOptions, run_job
-from hoseprint.runner.run import Progress as RunProgress
+from hoseprint.runner.options import Progress as RunProgress
 from hoseprint.view.as_printed_plot import as_printed_figure
 from hoseprint.view.experiment_report import write_report
 from hoseprint.view.plots import backbone_figure
@@ -141,7 +141,7 @@ def run_step(plan_dir: Path, robot: Robot, progress: Progress | None = None) -> 
 
     try:
         summary = run_job(plan_dir / "program.csv", robot, link, journal,
-                          options=RunOptions(printed=True), progress=tick)
+                          options=RunOptions(printed=True, prime=False), progress=tick)
     finally:
         link.close()
     yield (f"ran {summary.applied} set-points ({summary.program_s:.0f} s of print) on the sim "

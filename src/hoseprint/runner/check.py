@@ -19,7 +19,6 @@ import numpy as np
 from hoseprint.drive.mapping import DriveMap
 from hoseprint.plan.programfile import iter_program
 from hoseprint.robot import Robot
-from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM
 
 __all__ = ["INDEX_STRIDE", "MAX_SETPOINTS", "ProgramCheckError", "ProgramInfo", "check_program",
            "program_sha256", "robot_sha256"]
@@ -54,6 +53,9 @@ class ProgramInfo:
         ``max(layer) + 1``.
     sha256
         SHA-256 (hex) of the file's bytes.
+    first_printing_row, first_printing_flow_lpm
+        The first row that prints with a positive flow and its flow, L/min (-1 and 0.0 when
+        none does).
     meta
         The header's values.
     """
@@ -64,6 +66,8 @@ class ProgramInfo:
     t_last_s: float
     n_layers: int
     sha256: str
+    first_printing_row: int = -1
+    first_printing_flow_lpm: float = 0.0
     meta: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -88,8 +92,7 @@ def robot_sha256(robot: Robot) -> str:
     return hashlib.sha256(tomli_w.dumps(robot.to_dict()).encode("utf-8")).hexdigest()
 
 
-def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
-                  pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM) -> ProgramInfo:
+def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> ProgramInfo:
     """Check a whole program against ``robot`` (one pass over the file, in chunks).
 
     Raises
@@ -99,7 +102,8 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
     ProgramCheckError
         A program for another robot (its name in the header, the tendon count), a length past
         a tendon's travel, a speed or acceleration past the drive's limits, a step shorter
-        than the board's millisecond, a flow outside ``[0, pump_full_scale_lpm]`` L/min, more
+        than the board's millisecond, a flow outside ``[0, pump_full_flow_lpm]`` L/min (the
+        robot file's ``[drive]``), more
         set-points than :data:`MAX_SETPOINTS`.
     """
     p = Path(path)
@@ -115,6 +119,7 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
     t_first = math.nan
     t_last = math.nan
     layers = 0
+    first_print = (-1, 0.0)
     meta: dict[str, str] = {}
     for chunk in iter_program(p, chunk_rows):
         if offset == 0:
@@ -140,12 +145,17 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
                 f"{p}: set-point {offset + k}, tendon {i + 1}: length {L[k, i]!r} m is "
                 f"outside the travel [{lo[i]:.6f}, {hi[i]:.6f}] m of robot {robot.name!r}")
         flow = chunk.flow_lpm
-        fbad = (flow < 0) | (flow > pump_full_scale_lpm)
+        full = dmap.pump_full_flow_lpm
+        fbad = (flow < 0) | (flow > full)
         if fbad.any():
             k = int(np.argmax(fbad))
             raise ProgramCheckError(
                 f"{p}: set-point {offset + k}: flow_lpm {float(flow[k])!r} L/min is outside "
-                f"the pump's [0, {pump_full_scale_lpm:g}] L/min")
+                f"the pump's [0, {full:g}] L/min ([drive] pump_full_flow_lpm)")
+        if first_print[0] < 0:
+            pr = np.flatnonzero(chunk.printing & (flow > 0))
+            if pr.size:
+                first_print = (offset + int(pr[0]), float(flow[pr[0]]))
         t = chunk.t_s
         t_ms = np.rint(t * 1000.0).astype(np.int64)
         counts = dmap.lengths_to_counts(L)
@@ -167,7 +177,9 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192,
         raise ProgramCheckError(f"{p}: {offset} set-points, more than the runner's "
                                 f"{MAX_SETPOINTS} (the board's 32-bit index)")
     return ProgramInfo(path=p, n_setpoints=offset, t_first_s=t_first, t_last_s=t_last,
-                       n_layers=layers, sha256=program_sha256(p), meta=meta)
+                       n_layers=layers, sha256=program_sha256(p),
+                       first_printing_row=first_print[0], first_printing_flow_lpm=first_print[1],
+                       meta=meta)
 
 
 def _check_motion(p: Path, dmap: DriveMap, L: np.ndarray, t: np.ndarray, t_ms: np.ndarray,

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,240 +46,26 @@ from hoseprint.runner.journal import (
     JournalMismatchError,
     rows_from_arrays,
 )
+from hoseprint.runner.options import (
+    T0_MS,
+    Progress,
+    RunControl,
+    RunError,
+    RunFaultError,
+    RunOptions,
+    RunSummary,
+    board_index,
+    row_of_board_index,
+)
 from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
 from hoseprint.runner.printed import PrintedTracker
-from hoseprint.runner.pump import PUMP_FULL_SCALE_LPM, pump_command
+from hoseprint.runner.pump import pump_line, pump_scheduler
 
-__all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
-           "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
-
-#: Added to every set-point's ``t_ms`` so that an approach before the first row fits.
-T0_MS = 60_000
 _NONE = StatusReply.NONE_APPLIED
 _HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
 
-
-def board_index(row: int) -> int:
-    """The board's set-point index of program row ``row`` (``-1``: the gap before row 0)."""
-    return (row + 1) * INDEX_STRIDE
-
-
-def row_of_board_index(index: int) -> int:
-    """The last program row applied when the board reports ``index`` applied (an approach
-    index in the gap after row ``k`` gives ``k``; ``-1`` before row 0)."""
-    return index // INDEX_STRIDE - 1
-
-
-class RunError(ValueError):
-    """A job that cannot start or go on (a refused journal, a board that does not answer)."""
-
-
-class RunFaultError(RunError):
-    """The board latched a fault: the job stopped (state ``faulted``), resumable.
-
-    Attributes
-    ----------
-    faults
-        The fault names (``WATCHDOG``, ``ESTOP``, ...).
-    last_row
-        The last program row the board applied (``-1``: none).
-    """
-
-    def __init__(self, message: str, faults: list[str], last_row: int) -> None:
-        super().__init__(message)
-        self.faults = faults
-        self.last_row = last_row
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """How :func:`run_job` runs a job.
-
-    Attributes
-    ----------
-    resume
-        Continue the job of an existing journal (else the journal must not exist).
-    clear
-        ``CLEAR`` latched faults other than ``WATCHDOG`` before starting (an e-stop, a limit, a
-        pressure stop: the operator has dealt with the cause). ``WATCHDOG`` (the host or the
-        link went away) is cleared whenever the runner starts or resumes.
-    configure
-        Configure a board that holds another robot's configuration.
-    manual_platform
-        True: stop at each layer change where the platform moves and wait for the operator;
-        False: a motorised (simulated) platform; None: manual unless the link is the sim.
-    printed
-        Journal the as-printed nozzle (the twin at the measured lengths).
-    status_hz
-        ``STATUS`` polls per second of link time.
-    flush_s, flush_rows
-        Journal a batch when it is this old (host s) or this long.
-    chunk_rows
-        Program rows read at a time.
-    lookahead
-        Set-points sent and not yet applied, at most (default: the board's queue capacity).
-    pump_full_scale_lpm
-        Flow at 1000 ‰, L/min.
-    reconnect_s
-        After a link failure, how long to try to reconnect (host s) before giving up.
-    """
-
-    resume: bool = False
-    clear: bool = False
-    configure: bool = False
-    manual_platform: bool | None = None
-    printed: bool = False
-    status_hz: float = 25.0
-    flush_s: float = 1.0
-    flush_rows: int = 2048
-    chunk_rows: int = 4096
-    lookahead: int | None = None
-    pump_full_scale_lpm: float = PUMP_FULL_SCALE_LPM
-    reconnect_s: float = 30.0
-
-    def __post_init__(self) -> None:
-        for name in ("status_hz", "flush_s", "pump_full_scale_lpm"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise RunError(f"RunOptions.{name} must be > 0, got {v!r}")
-        for name in ("flush_rows", "chunk_rows"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise RunError(f"RunOptions.{name} must be an integer >= 1, got {v!r}")
-        if self.lookahead is not None and (isinstance(self.lookahead, bool)
-                                           or not isinstance(self.lookahead, int)
-                                           or self.lookahead < 1):
-            raise RunError(f"RunOptions.lookahead must be an integer >= 1, got "
-                           f"{self.lookahead!r}")
-
-
-@dataclass(frozen=True)
-class Progress:
-    """What :func:`run_job` reports at every status poll (and at each event)."""
-
-    state: str
-    last_row: int
-    n_setpoints: int
-    t_s: float
-    t_first_s: float
-    t_last_s: float
-    layer: int
-    n_layers: int
-    flow_lpm: float
-    pressure_bar: float
-    elapsed_s: float
-    message: str | None = None
-
-    @property
-    def remaining_s(self) -> float:
-        """Program time left, s."""
-        return max(0.0, self.t_last_s - self.t_s)
-
-
-class RunControl:
-    """Requests to a running job from other threads (a signal handler, a stdin reader):
-    :meth:`pause`, :meth:`resume`, :meth:`abort`, :meth:`interrupt` (pauses a running job,
-    aborts a paused one). The runner takes them between frames."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._q: deque[str] = deque()
-
-    def _put(self, cmd: str) -> None:
-        with self._lock:
-            self._q.append(cmd)
-
-    def pause(self) -> None:
-        """Pause (``HOLD``) at the next chance."""
-        self._put("pause")
-
-    def resume(self) -> None:
-        """Resume a pause or a platform wait."""
-        self._put("resume")
-
-    def abort(self) -> None:
-        """Abort (``ABORT``): the job stops, resumable with ``resume=True``."""
-        self._put("abort")
-
-    def interrupt(self) -> None:
-        """A Ctrl-C: pauses a running job, aborts a paused or waiting one (signal-handler
-        safe: one atomic append)."""
-        self._q.append("interrupt")
-
-    def take(self) -> list[str]:
-        """The requests since the last call, oldest first."""
-        with self._lock:
-            out = list(self._q)
-            self._q.clear()
-        return out
-
-
-@dataclass
-class RunSummary:
-    """The end of a run (a whole job, or one session of a resumed one)."""
-
-    state: str
-    program: str
-    journal: str
-    n_setpoints: int
-    first_row: int
-    last_row: int
-    applied: int
-    reconciled: int
-    approach_setpoints: int
-    pauses: int
-    platform_waits: int
-    faults: list[str]
-    faults_cleared: list[str]
-    program_s: float
-    link_s: float
-    host_s: float
-    journal_s: float
-    printed_s: float
-    status_polls: int
-    max_pressure_bar: float
-    window: dict[str, int] = field(default_factory=dict)
-    message: str = ""
-
-    @property
-    def journal_fraction(self) -> float:
-        """Journal writes' share of the host time of the session."""
-        return self.journal_s / self.host_s if self.host_s > 0 else 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready (``hoseprint run --json``)."""
-        d = asdict(self)
-        d["journal_fraction"] = self.journal_fraction
-        return d
-
-    def to_text(self) -> str:
-        """A one-screen summary."""
-        rows = f"{self.first_row}…{self.last_row}" if self.last_row >= self.first_row else "none"
-        lines = [
-            f"job {self.state}: {self.program}",
-            f"  set-points  {self.last_row + 1} of {self.n_setpoints} applied "
-            f"(this session: rows {rows}, {self.applied} journaled"
-            + (f", {self.reconciled} reconciled from the board" if self.reconciled else "")
-            + ")",
-            f"  journal     {self.journal}",
-            f"  time        {self.program_s:.2f} s of program, {self.link_s:.2f} s on the link, "
-            f"{self.host_s:.2f} s on the host",
-            f"  journal     writes {self.journal_s:.3f} s ({100 * self.journal_fraction:.1f} % of "
-            f"the host time)" + (f", as-printed twin {self.printed_s:.2f} s"
-                                 if self.printed_s else ""),
-            f"  approach    {self.approach_setpoints} set-points; pauses {self.pauses}; "
-            f"platform waits {self.platform_waits}",
-            f"  pressure    max {self.max_pressure_bar:.2f} bar; status polls "
-            f"{self.status_polls}",
-            f"  faults      {', '.join(self.faults) or 'none'}"
-            + (f" (cleared at start: {', '.join(self.faults_cleared)})"
-               if self.faults_cleared else ""),
-            "  link        " + ", ".join(f"{k} {v}" for k, v in self.window.items() if v),
-        ]
-        if self.message:
-            lines.append(f"  {self.message}")
-        return "\n".join(lines)
-
+__all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
+           "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
 
 @dataclass
 class _Item:
@@ -322,28 +107,43 @@ def _is_sim(link: Any) -> bool:
     return False
 
 
-def _program_rows(path: Path, start: int, dmap: DriveMap, chunk_rows: int,
-                  full_scale_lpm: float) -> Iterator[_Item]:
-    """The program's set-points from row ``start``, as items to send (one chunk in memory)."""
+def _program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
+                  chunk_rows: int) -> Iterator[_Item]:
+    """The program's set-points from row ``start``, as items to send (one chunk in memory);
+    their pump commands from the scheduler (:func:`~hoseprint.runner.pump.pump_scheduler`),
+    which resolves a row once the rows ``lead_s`` after it have been read."""
+    scheduler = pump_scheduler(robot, dmap)
+    waiting: deque[_Item] = deque()
+
+    def resolved(on: np.ndarray, permille: np.ndarray) -> Iterator[_Item]:
+        for k in range(len(on)):
+            it = waiting.popleft()
+            it.permille = int(permille[k])
+            it.flags = Setpoint.PUMP_ON if on[k] else 0
+            yield it
+
     offset = 0
     for chunk in iter_program(path, chunk_rows):
         m = chunk.n_setpoints
         if offset + m <= start:
             offset += m
             continue
+        a = max(0, start - offset)
         counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
         t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
-        on, permille = pump_command(chunk.flow_lpm, chunk.printing, full_scale_lpm)
-        for k in range(max(0, start - offset), m):
+        for k in range(a, m):
             row = offset + k
-            yield _Item(index=board_index(row), t_ms=int(t_ms[k]),
-                        counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
-                        flags=Setpoint.PUMP_ON if on[k] else 0, row=row,
-                        t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
-                        printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
-                        lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
-                        platform_w=chunk.platform_w[k])
+            waiting.append(_Item(
+                index=board_index(row), t_ms=int(t_ms[k]),
+                counts=tuple(int(c) for c in counts[k]), permille=0, flags=0, row=row,
+                t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
+                printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
+                lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
+                platform_w=chunk.platform_w[k]))
+        yield from resolved(*scheduler.feed(chunk.t_s[a:], chunk.flow_lpm[a:],
+                                            chunk.printing[a:]))
         offset += m
+    yield from resolved(*scheduler.finish())
 
 
 class _Job:
@@ -371,6 +171,7 @@ class _Job:
         self.applied = 0
         self.reconciled = 0
         self.approach_n = 0
+        self.priming_s = 0.0
         self.pauses = 0
         self.platform_waits = 0
         self.status_polls = 0
@@ -462,7 +263,7 @@ class _Job:
             state=state, program=str(self.info.path), journal=str(self.journal.path),
             n_setpoints=self.info.n_setpoints, first_row=self.first_row,
             last_row=self.last_row, applied=self.applied, reconciled=self.reconciled,
-            approach_setpoints=self.approach_n, pauses=self.pauses,
+            approach_setpoints=self.approach_n, priming_s=self.priming_s, pauses=self.pauses,
             platform_waits=self.platform_waits, faults=self.faults,
             faults_cleared=self.cleared,
             program_s=self._program_s(),
@@ -533,8 +334,7 @@ def _reconcile(job: _Job, r: StatusReply) -> None:
 
 
 def _take_rows(job: _Job, a: int, b: int) -> Iterator[_Item]:
-    for it in _program_rows(job.info.path, a, job.map, job.options.chunk_rows,
-                            job.options.pump_full_scale_lpm):
+    for it in _program_rows(job.info.path, a, job.robot, job.map, job.options.chunk_rows):
         if it.row > b:
             return
         yield it
@@ -565,24 +365,36 @@ def _start(job: _Job, r: StatusReply) -> StatusReply:
     return job.status()
 
 
-def _approach(job: _Job, r: StatusReply, row: _Item) -> list[_Item]:
+def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
+              prime_permille: int = 0) -> list[_Item]:
     """Set-points from the encoders to ``row``, in the index gap below it, ending
-    ``_HOLD_MS`` before it (pump off)."""
+    ``_HOLD_MS`` before it (pump off); with ``prime_ms``, then two more at ``row``'s counts
+    that run the pump at ``prime_permille`` that long (the line's priming)."""
     n = job.map.n_tendons
     start = np.asarray(r.encoder_counts[:n], dtype=np.float64)
     target = np.asarray(row.counts, dtype=np.float64)
     t_ms, counts = move_profile(start, target, SPEED_MARGIN * job.map.max_speed_cps,
                                 SPEED_MARGIN * job.map.max_accel_cps2)
-    if len(t_ms) > INDEX_STRIDE - 1:  # keep within the gap: coarser steps, same profile
-        keep = np.unique(np.linspace(0, len(t_ms) - 1, INDEX_STRIDE - 1).round().astype(int))
+    room = INDEX_STRIDE - 3
+    if len(t_ms) > room:  # keep within the gap: coarser steps, same profile
+        keep = np.unique(np.linspace(0, len(t_ms) - 1, room).round().astype(int))
         t_ms, counts = t_ms[keep], counts[keep]
+    permille = np.zeros(len(t_ms), dtype=np.int64)
+    if prime_ms > 0:
+        t_ms = np.append(t_ms, [t_ms[-1] + _HOLD_MS, t_ms[-1] + _HOLD_MS + prime_ms])
+        counts = np.vstack([counts, counts[-1:], counts[-1:]])
+        permille = np.append(permille, [prime_permille, prime_permille])
     shift = row.t_ms - _HOLD_MS - int(t_ms[-1])
+    if int(t_ms[0]) + shift < 0:
+        raise RunError(f"the approach and the priming take {(t_ms[-1] - t_ms[0]) / 1000:.1f} s, "
+                       f"more than the {T0_MS / 1000:g} s before the first set-point")
     base = row.index - len(t_ms)
     job.map.check_counts(counts, travel=True)
     job.map.check_counts_motion(np.vstack([counts, target[None].astype(np.int64)]),
                                 np.append(t_ms + shift, row.t_ms))
     return [_Item(index=base + k, t_ms=int(t_ms[k] + shift),
-                  counts=tuple(int(c) for c in counts[k]), permille=0, flags=0)
+                  counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
+                  flags=Setpoint.PUMP_ON if permille[k] > 0 else 0)
             for k in range(len(t_ms))]
 
 
@@ -634,8 +446,7 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
     """
     opts = options or RunOptions()
     journal_path = Path(journal_path)
-    info = checked or check_program(program_path, robot,
-                                    pump_full_scale_lpm=opts.pump_full_scale_lpm)
+    info = checked or check_program(program_path, robot)
     rsha = robot_sha256(robot)
     if opts.resume:
         if not journal_path.is_file():
@@ -674,7 +485,17 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
                   f"{'manual' if manual else 'motorised (sim)'} platform")
         job.set_state("running")
         try:
-            return _session(job)
+            restarts = 0
+            while True:
+                try:
+                    return _session(job, reconcile=opts.resume or restarts > 0)
+                except _Restart:
+                    restarts += 1
+                    if restarts > _MAX_RESTARTS:
+                        job.set_state("faulted")
+                        raise RunError(
+                            f"the link failed {restarts} times in this run (last after set-point "
+                            f"{job.last_row}): stopped; continue with --resume") from None
         finally:
             job.flush()
             journal.set_meta("runner_pid", "")
@@ -682,10 +503,17 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
         journal.close()
 
 
-def _session(job: _Job) -> RunSummary:
+class _Restart(Exception):
+    """The link failed and came back without a fault: start a new session."""
+
+
+_MAX_RESTARTS = 10
+
+
+def _session(job: _Job, reconcile: bool) -> RunSummary:
     board = job.board
     r = job.status()
-    if job.options.resume:
+    if reconcile:
         _reconcile(job, r)
     nxt = job.last_row + 1
     if nxt >= job.info.n_setpoints:
@@ -697,11 +525,21 @@ def _session(job: _Job) -> RunSummary:
     job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r),
                          r.pressure_mbar / 1000.0,
                          time.time())
-    rows = _program_rows(job.info.path, nxt, job.map, job.options.chunk_rows,
-                         job.options.pump_full_scale_lpm)
+    rows = _program_rows(job.info.path, nxt, job.robot, job.map, job.options.chunk_rows)
     first = next(rows)
-    approach = _approach(job, r, first)
-    job.approach_n = len(approach)
+    prime_ms, prime_pm = 0, 0
+    info = job.info
+    if (job.options.prime and job.journal.last_index() < 0 and info.first_printing_row >= 0
+            and nxt <= info.first_printing_row):
+        line = pump_line(job.robot)
+        q = info.first_printing_flow_lpm
+        job.priming_s = line.priming_s(q)
+        prime_ms = math.ceil(job.priming_s * 1000.0)
+        prime_pm = int(job.map.pump_permille(q))
+        job.event("prime", f"{line.volume_l:.2f} L at {q:g} L/min: the pump runs "
+                           f"{job.priming_s:.1f} s at set-point {nxt}'s position before it")
+    approach = _approach(job, r, first, prime_ms, prime_pm)
+    job.approach_n += len(approach) - (2 if prime_ms else 0)
     d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
         r.encoder_counts[:job.map.n_tendons]))))
     job.event("approach", f"{len(approach)} set-points to set-point {nxt} ({d} counts, "
@@ -895,7 +733,7 @@ def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
     job.sample = cur
 
 
-def _link_lost(job: _Job, exc: BaseException) -> RunError:
+def _link_lost(job: _Job, exc: BaseException) -> Exception:
     """The link failed mid-job: journal what is known, reconnect when it returns, read the
     board's report (a fault, the applied index), journal it, and stop."""
     job.flush()
@@ -916,10 +754,10 @@ def _link_lost(job: _Job, exc: BaseException) -> RunError:
         _reconcile(job, r)
         if r.faults:
             return _stop_faulted(job, r.faults, "after the link was lost")
-        job.set_state("faulted")
-        return RunError(f"the link was lost ({' '.join(str(exc).split())}) after set-point "
-                        f"{job.last_row}; the board reconnected without a fault: continue "
-                        f"with --resume")
+        job.event("resume", f"the link came back without a fault: the job goes on after "
+                            f"set-point {job.last_row}")
+        job.report(f"link back after set-point {job.last_row}: the job goes on")
+        return _Restart()
     job.set_state("faulted")
     return RunError(f"the link was lost after set-point {job.last_row} and did not come back "
                     f"within {job.options.reconnect_s:g} s ({' '.join(str(last).split())}); "
