@@ -136,7 +136,7 @@ def print_on_sim(table: dict[str, Any], out_dir: str | Path, *, model: str,
     t0 = time.perf_counter()
     try:
         run_job(out / "program.csv", rob, link, out / "job.sqlite",
-                options=RunOptions(printed=True, prime=False))
+                options=RunOptions(printed=True, prime=False, plant_robot=plant_robot))
     finally:
         link.close()
     run_s = time.perf_counter() - t0

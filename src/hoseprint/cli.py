@@ -575,6 +575,9 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--plant", choices=("ideal", "twin"), default="ideal",
                    help="sim only: 'twin' loads the motors with the twin's tensions and "
                         "journals the as-printed nozzle (the twin at the measured lengths)")
+    p.add_argument("--plant-robot", metavar="FILE",
+                   help="with --plant twin: the simulated hose is this robot file's (it may "
+                        "differ from --robot, which the board is configured for)")
     p.add_argument("--manual-platform", action="store_true",
                    help="stop at each layer change for the operator to move the platform "
                         "(the default on serial and simavr links)")
@@ -609,9 +612,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.faults and args.port != "sim":
         raise CliError(f"--faults needs --port sim, got --port {args.port}")
     speedup = _speedup(args.speedup)
+    plant_robot = None
+    if args.plant_robot:
+        if args.plant != "twin":
+            raise CliError(f"--plant-robot needs --plant twin, got --plant {args.plant}")
+        plant_robot = Robot.from_file(args.plant_robot)
     options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
                          manual_platform=True if args.manual_platform else None,
-                         printed=args.plant == "twin", prime=not args.no_prime)
+                         printed=args.plant == "twin", prime=not args.no_prime,
+                         plant_robot=plant_robot)
     info = check_program(program, robot)
     control = RunControl()
 
@@ -626,7 +635,8 @@ def _run(args: argparse.Namespace) -> int:
         threading.Thread(target=read_stdin, daemon=True).start()
     show = _run_display(args, info)
     old = signal.signal(signal.SIGINT, lambda *_: control.interrupt())
-    link = apply_faults(open_link(args.port, robot, speedup=speedup, plant=args.plant), faults)
+    link = apply_faults(open_link(args.port, robot, speedup=speedup, plant=args.plant,
+                                  plant_robot=plant_robot), faults)
     try:
         summary = run_job(program, robot, link, journal, options=options, progress=show,
                           control=control, checked=info)

@@ -7,9 +7,12 @@ import math
 import threading
 from collections import deque
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hoseprint.runner.check import INDEX_STRIDE
+
+if TYPE_CHECKING:
+    from hoseprint.robot import Robot
 
 __all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
            "RunOptions", "RunSummary", "board_index", "row_of_board_index"]
@@ -84,6 +87,10 @@ class RunOptions:
         Prime the empty line before a new job's first printing row: the pump runs at that
         row's flow for ``PumpLine.priming_s`` with the hose held at the job's first set-point
         (``docs/runner.md``, "Pump").
+    plant_robot
+        With ``printed``: the hose itself, when it differs from the robot the board is
+        configured for (the sim's ``plant_robot``, ``--plant-robot``): the as-printed nozzle is
+        its twin at its own tendon lengths for the encoders' counts. None: the run's robot.
     """
 
     resume: bool = False
@@ -98,6 +105,7 @@ class RunOptions:
     lookahead: int | None = None
     reconnect_s: float = 30.0
     prime: bool = True
+    plant_robot: Robot | None = None
 
     def __post_init__(self) -> None:
         for name in ("status_hz", "flush_s"):

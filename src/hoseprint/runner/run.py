@@ -162,7 +162,8 @@ class _Job:
         self.progress_cb = progress
         self.control = control
         self.manual_platform = manual_platform
-        self.tracker = PrintedTracker(robot) if options.printed else None
+        self.tracker = (PrintedTracker(robot, plant=options.plant_robot) if options.printed
+                        else None)
         self.buffer: list[tuple[_Item, np.ndarray, float, float]] = []
         self.last_flush = time.monotonic()
         self.journal_s = 0.0
