@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.mapping import DriveMap, LimitError
 from hoseprint.plan.programfile import iter_program
 from hoseprint.robot import Robot
 
@@ -92,6 +92,28 @@ def robot_sha256(robot: Robot) -> str:
     return hashlib.sha256(tomli_w.dumps(robot.to_dict()).encode("utf-8")).hexdigest()
 
 
+def _check_platform(p: Path, dmap: DriveMap, z_m: np.ndarray, offset: int,
+                    tail: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
+    """The motorised axis' targets of one chunk within its travel and speed (the board's
+    checks, before the first frame); returns the last step target, the next chunk's tail."""
+    pm = dmap.platform
+    assert pm is not None
+    try:
+        steps = np.concatenate([tail, pm.z_to_steps(z_m)])
+    except ValueError as e:
+        raise ProgramCheckError(f"{p}: set-points {offset}…: {e}") from None
+    try:
+        pm.check_steps_motion(steps, t_ms)
+    except LimitError as e:
+        row = offset - len(tail) + int(e.setpoint)
+        raise ProgramCheckError(
+            f"{p}: set-point {row}: the platform moves at {e.value:.6g} steps/s, more than "
+            f"the axis' {e.limit} steps/s ([drive.platform] max_speed_mps "
+            f"{pm.max_speed_mps:g}); the planner does not time the platform within the "
+            f"axis' limits yet: slow the job's travel_speed_mps") from None
+    return steps[-1:]
+
+
 def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> ProgramInfo:
     """Check a whole program against ``robot`` (one pass over the file, in chunks).
 
@@ -116,6 +138,7 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> Pro
     tail_t = np.empty(0)
     tail_c = np.empty((0, n), dtype=np.int64)
     tail_ms = np.empty(0, dtype=np.int64)
+    tail_p = np.empty(0, dtype=np.int64)  # platform steps (a motorised axis)
     t_first = math.nan
     t_last = math.nan
     layers = 0
@@ -165,6 +188,9 @@ def check_program(path: str | Path, robot: Robot, chunk_rows: int = 8192) -> Pro
         all_c = np.concatenate([tail_c, counts])
         first = offset - len(tail_t)  # the row of all_*[0]
         _check_motion(p, dmap, all_l, all_t, all_ms, all_c, first)
+        if dmap.platform is not None:  # the axis follows the program's platform_z_m
+            tail_p = _check_platform(p, dmap, chunk.platform_w[:, 2], offset, tail_p,
+                                     all_ms[len(tail_ms) - len(tail_p):])
         if offset == 0:
             t_first = float(t[0])
         t_last = float(t[-1])

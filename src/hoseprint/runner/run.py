@@ -26,11 +26,12 @@ from hoseprint.drive.client import (
     BoardError,
     fault_names,
     move_profile,
+    move_profile_axes,
 )
 from hoseprint.drive.link import Link, LinkError
 from hoseprint.drive.mapping import DriveMap
 from hoseprint.drive.messages import Abort, Ack, Clear, Hold, Nak, Run, Setpoint, StatusReply
-from hoseprint.drive.wire import AckCode, Fault, NakReason, ProtocolError, State
+from hoseprint.drive.wire import AckCode, Fault, NakReason, PlatformFlag, ProtocolError, State
 from hoseprint.plan.programfile import iter_program
 from hoseprint.robot import Robot
 from hoseprint.runner.check import (
@@ -84,6 +85,7 @@ class _Item:
     lengths_m: np.ndarray | None = None
     nozzle_w: np.ndarray | None = None
     platform_w: np.ndarray | None = None
+    platform_steps: int | None = None  # the motorised axis' target ([drive.platform])
 
 
 @dataclass
@@ -130,6 +132,8 @@ def _program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
             continue
         a = max(0, start - offset)
         counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
+        steps = (None if dmap.platform is None else dmap.platform.z_to_steps(
+            np.array([platform_target_m(p) for p in chunk.platform_w])))
         t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
         for k in range(a, m):
             row = offset + k
@@ -139,7 +143,8 @@ def _program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
                 t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
                 printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
                 lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
-                platform_w=chunk.platform_w[k]))
+                platform_w=chunk.platform_w[k],
+                platform_steps=None if steps is None else int(steps[k])))
         yield from resolved(*scheduler.feed(chunk.t_s[a:], chunk.flow_lpm[a:],
                                             chunk.printing[a:]))
         offset += m
@@ -363,7 +368,12 @@ def _start(job: _Job, r: StatusReply) -> StatusReply:
     a = job.board.request(Abort())
     if not isinstance(a, Ack):
         raise RunError(f"the board refused ABORT before the job ({a!r})")
-    return job.status()
+    r = job.status()
+    if job.map.platform is not None and not (r.platform_flags or 0) & PlatformFlag.HOMED:
+        job.event("home", "the platform axis homes to its limit switch")
+        job.board.home_platform()
+        r = job.status()
+    return r
 
 
 def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
@@ -374,17 +384,30 @@ def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
     n = job.map.n_tendons
     start = np.asarray(r.encoder_counts[:n], dtype=np.float64)
     target = np.asarray(row.counts, dtype=np.float64)
-    t_ms, counts = move_profile(start, target, SPEED_MARGIN * job.map.max_speed_cps,
-                                SPEED_MARGIN * job.map.max_accel_cps2)
+    pm = job.map.platform
+    if pm is not None:  # the motorised axis moves with the tendons, each within its limits
+        assert r.platform_steps is not None and row.platform_steps is not None
+        v = np.append(np.full(n, float(job.map.max_speed_cps)), float(pm.max_speed_sps))
+        acc = np.append(np.full(n, float(job.map.max_accel_cps2)), float(pm.max_accel_sps2))
+        t_ms, both = move_profile_axes(np.append(start, float(r.platform_steps)),
+                                       np.append(target, float(row.platform_steps)),
+                                       SPEED_MARGIN * v, SPEED_MARGIN * acc)
+        counts, plat = both[:, :n], both[:, n]
+    else:
+        t_ms, counts = move_profile(start, target, SPEED_MARGIN * job.map.max_speed_cps,
+                                    SPEED_MARGIN * job.map.max_accel_cps2)
+        plat = None
     room = INDEX_STRIDE - 3
     if len(t_ms) > room:  # keep within the gap: coarser steps, same profile
         keep = np.unique(np.linspace(0, len(t_ms) - 1, room).round().astype(int))
         t_ms, counts = t_ms[keep], counts[keep]
+        plat = None if plat is None else plat[keep]
     permille = np.zeros(len(t_ms), dtype=np.int64)
     if prime_ms > 0:
         t_ms = np.append(t_ms, [t_ms[-1] + _HOLD_MS, t_ms[-1] + _HOLD_MS + prime_ms])
         counts = np.vstack([counts, counts[-1:], counts[-1:]])
         permille = np.append(permille, [prime_permille, prime_permille])
+        plat = None if plat is None else np.append(plat, [plat[-1], plat[-1]])
     shift = row.t_ms - _HOLD_MS - int(t_ms[-1])
     if int(t_ms[0]) + shift < 0:
         raise RunError(f"the approach and the priming take {(t_ms[-1] - t_ms[0]) / 1000:.1f} s, "
@@ -393,9 +416,13 @@ def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
     job.map.check_counts(counts, travel=True)
     job.map.check_counts_motion(np.vstack([counts, target[None].astype(np.int64)]),
                                 np.append(t_ms + shift, row.t_ms))
+    if pm is not None:
+        pm.check_steps_motion(np.append(plat, row.platform_steps),
+                              np.append(t_ms + shift, row.t_ms))
     return [_Item(index=base + k, t_ms=int(t_ms[k] + shift),
                   counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
-                  flags=Setpoint.PUMP_ON if permille[k] > 0 else 0)
+                  flags=Setpoint.PUMP_ON if permille[k] > 0 else 0,
+                  platform_steps=None if plat is None else int(plat[k]))
             for k in range(len(t_ms))]
 
 
@@ -479,11 +506,17 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
     try:
         journal.set_meta("n_setpoints", str(info.n_setpoints))
         journal.set_meta("runner_pid", str(os.getpid()))
-        manual = opts.manual_platform if opts.manual_platform is not None else not _is_sim(link)
+        axis = robot.drive.platform is not None  # a motorised axis follows the program
+        if axis and opts.manual_platform:
+            raise RunError("--manual-platform: the robot file has a motorised platform axis "
+                           "([drive.platform]); the runner drives it")
+        manual = False if axis else (opts.manual_platform if opts.manual_platform is not None
+                                     else not _is_sim(link))
         job = _Job(info, robot, board, journal, opts, progress, control, manual)
         job.event("reconnect" if opts.resume else "start",
                   f"firmware {fw}, queue {hello.queue_capacity}, "
-                  f"{'manual' if manual else 'motorised (sim)'} platform")
+                  f"{'manual' if manual else ('motorised' if axis else 'motorised (sim)')} "
+                  f"platform")
         job.set_state("running")
         try:
             restarts = 0
@@ -655,7 +688,8 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                 if gate is not None:
                     held = it
                     break
-                sp = Setpoint(it.index, it.t_ms, it.counts, it.permille, it.flags)
+                sp = Setpoint(it.index, it.t_ms, it.counts, it.permille, it.flags,
+                              platform_steps=it.platform_steps)
                 if not board.send_setpoint(sp):
                     held = it
                     break
