@@ -53,3 +53,23 @@ def test_identification_puts_a_mismatched_plant_back_on_the_path(tmp_path: Path)
         platform = np.array([0.0, 0.0, rows.platform_z_m[k]])  # the mount's axis at x = y = 0
         np.testing.assert_allclose(rows.printed_w[k], platform + R_WB @ res.position_b,
                                    atol=1e-5)
+
+
+@pytest.mark.slow
+def test_the_calibrated_model_on_a_matched_plant_misses_as_its_twin_prediction_says(
+        tmp_path: Path) -> None:
+    """The calibrated kinematic model, fitted to `drive measure` poses of the plant, printed
+    on it: better than CC (docs/compensation.md), still centimetres off, and off by what the
+    twin predicts from its lengths (an independent route: the plan's twin solve, before the
+    drive, the motors and the encoders); the twin plan on the same plant within 1 mm."""
+    from hoseprint.as_printed import compare_models
+
+    table = tomllib.loads((ROOT / "examples" / "cylinder_twin.toml").read_text())
+    table["layers"]["count"] = 1
+    runs = {r.model: r for r in compare_models(table, tmp_path,
+                                               models=("constant", "calibrated", "twin"))}
+    cal, cc, tw = runs["calibrated"], runs["constant"], runs["twin"]
+    assert tw.path_error_rms_m <= 1e-3
+    assert 5e-3 < cal.path_error_rms_m < cc.path_error_rms_m
+    assert cal.predicted_rms_m is not None
+    assert cal.path_error_rms_m == pytest.approx(cal.predicted_rms_m, rel=0.25)

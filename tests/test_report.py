@@ -550,7 +550,7 @@ def test_report_of_a_real_run_on_the_sim_board(planned: Path, tmp_path: Path) ->
     link = SimLink(SimBoard(robot, plant="twin"), "max")
     try:
         s = run_job(d / "program.csv", robot, link, d / "job.sqlite",
-                    options=RunOptions(manual_platform=False, printed=True))
+                    options=RunOptions(manual_platform=False, printed=True, prime=False))
     finally:
         link.close()
     assert s.state == "done"

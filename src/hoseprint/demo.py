@@ -104,7 +104,7 @@ COMPARE_MODELS = ("constant", "euler", "twin")
 
 
 def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
-                mcap: bool = False) -> Iterator[str]:
+                mcap: bool = False, progress: Progress | None = None) -> Iterator[str]:
     """Write the report of a planned (or, with ``journal``, executed) job; yields where it is
     and the one command that opens the viewer on it (``docs/report.md``).
 
@@ -118,7 +118,11 @@ def report_step(plan_dir: str | Path, journal: str | Path | None = None, *,
     mcap
         Also write ``DIR/run.mcap`` (needs a journal).
     """
-    rep = write_job_report(plan_dir, journal, mcap=mcap)
+    def reported(step: str, fraction: float) -> None:
+        if progress is not None:
+            progress(f"report: {step}", fraction)
+
+    rep = write_job_report(plan_dir, journal, mcap=mcap, progress=reported)
     plan_dir = Path(plan_dir)
     yield f"{rep.to_text()}\nreport written in {rep.elapsed_s:.1f} s"
     view = f"hoseprint view --program {plan_dir / 'program.csv'}"
@@ -185,7 +189,11 @@ def run_demo(out_dir: Path, robot: Robot | None = None, progress: Progress | Non
         (out_dir / f"{name}.txt").write_text(report.to_text() + "\n", encoding="utf-8")
         png = backbone_figure(report, out_dir / f"{name}.png", title=name.replace("_", " "))
         yield f"\n== {name} ==\n{report.to_text()}\nfigure: {png}"
+    if progress is not None:  # one solve after another; no finer progress to report
+        progress("the paper's experiments in the twin", 0.0)
     experiment = run_paper_experiment(robot, quick=True)
+    if progress is not None:
+        progress("the paper's experiments in the twin", 1.0)
     write_report(experiment, out_dir / "twin_experiment")
     summary["twin_experiment"] = experiment.to_dict()
     yield f"\n== the paper's experiments in the mechanics twin ==\n{experiment.to_text()}"
@@ -208,4 +216,5 @@ def run_demo(out_dir: Path, robot: Robot | None = None, progress: Progress | Non
     yield "\n== printing what you mean: one layer planned with each model, as printed =="
     yield from compare_step(out_dir / "as_printed", DEMO_JOBS[RUN_JOB], progress)
     yield f"\n== report of {REPORT_JOB} =="
-    yield from report_step(out_dir / REPORT_JOB, out_dir / REPORT_JOB / "job.sqlite", mcap=True)
+    yield from report_step(out_dir / REPORT_JOB, out_dir / REPORT_JOB / "job.sqlite", mcap=True,
+                           progress=progress)

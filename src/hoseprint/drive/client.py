@@ -619,6 +619,7 @@ class Board:
         self._stream(t_ms, counts, plat)
         deadline = self.link.now() + t_ms[-1] / 1000.0 + settle_s
         last = len(t_ms) - 1
+        prev: np.ndarray | None = None
         while True:
             r = self.status_reply()
             self._check_faults(r.faults)
@@ -627,7 +628,12 @@ class Board:
             platform_there = pm is None or (
                 r.platform_steps == p_goal
                 and not (r.platform_flags or 0) & PlatformFlag.MOVING)
-            if r.last_applied_index == last and off.max() <= tol_counts and platform_there:
+            # settled: within the tolerance and at rest (a count at most since the last
+            # report), so that the motors, off after the ABORT below, do not coast past it
+            still = prev is not None and int(np.max(np.abs(enc - prev))) <= 1
+            prev = enc
+            if (r.last_applied_index == last and off.max() <= tol_counts and platform_there
+                    and still):
                 break
             if self.link.now() > deadline:
                 k = int(np.argmax(off))
