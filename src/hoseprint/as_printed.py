@@ -30,8 +30,8 @@ from hoseprint.report import write_job_report
 from hoseprint.robot import Robot
 from hoseprint.runner import RunOptions, run_job
 
-__all__ = ["MODELS", "PrintRun", "compare_models", "identify_and_print", "mismatched_plant",
-           "print_on_sim"]
+__all__ = ["HEADER", "MODELS", "PrintRun", "compare_models", "identify_and_print",
+           "measure_and_fit", "mismatched_plant", "print_on_sim", "runs_to_json"]
 
 #: The models compared, in the order of docs/compensation.md's table.
 MODELS = ("constant", "euler", "calibrated", "twin")
@@ -107,6 +107,7 @@ class PrintRun:
                 f"{self.path_error_max_m * 1e3:9.2f}   {pred}")
 
 
+#: The two header lines of the comparison table (:meth:`PrintRun.row` gives its rows).
 HEADER = (f"{'planned with':<34} {'printed':>9} {'(mm)':>9}   {'twin pred':>9} {'(mm)':>9}\n"
           f"{'':<34} {'RMS':>9} {'max':>9}   {'RMS':>9} {'max':>9}")
 

@@ -13,8 +13,9 @@
 5. Printing what you mean, briefly: one layer of the cylinder planned with each model and run
    on the same plant, the as-printed path error side by side (one table, one figure;
    ``docs/compensation.md`` has the whole comparison).
-4. The cylinder's report (``report.html``, ``report.json``; ``docs/report.md``) and the
-   command that opens the viewer on it.
+
+The runs start with the line full (no priming: ``RunOptions(prime=False)``; priming changes
+the time a job takes, not where it prints).
 
 Everything lands in ``out/demo`` (or the folder given). The paper's definitions come from
 :mod:`hoseprint.paper`; see ``docs/twin.md`` and ``docs/planning.md``.
