@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hoseprint.drive import client
-from hoseprint.drive.client import Board, BoardError
+from hoseprint.drive.client import Board
 from hoseprint.drive.faults import FaultSpec, FaultSpecError, FaultyLink, FrameSplitter
 from hoseprint.drive.sim import SimBoard, SimLink
 from hoseprint.drive.wire import Cmd, Fault, LinkDownError, encode
@@ -234,8 +234,7 @@ def test_ten_thousand_setpoints_through_a_30_ms_delay_each_way() -> None:
     assert link.stats_out.delayed >= 10_000 and link.stats_in.delayed >= 10_000
 
 
-# Known failures of the host <-> board protocol that fault injection finds (strict: they
-# flip to a failure of the suite once fixed, so the marker must go then).
+# What fault injection found in the host <-> board protocol, fixed (docs/protocol.md).
 @pytest.mark.slow
 def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -> None:
     # A copy of a SETPOINT is answered what the first got (QUEUE_FULL again, not DUPLICATE),
@@ -245,12 +244,11 @@ def test_duplicated_frames_with_lost_answers_still_apply_every_setpoint_once() -
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=BoardError, reason=(
-    "host window: with 30 ms each way and 10 % losses every loss costs a resend timeout, the "
-    "job runs ~40x slower than planned, and a 200 ms streak of lost frames (no heartbeat "
-    "while the window is full) trips the board's watchdog (docs/protocol.md, 'Fault "
-    "injection')"))
 def test_lost_frames_with_a_30_ms_delay_keep_the_board_fed() -> None:
+    # With the round trip (60 ms) above the resend timeout every frame is sent twice; a
+    # DUPLICATE answer used to send a set-point again with a new SEQ, which on this line
+    # livelocked the window (no room for 5 s within 10^3 set-points). The board answers a
+    # copy with its first answer now, so DUPLICATE is final (docs/protocol.md).
     stream_and_check(FaultSpec(drop=0.1, corrupt=0.1, reorder=0.1, delay_ms=30, seed=1),
                      1_000, window_timeout_s=0.1)
 

@@ -515,16 +515,16 @@ def test_window_naks_duplicates_queue_full_and_the_hello_barrier() -> None:
     _, resend = w.receive(reply(Nak(103, NakReason.OUT_OF_WINDOW)), now=0.012)
     assert resend == [b, c]
     assert w.receive(reply(Nak(103, NakReason.OUT_OF_WINDOW)), now=0.013) == ([], [])
-    # b applied; the resent c comes back DUPLICATE: queued, or refused with its QUEUE_FULL
-    # lost? The window cannot tell: c leaves and is sent again with a new SEQ (at once)
+    # b applied; the resent c comes back DUPLICATE. The board answers a copy with its first
+    # answer (a QUEUE_FULL again, docs/protocol.md), so DUPLICATE is the index rule's: c was
+    # queued before; it is done, not sent again
     w.receive(reply(Ack(102, 0)), now=0.02)
     outcomes, _ = w.receive(reply(Ack(103, AckCode.DUPLICATE)), now=0.021)
-    assert outcomes == [] and w.stats.duplicates == 1 and w.waiting == 1 and not w.can_send
-    c2 = w.poll(0.021)
-    assert c2 == [Setpoint(2, 40, (0,) * 6).frame(104)] and w.stats.sent_again == 1
-    outcomes, _ = w.receive(reply(Ack(104, AckCode.DUPLICATE)), now=0.022)  # index rule
-    assert [(o.seq, o.answer) for o in outcomes] == [(104, Ack(104, 1))]
-    assert w.stats.unexpected_duplicates == 0 and w.idle
+    assert [(o.seq, o.answer) for o in outcomes] == [(103, Ack(103, 1))]
+    assert w.stats.duplicates == 1 and w.waiting == 0 and w.poll(0.021) == []
+    assert w.stats.sent_again == 0 and w.stats.unexpected_duplicates == 0 and w.idle
+    w.send(Setpoint(3, 60, (0,) * 6), now=0.022)  # SEQ 104, answered at once
+    assert w.receive(reply(Ack(104, 0)), now=0.023)[0][0].seq == 104
     # a refusal acknowledges (the board consumed the frame) and is reported
     w.send(Setpoint(9, 900, (0,) * 6), now=0.03)
     outcomes, _ = w.receive(reply(Nak(105, NakReason.LIMIT)), now=0.031)

@@ -97,16 +97,16 @@ class SendWindow:
     processes frames in order); an earlier ``SETPOINT`` acknowledged so (its own answer lost:
     queued or refused?) is sent again like a refused one. ``NAK CRC``, ``LENGTH`` and
     ``OUT_OF_WINDOW`` resend every unacknowledged frame in order (go-back-N), at most once per
-    ``timeout_s``; so does the oldest frame waiting ``timeout_s`` (50 ms) without an answer.
-    ``ACK QUEUE_FULL`` used the ``SEQ``: the set-point leaves the window and is sent again with
-    a **new** ``SEQ`` ``backoff_s`` after the last refusal, sorted by index, once no set-point
-    is in flight; a set-point answered ``ACK DUPLICATE`` after more than one send (queued, or
-    refused with its ``QUEUE_FULL`` lost) is sent again the same way (the board's index rule
-    makes that harmless). ``NAK UNKNOWN_COMMAND`` / ``PAYLOAD_LENGTH`` (the board did not use
-    the ``SEQ``) raise :class:`SessionError`: call :meth:`restart` and send a new ``HELLO``. A
-    frame sent ``1 + max_resends`` (21) times without an answer raises :class:`LinkDownError`.
-    After a ``HELLO`` nothing else is sent until its ``HELLO_REPLY``. Answers for frames not in
-    the window are counted (``stats.stale_answers``) and ignored.
+    the resend timeout (:attr:`rto_s`); so does the oldest frame waiting that long without an
+    answer. ``ACK QUEUE_FULL`` used the ``SEQ``: the set-point leaves the window and is sent
+    again with a **new** ``SEQ`` ``backoff_s`` after the last refusal, sorted by index, once no
+    set-point is in flight. The board answers a copy of a frame with the answer the first got,
+    so ``ACK DUPLICATE`` is final: the index was queued before. ``NAK UNKNOWN_COMMAND`` /
+    ``PAYLOAD_LENGTH`` (the board did not use the ``SEQ``) raise :class:`SessionError`: call
+    :meth:`restart` and send a new ``HELLO``. A frame sent ``1 + max_resends`` (21) times
+    without an answer raises :class:`LinkDownError`. After a ``HELLO`` nothing else is sent
+    until its ``HELLO_REPLY``. Answers for frames not in the window are counted
+    (``stats.stale_answers``) and ignored.
 
     Examples
     --------
@@ -364,13 +364,11 @@ class SendWindow:
                 return self._send_again(k, self.backoff_s, now), []
             if answer.code == AckCode.DUPLICATE:
                 self.stats.duplicates += 1
-                if f.cmd == Cmd.SETPOINT and (f.sends > 1 or not f.again):
-                    # queued, or refused with the QUEUE_FULL lost: the window cannot tell;
-                    # the index rule can (a new SEQ: DUPLICATE if queued, else queued now).
-                    # Sent once: the frame reached the board twice (a duplicated frame) and
-                    # this answers the copy; the first copy's answer (maybe QUEUE_FULL) may
-                    # come later or never, so the same holds.
-                    return self._send_again(k, 0.0, now), []
+                # The board answers a copy of a frame (a resend, or a duplicate the line made)
+                # with the answer the first got, so DUPLICATE is the index rule's: the
+                # set-point was queued before. (Sending it again with a new SEQ, as before
+                # the board kept its answers, livelocked a slow line: with the round trip
+                # above the resend timeout every frame is sent twice.)
                 if f.sends == 1 and not f.again:
                     self.stats.unexpected_duplicates += 1
         elif isinstance(answer, Nak):
