@@ -261,7 +261,11 @@ def test_twin_ik_free_position_direction_leaves_that_component_to_the_platform()
     fresh = Twin(Robot.prototype(), gravity_mps2=(0.0, 0.0, 9.81)).solve(
         lengths_m=res.tendon_lengths_m)
     assert np.abs(fresh.position_b[:2] - [0.2, 0.05]).max() <= 1e-5  # x, y met
-    assert 1.3 < fresh.position_b[2] < 1.4  # z is the hose's own, far from the 9 m asked
+    # z is the hose's own: the IK's equilibrium is the fresh one, nearly the straight hose
+    # hanging along the asked vertical axis (its length), nowhere near the 9 m asked
+    np.testing.assert_allclose(res.position_b, fresh.position_b, atol=1e-6)
+    length = sum(s.length_m for s in Robot.prototype().sections)
+    assert abs(fresh.position_b[2] - length) <= 0.05 * length
     assert float(res.position_error_m) <= 1e-5  # the error counts the constrained part only
     assert np.degrees(np.arccos(min(fresh.axis_b[2], 1.0))) <= 1e-3
     with pytest.raises(ValueError, match=r"free_b must be \(m, 3\) directions in B with "
