@@ -521,6 +521,19 @@ class Toolpath:
         """Number of waypoints ``N``."""
         return int(self.stop.shape[0])
 
+    def with_points(self, points_w: F64, repeats: ArrayLike, stop: ArrayLike) -> Toolpath:
+        """The task-space path through ``points_w`` whose segment ``i`` of this path became
+        ``repeats[i]`` segments (inserted waypoints), each with segment ``i``'s process data;
+        ``stop`` per new waypoint."""
+        rep = np.asarray(repeats)
+        return Toolpath(
+            points_w=points_w, shapes=None, platform_w=None,
+            printing=np.repeat(self.printing, rep), speed_mps=np.repeat(self.speed_mps, rep),
+            layer=np.repeat(self.layer, rep), stop=np.asarray(stop, dtype=bool),
+            source_line=np.repeat(self.source_line, rep), layer_z_m=self.layer_z_m,
+            notes=self.notes,
+        )
+
     @property
     def n_layers(self) -> int:
         """Number of layers."""

@@ -80,18 +80,7 @@ def _split(tp: Toolpath, points: F64, mask: NDArray[np.bool_]) -> tuple[Toolpath
     rep = np.ones(points.shape[0] - 1, dtype=np.intp)
     rep[seg] = 2
     stop = np.insert(tp.stop, seg + 1, False)
-    out = Toolpath(
-        points_w=new_points,
-        shapes=None,
-        platform_w=None,
-        printing=np.repeat(tp.printing, rep),
-        speed_mps=np.repeat(tp.speed_mps, rep),
-        layer=np.repeat(tp.layer, rep),
-        stop=stop,
-        source_line=np.repeat(tp.source_line, rep),
-        layer_z_m=tp.layer_z_m,
-        notes=tp.notes,
-    )
+    out = tp.with_points(new_points, rep, stop)
     is_new = np.zeros(new_points.shape[0], dtype=bool)
     is_new[seg + np.arange(1, seg.size + 1)] = True
     return out, is_new

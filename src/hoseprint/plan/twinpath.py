@@ -426,15 +426,4 @@ def _refined(tp: Toolpath, points: F64, counts: NDArray[np.intp]) -> Toolpath:
     stop = np.zeros(points.shape[0], dtype=bool)
     ends = np.concatenate([[0], np.cumsum(counts)])
     stop[ends] = tp.stop
-    return Toolpath(
-        points_w=points,
-        shapes=None,
-        platform_w=None,
-        printing=np.repeat(tp.printing, counts),
-        speed_mps=np.repeat(tp.speed_mps, counts),
-        layer=np.repeat(tp.layer, counts),
-        stop=stop,
-        source_line=np.repeat(tp.source_line, counts),
-        layer_z_m=tp.layer_z_m,
-        notes=tp.notes,
-    )
+    return tp.with_points(points, counts, stop)
