@@ -155,7 +155,12 @@ def test_sliders_pose_the_models_and_the_twin_solves_at_their_lengths():
                                    rtol=1e-5, atol=1e-3)
         _until(lambda: "twin: equilibrium" in viewer.gui_readout.content)
         assert f"| 4 | {1e3 * cc.tendon_lengths(shape)[3]:.2f} |" in viewer.gui_readout.content
-        assert f"{ref.tensions_n[3]:.0f} |" in viewer.gui_readout.content
+        # The read-out rounds each tension to the newton; the viewer's warm-started solve and the
+        # fresh one agree to rtol 1e-5, so a value near a half-newton may round either way.
+        rows = re.findall(r"^\| (\d) \| [-\d.]+ \| [-+\d.]+ \| (-?\d+) \|$",
+                          viewer.gui_readout.content, flags=re.M)
+        assert [int(i) for i, _ in rows] == list(range(1, robot.n_tendons + 1))
+        np.testing.assert_allclose([float(t) for _, t in rows], ref.tensions_n, atol=0.51)
     finally:
         viewer.close()
 
