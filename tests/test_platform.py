@@ -316,3 +316,93 @@ def test_queue_setpoint_streams_with_the_platform_target() -> None:
     assert st.platform_steps == 1600 and st.last_applied_index == 10
     with pytest.raises(ValueError, match="SETPOINT 11: platform_steps is required"):
         b.queue_setpoint(P.Setpoint(11, 240, tuple(here)))
+
+
+# -- planning within the axis' limits (docs/planning.md, "Timing and drive limits") ---------
+def test_the_plans_platform_speed_is_what_the_board_takes_after_rounding() -> None:
+    """By hand: 0.025 m/s at 320 000 steps/m is 8000 steps/s, 160 steps per 20 ms set-point
+    at 50 Hz; at 60 Hz the set-points are 16 or 17 whole ms apart, 8000 · 16 / 1000 = 128
+    steps per set-point (a thousandth of a step kept back). A ramp at that speed, rounded to
+    whole steps from any start, passes the board's check; half a step per set-point more
+    does not."""
+    from hoseprint.plan.limits import platform_speed_limit
+
+    assert platform_speed_limit(PLAT, 50.0) == pytest.approx(159.999 * 50 / 320_000, rel=1e-12)
+    assert platform_speed_limit(PLAT, 60.0) == pytest.approx(127.999 * 60 / 320_000, rel=1e-12)
+    pm = DriveMap.from_robot(with_platform()).platform
+    assert pm is not None
+    rng = np.random.default_rng(3)
+    for rate in (50.0, 60.0, 100.0, 300.0):
+        v = platform_speed_limit(PLAT, rate)
+        k = np.arange(400)
+        t_ms = np.rint(k * 1000.0 / rate).astype(np.int64)
+        for z0 in rng.uniform(0.01, 0.02, 50):
+            pm.check_steps_motion(pm.z_to_steps(z0 + v * k / rate), t_ms)
+            faster = v + 0.5 * rate / pm.steps_per_m
+            with pytest.raises(LimitError, match="exceed the board's limit 8000 steps/s"):
+                pm.check_steps_motion(pm.z_to_steps(z0 + faster * k / rate), t_ms)
+    slow = dataclasses.replace(PLAT, max_speed_mps=40 / 320_000,  # 40 steps/s
+                               homing_speed_mps=20 / 320_000)
+    with pytest.raises(ValueError, match=r"\[drive.platform\] max_speed_mps 0.000125 is 40 "
+                                         r"steps/s: less than one step per set-point at "
+                                         r"rate_hz 50"):
+        platform_speed_limit(slow, 50.0)
+
+
+def _two_rings(robot_file: Path, **process: object) -> dict:
+    return {
+        "name": "two rings on the motorised axis", "robot": str(robot_file), "model": "euler",
+        "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.45], "z_range_m": [0.5, 1.5]},
+        "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.1},
+        "layers": {"count": 2, "height_m": 0.015},
+        "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
+                    "travel_speed_mps": 0.05, "rate_hz": 50, **process},
+        "material": {"preset": "paper", "open_time_s": 1200},
+    }
+
+
+def test_a_plan_slows_the_layer_change_to_the_platform_axis(tmp_path: Path) -> None:
+    """At the nozzle's 0.05 m/s travel speed the layer change would raise the platform past
+    the axis' 0.025 m/s: the planner slows it (reported) and every row passes the board's
+    own check (``PlatformMap.check_steps_motion`` on the rounded step targets)."""
+    from hoseprint.plan.job import job_from_dict
+    from hoseprint.plan.limits import platform_speed_limit
+    from hoseprint.plan.planner import plan
+
+    robot = with_platform(dataclasses.replace(PLAT, travel_max_m=1.5))
+    robot.to_file(tmp_path / "robot.toml")
+    result = plan(job_from_dict(_two_rings(tmp_path / "robot.toml"), source="two rings"))
+    rows = result.program
+    z = rows.platform_w[:, 2]
+    assert np.ptp(z) == pytest.approx(0.015, abs=1e-3)  # the layer height, by the platform
+    vz = np.abs(np.diff(z)) * 50.0
+    vmax = platform_speed_limit(robot.drive.platform, 50.0)
+    assert vz.max() <= vmax * (1 + 1e-9) and vz.max() > 0.9 * vmax
+    az = np.abs(np.diff(np.concatenate([z[:1], z, z[-1:]]), n=2)) * 50.0**2
+    assert az.max() <= PLAT.max_accel_mps2 * (1 + 1e-9)
+    pm = DriveMap.from_robot(robot).platform
+    assert pm is not None
+    pm.check_steps_motion(pm.z_to_steps(z), np.rint(rows.t_s * 1000).astype(np.int64))
+    slowed = [sd for sd in result.summary.slowdowns if sd["channel"] == "platform_z_m"]
+    assert slowed and slowed[0]["limit"] == "platform speed"
+    assert slowed[0]["allowed"] == pytest.approx(vmax)
+    lim = result.summary.limits["platform_speed"]
+    assert lim["max_used_mps"] == pytest.approx(vz.max(), rel=1e-9)
+    assert lim["limit_mps"] == pytest.approx(vmax) and lim["ratio"] <= 1.0
+    assert (f"platform speed: max {vz.max():.4g} of {vmax:.4g} m/s; platform accel: max "
+            f"{az.max():.4g} of 0.1 m/s^2") in result.summary.to_text()
+
+
+def test_refuse_names_the_platform_axis(tmp_path: Path) -> None:
+    from hoseprint.plan.job import job_from_dict
+    from hoseprint.plan.limits import LimitError as PlanLimitError
+    from hoseprint.plan.planner import plan
+
+    robot = with_platform(dataclasses.replace(PLAT, travel_max_m=1.5))
+    robot.to_file(tmp_path / "robot.toml")
+    job = job_from_dict(_two_rings(tmp_path / "robot.toml", on_limit="refuse"), source="j")
+    with pytest.raises(PlanLimitError, match=r"needs platform speed 0.05 m/s on platform_z_m "
+                       r"at set-point \d+ .*above the limit 0.025 m/s of robot.drive .*"
+                       r"\[drive.platform\] max_speed_mps") as e:
+        plan(job)
+    assert (e.value.limit, e.value.channel) == ("platform speed", "platform_z_m")

@@ -5,6 +5,7 @@ pulses the firmware core emits (the independent record)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "examples" / "robot_platform.toml"
 
 
-def _plan(tmp_path: Path, travel_speed_mps: float = 0.02) -> Path:
+def _plan(tmp_path: Path, travel_speed_mps: float = 0.05, robot: Path = ROBOT) -> Path:
     table = {
-        "name": "two rings on the motorised axis", "robot": str(ROBOT), "model": "euler",
+        "name": "two rings on the motorised axis", "robot": str(robot), "model": "euler",
         "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.45], "z_range_m": [0.5, 1.5]},
         "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.1},
         "layers": {"count": 2, "height_m": 0.015},
@@ -64,7 +65,8 @@ def test_the_runner_homes_and_drives_the_platform_with_the_program(tmp_path: Pat
     target = int(pm.z_to_steps(np.array([z[-1]]))[0])
     assert sb.platform_steps == target
     assert abs(sb.platform.position_steps - target) <= 8
-    # and it moved between the layers by the layer height, at most at the axis' speed
+    # and it moved between the layers by the layer height, at most at the axis' speed (the
+    # nozzle's travel speed, 0.05 m/s, needs more: the planner slowed the layer change)
     moved = np.abs(np.asarray(sb.platform.steps_per_ms))
     assert moved.max() * 1000 <= pm.max_speed_sps + 1
     assert sb.faults == 0
@@ -81,13 +83,19 @@ def test_a_motorised_axis_is_not_run_as_a_manual_one(tmp_path: Path) -> None:
 
 def test_a_platform_move_past_the_axis_speed_is_refused_before_anything_moves(
         tmp_path: Path) -> None:
-    """At the default travel speed (the nozzle's 0.05 m/s) the layer change raises the
-    platform faster than the axis' 0.025 m/s: refused, naming it, before the first frame."""
+    """A program planned for an axis twice as fast (0.05 m/s, 4 microsteps) raises the
+    platform at up to 0.05 m/s between the layers: on this robot's 0.025 m/s axis (8000
+    steps/s) it is refused, naming it, before the first frame."""
     robot = Robot.from_file(ROBOT)
-    program = _plan(tmp_path, travel_speed_mps=0.05)
+    assert robot.drive.platform is not None
+    fast = replace(robot, drive=replace(
+        robot.drive, platform=replace(robot.drive.platform, max_speed_mps=0.05, microsteps=4)))
+    fast.to_file(tmp_path / "fast.toml")
+    program = _plan(tmp_path, travel_speed_mps=0.05, robot=tmp_path / "fast.toml")
     sb = SimBoard(robot, platform_start_m=0.05)
-    with pytest.raises(ProgramCheckError, match=r"set-point 644: the platform moves at 8400 "
-                                                 r"steps/s, more than the axis' 8000 steps/s"):
+    with pytest.raises(ProgramCheckError, match=r"set-point \d+: the platform moves at "
+                       r"\d+ steps/s, more than the axis' 8000 steps/s \(\[drive.platform\] "
+                       r"max_speed_mps 0.025\): the program was not planned for this axis"):
         run_job(program, robot, SimLink(sb, speedup="max"), tmp_path / "job.sqlite",
                 options=RunOptions(prime=False))
     assert sb.applied_log.total == 0 and sb.platform.pulses == 0

@@ -7,6 +7,7 @@ result to the last bit). ``docs/planning.md``, "Timing and drive limits".
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,13 +17,19 @@ from numpy.typing import ArrayLike, NDArray
 from hoseprint._types import F64
 
 __all__ = [
+    "PLATFORM_CHANNEL",
     "ChannelLimits",
     "LimitCheck",
     "LimitError",
     "RateCheck",
     "channel_rates",
     "check_limits",
+    "platform_speed_limit",
 ]
+
+
+#: The program column a motorised platform axis follows (``[drive.platform]``).
+PLATFORM_CHANNEL = "platform_z_m"
 
 
 class LimitError(ValueError):
@@ -75,9 +82,12 @@ class ChannelLimits:
     max_accel
         ``(C,)`` largest acceleration, channel units per s^2.
     kind
-        What the channels are, for messages (``"tendon"``).
+        What the channels are, for messages (``"tendon"``; ``"drive"`` for a mix).
     source
         Where the limits come from, for messages.
+    kinds
+        What each channel is (``"tendon"``, ``"platform"``), for messages; empty: every
+        channel is a ``kind``.
     """
 
     names: tuple[str, ...]
@@ -85,9 +95,12 @@ class ChannelLimits:
     max_accel: F64
     kind: str = "tendon"
     source: str = "robot.drive"
+    kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         c = len(self.names)
+        if self.kinds and len(self.kinds) != c:
+            raise ValueError(f"ChannelLimits: kinds must name {c} channels, got {self.kinds}")
         for name in ("max_speed", "max_accel"):
             arr = np.broadcast_to(np.asarray(getattr(self, name), dtype=np.float64), (c,)).copy()
             if np.isnan(arr).any() or (arr <= 0).any():
@@ -109,6 +122,66 @@ class ChannelLimits:
             kind="tendon",
             source="robot.drive (max_tendon_speed_mps, max_accel_mps2)",
         )
+
+    @classmethod
+    def drive(cls, robot: Any, rate_hz: float) -> ChannelLimits:
+        """Every channel the board moves: the tendons (:meth:`tendons`), then, when the robot
+        file has a motorised platform axis (``[drive.platform]``), its height
+        :data:`PLATFORM_CHANNEL` (m) within :func:`platform_speed_limit` and ``max_accel_mps2``.
+        """
+        tendons = cls.tendons(robot)
+        p = robot.drive.platform
+        if p is None:
+            return tendons
+        return cls(
+            names=(*tendons.names, PLATFORM_CHANNEL),
+            max_speed=np.append(tendons.max_speed, platform_speed_limit(p, rate_hz)),
+            max_accel=np.append(tendons.max_accel, p.max_accel_mps2),
+            kind="drive",
+            source="robot.drive (max_tendon_speed_mps, max_accel_mps2; [drive.platform] "
+                   "max_speed_mps, max_accel_mps2)",
+            kinds=("tendon",) * robot.n_tendons + ("platform",),
+        )
+
+    def kind_of(self, channel: int) -> str:
+        """What channel ``channel`` (0-based) is, for messages: ``"tendon"``, ``"platform"``."""
+        return self.kinds[channel] if self.kinds else self.kind
+
+
+def platform_speed_limit(platform: Any, rate_hz: float) -> float:
+    """The platform speed a plan may use, m/s, so that the board takes every set-point.
+
+    The board refuses a platform target more than ``max_speed_sps · Δt`` steps from the one
+    before (``max_speed_sps = floor(max_speed_mps · steps_per_m)``, ``Δt`` the set-points'
+    whole milliseconds, at least ``floor(1000 / rate_hz)``). The targets are rounded to whole
+    steps, and two rounded targets ``d`` steps apart are at most ``ceil(d)`` apart; so a plan
+    moves the platform at most ``n = floor(max_speed_sps · floor(1000 / rate_hz) / 1000)``
+    steps per set-point, less a thousandth of a step for the floating-point arithmetic:
+    ``(n − 0.001) · rate_hz / steps_per_m``.
+
+    Parameters
+    ----------
+    platform
+        The robot file's ``[drive.platform]`` (:class:`hoseprint.robot.Platform`).
+    rate_hz
+        Set-point rate, Hz.
+
+    Raises
+    ------
+    ValueError
+        When the axis cannot move one whole step per set-point at that rate.
+    """
+    spm = float(platform.steps_per_m)
+    max_sps = math.floor(platform.max_speed_mps * spm + 1e-9)
+    whole = math.floor(max_sps * math.floor(1000.0 / rate_hz) / 1000.0 + 1e-9)
+    if whole < 1:
+        raise ValueError(
+            f"[drive.platform] max_speed_mps {platform.max_speed_mps!r} is {max_sps} steps/s: "
+            f"less than one step per set-point at rate_hz {rate_hz!r}; the platform could not "
+            f"move (raise max_speed_mps or lower [process] rate_hz)"
+        )
+    per_setpoint = whole - 1e-3
+    return per_setpoint * rate_hz / spm
 
 
 @dataclass(frozen=True)

@@ -218,8 +218,20 @@ def _setup(job: Job | str | Path, progress: Progress | None = None,
     options = TimingOptions(rate_hz=proc.rate_hz, accel_mps2=proc.accel_mps2,
                             on_limit=proc.on_limit)
     predictor = TwinPredictor(hanging_twin(job)) if predict and not twin else None
-    return _Setup(job, kin, ik, waypoints, ChannelLimits.tendons(kin.robot), options, t_start,
+    try:
+        limits = ChannelLimits.drive(kin.robot, proc.rate_hz)
+    except ValueError as exc:
+        raise ValueError(f"{job.source}: {exc}") from None
+    return _Setup(job, kin, ik, waypoints, limits, options, t_start,
                   TwinPath(job) if twin else None, progress, predictor, predict)
+
+
+def _channels(s: _Setup, lengths: F64, platforms: F64) -> F64:
+    """The channels timed and checked against ``s.limits``: the tendon lengths ``(N, n)``,
+    then the platform height (m) where the robot has a motorised axis."""
+    if len(s.limits.names) == lengths.shape[1]:
+        return lengths
+    return np.column_stack([lengths, np.asarray(platforms)[:, 2]])
 
 
 def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
@@ -236,7 +248,8 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
         info: dict[str, Any] = {}
         if s.twin is not None:
             tp, uv, plats, nozzle_way, axes, lengths = s.twin.solve_window(tp, first_waypoint)
-            timing = plan_timing(nozzle_way, lengths, tp.speed_mps, tp.stop, s.limits,
+            timing = plan_timing(nozzle_way, _channels(s, lengths, plats), tp.speed_mps,
+                                 tp.stop, s.limits,
                                  s.options, layer=tp.layer,
                                  start=replace(start, last=nxt is None))
             window = _Window(tp, uv, plats, timing, axes)
@@ -253,8 +266,8 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
             check_shape_path(job, kin, ik, tp, first_waypoint=first_waypoint)
             shapes, plats = np.asarray(tp.shapes), np.asarray(tp.platform_w)
         nozzle_way, _ = ik.forward(shapes, plats)
-        timing = plan_timing(nozzle_way, kin.tendon_lengths(shapes), tp.speed_mps, tp.stop,
-                             s.limits, s.options, layer=tp.layer,
+        timing = plan_timing(nozzle_way, _channels(s, kin.tendon_lengths(shapes), plats),
+                             tp.speed_mps, tp.stop, s.limits, s.options, layer=tp.layer,
                              start=replace(start, last=nxt is None))
         del nozzle_way
         window = _Window(tp, bending_from_shape(shapes), plats, timing)
@@ -363,12 +376,28 @@ def _final_check_error(final: LimitCheck, limits: ChannelLimits, rate_hz: float)
         ch = int(np.argmax(final.accel_ratio))
         what, at = "acceleration", int(final.accel_at[ch])
         value, allowed = float(final.max_accel[ch]), float(limits.max_accel[ch])
+    kind = limits.kind_of(ch)
     return LimitError(
-        f"final check: tendon {what} {value:.6g} on {limits.names[ch]} at set-point {at} "
+        f"final check: {kind} {what} {value:.6g} on {limits.names[ch]} at set-point {at} "
         f"exceeds the limit {allowed:.6g} of {limits.source}; no program written",
-        limit=f"tendon {what}", channel=limits.names[ch], value=value, allowed=allowed,
+        limit=f"{kind} {what}", channel=limits.names[ch], value=value, allowed=allowed,
         setpoint=at, t_s=float(np.int64(at) / rate_hz),
     )
+
+
+def _platform_limits(final: LimitCheck, limits: ChannelLimits, n: int) -> dict[str, Any]:
+    """``summary.json`` ``limits`` ``platform_speed``/``platform_accel`` where the robot has a
+    motorised platform axis (the channel after the ``n`` tendons); else nothing."""
+    if len(limits.names) == n:
+        return {}
+    v, a = float(final.max_speed[n]), float(final.max_accel[n])
+    vmax, amax = float(limits.max_speed[n]), float(limits.max_accel[n])
+    return {
+        "platform_speed": {"max_used_mps": v, "limit_mps": vmax, "ratio": v / vmax,
+                           "setpoint": int(final.speed_at[n])},
+        "platform_accel": {"max_used_mps2": a, "limit_mps2": amax, "ratio": a / amax,
+                           "setpoint": int(final.accel_at[n])},
+    }
 
 
 def _mix_dict(props: Any) -> dict[str, float]:
@@ -398,7 +427,7 @@ def _stream(s: _Setup, totals: _Totals, sink: Callable[[Program], None],
     if keep is not None:
         windows = _tee(windows, keep)
     for chunk in _setpoints(s, windows):
-        check.feed(chunk.tendon_lengths_m)
+        check.feed(_channels(s, chunk.tendon_lengths_m, chunk.platform_w))
         stats.add(chunk)
         sink(chunk)
         if s.progress is not None:
@@ -509,8 +538,9 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
         )
     mix = job.material.mix
     batch = mix.batch(volume, job.material.waste_fraction) if volume > 0 else None
-    max_speed_used = float(final.max_speed.max())
-    max_accel_used = float(final.max_accel.max())
+    n = job.robot.n_tendons  # the tendon channels; a motorised platform's after them
+    max_speed_used = float(final.max_speed[:n].max())
+    max_accel_used = float(final.max_accel[:n].max())
     summary = PlanSummary(
         job=job.source,
         name=job.name,
@@ -554,18 +584,19 @@ def _summary(s: _Setup, totals: _Totals, final: LimitCheck, stats: ProgramStats
         limits={
             "tendon_speed": {
                 "max_used_mps": max_speed_used,
-                "limit_mps": float(limits.max_speed.max()),
-                "ratio": max_speed_used / float(limits.max_speed.max()),
-                "tendon": int(np.argmax(final.max_speed)) + 1,
-                "setpoint": int(final.speed_at[int(np.argmax(final.max_speed))]),
+                "limit_mps": float(limits.max_speed[:n].max()),
+                "ratio": max_speed_used / float(limits.max_speed[:n].max()),
+                "tendon": int(np.argmax(final.max_speed[:n])) + 1,
+                "setpoint": int(final.speed_at[int(np.argmax(final.max_speed[:n]))]),
             },
             "tendon_accel": {
                 "max_used_mps2": max_accel_used,
-                "limit_mps2": float(limits.max_accel.max()),
-                "ratio": max_accel_used / float(limits.max_accel.max()),
-                "tendon": int(np.argmax(final.max_accel)) + 1,
-                "setpoint": int(final.accel_at[int(np.argmax(final.max_accel))]),
+                "limit_mps2": float(limits.max_accel[:n].max()),
+                "ratio": max_accel_used / float(limits.max_accel[:n].max()),
+                "tendon": int(np.argmax(final.max_accel[:n])) + 1,
+                "setpoint": int(final.accel_at[int(np.argmax(final.max_accel[:n]))]),
             },
+            **_platform_limits(final, limits, n),
             "on_limit": proc.on_limit,
             "timing_iterations": totals.iterations,
             "max_setpoints": job.limits.max_setpoints,

@@ -122,6 +122,12 @@ class PlanSummary:
             f"{lim['tendon_accel']['limit_mps2']:.4g} m/s^2",
             f"tendon travel margin {self.workspace['tendon_travel_margin_m']:.4g} m",
         ]
+        if "platform_speed" in lim:
+            ps, pa = lim["platform_speed"], lim["platform_accel"]
+            lines.append(
+                f"platform speed: max {ps['max_used_mps']:.4g} of {ps['limit_mps']:.4g} m/s; "
+                f"platform accel: max {pa['max_used_mps2']:.4g} of {pa['limit_mps2']:.4g} m/s^2"
+            )
         if batch is not None:
             lines.append(
                 f"mix batch ({self.mix['preset']}, +{self.mix['waste_fraction']:.0%}): "

@@ -538,9 +538,10 @@ def plan_timing(
             t_k = k / opt.rate_hz
             raise LimitError(
                 f"could not bring the plan within the {limits.kind} limits of {limits.source} "
-                f"after {opt.max_iterations} rounds: {limits.kind} {what} {value:.6g} on "
-                f"{limits.names[ch]} at set-point {k} (t = {t_k:.3f} s) exceeds {allowed:.6g}",
-                limit=f"{limits.kind} {what}",
+                f"after {opt.max_iterations} rounds: {limits.kind_of(ch)} {what} {value:.6g} "
+                f"on {limits.names[ch]} at set-point {k} (t = {t_k:.3f} s) exceeds "
+                f"{allowed:.6g}",
+                limit=f"{limits.kind_of(ch)} {what}",
                 channel=limits.names[ch],
                 value=value,
                 allowed=allowed,
@@ -682,7 +683,7 @@ def _slowdowns(
             allowed, limit, channel, drive = a_noz, "path curvature", "nozzle", False
         else:
             kind = "speed" if why in (_SPEED, _VSPEED) else "acceleration"
-            limit = f"{limits.kind} {kind}"
+            limit = f"{limits.kind_of(ch)} {kind}"
             channel = names[ch]
             allowed = float(limits.max_speed[ch] if kind == "speed" else limits.max_accel[ch])
             if why == _SPEED:

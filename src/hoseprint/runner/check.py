@@ -109,8 +109,9 @@ def _check_platform(p: Path, dmap: DriveMap, z_m: np.ndarray, offset: int,
         raise ProgramCheckError(
             f"{p}: set-point {row}: the platform moves at {e.value:.6g} steps/s, more than "
             f"the axis' {e.limit} steps/s ([drive.platform] max_speed_mps "
-            f"{pm.max_speed_mps:g}); the planner does not time the platform within the "
-            f"axis' limits yet: slow the job's travel_speed_mps") from None
+            f"{pm.max_speed_mps:g}): the program was not planned for this axis; plan it "
+            f"again with this robot file (the planner times the platform within its "
+            f"limits)") from None
     return steps[-1:]
 
 
