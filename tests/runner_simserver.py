@@ -48,9 +48,9 @@ def main(log_path: str, robot_path: str | None = None) -> None:
             if board.faults != faults:
                 faults = board.faults
                 log.write(f"faults {faults} {board.t_s:.3f}\n")
-            while n_applied < len(board.applied):
-                log.write(f"applied {board.applied[n_applied]} {board.t_s:.3f}\n")
-                n_applied += 1
+            for k in board.applied.since(n_applied):
+                log.write(f"applied {k} {board.t_s:.3f}\n")
+            n_applied = board.applied.total
         out = board.take()
         if out:
             os.write(master, out)

@@ -111,7 +111,7 @@ def test_window_against_the_c_core_over_a_lossy_link_applies_each_setpoint_once(
     n_sp = sb.applied[-1] + 1
     assert n_sp > 64
     # read back from the core: every index applied once, in order, none skipped
-    assert sb.applied == list(range(n_sp))
+    assert sb.applied.tolist() == list(range(n_sp))
     assert np.max(np.abs(np.array(st.tendon_lengths_m) - goal)) <= 5e-4
     assert st.faults == []
     assert all(v > 0 for v in faulty.counts.values()), faulty.counts
@@ -126,7 +126,7 @@ def test_a_clean_sim_link_needs_no_resend_and_refused_setpoints_are_sent_again()
     start = np.array(board.status().tendon_lengths_m)
     sb.applied.clear()
     board.move_to_lengths(start + np.array([0.2, 0, 0, 0, 0, 0]))
-    assert sb.applied == list(range(sb.applied[-1] + 1))
+    assert sb.applied.tolist() == list(range(sb.applied[-1] + 1))
     ws = board.window.stats
     assert ws.resent == 0 and ws.unexpected_duplicates == 0
     assert ws.queue_full > 0 and ws.sent_again == ws.queue_full
@@ -315,7 +315,7 @@ def test_serial_link_over_a_pty_pair_handshake_move_status() -> None:
         goal[4] -= 0.02
         st = board.move_to_lengths(goal, tol_m=5e-4)
         assert abs(st.tendon_lengths_m[4] - goal[4]) <= 5e-4
-        assert far.board.applied == list(range(far.board.applied[-1] + 1))
+        assert far.board.applied.tolist() == list(range(far.board.applied[-1] + 1))
         assert board.status().faults == []
     finally:
         link.close()

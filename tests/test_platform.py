@@ -182,7 +182,7 @@ def test_sim_board_follows_a_platform_trapezoid() -> None:
     b, sb = sim(0.02)
     b.home_platform()
     offset = sb.platform.position_steps - b.status().platform_steps  # the homing's error
-    before = len(sb.platform.steps_per_ms)
+    before = sb.platform.steps_per_ms.total
     start = np.array([0.0])
     d, v, a = 16_000.0, 0.8 * 8000, 0.8 * 32_000  # 0.05 m at 80 % of the limits
     t_ms, steps = move_profile(start, np.array([d]), v, a)
@@ -190,8 +190,8 @@ def test_sim_board_follows_a_platform_trapezoid() -> None:
     b.send_setpoints(t_ms, counts, steps[:, 0])
     for _ in range(400):  # let the job end: 2.75 s of set-points
         b._service(0.02)
-    hist = np.array(sb.platform.steps_per_ms[before:])
-    job = np.array(sb.platform.job_ms[before:])
+    hist = sb.platform.steps_per_ms.since(before)
+    job = sb.platform.job_ms.since(before)
     pos = np.cumsum(hist)
     t = job / 1000.0  # the board's job clock (it stops while the queue is dry)
     t_acc = v / a

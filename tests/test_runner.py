@@ -50,9 +50,9 @@ class _RecordingBoard(SimBoard):
         super().__init__(robot)
 
     def step(self) -> None:
-        n = len(self.applied)
+        n = self.applied.total
         super().step()
-        if len(self.applied) > n:
+        if self.applied.total > n:
             self.encoders_at[self.applied[-1]] = self.plant.encoder_counts().copy()
 
 

@@ -407,6 +407,73 @@ class Plant:
         self._pressure_t_s = t + h
 
 
+# -- bounded records -----------------------------------------------------------------------------
+RECORD_KEPT = 1 << 18
+"""Values a :class:`Record` keeps by default: 262 144 (4.4 min of control periods, or of
+set-points at 1 kHz), 2 MB."""
+
+
+class Record:
+    """An integer record of fixed memory: the last ``capacity`` values appended, and the
+    count of all (:attr:`total`), so that a long simulated job does not grow the sim board.
+
+    Iterating, ``len`` and indexing see the values kept, oldest first (an ``int`` index, from
+    the end when negative; a slice gives an array); :meth:`since` the values appended after
+    an earlier :attr:`total`.
+    """
+
+    def __init__(self, capacity: int = RECORD_KEPT) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.capacity = capacity
+        self._ring = np.zeros(capacity, dtype=np.int64)
+        self.total = 0  # values ever appended
+        self._first = 0  # total at the oldest value kept (clear() forgets up to here)
+
+    def append(self, value: int) -> None:
+        """Add one value (the oldest is forgotten once ``capacity`` are kept)."""
+        self._ring[self.total % self.capacity] = value
+        self.total += 1
+        self._first = max(self._first, self.total - self.capacity)
+
+    def clear(self) -> None:
+        """Forget the values kept (:attr:`total` goes on counting)."""
+        self._first = self.total
+
+    def __len__(self) -> int:
+        return self.total - self._first
+
+    def _kept(self, start: int) -> np.ndarray:
+        return self._ring[np.arange(start, self.total) % self.capacity]
+
+    def since(self, total: int) -> np.ndarray:
+        """The values appended after :attr:`total` was ``total``, oldest first (a copy).
+
+        Raises
+        ------
+        ValueError
+            When some of them are no longer kept (more than ``capacity`` since).
+        """
+        if not self._first <= total <= self.total:
+            raise ValueError(f"Record.since({total}): the record keeps values "
+                             f"{self._first}..{self.total - 1} (capacity {self.capacity})")
+        return self._kept(total)
+
+    def tolist(self) -> list[int]:
+        """The values kept, oldest first."""
+        return [int(v) for v in self._kept(self._first)]
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.tolist())
+
+    def __getitem__(self, i: int | slice) -> int | np.ndarray:
+        kept = self._kept(self._first)
+        return kept[i] if isinstance(i, slice) else int(kept[i])
+
+    def __repr__(self) -> str:
+        return f"Record({len(self)} of {self.total} kept, capacity {self.capacity})"
+
+
 # -- the platform axis' plant ------------------------------------------------------------------
 @dataclass
 class StepperPlant:
@@ -417,15 +484,15 @@ class StepperPlant:
     lost steps: the board keeps within the speed and acceleration the robot file gives);
     ``invert_direction`` is the wiring of ``direction = -1``, which the board's inverted DIR
     output undoes. :attr:`steps_per_ms` records the steps of every control period and
-    :attr:`job_ms` the board's job clock at it.
+    :attr:`job_ms` the board's job clock at it (the last :data:`RECORD_KEPT` periods).
     """
 
     platform: PlatformMap
     position_steps: int = 0
     pulses: int = 0
     switch_forced: bool = False  # a test's stuck (or hit) switch
-    steps_per_ms: list[int] = field(default_factory=list)
-    job_ms: list[int] = field(default_factory=list)
+    steps_per_ms: Record = field(default_factory=Record)
+    job_ms: Record = field(default_factory=Record)
 
     def take(self, steps: int, job_ms: int = 0) -> None:
         """The pulses of one control period on the STEP output, signed by DIR."""
@@ -569,7 +636,9 @@ class SimBoard:
         self._hal = _Hal(None, n_channels, *self._cb)
         self._lib.hp_core_init(self._core, C.byref(self._hal))
         self.steps = 0
-        self.applied: list[int] = []  # last_applied_index of the core, each new value once
+        # last_applied_index of the core, each new value once (the last RECORD_KEPT)
+        self.applied = Record()
+        self._last_applied: int | None = None
         for _ in range(5):  # power-up: the loops have read the encoders once
             self.step()
 
@@ -687,7 +756,8 @@ class SimBoard:
         self._lib.hp_core_poll(self._core)
         self.steps += 1
         k = int(self._lib.hp_core_last_applied_index(self._core))
-        if k != 0xFFFFFFFF and (not self.applied or self.applied[-1] != k):
+        if k != 0xFFFFFFFF and k != self._last_applied:
+            self._last_applied = k
             self.applied.append(k)
         self._record_faults()
 
