@@ -70,3 +70,34 @@ def test_a_missing_harness_is_a_named_error(tmp_path: Path) -> None:
     with pytest.raises(LinkError, match=r"--port simavr: the simavr harness .*nope does not "
                                         r"exist; build it with `make firmware simavr-harness`"):
         SimavrLink(harness=tmp_path / "nope")
+
+
+def test_the_simavr_link_places_the_platform_plant_and_the_axis_homes_and_moves() -> None:
+    """``--port simavr`` with a ``[drive.platform]`` robot: the link puts the harness's stepper
+    plant's switch where the robot file says it trips and the carriage 2 mm above it; the
+    firmware homes to it and moves the platform 10 mm, and the harness's count of the pulses
+    on the STEP pin (the independent record) agrees with the board's position up to the
+    homing error (the switch is read once a control step: a step or two at 1600 steps/s)."""
+    from hoseprint.drive.client import Board, open_link
+    from hoseprint.drive.mapping import DriveMap
+
+    robot = Robot.from_file(ROOT / "examples" / "robot_platform.toml")
+    pm = DriveMap.from_robot(robot).platform
+    assert pm is not None
+    link = open_link("simavr", robot)
+    try:
+        plant = link.command("platform").split()
+        assert plant[1] == f"pos={round(0.002 * pm.steps_per_m)}"  # 640 steps above 0
+        board = Board(link, robot)
+        board.connect(configure=True)
+        st = board.home_platform()
+        assert st.platform_homed and st.faults == [] and st.platform_steps == pm.min_steps
+        homed = int(link.command("platform").split()[1].removeprefix("pos="))
+        assert abs(homed - pm.min_steps) <= 8
+        st = board.move_to_lengths(robot.straight_tendon_lengths_m, platform_z_m=0.01)
+        assert st.platform_steps == round(0.01 * pm.steps_per_m) == 3200 and st.faults == []
+        kv = dict(w.split("=") for w in link.command("platform").split()[1:])
+        assert int(kv["pos"]) - homed == 3200  # every pulse on the pin, signed by DIR
+        assert int(kv["switch"]) == 0
+    finally:
+        link.close()

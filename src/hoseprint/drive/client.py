@@ -748,9 +748,10 @@ def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
 
         return SimLink(SimBoard(robot, plant=plant, plant_robot=plant_robot), speedup=speedup)
     if port == "simavr":
+        from hoseprint.drive.mapping import DriveMap
         from hoseprint.drive.simavr import SimavrLink
 
-        return SimavrLink()
+        return SimavrLink(platform=DriveMap.from_robot(robot).platform)
     from hoseprint.drive.link import SerialLink
 
     return SerialLink(port)

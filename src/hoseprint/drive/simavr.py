@@ -5,7 +5,8 @@
 pseudo-terminal and a plant on the pins (motors → encoders on the SPI bus, the loop current
 on the ADC, the e-stop contact); ``docs/hardware.md`` ("simavr") describes it. This link starts
 the harness, opens its pty as a :class:`~hoseprint.drive.link.SerialLink` and stops the
-harness when closed.
+harness when closed. For a robot with a motorised platform axis it places the harness's
+stepper plant: the limit switch where the robot file says it trips, the carriage near it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import time
 from pathlib import Path
 
 from hoseprint.drive.link import LinkError, SerialLink
+from hoseprint.drive.mapping import PlatformMap
 
 __all__ = ["ELF", "HARNESS", "SimavrLink"]
 
@@ -35,10 +37,21 @@ class SimavrLink:
         simavr-harness``).
     start_timeout_s
         How long to wait for the harness to print its pty.
+    platform
+        The robot's platform axis (``DriveMap.platform``), or None: the harness's stepper plant
+        then has no switch (nothing is wired to the STEP/DIR outputs).
+    platform_start_m
+        Where the carriage starts, m (default: 2 mm inside the travel from the switch's end,
+        as a machine parked by its last homing: simavr runs in real time, and a seek from
+        mid-travel would take minutes).
     """
 
     def __init__(self, elf: Path = ELF, harness: Path = HARNESS,
-                 start_timeout_s: float = 10.0) -> None:
+                 start_timeout_s: float = 10.0, platform: PlatformMap | None = None,
+                 platform_start_m: float | None = None) -> None:
+        if platform is None and platform_start_m is not None:
+            raise LinkError(f"platform_start_m needs a robot with [drive.platform], got "
+                            f"{platform_start_m!r}")
         for what, path in (("firmware image", elf), ("simavr harness", harness)):
             if not Path(path).is_file():
                 raise LinkError(
@@ -49,13 +62,53 @@ class SimavrLink:
             [str(harness), str(elf)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, bufsize=0,
         )
+        self._out = b""  # the harness's stdout not yet taken as lines
         pty = self._wait_for_pty(start_timeout_s)
         try:
+            if platform is not None:
+                self._place_platform(platform, platform_start_m)
             self._serial = SerialLink(pty)
         except LinkError:
             self._stop()
             raise
         self.port = pty
+
+    def _place_platform(self, pm: PlatformMap, start_m: float | None) -> None:
+        if start_m is None:
+            start_m = pm.travel_max_m - 0.002 if pm.switch_at_max else pm.travel_min_m + 0.002
+        pos = round(pm.check_z(start_m) * pm.steps_per_m)
+        side = "max" if pm.switch_at_max else "min"
+        reply = self.command(f"platform {pos} {pm.home_steps} {side}")
+        if not reply.startswith("ok platform"):
+            raise LinkError(f"--port simavr: the harness refused the platform plant: {reply}")
+
+    def command(self, line: str, timeout_s: float = 5.0) -> str:
+        """One line to the harness's console (``docs/hardware.md``, "simavr") and its answer.
+
+        Raises
+        ------
+        LinkError
+            When the harness does not answer within ``timeout_s`` (wall clock).
+        """
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        try:
+            self._proc.stdin.write(line.encode("ascii") + b"\n")
+            self._proc.stdin.flush()
+        except OSError as e:
+            raise LinkError(f"--port simavr: the harness is gone ({e})") from None
+        fd = self._proc.stdout.fileno()
+        deadline = time.monotonic() + timeout_s
+        while b"\n" not in self._out:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                raise LinkError(f"--port simavr: the harness did not answer {line!r} within "
+                                f"{timeout_s:g} s")
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                raise LinkError(f"--port simavr: the harness ended before answering {line!r}")
+            self._out += chunk
+        answer, _, self._out = self._out.partition(b"\n")
+        return answer.decode("utf-8", "replace").strip()
 
     def _wait_for_pty(self, timeout_s: float) -> str:
         # raw reads of the pipe: a buffered reader would hold lines that select cannot see
@@ -71,9 +124,14 @@ class SimavrLink:
             if not chunk:  # the harness ended
                 break
             out += chunk
-            for line in out.decode("utf-8", "replace").splitlines():
-                if line.startswith("pty ") and out.endswith(b"\n"):
+            head, nl, rest = out.partition(b"\n")
+            while nl:
+                line = head.decode("utf-8", "replace")
+                if line.startswith("pty "):
+                    self._out = rest
                     return line.split()[1]
+                out = rest
+                head, nl, rest = out.partition(b"\n")
         rc = self._proc.poll()
         err = b"" if self._proc.stderr is None or rc is None else self._proc.stderr.read()
         self._stop()
