@@ -4,7 +4,6 @@ index and time of each program row on the wire (``docs/runner.md``)."""
 from __future__ import annotations
 
 import math
-import threading
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -152,12 +151,12 @@ class RunControl:
     aborts a paused one). The runner takes them between frames."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        # deque.append and deque.popleft are atomic: no lock, which a signal handler running
+        # in the thread that holds it would wait on for ever
         self._q: deque[str] = deque()
 
     def _put(self, cmd: str) -> None:
-        with self._lock:
-            self._q.append(cmd)
+        self._q.append(cmd)
 
     def pause(self) -> None:
         """Pause (``HOLD``) at the next chance."""
@@ -177,11 +176,18 @@ class RunControl:
         self._q.append("interrupt")
 
     def take(self) -> list[str]:
-        """The requests since the last call, oldest first."""
-        with self._lock:
-            out = list(self._q)
-            self._q.clear()
-        return out
+        """The requests since the last call, oldest first.
+
+        One at a time off the queue, so that a request put meanwhile — by a signal handler,
+        which Python runs between any two bytecodes of this very call — is taken now or by
+        the next call, never lost (copying the queue, then clearing it, lost such a Ctrl-C).
+        """
+        out: list[str] = []
+        while True:
+            try:
+                out.append(self._q.popleft())
+            except IndexError:
+                return out
 
 
 @dataclass
