@@ -601,11 +601,12 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
     job.report(f"streaming from set-point {nxt}")
 
     def hold(kind: str, detail: str) -> None:
+        """HOLD and its event; the caller journals what was applied before it, then the
+        state ``paused`` (so that a paused journal holds every row the board applied)."""
         a = board.request(Hold())
         if isinstance(a, Nak):
             raise RunError(f"the board refused HOLD ({a!r})")
         job.event(kind, detail)
-        job.set_state("paused")
 
     def run() -> None:
         a = board.request(Run())
@@ -657,7 +658,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                         job.flush()
                     else:
                         job.event("pause", "before RUN")
-                        job.set_state("paused")
+                    job.set_state("paused")
                     job.report(f"paused after set-point {job.last_row} (HOLD): resume with "
                                f"`hoseprint job resume --journal {job.journal.path}`")
                 elif c == "resume" and (paused or waiting is not None):
@@ -727,6 +728,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                     job.platform_waits += 1
                     job.flush()
                     hold("platform_wait", waiting.text())
+                    job.set_state("paused")
                     job.report(waiting.text())
                     continue
                 if exhausted and not pending:
