@@ -403,6 +403,7 @@ def test_refuse_names_the_platform_axis(tmp_path: Path) -> None:
     job = job_from_dict(_two_rings(tmp_path / "robot.toml", on_limit="refuse"), source="j")
     with pytest.raises(PlanLimitError, match=r"needs platform speed 0.05 m/s on platform_z_m "
                        r"at set-point \d+ .*above the limit 0.025 m/s of robot.drive .*"
-                       r"\[drive.platform\] max_speed_mps") as e:
+                       r"\[drive.platform\] max_speed_mps.*; lower travel_speed_mps \(it would "
+                       r"be slowed to 0.02375 m/s\)") as e:
         plan(job)
     assert (e.value.limit, e.value.channel) == ("platform speed", "platform_z_m")

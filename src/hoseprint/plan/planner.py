@@ -249,9 +249,8 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
         if s.twin is not None:
             tp, uv, plats, nozzle_way, axes, lengths = s.twin.solve_window(tp, first_waypoint)
             timing = plan_timing(nozzle_way, _channels(s, lengths, plats), tp.speed_mps,
-                                 tp.stop, s.limits,
-                                 s.options, layer=tp.layer,
-                                 start=replace(start, last=nxt is None))
+                                 tp.stop, s.limits, s.options, layer=tp.layer,
+                                 start=replace(start, last=nxt is None), printing=tp.printing)
             window = _Window(tp, uv, plats, timing, axes)
             totals.add(window, info)
             yield window
@@ -268,7 +267,7 @@ def _windows(s: _Setup, totals: _Totals) -> Iterator[_Window]:
         nozzle_way, _ = ik.forward(shapes, plats)
         timing = plan_timing(nozzle_way, _channels(s, kin.tendon_lengths(shapes), plats),
                              tp.speed_mps, tp.stop, s.limits, s.options, layer=tp.layer,
-                             start=replace(start, last=nxt is None))
+                             start=replace(start, last=nxt is None), printing=tp.printing)
         del nozzle_way
         window = _Window(tp, bending_from_shape(shapes), plats, timing)
         totals.add(window, info)

@@ -422,6 +422,7 @@ def plan_timing(
     *,
     layer: ArrayLike | None = None,
     start: TimingStart | None = None,
+    printing: ArrayLike | None = None,
 ) -> Timing:
     """Time a toolpath at constant nozzle speed within the drive's limits.
 
@@ -447,6 +448,9 @@ def plan_timing(
         Where this window of a longer path begins (its first and last waypoints must be
         stops); None: the path is whole, from ``t = 0``. The next window's start is the
         result's ``next_start``.
+    printing
+        ``(N - 1,)`` bool: printing segments (else travel), for the refusal's advice
+        (``speed_mps`` or ``travel_speed_mps``); None: every segment printing.
 
     Returns
     -------
@@ -595,15 +599,18 @@ def plan_timing(
         st0.setpoint, n_set, opt.rate_hz, lay, limits, a_noz,
     )
     if opt.on_limit == "refuse":
-        for sd in slowdowns:
+        prints = (np.ones(n - 1, dtype=bool) if printing is None
+                  else np.asarray(printing, dtype=bool))
+        for sd, (seg, _) in zip(slowdowns, stretches, strict=True):
             if sd.drive_limit:
                 unit = "m/s" if sd.limit.endswith("speed") else "m/s^2"
+                key = "speed_mps" if prints[seg] else "travel_speed_mps"
                 raise LimitError(
                     f"the requested nozzle speed {sd.requested_mps:.4g} m/s needs "
                     f"{sd.limit} {sd.value_at_requested:.4g} {unit} on {sd.channel} at "
                     f"set-point {sd.first_setpoint} (t = {sd.start_s:.3f} s, layer "
                     f"{sd.layer}), above the limit {sd.allowed:.4g} {unit} of {limits.source}; "
-                    f"lower speed_mps (it would be slowed to {sd.planned_mps:.4g} m/s) or set "
+                    f"lower {key} (it would be slowed to {sd.planned_mps:.4g} m/s) or set "
                     f"[process] on_limit = \"slow\"",
                     limit=sd.limit,
                     channel=sd.channel,
