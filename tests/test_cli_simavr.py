@@ -101,3 +101,61 @@ def test_the_simavr_link_places_the_platform_plant_and_the_axis_homes_and_moves(
         assert int(kv["switch"]) == 0
     finally:
         link.close()
+
+
+def test_a_job_with_the_platform_axis_runs_on_the_firmware_in_simavr(tmp_path: Path) -> None:
+    """The whole chain on the real firmware: a two-ring job on the motorised axis planned
+    (the layer change timed within the axis), run by ``run_job`` on ``--port simavr``: homed,
+    every row applied once in order, and the harness's count of the STEP pulses (the
+    independent record) puts the carriage at the last row's platform target."""
+    import dataclasses
+
+    from hoseprint.drive.client import open_link
+    from hoseprint.drive.mapping import DriveMap
+    from hoseprint.plan.job import job_from_dict
+    from hoseprint.plan.program import plan_job
+    from hoseprint.plan.programfile import read_program
+    from hoseprint.runner import RunOptions, run_job
+    from hoseprint.runner.journal import read_journal
+
+    # the example's axis with its 0.2 m of travel at the hose's working height (simavr runs
+    # in real time: the carriage starts by the switch, and a 1.45 m approach would take 58 s)
+    example = Robot.from_file(ROOT / "examples" / "robot_platform.toml")
+    assert example.drive.platform is not None
+    robot = dataclasses.replace(example, drive=dataclasses.replace(
+        example.drive, platform=dataclasses.replace(
+            example.drive.platform, travel_min_m=1.4, travel_max_m=1.6, home_m=1.395)))
+    robot_file = tmp_path / "robot.toml"
+    robot.to_file(robot_file)
+    pm = DriveMap.from_robot(robot).platform
+    assert pm is not None
+    table = {
+        "name": "two small rings", "robot": str(robot_file), "model": "euler",
+        "mount": {"kind": "vertical-axis", "base_m": [0.0, 0.0, 1.45], "z_range_m": [1.4, 1.6]},
+        "path": {"kind": "circle", "center_m": [0.0, 0.0], "radius_m": 0.03},
+        "layers": {"count": 2, "height_m": 0.02},
+        "process": {"bead_width_m": 0.04, "bead_height_m": 0.02, "speed_mps": 0.05,
+                    "rate_hz": 50},
+        "material": {"preset": "paper", "open_time_s": 1200},
+    }
+    plan_job(job_from_dict(table, source="two small rings"), tmp_path / "plan")
+    program = tmp_path / "plan" / "program.csv"
+    z = read_program(program).platform_w[:, 2]
+    assert np.ptp(z) > 0.015  # the layer change raises the platform
+    link = open_link("simavr", robot)
+    try:
+        summary = run_job(program, robot, link, tmp_path / "job.sqlite",
+                          options=RunOptions(prime=False))
+        end = int(link.command("platform").split()[1].removeprefix("pos="))
+    finally:
+        link.close()
+    assert summary.state == "done" and summary.faults == []
+    j = read_journal(tmp_path / "job.sqlite")
+    np.testing.assert_array_equal(j.rows.index, np.arange(len(z)))
+    assert [e.kind for e in j.events].count("home") == 1
+    np.testing.assert_allclose(j.rows.platform_z_m, z)
+    assert np.abs(j.rows.measured_m - j.rows.commanded_m).max() < 0.01
+    # the carriage (the harness's count of the pulses on the STEP pin, signed by DIR, from
+    # where the link placed it) ends at the last row's target, up to the homing error (the
+    # switch read once a control step and debounced: docs/hardware.md)
+    assert abs(end - int(pm.z_to_steps(z[-1:])[0])) <= 8

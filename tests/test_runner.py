@@ -200,6 +200,11 @@ def test_pause_holds_the_job_clock_and_resume_continues(
             control.interrupt()  # a first Ctrl-C
             seen["paused_at"] = -1
         elif p.state == "paused" and seen.get("paused_at") == -1:
+            # paused once the board holds (HOLD slows the clock to a stop along the path,
+            # applying set-points meanwhile), with every row it applied journaled
+            assert board.state == State.HOLDING
+            assert _rows_applied(board)[-1] == p.last_row == read_journal(
+                tmp_path / "j.sqlite").last_index
             seen["paused_at"] = p.last_row
             seen["t"] = board.t_s
             seen["job_ms"] = int(board._lib.hp_core_state(board._core))

@@ -600,13 +600,26 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
     last_poll = -math.inf
     job.report(f"streaming from set-point {nxt}")
 
-    def hold(kind: str, detail: str) -> None:
-        """HOLD and its event; the caller journals what was applied before it, then the
-        state ``paused`` (so that a paused journal holds every row the board applied)."""
+    drive = job.robot.drive
+    # the board slows its job clock to a stop over T = max v_i / max_accel_i after HOLD
+    # (docs/protocol.md, "Execution on the board"): at most this, and a second for the link
+    hold_bound_s = drive.max_tendon_speed_mps / drive.max_accel_mps2 + 1.0
+
+    def hold(kind: str, detail: str) -> StatusReply:
+        """HOLD, its event, and the status once the board holds (its state is ``running``
+        while the clock slows, set-points still being applied); the caller journals what was
+        applied, then the state ``paused`` (so that a paused journal holds every row the
+        board applied)."""
         a = board.request(Hold())
         if isinstance(a, Nak):
             raise RunError(f"the board refused HOLD ({a!r})")
         job.event(kind, detail)
+        deadline = job.link.now() + hold_bound_s
+        st = job.status()
+        while st.state == State.RUNNING and job.link.now() < deadline:
+            board.service(0.005)
+            st = job.status()
+        return st
 
     def run() -> None:
         a = board.request(Run())
@@ -651,8 +664,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                     paused = True
                     job.pauses += 1
                     if ran:
-                        hold("pause", f"after set-point {job.last_row}")
-                        st = job.status()  # the clock is frozen: journal all it applied
+                        st = hold("pause", f"after set-point {job.last_row}")
                         seen = seen or st.last_applied_index != baseline
                         _applied(job, pending, st, baseline, seen)
                         job.flush()
