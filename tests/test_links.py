@@ -19,6 +19,7 @@ import pytest
 from hoseprint.drive.client import Board, BoardError, ConfigMismatchError
 from hoseprint.drive.link import LinkError, SerialLink
 from hoseprint.drive.mapping import DriveMap, LimitError
+from hoseprint.drive.plant import MotorModel
 from hoseprint.drive.protocol import (
     Ack,
     AckCode,
@@ -32,7 +33,7 @@ from hoseprint.drive.protocol import (
     Run,
     Setpoint,
 )
-from hoseprint.drive.sim import MotorModel, SimBoard, SimLink
+from hoseprint.drive.sim import SimBoard, SimLink
 from hoseprint.robot import Robot
 from hoseprint.twin import Twin
 

@@ -12,7 +12,8 @@ import pytest
 from hoseprint.drive.client import Board
 from hoseprint.drive.faults import FaultSpec, FaultSpecError, apply_faults
 from hoseprint.drive.messages import Ack, Run, Setpoint
-from hoseprint.drive.sim import PressureFaults, SimBoard, SimLink
+from hoseprint.drive.plant import PressureFaults
+from hoseprint.drive.sim import SimBoard, SimLink
 from hoseprint.drive.wire import AckCode, Fault, State
 from hoseprint.robot import Robot
 

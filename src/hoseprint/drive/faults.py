@@ -15,7 +15,8 @@ from collections import deque
 from dataclasses import dataclass, field, fields
 
 from hoseprint.drive.link import Link
-from hoseprint.drive.sim import PressureFaults, SimLink
+from hoseprint.drive.plant import PressureFaults
+from hoseprint.drive.sim import SimLink
 from hoseprint.drive.wire import MAX_PAYLOAD, SYNC, crc16
 
 __all__ = ["DISCONNECT_WINDOW_S", "FaultSpec", "FaultSpecError", "FaultStats", "FaultyLink",
@@ -61,7 +62,7 @@ class FaultSpec:
         The random stream's seed (an integer >= 0).
     blockage_at_s, overpressure_at_s, signal_loss_at_s
         Sim plant faults (``sim`` link only), s of simulated time: a blocked line, a slow
-        over-pressure, a lost 4–20 mA signal (:class:`~hoseprint.drive.sim.PressureFaults`).
+        over-pressure, a lost 4–20 mA signal (:class:`~hoseprint.drive.plant.PressureFaults`).
     """
 
     drop: float = 0.0

@@ -155,7 +155,7 @@ class SimTwinTracker:
     Parameters
     ----------
     plant
-        The :class:`~hoseprint.drive.sim.Plant` of the sim board (``plant="twin"``).
+        The :class:`~hoseprint.drive.plant.Plant` of the sim board (``plant="twin"``).
     noise_m
         Standard deviation of the noise on each position coordinate, m.
     noise_rad

@@ -14,9 +14,7 @@ import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -29,10 +27,8 @@ from hoseprint.drive.client import (
     move_profile_axes,
 )
 from hoseprint.drive.link import Link, LinkError
-from hoseprint.drive.mapping import DriveMap
 from hoseprint.drive.messages import Abort, Ack, Clear, Hold, Nak, Run, Setpoint, StatusReply
 from hoseprint.drive.wire import AckCode, Fault, NakReason, PlatformFlag, ProtocolError, State
-from hoseprint.plan.programfile import iter_program
 from hoseprint.robot import Robot
 from hoseprint.runner.check import (
     INDEX_STRIDE,
@@ -45,7 +41,6 @@ from hoseprint.runner.journal import (
     Journal,
     JournalError,
     JournalMismatchError,
-    rows_from_arrays,
 )
 from hoseprint.runner.options import (
     T0_MS,
@@ -59,8 +54,16 @@ from hoseprint.runner.options import (
     row_of_board_index,
 )
 from hoseprint.runner.platform import PlatformMove, platform_move, platform_target_m
-from hoseprint.runner.printed import PrintedTracker
-from hoseprint.runner.pump import pump_line, pump_scheduler
+from hoseprint.runner.pump import pump_line
+from hoseprint.runner.session import (
+    Item,
+    Sample,
+    Session,
+    fault_error,
+    is_sim_link,
+    program_rows,
+    stop_faulted,
+)
 
 _NONE = StatusReply.NONE_APPLIED
 _HOLD_MS = 20  # the approach's last set-point, this long before the row it leads to
@@ -68,242 +71,8 @@ _HOLD_MS = 20  # the approach's last set-point, this long before the row it lead
 __all__ = ["INDEX_STRIDE", "T0_MS", "Progress", "RunControl", "RunError", "RunFaultError",
            "RunOptions", "RunSummary", "board_index", "row_of_board_index", "run_job"]
 
-@dataclass
-class _Item:
-    """A set-point sent and not yet seen applied."""
-
-    index: int  # board index
-    t_ms: int
-    counts: tuple[int, ...]
-    permille: int
-    flags: int
-    row: int = -1  # program row, -1 for an approach set-point
-    t_s: float = 0.0
-    layer: int = 0
-    printing: bool = False
-    flow_lpm: float = 0.0
-    lengths_m: np.ndarray | None = None
-    nozzle_w: np.ndarray | None = None
-    platform_w: np.ndarray | None = None
-    platform_steps: int | None = None  # the motorised axis' target ([drive.platform])
-
-
-@dataclass
-class _Sample:
-    board_ms: float
-    job_ms: float
-    lengths_m: np.ndarray
-    pressure_bar: float
-    host_s: float
-
-
-def _is_sim(link: Any) -> bool:
-    from hoseprint.drive.sim import SimLink
-
-    for _ in range(8):
-        if isinstance(link, SimLink):
-            return True
-        link = getattr(link, "inner", None)
-        if link is None:
-            return False
-    return False
-
-
-def _program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
-                  chunk_rows: int) -> Iterator[_Item]:
-    """The program's set-points from row ``start``, as items to send (one chunk in memory);
-    their pump commands from the scheduler (:func:`~hoseprint.runner.pump.pump_scheduler`),
-    which resolves a row once the rows ``lead_s`` after it have been read."""
-    scheduler = pump_scheduler(robot, dmap)
-    waiting: deque[_Item] = deque()
-
-    def resolved(on: np.ndarray, permille: np.ndarray) -> Iterator[_Item]:
-        for k in range(len(on)):
-            it = waiting.popleft()
-            it.permille = int(permille[k])
-            it.flags = Setpoint.PUMP_ON if on[k] else 0
-            yield it
-
-    offset = 0
-    for chunk in iter_program(path, chunk_rows):
-        m = chunk.n_setpoints
-        if offset + m <= start:
-            offset += m
-            continue
-        a = max(0, start - offset)
-        counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
-        steps = (None if dmap.platform is None else dmap.platform.z_to_steps(
-            np.array([platform_target_m(p) for p in chunk.platform_w])))
-        t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
-        for k in range(a, m):
-            row = offset + k
-            waiting.append(_Item(
-                index=board_index(row), t_ms=int(t_ms[k]),
-                counts=tuple(int(c) for c in counts[k]), permille=0, flags=0, row=row,
-                t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
-                printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
-                lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
-                platform_w=chunk.platform_w[k],
-                platform_steps=None if steps is None else int(steps[k])))
-        yield from resolved(*scheduler.feed(chunk.t_s[a:], chunk.flow_lpm[a:],
-                                            chunk.printing[a:]))
-        offset += m
-    yield from resolved(*scheduler.finish())
-
-
-class _Job:
-    """One session of a job: the state shared by the steps of :func:`run_job`."""
-
-    def __init__(self, info: ProgramInfo, robot: Robot, board: Board, journal: Journal,
-                 options: RunOptions, progress: Callable[[Progress], None] | None,
-                 control: RunControl | None, manual_platform: bool) -> None:
-        self.info = info
-        self.robot = robot
-        self.board = board
-        self.link = board.link
-        self.map = board.map
-        self.journal = journal
-        self.options = options
-        self.progress_cb = progress
-        self.control = control
-        self.manual_platform = manual_platform
-        self.tracker = (PrintedTracker(robot, plant=options.plant_robot) if options.printed
-                        else None)
-        self.buffer: list[tuple[_Item, np.ndarray, float, float]] = []
-        self.last_flush = time.monotonic()
-        self.journal_s = 0.0
-        self.last_row = journal.last_index()
-        self.first_row = self.last_row + 1
-        self.applied = 0
-        self.reconciled = 0
-        self.approach_n = 0
-        self.priming_s = 0.0
-        self.pauses = 0
-        self.platform_waits = 0
-        self.status_polls = 0
-        self.max_pressure = 0.0
-        self.cleared: list[str] = []
-        self.faults: list[str] = []
-        self.t0_host = time.monotonic()
-        self.t0_link = self.link.now()
-        self.sample: _Sample | None = None
-        self.cmd_id = journal.last_command_id()
-        self.state = "running"
-        self.layer = 0
-        self.t_s = info.t_first_s
-        self.flow = 0.0
-        self.pressure = 0.0
-
-    # -- journal -------------------------------------------------------------------------
-    def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
-        t0 = time.perf_counter()
-        try:
-            return fn(*a)
-        finally:
-            self.journal_s += time.perf_counter() - t0
-
-    def event(self, kind: str, detail: str = "") -> None:
-        self._timed(self.journal.event, kind, detail)
-
-    def set_state(self, state: str) -> None:
-        self.state = state
-        self._timed(self.journal.set_state, state)
-
-    def flush(self) -> None:
-        self.last_flush = time.monotonic()
-        if not self.buffer:
-            return
-        t0 = time.perf_counter()
-        printed_before = self.tracker.time_s if self.tracker is not None else 0.0
-        items = [b[0] for b in self.buffer]
-        measured = np.array([b[1] for b in self.buffer])
-        platform = np.array([it.platform_w for it in items])
-        printed = (self.tracker.nozzle_w(measured, platform) if self.tracker is not None
-                   else np.full((len(items), 3), np.nan))
-        rows = rows_from_arrays(
-            [it.row for it in items], self.map.n_tendons,
-            t_s=[it.t_s for it in items], host_time_s=[b[3] for b in self.buffer],
-            layer=np.array([it.layer for it in items], dtype=np.int64),
-            printing=np.array([it.printing for it in items], dtype=bool),
-            flow_lpm=[it.flow_lpm for it in items], pressure_bar=[b[2] for b in self.buffer],
-            commanded_m=np.array([it.lengths_m for it in items]), measured_m=measured,
-            nozzle_w=np.array([it.nozzle_w for it in items]), printed_w=printed,
-            platform_z_m=[platform_target_m(p) for p in platform])
-        self.buffer = []
-        self.journal.record(rows)
-        printed = (self.tracker.time_s if self.tracker is not None else 0.0) - printed_before
-        self.journal_s += time.perf_counter() - t0 - printed  # building the rows included
-
-    def applied_row(self, item: _Item, measured: np.ndarray, pressure: float,
-                    host_s: float) -> None:
-        self.buffer.append((item, measured, pressure, host_s))
-        self.last_row = item.row
-        self.applied += 1
-        self.layer, self.t_s, self.flow = item.layer, item.t_s, item.flow_lpm
-
-    # -- board ---------------------------------------------------------------------------
-    def status(self) -> StatusReply:
-        r = self.board.status_reply()
-        self.status_polls += 1
-        self.pressure = r.pressure_mbar / 1000.0
-        self.max_pressure = max(self.max_pressure, self.pressure)
-        return r
-
-    def lengths(self, r: StatusReply) -> np.ndarray:
-        return self.map.counts_to_lengths(np.asarray(r.encoder_counts[:self.map.n_tendons],
-                                                     dtype=np.int64))
-
-    def report(self, message: str | None = None) -> None:
-        if self.progress_cb is None:
-            return
-        self.progress_cb(Progress(
-            state=self.state, last_row=self.last_row, n_setpoints=self.info.n_setpoints,
-            t_s=self.t_s, t_first_s=self.info.t_first_s, t_last_s=self.info.t_last_s,
-            layer=self.layer, n_layers=self.info.n_layers, flow_lpm=self.flow,
-            pressure_bar=self.pressure, elapsed_s=time.monotonic() - self.t0_host,
-            message=message))
-
-    def summary(self, state: str, message: str = "") -> RunSummary:
-        ws = self.board.window.stats
-        return RunSummary(
-            state=state, program=str(self.info.path), journal=str(self.journal.path),
-            n_setpoints=self.info.n_setpoints, first_row=self.first_row,
-            last_row=self.last_row, applied=self.applied, reconciled=self.reconciled,
-            approach_setpoints=self.approach_n, priming_s=self.priming_s, pauses=self.pauses,
-            platform_waits=self.platform_waits, faults=self.faults,
-            faults_cleared=self.cleared,
-            program_s=self._program_s(),
-            link_s=self.link.now() - self.t0_link, host_s=time.monotonic() - self.t0_host,
-            journal_s=self.journal_s,
-            printed_s=self.tracker.time_s if self.tracker is not None else 0.0,
-            status_polls=self.status_polls, max_pressure_bar=self.max_pressure,
-            window={k: int(v) for k, v in asdict(ws).items()}, message=message)
-
-    def _program_s(self) -> float:
-        return self.t_s - self.info.t_first_s if self.last_row >= 0 else 0.0
-
-
-def _fault_error(job: _Job, bits: int, where: str) -> RunFaultError:
-    names = fault_names(bits)
-    return RunFaultError(
-        f"the board latched {', '.join(names)} {where}: the job stopped after set-point "
-        f"{job.last_row} of {job.info.n_setpoints - 1} (journal {job.journal.path}; continue "
-        f"with --resume" + ("" if names == ["WATCHDOG"] else " --clear once the cause is gone")
-        + ")", names, job.last_row)
-
-
-def _stop_faulted(job: _Job, bits: int, where: str) -> RunFaultError:
-    job.flush()
-    job.faults = fault_names(bits)
-    err = _fault_error(job, bits, where)
-    job.event("fault", f"{', '.join(job.faults)} {where}")
-    job.set_state("faulted")
-    job.report(str(err))
-    return err
-
-
 # -- reconciling and starting -------------------------------------------------------------
-def _reconcile(job: _Job, r: StatusReply) -> None:
+def _reconcile(job: Session, r: StatusReply) -> None:
     """Journal the rows the board applied that the journal lacks (the host was killed before
     it wrote them), from the board's report."""
     b = r.last_applied_index
@@ -339,14 +108,14 @@ def _reconcile(job: _Job, r: StatusReply) -> None:
                            f"{b}) after the journal's last write: journaled from its report")
 
 
-def _take_rows(job: _Job, a: int, b: int) -> Iterator[_Item]:
-    for it in _program_rows(job.info.path, a, job.robot, job.map, job.options.chunk_rows):
+def _take_rows(job: Session, a: int, b: int) -> Iterator[Item]:
+    for it in program_rows(job.info.path, a, job.robot, job.map, job.options.chunk_rows):
         if it.row > b:
             return
         yield it
 
 
-def _start(job: _Job, r: StatusReply) -> StatusReply:
+def _start(job: Session, r: StatusReply) -> StatusReply:
     """Clear what may be cleared, ABORT, and return the status the approach starts from."""
     if r.faults:
         names = fault_names(r.faults)
@@ -354,7 +123,7 @@ def _start(job: _Job, r: StatusReply) -> StatusReply:
         job.report(f"the board has latched {', '.join(names)}")
         if r.faults & ~int(Fault.WATCHDOG) and not job.options.clear:
             job.set_state("faulted")
-            raise _fault_error(job, r.faults, "before this session")
+            raise fault_error(job, r.faults, "before this session")
         a = job.board.request(Clear())
         if isinstance(a, Nak) or job.status().faults:
             job.set_state("faulted")
@@ -376,8 +145,8 @@ def _start(job: _Job, r: StatusReply) -> StatusReply:
     return r
 
 
-def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
-              prime_permille: int = 0) -> list[_Item]:
+def _approach(job: Session, r: StatusReply, row: Item, prime_ms: int = 0,
+              prime_permille: int = 0) -> list[Item]:
     """Set-points from the encoders to ``row``, in the index gap below it, ending
     ``_HOLD_MS`` before it (pump off); with ``prime_ms``, then two more at ``row``'s counts
     that run the pump at ``prime_permille`` that long (the line's priming)."""
@@ -419,7 +188,7 @@ def _approach(job: _Job, r: StatusReply, row: _Item, prime_ms: int = 0,
     if pm is not None:
         pm.check_steps_motion(np.append(plat, row.platform_steps),
                               np.append(t_ms + shift, row.t_ms))
-    return [_Item(index=base + k, t_ms=int(t_ms[k] + shift),
+    return [Item(index=base + k, t_ms=int(t_ms[k] + shift),
                   counts=tuple(int(c) for c in counts[k]), permille=int(permille[k]),
                   flags=Setpoint.PUMP_ON if permille[k] > 0 else 0,
                   platform_steps=None if plat is None else int(plat[k]))
@@ -511,8 +280,8 @@ def run_job(program_path: str | Path, robot: Robot, link: Link, journal_path: st
             raise RunError("--manual-platform: the robot file has a motorised platform axis "
                            "([drive.platform]); the runner drives it")
         manual = False if axis else (opts.manual_platform if opts.manual_platform is not None
-                                     else not _is_sim(link))
-        job = _Job(info, robot, board, journal, opts, progress, control, manual)
+                                     else not is_sim_link(link))
+        job = Session(info, robot, board, journal, opts, progress, control, manual)
         job.event("reconnect" if opts.resume else "start",
                   f"firmware {fw}, queue {hello.queue_capacity}, "
                   f"{'manual' if manual else ('motorised' if axis else 'motorised (sim)')} "
@@ -544,7 +313,7 @@ class _Restart(Exception):
 _MAX_RESTARTS = 10
 
 
-def _session(job: _Job, reconcile: bool) -> RunSummary:
+def _session(job: Session, reconcile: bool) -> RunSummary:
     board = job.board
     r = job.status()
     if reconcile:
@@ -556,10 +325,10 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
         return job.summary("done", "every set-point was already applied")
     r = _start(job, r)
     baseline = r.last_applied_index
-    job.sample = _Sample(float(r.board_ms), float(r.job_ms), job.lengths(r),
+    job.sample = Sample(float(r.board_ms), float(r.job_ms), job.lengths(r),
                          r.pressure_mbar / 1000.0,
                          time.time())
-    rows = _program_rows(job.info.path, nxt, job.robot, job.map, job.options.chunk_rows)
+    rows = program_rows(job.info.path, nxt, job.robot, job.map, job.options.chunk_rows)
     first = next(rows)
     prime_ms, prime_pm = 0, 0
     info = job.info
@@ -579,21 +348,21 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
     job.event("approach", f"{len(approach)} set-points to set-point {nxt} ({d} counts, "
                           f"{(approach[-1].t_ms - approach[0].t_ms) / 1000:.2f} s)")
 
-    def source() -> Iterator[_Item]:
+    def source() -> Iterator[Item]:
         yield from approach
         yield first
         yield from rows
 
     src = source()
-    held: _Item | None = None
+    held: Item | None = None
     lookahead = job.options.lookahead or board.hello.queue_capacity  # type: ignore[union-attr]
-    pending: deque[_Item] = deque()
+    pending: deque[Item] = deque()
     exhausted = False
     ran = False
     paused = False
     gate: PlatformMove | None = None  # a platform move before the held item
     waiting: PlatformMove | None = None
-    prev_prog: _Item | None = None
+    prev_prog: Item | None = None
     seen = False
     passed = -1  # the row after a platform wait (let through once)
     period = 1.0 / job.options.status_hz
@@ -630,7 +399,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
         if isinstance(a, Nak):
             st = job.status()
             if st.faults:
-                raise _stop_faulted(job, st.faults, "at RUN")
+                raise stop_faulted(job, st.faults, "at RUN")
             raise RunError(f"the board refused RUN (NAK {NakReason(a.reason).name})")
 
     try:
@@ -715,7 +484,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                     _applied(job, pending, st, baseline, seen or st.last_applied_index
                              != baseline)
                     if st.faults:
-                        raise _stop_faulted(job, st.faults, f"(set-point index {idx} refused)")
+                        raise stop_faulted(job, st.faults, f"(set-point index {idx} refused)")
                     job.flush()
                     job.set_state("faulted")
                     raise RunError(f"the board refused set-point index {idx} (NAK "
@@ -731,7 +500,7 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
                 seen = seen or st.last_applied_index != baseline
                 _applied(job, pending, st, baseline, seen)
                 if st.faults:
-                    raise _stop_faulted(job, st.faults, "while running")
+                    raise stop_faulted(job, st.faults, "while running")
                 if (len(job.buffer) >= job.options.flush_rows
                         or time.monotonic() - job.last_flush >= job.options.flush_s):
                     job.flush()
@@ -758,14 +527,14 @@ def _session(job: _Job, reconcile: bool) -> RunSummary:
     return job.summary("done")
 
 
-def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
+def _applied(job: Session, pending: deque[Item], st: StatusReply, baseline: int,
              seen: bool) -> None:
     """Take the set-points the board reports applied off ``pending``, measured lengths and
     pressure interpolated between the last two status samples at the board time the set-point
     was applied (the job clock runs with the board's from the earlier sample until it reaches
     the set-point's ``t_ms``; it may stop after that, at an underrun or a hold)."""
     b = st.last_applied_index
-    cur = _Sample(float(st.board_ms), float(st.job_ms), job.lengths(st),
+    cur = Sample(float(st.board_ms), float(st.job_ms), job.lengths(st),
                   st.pressure_mbar / 1000.0, time.time())
     prev = job.sample or cur
     if seen and b != _NONE:
@@ -782,7 +551,7 @@ def _applied(job: _Job, pending: deque[_Item], st: StatusReply, baseline: int,
     job.sample = cur
 
 
-def _link_lost(job: _Job, exc: BaseException) -> Exception:
+def _link_lost(job: Session, exc: BaseException) -> Exception:
     """The link failed mid-job: journal what is known, reconnect when it returns, read the
     board's report (a fault, the applied index), journal it, and stop."""
     job.flush()
@@ -802,7 +571,7 @@ def _link_lost(job: _Job, exc: BaseException) -> Exception:
                                f"{', '.join(fault_names(r.faults)) or 'none'}")
         _reconcile(job, r)
         if r.faults:
-            return _stop_faulted(job, r.faults, "after the link was lost")
+            return stop_faulted(job, r.faults, "after the link was lost")
         job.event("resume", f"the link came back without a fault: the job goes on after "
                             f"set-point {job.last_row}")
         job.report(f"link back after set-point {job.last_row}: the job goes on")

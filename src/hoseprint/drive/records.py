@@ -1,0 +1,121 @@
+"""Records of fixed memory that the sim board keeps of what its core did.
+
+:class:`Record` (the last values of an integer record and the count of all) and
+:class:`AppliedLog` (per applied set-point: index, board clock, encoder counts), so that a
+long simulated job does not grow the sim board.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["RECORD_KEPT", "AppliedLog", "Record"]
+
+
+RECORD_KEPT = 1 << 18
+"""Values a :class:`Record` keeps by default: 262 144 (4.4 min of control periods, or of
+set-points at 1 kHz), 2 MB."""
+
+
+class Record:
+    """An integer record of fixed memory: the last ``capacity`` values appended, and the
+    count of all (:attr:`total`), so that a long simulated job does not grow the sim board.
+
+    Iterating, ``len`` and indexing see the values kept, oldest first (an ``int`` index, from
+    the end when negative; a slice gives an array); :meth:`since` the values appended after
+    an earlier :attr:`total`.
+    """
+
+    def __init__(self, capacity: int = RECORD_KEPT) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.capacity = capacity
+        self._ring = np.zeros(capacity, dtype=np.int64)
+        self.total = 0  # values ever appended
+        self._first = 0  # total at the oldest value kept (clear() forgets up to here)
+
+    def append(self, value: int) -> None:
+        """Add one value (the oldest is forgotten once ``capacity`` are kept)."""
+        self._ring[self.total % self.capacity] = value
+        self.total += 1
+        self._first = max(self._first, self.total - self.capacity)
+
+    def clear(self) -> None:
+        """Forget the values kept (:attr:`total` goes on counting)."""
+        self._first = self.total
+
+    def __len__(self) -> int:
+        return self.total - self._first
+
+    def _kept(self, start: int) -> np.ndarray:
+        return self._ring[np.arange(start, self.total) % self.capacity]
+
+    def since(self, total: int) -> np.ndarray:
+        """The values appended after :attr:`total` was ``total``, oldest first (a copy).
+
+        Raises
+        ------
+        ValueError
+            When some of them are no longer kept (more than ``capacity`` since).
+        """
+        if not self._first <= total <= self.total:
+            raise ValueError(f"Record.since({total}): the record keeps values "
+                             f"{self._first}..{self.total - 1} (capacity {self.capacity})")
+        return self._kept(total)
+
+    def tolist(self) -> list[int]:
+        """The values kept, oldest first."""
+        return [int(v) for v in self._kept(self._first)]
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.tolist())
+
+    def __getitem__(self, i: int | slice) -> int | np.ndarray:
+        kept = self._kept(self._first)
+        return kept[i] if isinstance(i, slice) else int(kept[i])
+
+    def __repr__(self) -> str:
+        return f"Record({len(self)} of {self.total} kept, capacity {self.capacity})"
+
+
+class AppliedLog:
+    """What the sim board's core applied, as its ``applied`` HAL hook reports it: per
+    set-point the index, the board's millisecond clock and the encoder counts at that instant.
+
+    A ring of ``capacity`` rows (memory fixed whatever the job's length): :meth:`drain` takes
+    the rows recorded since the last drain; rows not drained before the ring wraps are lost
+    and counted in :attr:`lost`. :attr:`total` counts every set-point ever applied.
+    """
+
+    def __init__(self, n_tendons: int, capacity: int = 65536) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.capacity = capacity
+        self.index = np.zeros(capacity, dtype=np.int64)
+        self.board_ms = np.zeros(capacity, dtype=np.int64)
+        self.counts = np.zeros((capacity, n_tendons), dtype=np.int64)
+        self.total = 0
+        self.lost = 0
+        self._drained = 0  # rows of total already taken
+
+    def __len__(self) -> int:
+        """Rows waiting to be drained."""
+        return self.total - self._drained
+
+    def record(self, index: int, board_ms: int, counts: np.ndarray) -> None:
+        """One applied set-point (called by the core's hook)."""
+        k = self.total % self.capacity
+        if self.total - self._drained >= self.capacity:  # the oldest undrained row is lost
+            self._drained += 1
+            self.lost += 1
+        self.index[k] = index
+        self.board_ms[k] = board_ms
+        self.counts[k] = counts
+        self.total += 1
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(index (m,), board_ms (m,), counts (m, n))`` of the rows since the last drain,
+        oldest first (copies); the log is then empty."""
+        rows = (np.arange(self._drained, self.total) % self.capacity)
+        self._drained = self.total
+        return self.index[rows], self.board_ms[rows], self.counts[rows]

@@ -1,0 +1,276 @@
+"""One session of a job run: its state, the program's rows as items to send, fault stops.
+
+:class:`Session` holds what the steps of :func:`~hoseprint.runner.run.run_job` share (the
+board, the journal and its batched writes, counters, the progress report, the summary);
+:func:`program_rows` reads the program from a row on, one chunk in memory, with the pump's
+commands resolved; :func:`stop_faulted` journals a latched fault and builds its error.
+``docs/runner.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoseprint.drive.client import Board, fault_names
+from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.messages import Setpoint, StatusReply
+from hoseprint.plan.programfile import iter_program
+from hoseprint.robot import Robot
+from hoseprint.runner.check import ProgramInfo
+from hoseprint.runner.journal import Journal, rows_from_arrays
+from hoseprint.runner.options import (
+    T0_MS,
+    Progress,
+    RunControl,
+    RunFaultError,
+    RunOptions,
+    RunSummary,
+    board_index,
+)
+from hoseprint.runner.platform import platform_target_m
+from hoseprint.runner.printed import PrintedTracker
+from hoseprint.runner.pump import pump_scheduler
+
+__all__ = ["Item", "Sample", "Session", "fault_error", "is_sim_link", "program_rows",
+           "stop_faulted"]
+
+
+@dataclass
+class Item:
+    """A set-point sent and not yet seen applied."""
+
+    index: int  # board index
+    t_ms: int
+    counts: tuple[int, ...]
+    permille: int
+    flags: int
+    row: int = -1  # program row, -1 for an approach set-point
+    t_s: float = 0.0
+    layer: int = 0
+    printing: bool = False
+    flow_lpm: float = 0.0
+    lengths_m: np.ndarray | None = None
+    nozzle_w: np.ndarray | None = None
+    platform_w: np.ndarray | None = None
+    platform_steps: int | None = None  # the motorised axis' target ([drive.platform])
+
+
+@dataclass
+class Sample:
+    board_ms: float
+    job_ms: float
+    lengths_m: np.ndarray
+    pressure_bar: float
+    host_s: float
+
+
+def is_sim_link(link: Any) -> bool:
+    from hoseprint.drive.sim import SimLink
+
+    for _ in range(8):
+        if isinstance(link, SimLink):
+            return True
+        link = getattr(link, "inner", None)
+        if link is None:
+            return False
+    return False
+
+
+def program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
+                  chunk_rows: int) -> Iterator[Item]:
+    """The program's set-points from row ``start``, as items to send (one chunk in memory);
+    their pump commands from the scheduler (:func:`~hoseprint.runner.pump.pump_scheduler`),
+    which resolves a row once the rows ``lead_s`` after it have been read."""
+    scheduler = pump_scheduler(robot, dmap)
+    waiting: deque[Item] = deque()
+
+    def resolved(on: np.ndarray, permille: np.ndarray) -> Iterator[Item]:
+        for k in range(len(on)):
+            it = waiting.popleft()
+            it.permille = int(permille[k])
+            it.flags = Setpoint.PUMP_ON if on[k] else 0
+            yield it
+
+    offset = 0
+    for chunk in iter_program(path, chunk_rows):
+        m = chunk.n_setpoints
+        if offset + m <= start:
+            offset += m
+            continue
+        a = max(0, start - offset)
+        counts = dmap.lengths_to_counts(chunk.tendon_lengths_m)
+        steps = (None if dmap.platform is None else dmap.platform.z_to_steps(
+            np.array([platform_target_m(p) for p in chunk.platform_w])))
+        t_ms = np.rint(chunk.t_s * 1000.0).astype(np.int64) + T0_MS
+        for k in range(a, m):
+            row = offset + k
+            waiting.append(Item(
+                index=board_index(row), t_ms=int(t_ms[k]),
+                counts=tuple(int(c) for c in counts[k]), permille=0, flags=0, row=row,
+                t_s=float(chunk.t_s[k]), layer=int(chunk.layer[k]),
+                printing=bool(chunk.printing[k]), flow_lpm=float(chunk.flow_lpm[k]),
+                lengths_m=chunk.tendon_lengths_m[k], nozzle_w=chunk.nozzle_w[k],
+                platform_w=chunk.platform_w[k],
+                platform_steps=None if steps is None else int(steps[k])))
+        yield from resolved(*scheduler.feed(chunk.t_s[a:], chunk.flow_lpm[a:],
+                                            chunk.printing[a:]))
+        offset += m
+    yield from resolved(*scheduler.finish())
+
+
+class Session:
+    """One session of a job: the state shared by the steps of :func:`run_job`."""
+
+    def __init__(self, info: ProgramInfo, robot: Robot, board: Board, journal: Journal,
+                 options: RunOptions, progress: Callable[[Progress], None] | None,
+                 control: RunControl | None, manual_platform: bool) -> None:
+        self.info = info
+        self.robot = robot
+        self.board = board
+        self.link = board.link
+        self.map = board.map
+        self.journal = journal
+        self.options = options
+        self.progress_cb = progress
+        self.control = control
+        self.manual_platform = manual_platform
+        self.tracker = (PrintedTracker(robot, plant=options.plant_robot) if options.printed
+                        else None)
+        self.buffer: list[tuple[Item, np.ndarray, float, float]] = []
+        self.last_flush = time.monotonic()
+        self.journal_s = 0.0
+        self.last_row = journal.last_index()
+        self.first_row = self.last_row + 1
+        self.applied = 0
+        self.reconciled = 0
+        self.approach_n = 0
+        self.priming_s = 0.0
+        self.pauses = 0
+        self.platform_waits = 0
+        self.status_polls = 0
+        self.max_pressure = 0.0
+        self.cleared: list[str] = []
+        self.faults: list[str] = []
+        self.t0_host = time.monotonic()
+        self.t0_link = self.link.now()
+        self.sample: Sample | None = None
+        self.cmd_id = journal.last_command_id()
+        self.state = "running"
+        self.layer = 0
+        self.t_s = info.t_first_s
+        self.flow = 0.0
+        self.pressure = 0.0
+
+    # -- journal -------------------------------------------------------------------------
+    def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return fn(*a)
+        finally:
+            self.journal_s += time.perf_counter() - t0
+
+    def event(self, kind: str, detail: str = "") -> None:
+        self._timed(self.journal.event, kind, detail)
+
+    def set_state(self, state: str) -> None:
+        self.state = state
+        self._timed(self.journal.set_state, state)
+
+    def flush(self) -> None:
+        self.last_flush = time.monotonic()
+        if not self.buffer:
+            return
+        t0 = time.perf_counter()
+        printed_before = self.tracker.time_s if self.tracker is not None else 0.0
+        items = [b[0] for b in self.buffer]
+        measured = np.array([b[1] for b in self.buffer])
+        platform = np.array([it.platform_w for it in items])
+        printed = (self.tracker.nozzle_w(measured, platform) if self.tracker is not None
+                   else np.full((len(items), 3), np.nan))
+        rows = rows_from_arrays(
+            [it.row for it in items], self.map.n_tendons,
+            t_s=[it.t_s for it in items], host_time_s=[b[3] for b in self.buffer],
+            layer=np.array([it.layer for it in items], dtype=np.int64),
+            printing=np.array([it.printing for it in items], dtype=bool),
+            flow_lpm=[it.flow_lpm for it in items], pressure_bar=[b[2] for b in self.buffer],
+            commanded_m=np.array([it.lengths_m for it in items]), measured_m=measured,
+            nozzle_w=np.array([it.nozzle_w for it in items]), printed_w=printed,
+            platform_z_m=[platform_target_m(p) for p in platform])
+        self.buffer = []
+        self.journal.record(rows)
+        printed = (self.tracker.time_s if self.tracker is not None else 0.0) - printed_before
+        self.journal_s += time.perf_counter() - t0 - printed  # building the rows included
+
+    def applied_row(self, item: Item, measured: np.ndarray, pressure: float,
+                    host_s: float) -> None:
+        self.buffer.append((item, measured, pressure, host_s))
+        self.last_row = item.row
+        self.applied += 1
+        self.layer, self.t_s, self.flow = item.layer, item.t_s, item.flow_lpm
+
+    # -- board ---------------------------------------------------------------------------
+    def status(self) -> StatusReply:
+        r = self.board.status_reply()
+        self.status_polls += 1
+        self.pressure = r.pressure_mbar / 1000.0
+        self.max_pressure = max(self.max_pressure, self.pressure)
+        return r
+
+    def lengths(self, r: StatusReply) -> np.ndarray:
+        return self.map.counts_to_lengths(np.asarray(r.encoder_counts[:self.map.n_tendons],
+                                                     dtype=np.int64))
+
+    def report(self, message: str | None = None) -> None:
+        if self.progress_cb is None:
+            return
+        self.progress_cb(Progress(
+            state=self.state, last_row=self.last_row, n_setpoints=self.info.n_setpoints,
+            t_s=self.t_s, t_first_s=self.info.t_first_s, t_last_s=self.info.t_last_s,
+            layer=self.layer, n_layers=self.info.n_layers, flow_lpm=self.flow,
+            pressure_bar=self.pressure, elapsed_s=time.monotonic() - self.t0_host,
+            message=message))
+
+    def summary(self, state: str, message: str = "") -> RunSummary:
+        ws = self.board.window.stats
+        return RunSummary(
+            state=state, program=str(self.info.path), journal=str(self.journal.path),
+            n_setpoints=self.info.n_setpoints, first_row=self.first_row,
+            last_row=self.last_row, applied=self.applied, reconciled=self.reconciled,
+            approach_setpoints=self.approach_n, priming_s=self.priming_s, pauses=self.pauses,
+            platform_waits=self.platform_waits, faults=self.faults,
+            faults_cleared=self.cleared,
+            program_s=self._program_s(),
+            link_s=self.link.now() - self.t0_link, host_s=time.monotonic() - self.t0_host,
+            journal_s=self.journal_s,
+            printed_s=self.tracker.time_s if self.tracker is not None else 0.0,
+            status_polls=self.status_polls, max_pressure_bar=self.max_pressure,
+            window={k: int(v) for k, v in asdict(ws).items()}, message=message)
+
+    def _program_s(self) -> float:
+        return self.t_s - self.info.t_first_s if self.last_row >= 0 else 0.0
+
+
+def fault_error(job: Session, bits: int, where: str) -> RunFaultError:
+    names = fault_names(bits)
+    return RunFaultError(
+        f"the board latched {', '.join(names)} {where}: the job stopped after set-point "
+        f"{job.last_row} of {job.info.n_setpoints - 1} (journal {job.journal.path}; continue "
+        f"with --resume" + ("" if names == ["WATCHDOG"] else " --clear once the cause is gone")
+        + ")", names, job.last_row)
+
+
+def stop_faulted(job: Session, bits: int, where: str) -> RunFaultError:
+    job.flush()
+    job.faults = fault_names(bits)
+    err = fault_error(job, bits, where)
+    job.event("fault", f"{', '.join(job.faults)} {where}")
+    job.set_state("faulted")
+    job.report(str(err))
+    return err
