@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+
 import pytest
 from hypothesis import settings
 
@@ -14,3 +17,24 @@ settings.load_profile("hoseprint")
 @pytest.fixture(scope="session")
 def prototype() -> Robot:
     return Robot.prototype()
+
+
+def _plan_example_cylinder(out: Path, layers: int, rate_hz: int) -> Path:
+    """``examples/cylinder.toml`` with ``layers`` layers at ``rate_hz``, planned into
+    ``out/plan`` (no preview figures); returns its ``program.csv``."""
+    from hoseprint.plan.program import plan_job
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "cylinder.toml").read_text()
+    assert "count = 100" in text and "rate_hz = 50" in text  # what is replaced below
+    text = text.replace("count = 100", f"count = {layers}").replace(
+        "rate_hz = 50", f"rate_hz = {rate_hz}")
+    (out / "job.toml").write_text(text)
+    plan_job(out / "job.toml", out / "plan", preview=None)
+    return out / "plan" / "program.csv"
+
+
+@pytest.fixture(scope="session")
+def plan_example_cylinder() -> Callable[[Path, int, int], Path]:
+    """Plans a small ``examples/cylinder.toml``: ``plan_example_cylinder(out, layers,
+    rate_hz)`` → its ``program.csv``."""
+    return _plan_example_cylinder

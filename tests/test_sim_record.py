@@ -48,3 +48,13 @@ def test_capacity_is_checked() -> None:
         with pytest.raises(ValueError, match="capacity must be an integer >= 1"):
             Record(bad)  # type: ignore[arg-type]
 
+
+
+def test_an_index_past_the_values_kept_is_an_index_error() -> None:
+    rec = Record(3)
+    for v in range(5):
+        rec.append(v)
+    assert [rec[0], rec[1], rec[2], rec[-1], rec[-3]] == [2, 3, 4, 4, 2]
+    for bad in (3, -4):
+        with pytest.raises(IndexError, match=r"Record index -?\d out of range \(3 values kept\)"):
+            rec[bad]

@@ -113,16 +113,8 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def program(tmp_path_factory) -> Path:
-    from hoseprint.plan.program import plan_job
-
-    root = Path(__file__).resolve().parents[1]
-    text = (root / "examples" / "cylinder.toml").read_text()
-    text = text.replace("count = 100", "count = 3").replace("rate_hz = 50", "rate_hz = 20")
-    out = tmp_path_factory.mktemp("viewer_job")
-    (out / "job.toml").write_text(text)
-    plan_job(out / "job.toml", out / "plan", preview=None)
-    return out / "plan" / "program.csv"
+def program(tmp_path_factory, plan_example_cylinder) -> Path:
+    return plan_example_cylinder(tmp_path_factory.mktemp("viewer_job"), layers=3, rate_hz=20)
 
 
 def test_hose_drawn_and_slider_changes_it(browser):

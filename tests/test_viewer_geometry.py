@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import csv
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,14 +199,8 @@ def test_bead_segments_by_a_loop():
     np.testing.assert_array_equal(got, np.array(expected))
 
 
-def test_program_read_decimated_against_the_csv_module(tmp_path):
-    from hoseprint.plan.program import plan_job
-
-    text = (Path(__file__).resolve().parents[1] / "examples" / "cylinder.toml").read_text()
-    (tmp_path / "job.toml").write_text(
-        text.replace("count = 100", "count = 2").replace("rate_hz = 50", "rate_hz = 10"))
-    plan_job(tmp_path / "job.toml", tmp_path / "out", preview=None)
-    path = tmp_path / "out" / "program.csv"
+def test_program_read_decimated_against_the_csv_module(tmp_path, plan_example_cylinder):
+    path = plan_example_cylinder(tmp_path, layers=2, rate_hz=10)
     with path.open() as fh:
         rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     track = load_program(path, 2, 6, budget=50, chunk_rows=37)

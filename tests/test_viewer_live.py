@@ -26,16 +26,8 @@ OFFSET = np.array([0.0, 0.02, -0.005])  # the as-printed bead's known perturbati
 
 
 @pytest.fixture(scope="module")
-def program(tmp_path_factory) -> Path:
-    from hoseprint.plan.program import plan_job
-
-    root = Path(__file__).resolve().parents[1]
-    text = (root / "examples" / "cylinder.toml").read_text()
-    text = text.replace("count = 100", "count = 2").replace("rate_hz = 50", "rate_hz = 10")
-    out = tmp_path_factory.mktemp("live_job")
-    (out / "job.toml").write_text(text)
-    plan_job(out / "job.toml", out / "plan", preview=None)
-    return out / "plan" / "program.csv"
+def program(tmp_path_factory, plan_example_cylinder) -> Path:
+    return plan_example_cylinder(tmp_path_factory.mktemp("live_job"), layers=2, rate_hz=10)
 
 
 def _record(j: Journal, prog, lo: int, hi: int) -> None:

@@ -7,6 +7,8 @@ long simulated job does not grow the sim board.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 __all__ = ["RECORD_KEPT", "AppliedLog", "Record"]
@@ -67,12 +69,17 @@ class Record:
         """The values kept, oldest first."""
         return [int(v) for v in self._kept(self._first)]
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[int]:
         return iter(self.tolist())
 
     def __getitem__(self, i: int | slice) -> int | np.ndarray:
-        kept = self._kept(self._first)
-        return kept[i] if isinstance(i, slice) else int(kept[i])
+        if isinstance(i, slice):
+            return self._kept(self._first)[i]
+        n = len(self)
+        k = i + n if i < 0 else i
+        if not 0 <= k < n:
+            raise IndexError(f"Record index {i} out of range ({n} values kept)")
+        return int(self._ring[(self._first + k) % self.capacity])
 
     def __repr__(self) -> str:
         return f"Record({len(self)} of {self.total} kept, capacity {self.capacity})"

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hoseprint._types import F64
+from hoseprint.robot import Platform
 
 __all__ = [
     "PLATFORM_CHANNEL",
@@ -148,7 +149,7 @@ class ChannelLimits:
         return self.kinds[channel] if self.kinds else self.kind
 
 
-def platform_speed_limit(platform: Any, rate_hz: float) -> float:
+def platform_speed_limit(platform: Platform, rate_hz: float) -> float:
     """The platform speed a plan may use, m/s, so that the board takes every set-point.
 
     The board refuses a platform target more than ``max_speed_sps · Δt`` steps from the one
