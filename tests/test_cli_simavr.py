@@ -70,6 +70,9 @@ def test_a_missing_harness_is_a_named_error(tmp_path: Path) -> None:
     with pytest.raises(LinkError, match=r"--port simavr: the simavr harness .*nope does not "
                                         r"exist; build it with `make firmware simavr-harness`"):
         SimavrLink(harness=tmp_path / "nope")
+    with pytest.raises(LinkError, match=r"platform_start_m needs a robot with "
+                                        r"\[drive.platform\], got 0.1"):
+        SimavrLink(platform_start_m=0.1)
 
 
 def test_the_simavr_link_places_the_platform_plant_and_the_axis_homes_and_moves() -> None:
