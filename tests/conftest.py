@@ -38,3 +38,38 @@ def plan_example_cylinder() -> Callable[[Path, int, int], Path]:
     """Plans a small ``examples/cylinder.toml``: ``plan_example_cylinder(out, layers,
     rate_hz)`` → its ``program.csv``."""
     return _plan_example_cylinder
+
+
+# A rig's settings (HOSEPRINT_PORT, HOSEPRINT_ROBOT, the user's config file) must not reach
+# the tests, nor the commands they start in subprocesses: the config file is an empty one in
+# a fresh folder, unless a test names another.
+def _isolate_settings() -> None:
+    import os
+    import tempfile
+
+    for name in ("HOSEPRINT_PORT", "HOSEPRINT_ROBOT"):
+        os.environ.pop(name, None)
+    config = Path(tempfile.mkdtemp(prefix="hoseprint-cfg-")) / "config.toml"
+    config.write_text("")
+    os.environ["HOSEPRINT_CONFIG"] = str(config)
+
+
+_isolate_settings()
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """The sim board's C core built from the checkout's sources before any test loads it
+    (``make firmware-host-lib``: up to date in a blink; the package never compiles at run
+    time). One process at a time (xdist workers share the file)."""
+    import fcntl
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "Makefile").is_file():
+        return
+    with open(root / "firmware" / "host_flags.mk") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        r = subprocess.run(["make", "-s", "-C", str(root), "firmware-host-lib"],
+                           capture_output=True, text=True)
+    if r.returncode != 0:
+        raise pytest.UsageError(f"make firmware-host-lib failed:\n{r.stdout}\n{r.stderr}")

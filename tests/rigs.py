@@ -31,10 +31,13 @@ class PtyBoard:
         self.proc = subprocess.Popen(list(argv), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, bufsize=0)
         self._out = b""
+        end = time.monotonic() + start_timeout_s
         line = self._line(start_timeout_s)
-        if not line.startswith("pty "):
-            self.stop()
-            raise AssertionError(f"{argv[0]} printed {line!r}, not 'pty PATH'")
+        while not line.startswith("pty "):  # simavr's own lines come first
+            if time.monotonic() > end:
+                self.stop()
+                raise AssertionError(f"{argv[0]} printed no 'pty PATH' line")
+            line = self._line(max(0.1, end - time.monotonic()))
         self.path = line.split()[1]
 
     def _line(self, timeout_s: float) -> str:
@@ -104,3 +107,12 @@ def hoseprint(*args: str, timeout_s: float = 300.0) -> subprocess.CompletedProce
     """One ``hoseprint`` command in its own process, as typed."""
     return subprocess.run([*HOSEPRINT, *args], capture_output=True, text=True,
                           timeout=timeout_s, stdin=subprocess.DEVNULL)
+
+
+def firmware_version() -> str:
+    """The firmware's version as its source defines it (``firmware/core/hp_proto.h``)."""
+    import re
+
+    text = (ROOT / "firmware" / "core" / "hp_proto.h").read_text()
+    return ".".join(re.search(rf"#define HP_FW_{p} (\d+)u", text).group(1)  # type: ignore[union-attr]
+                    for p in ("MAJOR", "MINOR", "PATCH"))

@@ -20,6 +20,7 @@ import serial
 
 from hoseprint.drive.client import Board
 from hoseprint.drive.link import LinkError, SerialLink
+from hoseprint.drive.mapping import DriveMap
 from hoseprint.drive.protocol.messages import Hello, HelloReply, Status, StatusReply
 from hoseprint.drive.protocol.wire import Fault, State
 from hoseprint.drive.sim.board import SimBoard, SimLink
@@ -111,20 +112,22 @@ def test_the_rig_outlives_its_commands_and_keeps_the_hose_and_the_board_state(
         after = rig.state()
         # the command has gone, the board has not: the hose where the jog left it
         assert after["port_open"] is False
-        # (the jog's status is read at its ABORT, within the move's tolerance of 0.5 mm; the
-        # idle board then holds the jog's target: the hose settles on it, docs/safety.md)
-        assert np.abs(np.subtract(after["encoder_counts"], jogged["encoder_counts"])).max() <= 11
-        assert abs(after["encoder_counts"][0] - (2**25 - 43)) <= 11  # 2 mm = 43.5 counts
+        # the jog ended within its tolerance; the board holds its target since (the PI loop
+        # at rest within 3 counts of it): 2 mm = 43.5 counts
+        target = DriveMap.from_robot(Robot.prototype()).lengths_to_counts(
+            Robot.prototype().straight_tendon_lengths_m + np.array([-0.002, 0, 0, 0, 0, 0]))
+        assert abs(jogged["encoder_counts"][0] - target[0]) <= 11
+        assert np.abs(np.subtract(after["encoder_counts"], target)).max() <= 3
         assert after["last_applied_index"] is not None  # the jog's last set-point
         assert after["resets"] == 1  # the first open raised DTR: a stock Mega resets
         r = hoseprint("drive", "status", "--port", rig.path, "--json")
         assert r.returncode == 0, r.stderr
         seen = json.loads(r.stdout)
         now = rig.state()
-        # held, not parked: the loop keeps it on its target to a count or two
+        # the board holds the hose between the commands (its loop dithers a count)
         assert np.abs(np.subtract(seen["encoder_counts"], after["encoder_counts"])).max() <= 2
         assert seen["last_applied_index"] == after["last_applied_index"]  # not reset
-        assert seen["faults"] == now["faults"] and now["resets"] == 1
+        assert seen["faults"] == now["faults"] == [] and now["resets"] == 1
     kinds = [line.split()[0] for line in log.read_text().splitlines()]
     assert kinds.count("open") == 2 and kinds.count("close") == 2
     assert kinds.count("reset") == 1 and kinds.index("reset") == kinds.index("open") + 1

@@ -8,6 +8,7 @@ the pump's commands resolved. ``docs/runner.md``.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -41,6 +42,9 @@ from hoseprint.runner.printed import BoardPrinted, PrintedTracker, printed_sourc
 from hoseprint.runner.pump import pump_scheduler
 
 __all__ = ["Item", "Sample", "Session", "is_sim_link", "program_rows"]
+
+log = logging.getLogger("hoseprint.runner")  # every journaled event and state (cli: -v, the
+#                                              run's journal.log)
 
 
 @dataclass
@@ -195,13 +199,15 @@ class Session:
             self.journal_s += time.perf_counter() - t0
 
     def event(self, kind: str, detail: str = "") -> None:
-        """Journal an event."""
+        """Journal an event (and log it: ``hoseprint.runner``, INFO)."""
         self.timed(self.journal.event, kind, detail)
+        log.info("%s after row %d: %s", kind, self.last_row, detail)
 
     def set_state(self, state: str) -> None:
-        """Journal the run's state."""
+        """Journal the run's state (and log it)."""
         self.state = state
         self.timed(self.journal.set_state, state)
+        log.info("state %s after row %d", state, self.last_row)
 
     def commands(self) -> list[str]:
         """The commands left in the journal's ``control`` table since the last call."""
@@ -240,6 +246,7 @@ class Session:
         self.buffer = []
         if self.hose_note is not None:  # the first rows of the full hose
             self.journal.event("hose", self.hose_note)
+            log.info("hose after row %d: %s", self.last_row, self.hose_note)
             self.hose_note = None
         self.journal.record(rows)
         printed = (self.tracker.time_s if self.tracker is not None else 0.0) - printed_before
@@ -342,7 +349,7 @@ class Session:
 
     def stop_index(self, detail: str) -> RunError:
         """The board reports an index this session did not send (index sanity,
-        ``docs/runner.md``): the job is stopped (``ABORT``: the board holds), journaled
+        ``docs/runner.md``): the run is stopped (``ABORT``: the board holds), journaled
         ``faulted`` with the event ``index``, and its error built."""
         from hoseprint.drive.protocol.messages import Abort
 

@@ -9,6 +9,7 @@ are checked on the host by
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import replace
 from typing import Any
@@ -58,11 +59,12 @@ from hoseprint.drive.protocol.wire import (
     encode,
     reset_cause_names,
 )
-from hoseprint.errors import HoseprintError
+from hoseprint.errors import ArgumentError, HoseprintError
 from hoseprint.robot import Robot
 
 FIRMWARE_MAJOR = 0  # the firmware major version this host speaks to
 FIRMWARE_MINOR = 2  # the minor version it was written for (another is reported, not refused)
+log = logging.getLogger("hoseprint.drive")
 SPEED_MARGIN = 0.8  # moves plan at 80 % of the drive's speed and acceleration limits
 HEARTBEAT_S = 0.02
 FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
@@ -74,6 +76,10 @@ class BoardError(HoseprintError):
 
 class ConfigMismatchError(BoardError):
     """The board holds the configuration of another robot (both CRC-32s in the message)."""
+
+
+class NoPlatformAxisError(BoardError, ArgumentError):
+    """A platform command for a robot file without ``[drive.platform]`` (a usage error)."""
 
 
 class Board:
@@ -367,6 +373,9 @@ class Board:
                                  f"configuration only when idle, without faults")
             hr = replace(hr, n_tendons=self.map.n_tendons, config_crc=ours)
         self.hello = hr
+        log.info("HELLO: firmware %d.%d.%d, protocol %d, %d channels, queue %d, configuration "
+                 "CRC-32 0x%08x", hr.fw_major, hr.fw_minor, hr.fw_patch, hr.protocol_version,
+                 hr.n_tendons, hr.queue_capacity, hr.config_crc)
         return hr
 
     def _need_session(self) -> HelloReply:
@@ -439,8 +448,8 @@ class Board:
         """
         pm = self.map.platform
         if pm is None:
-            raise BoardError("the robot file has no [drive.platform]: there is no platform "
-                             "axis to home")
+            raise NoPlatformAxisError("the robot file has no [drive.platform]: there is no "
+                                      "platform axis to home")
         self._need_session()
         st = self.status_reply()
         self._check_faults(st.faults)
@@ -477,7 +486,8 @@ class Board:
             A position outside the travel (naming the value and the travel).
         """
         if self.map.platform is None:
-            raise BoardError("the robot file has no [drive.platform]: there is no platform axis")
+            raise NoPlatformAxisError("the robot file has no [drive.platform]: there is no "
+                                      "platform axis")
         return self.map.platform.z_to_steps(z_m)
 
     def make_setpoint(self, index: int, t_ms: int, counts: ArrayLike, pump_permille: int = 0,
@@ -596,7 +606,8 @@ class Board:
         goal = self.map.check_counts(np.asarray(target), travel=True)
         pm = self.map.platform
         if platform_steps is not None and pm is None:
-            raise BoardError("the robot file has no [drive.platform]: there is no platform axis")
+            raise NoPlatformAxisError("the robot file has no [drive.platform]: there is no "
+                                      "platform axis")
         st = self.status_reply()
         self._check_faults(st.faults)
         if pm is not None:

@@ -1,7 +1,8 @@
 """The ``sim`` link: the board's own C core, in process, driving a plant written in Python.
 
-:class:`SimBoard` loads ``firmware/build/host/libhpcore.so`` (built by ``make
-firmware-host-lib``, or here on demand with gcc) through ctypes, fills its HAL with a
+:class:`SimBoard` loads the firmware's C core, ``hoseprint/drive/sim/libhpcore.so`` (built
+when the package is installed, or by ``make firmware-host-lib``), through ctypes, fills its HAL
+with a
 :class:`Plant` (six DC gearmotor capstans with quantised absolute encoders, unloaded or, with
 ``plant="twin"``, loaded by the mechanics twin's tendon tensions, and a pump whose line
 pressure follows :class:`PumpModel`), and advances simulated time one control period at a
@@ -15,9 +16,6 @@ from __future__ import annotations
 
 import ctypes as C
 import math
-import os
-import shutil
-import subprocess
 import threading
 import time
 from collections import deque
@@ -28,6 +26,7 @@ import numpy as np
 from hoseprint._checks import nonnegative
 from hoseprint.drive.link import LinkError
 from hoseprint.drive.mapping import DriveMap
+from hoseprint.drive.protocol.wire import ResetCause
 from hoseprint.drive.sim.hose import LineFill, PlantSpec, SwayingHose
 from hoseprint.drive.sim.plant import MotorModel, Plant, PumpModel, StepperPlant
 from hoseprint.drive.sim.records import AppliedLog, HoseLog, NozzleRecord, Record
@@ -35,9 +34,11 @@ from hoseprint.process import PumpLine
 from hoseprint.robot import Robot
 from hoseprint.twin import Twin
 
-_ROOT = Path(__file__).resolve().parents[4]
-FIRMWARE_CORE = _ROOT / "firmware" / "core"
-CORE_LIB = _ROOT / "firmware" / "build" / "host" / "libhpcore.so"
+#: The C core's shared library, built at install time (setup.py) with the Makefile's flags
+#: (``firmware/host_flags.mk``), or by ``make firmware-host-lib`` in a checkout.
+CORE_LIB = Path(__file__).resolve().with_name("libhpcore.so")
+#: The core's sources in a checkout (an editable install); absent in an installed package.
+SOURCE_CORE = Path(__file__).resolve().parents[4] / "firmware" / "core"
 
 
 # -- the C core through ctypes --------------------------------------------------------------
@@ -77,31 +78,25 @@ class _Hal(C.Structure):
     ]
 
 
-def build_core(lib: Path = CORE_LIB) -> Path:
-    """Build the core's shared library with gcc (what ``make firmware-host-lib`` does).
+def core_library() -> Path:
+    """The C core's shared library the sim board loads."""
+    return CORE_LIB
 
-    Raises
-    ------
-    LinkError
-        When there is no C compiler, no ``firmware/core``, or the build fails.
-    """
-    cc = os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
+
+def _check_core(lib: Path) -> None:
+    """A missing library, or one older than the checkout's sources, is an error that says how
+    to build it (nothing is compiled at run time)."""
+    if not lib.is_file():
         raise LinkError(
-            f"the sim board runs the firmware's C core, and {lib} is missing: building it needs "
-            f"a C compiler, and {cc!r} was not found (install gcc, or run `make "
-            f"firmware-host-lib` where one is)"
-        )
-    sources = sorted(FIRMWARE_CORE.glob("*.c"))
-    if not sources:
-        raise LinkError(f"the sim board needs the firmware sources in {FIRMWARE_CORE}: none found")
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-O2", "-fPIC", "-shared",
-           f"-I{FIRMWARE_CORE}", *map(str, sources), "-o", str(lib)]
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        raise LinkError(f"building {lib} failed ({cc} exit {r.returncode}): {r.stderr.strip()}")
-    return lib
+            f"the sim board runs the firmware's C core, and {lib} is missing: it is built when "
+            f"hoseprint is installed (pip install needs gcc), or in a checkout by `make "
+            f"firmware-host-lib`")
+    sources = list(SOURCE_CORE.glob("*.[ch]")) if SOURCE_CORE.is_dir() else []
+    if sources and lib == CORE_LIB:
+        newest = max(sources, key=lambda p: p.stat().st_mtime)
+        if newest.stat().st_mtime > lib.stat().st_mtime:
+            raise LinkError(f"the sim board's C core {lib} is older than {newest}: rebuild it "
+                            f"with `make firmware-host-lib` (or pip install again)")
 
 
 _LIB_LOCK = threading.Lock()
@@ -109,14 +104,18 @@ _LIB: C.CDLL | None = None
 
 
 def load_core(lib: Path = CORE_LIB) -> C.CDLL:
-    """The core library, built first when missing or older than a source file."""
+    """The core library (loaded once).
+
+    Raises
+    ------
+    LinkError
+        The library is missing, or older than the checkout's ``firmware/core`` sources.
+    """
     global _LIB
     with _LIB_LOCK:
         if _LIB is not None and lib == CORE_LIB:
             return _LIB
-        newest = max((p.stat().st_mtime for p in FIRMWARE_CORE.glob("*.[ch]")), default=0.0)
-        if not lib.exists() or lib.stat().st_mtime < newest:
-            build_core(lib)
+        _check_core(lib)
         dll = C.CDLL(str(lib))
         dll.hp_core_sizeof.restype = C.c_size_t
         dll.hp_core_init.argtypes = [C.c_void_p, C.POINTER(_Hal)]
@@ -223,6 +222,7 @@ class SimBoard:
         self.t_s = 0.0
         self.ms = 0
         self._ms_base = 0  # the rig's ms at the firmware's start: its millis() count from it
+        self._t_base = 0.0  # ... and its time, s: micros() counts from it
         self._boot_end: float | None = None  # in the bootloader until this time (reset)
         #: external resets (:meth:`reset`) and the bytes the bootloader swallowed
         self.resets = 0
@@ -293,7 +293,7 @@ class SimBoard:
         p = self.plant
 
         def micros(_ctx: int) -> int:
-            return round(self.t_s * 1e6) & 0xFFFFFFFF
+            return round((self.t_s - self._t_base) * 1e6) & 0xFFFFFFFF
 
         def uart_tx_bytes(_ctx: int, data: C._Pointer[C.c_uint8], n: int) -> int:
             self._tx += C.string_at(data, n)
@@ -404,7 +404,10 @@ class SimBoard:
     def _start_firmware(self) -> None:
         self._boot_end = None
         self._ms_base = self.ms
+        self._t_base = self.t_s
         self._last_applied = None
+        self.reset_cause = int(ResetCause.EXTERNAL)  # MCUSR's EXTRF: the reset pin
+        self._hal.reset_cause = self.reset_cause
         self._lib.hp_core_init(self._core, C.byref(self._hal))
 
     def feed(self, data: bytes) -> None:
