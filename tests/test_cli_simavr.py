@@ -157,7 +157,15 @@ def test_a_job_with_the_platform_axis_runs_on_the_firmware_in_simavr(tmp_path: P
     np.testing.assert_array_equal(j.rows.row, np.arange(len(z)))
     assert [e.kind for e in j.events].count("home") == 1
     np.testing.assert_allclose(j.rows.platform_z_m, z)
-    assert np.abs(j.rows.measured_m - j.rows.commanded_m).max() < 0.01
+    # the firmware's encoders follow the commanded motion: each tendon's measured travel is
+    # its commanded travel (a board that never moved would show none), within the tracking
+    # lag, which is small against the motion (not a fixed bound larger than the motion)
+    cmd, meas = j.rows.commanded_m, j.rows.measured_m
+    travel = np.ptp(cmd, axis=0)
+    assert travel.max() > 2e-3  # the program moves the tendons by millimetres
+    count = Robot.prototype().drive.metres_per_count
+    np.testing.assert_allclose(np.ptp(meas, axis=0), travel, rtol=0.2, atol=3 * count)
+    assert np.abs(meas - cmd).max() < 0.25 * travel.max()
     # the carriage (the harness's count of the pulses on the STEP pin, signed by DIR, from
     # where the link placed it) ends at the last row's target, up to the homing error (the
     # switch read once a control step and debounced: docs/hardware.md)

@@ -150,7 +150,9 @@ def test_host_stops_sending_watchdog_within_200_ms_then_resume_is_exactly_once(
                                                               manual_platform=False),
                 progress=lambda p: events.append(p.message or ""))
     assert s.state == "done" and "WATCHDOG" in s.faults_cleared
-    assert s.reconciled == board_row - before
+    assert s.reconciled == board_row - before > 0  # the reconcile path ran, and journaled
+    rec = [e.detail for e in read_journal(jpath).events if e.kind == "reconcile"]
+    assert len(rec) == 1 and rec[0].startswith(f"{board_row - before} set-points ")
     assert any("WATCHDOG" in e for e in events)  # reported on reconnect
     j = read_journal(jpath)
     m = len(prog.t_s)
@@ -375,8 +377,11 @@ class _CutLink:
         self.inner.close()
 
 
-def test_a_link_down_past_the_watchdog_faults_the_board_and_is_reported_on_reconnect(
+def test_a_link_down_past_the_watchdog_is_ridden_through_in_one_call(
         tmp_path: Path, robot: Robot, program: tuple[Path, object]) -> None:
+    """3 s without a cable: the board latches WATCHDOG and holds the hose where it stopped;
+    the runner reconnects, reads the board once it has stopped, journals what it applied,
+    clears the WATCHDOG (the hose is where it was) and goes on: one call, every row once."""
     path, prog = program
     board = SimBoard(robot)
     link = _CutLink(SimLink(board, "max"))
@@ -386,18 +391,18 @@ def test_a_link_down_past_the_watchdog_faults_the_board_and_is_reported_on_recon
         if p.last_row >= 30 and link.cut_until < 0:
             link.cut_until = link.now() + 3.0  # 3 s without a cable
 
-    with pytest.raises(RunFaultError, match="latched WATCHDOG after the link was lost") as e:
-        run_program(path, robot, link, jpath, options=FAST, progress=pull)
+    s = run_program(path, robot, link, jpath, options=FAST, progress=pull)
+    m = len(prog.t_s)
+    assert s.state == "done" and s.reconnects >= 1 and s.sessions >= 2
+    assert s.first_row == 0 and s.last_row == m - 1 and s.applied == m
+    assert "WATCHDOG" in s.faults_cleared
     j = read_journal(jpath)
     kinds = [ev.kind for ev in j.events]
-    assert kinds.index("disconnect") < kinds.index("reconnect") < kinds.index("fault")
-    assert j.state == "faulted" and e.value.last_row == j.last_row
-    assert j.last_row == _rows_applied(board)[-1]  # journal and board agree
-    s = run_program(path, robot, link, jpath, options=RunOptions(resume=True,
-                                                              manual_platform=False))
-    assert s.state == "done"
-    np.testing.assert_array_equal(read_journal(jpath).rows.row, np.arange(len(prog.t_s)))
-    assert _rows_applied(board) == list(range(len(prog.t_s)))
+    assert kinds.index("disconnect") < kinds.index("reconnect") < kinds.index("fault") \
+        < kinds.index("clear") < kinds.index("done")
+    assert any(f & Fault.WATCHDOG for _, f in board.fault_events)  # the board did latch it
+    np.testing.assert_array_equal(j.rows.row, np.arange(m))
+    assert _rows_applied(board) == list(range(m))  # exactly once, by the board's own record
 
 
 @pytest.mark.parametrize(("fault", "drive"), [
@@ -509,6 +514,7 @@ def test_the_pump_is_commanded_the_lines_dead_time_ahead(
     board = _RecordingBoard(robot)
     on_at: list[float] = []
     applied_at: dict[int, float] = {}
+    permille: list[int] = []  # the pump's command on the board's output, each step it ran
     step = board.step
 
     def watch() -> None:
@@ -516,21 +522,28 @@ def test_the_pump_is_commanded_the_lines_dead_time_ahead(
         step()
         if board.plant.pump_on and not on_at:
             on_at.append(board.t_s)
+        if board.plant.pump_on:
+            permille.append(board.plant.pump_permille)
         if len(board.applied) > n:
             applied_at[board.applied[-1]] = board.t_s
 
     board.step = watch  # type: ignore[method-assign]
-    run_program(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite", options=FAST)
+    s = run_program(path, robot, SimLink(board, "max"), tmp_path / "j.sqlite", options=FAST)
     lead = PumpLine.from_robot(robot).lead_s
     t_first = applied_at[(first + 1) * INDEX_STRIDE]  # board time row `first` was applied
     # on at the set-point `lead` before the first printing one (50 Hz: within 20 ms + 1 ms)
     assert abs((t_first - on_at[0]) - lead) <= 0.021
-    # and at the flow's per mille: 10 L/min of 50 at 1000 ‰ (the plant's pump_permille)
-    assert board.plant.pump_permille in (0, 200)
+    # and at the flow's per mille on the wire: 10 L/min of 50 at 1000 ‰, the pump's output
+    # while the job clock ran at full rate (it scales it down only while the clock slows,
+    # at the end of the queue)
+    on = np.asarray(permille)
+    assert on.max() == 200 and np.median(on) == 200 and np.mean(on == 200) > 0.9
+    # the look-ahead never overran the board's queue: not one QUEUE_FULL on a clean line
+    assert s.window["queue_full"] == 0 and s.window["resent"] == 0
 
 
 @pytest.mark.slow
-def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
+def test_ten_thousand_setpoints_through_the_faulty_link_with_an_outage_in_one_call(
         tmp_path: Path, robot: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
     from hoseprint.drive.client import board as client
     from hoseprint.drive.sim.faults import FaultSpec, FaultyLink
@@ -548,16 +561,15 @@ def test_ten_thousand_setpoints_through_the_faulty_link_exactly_once_or_resumed(
                            "disconnect_s=2,disconnect_at_s=30,seed=3")
     link = FaultyLink(SimLink(board, "max"), spec)
     jpath = tmp_path / "j.sqlite"
-    # the 2 s outage outlasts the watchdog: the board faults, the runner reports it on
-    # reconnect and stops at a journaled point; the resume completes the job
-    with pytest.raises(RunFaultError, match="WATCHDOG after the link was lost"):
-        run_program(path, robot, link, jpath, options=FAST)
-    assert read_journal(jpath).last_row == _rows_applied(board)[-1]
-    s = run_program(path, robot, link, jpath, options=RunOptions(resume=True,
-                                                              manual_platform=False))
-    assert s.state == "done" and s.window["resent"] > 0
+    # the 2 s outage outlasts the watchdog: the board faults and holds; the runner
+    # reconnects, reads the board once it stopped, journals what it applied, clears the
+    # WATCHDOG (the hose is where it was) and goes on, in the same call
+    s = run_program(path, robot, link, jpath, options=FAST)
+    assert s.state == "done" and s.window["resent"] > 0 and s.reconnects >= 1
+    assert "WATCHDOG" in s.faults_cleared and s.first_row == 0 and s.applied == m
     np.testing.assert_array_equal(read_journal(jpath).rows.row, np.arange(m))
     assert _rows_applied(board) == list(range(m))  # exactly once, in order, on the board
+    assert board.faults == 0  # and nothing latched after the end
 
 
 def test_a_new_job_primes_the_empty_line_at_its_first_set_point(

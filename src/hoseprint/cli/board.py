@@ -283,6 +283,13 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--no-prime", action="store_true",
                    help="do not prime the line before a new run's first printing row (it is "
                         "primed: a sim plant's line starts full)")
+    p.add_argument("--confirm-moved", action="store_true",
+                   help="with --resume: the hose moved since the last applied set-point and "
+                        "you have looked at it: go on from where it is, approaching slowly")
+    p.add_argument("--confirm-reset", action="store_true",
+                   help="with --resume: the board reset (or ran another job) while set-points "
+                        "of this run may have been applied unjournaled, and you have looked at "
+                        "the print: go on after the journal's last set-point")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     _add_robot(p)
     p.set_defaults(func=_run)
@@ -309,13 +316,17 @@ def _run(args: argparse.Namespace) -> int:
             raise CliError(f"--plant-robot needs --plant twin or dynamic, got --plant "
                            f"{args.plant}")
         plant_robot = Robot.from_file(args.plant_robot)
+    if (args.confirm_moved or args.confirm_reset) and not args.resume:
+        raise CliError("--confirm-moved and --confirm-reset go with --resume")
     options = RunOptions(resume=args.resume, clear=args.clear, configure=args.configure,
                          manual_platform=True if args.manual_platform else None,
                          printed=args.plant != "ideal", prime=not args.no_prime,
-                         plant_robot=plant_robot)
+                         plant_robot=plant_robot, confirm_moved=args.confirm_moved,
+                         confirm_reset=args.confirm_reset)
     info = check_program(program, robot)
     plant = _plant_spec(args.plant, plant_robot, info.meta, primed=args.no_prime)
     say(args, f"hoseprint run: {board_and_robot(args)}")  # once the input is known good
+    _refuse_a_second_runner(journal)  # before the port is touched
     control = RunControl()
 
     def read_stdin() -> None:  # Enter resumes a pause or a platform wait
@@ -328,22 +339,44 @@ def _run(args: argparse.Namespace) -> int:
     if sys.stdin is not None and not sys.stdin.closed:
         threading.Thread(target=read_stdin, daemon=True).start()
     show = _run_display(args, info)
-    old = signal.signal(signal.SIGINT, lambda *_: control.interrupt())
-    link = apply_faults(_open_board_link(args, robot, speedup=speedup, plant=plant), faults)
+    # Ctrl-C pauses (a second aborts); SIGTERM and SIGHUP stop in order (HOLD, the journal
+    # written, the board left holding): the handlers only queue a request
+    old = {sig: signal.signal(sig, handler) for sig, handler in (
+        (signal.SIGINT, lambda *_: control.interrupt()),
+        (signal.SIGTERM, lambda *_: control.stop("SIGTERM")),
+        (signal.SIGHUP, lambda *_: control.stop("SIGHUP")))}
     try:
-        with journal_log(journal):  # journal.log beside the journal: the run's log file
-            log.info("run %s on %s", program, board_and_robot(args))
-            summary = run_program(program, robot, link, journal, options=options,
-                                  progress=show, control=control, checked=info)
+        link = apply_faults(_open_board_link(args, robot, speedup=speedup, plant=plant), faults)
+        try:
+            with journal_log(journal):  # journal.log beside the journal: the run's log file
+                log.info("run %s on %s", program, board_and_robot(args))
+                summary = run_program(program, robot, link, journal, options=options,
+                                      progress=show, control=control, checked=info)
+        finally:
+            link.close()
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
         show(None)
-        link.close()
     _print(args, summary.to_dict(), summary.to_text())
     if summary.state == "aborted":  # stopped, resumable (docs/runner.md, "Exit codes")
         print(f"hoseprint run: {summary.message}", file=sys.stderr)
         return EXIT_RESUMABLE
     return 0
+
+
+def _refuse_a_second_runner(journal: Path) -> None:
+    """One runner per run: a journal whose lock a runner holds is refused, naming it (the
+    runner takes the lock itself, ``runner.locks``; this asks first, so that a second runner
+    does not open the port the first one drives)."""
+    from hoseprint.runner.locks import RunLockedError, runner_holding
+
+    pid = runner_holding(journal)
+    if pid is not None:
+        raise RunLockedError(
+            f"journal {journal} is being run by another runner"
+            + (f" (pid {pid})" if pid else "") + ": one runner per run; control it with "
+            f"`hoseprint job pause|resume|abort --journal {journal}`")
 
 
 def _plant_spec(kind: str, plant_robot: Robot | None, meta: dict[str, str], *,

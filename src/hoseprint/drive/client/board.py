@@ -18,6 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hoseprint._checks import number, positive
+from hoseprint.drive.client.io import LinkIO, locked
+from hoseprint.drive.client.ports import open_link
 from hoseprint.drive.client.profile import SETPOINT_PERIOD_S, move_profile, move_profile_axes
 from hoseprint.drive.client.status import BoardStats, BoardStatus, control_rate_hz, fault_names
 from hoseprint.drive.link import Link
@@ -67,6 +69,9 @@ FIRMWARE_MINOR = 2  # the minor version it was written for (another is reported,
 log = logging.getLogger("hoseprint.drive")
 SPEED_MARGIN = 0.8  # moves plan at 80 % of the drive's speed and acceleration limits
 HEARTBEAT_S = 0.02
+#: A partial reply frame held this long, s of the link's clock, is given up (a corrupted
+#: LEN; the longest frame takes 8.2 ms at 250 000 baud)
+PARTIAL_FRAME_S = 0.02
 FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
 
 
@@ -82,7 +87,12 @@ class NoPlatformAxisError(BoardError, ArgumentError):
     """A platform command for a robot file without ``[drive.platform]`` (a usage error)."""
 
 
-class Board:
+class FirmwareMismatchError(BoardError):
+    """The board speaks another protocol or firmware major version, or counts its encoders
+    in other units than the robot file says: not a board this host can drive."""
+
+
+class Board(LinkIO):
     """A board on a link, for one robot.
 
     Parameters
@@ -96,7 +106,7 @@ class Board:
     """
 
     def __init__(self, link: Link, robot: Robot, timeout_s: float = 2.0) -> None:
-        self.link = link
+        self._io_init(link)
         self.robot = robot
         self.map = DriveMap.from_robot(robot)
         self.config: Config = config_from_robot(robot)
@@ -106,10 +116,9 @@ class Board:
         self.window = SendWindow(max_rto_s=max(0.05, 0.75 * robot.drive.watchdog_ms / 1000.0))
         self.parser = Parser("replies")
         self.hello: HelloReply | None = None
-        self.frames_written = 0
         self._answers: dict[int, Any] = {}
         self._sp_done: dict[int, Any] = {}  # set-point index -> answer
-        self._last_write = -math.inf
+        self._partial_since: float | None = None  # a partial reply frame held since then
         self.warnings: list[str] = []  # a minor-version mismatch, ...
         self._rt_seq = 0
         self._rt: dict[tuple[int, int], RtReply] = {}  # (seq, cmd) -> the real-time answer
@@ -118,19 +127,26 @@ class Board:
         self.unexpected_duplicates: list[int] = []
         #: the highest set-point index this session sent (-1: none)
         self.highest_sent = -1
+        #: the board's HELLO_REPLY as it came (before a CONFIG this host sent), and whether
+        #: :meth:`connect` configured it (an unconfigured board: it was reset, or is new)
+        self.first_hello: HelloReply | None = None
+        self.configured_it = False
 
-    # -- bytes ---------------------------------------------------------------------------
-    def _write(self, frames: list[bytes]) -> None:
-        for f in frames:
-            self.link.write(f)
-            self.frames_written += 1
-            self._last_write = self.link.now()
-
-    def _service(self, wait_s: float = 0.002) -> None:
-        """Read what came, account for it, resend what is due, keep the watchdog fed."""
-        data = self.link.read(wait_s)
-        now = self.link.now()
-        for frame in self.parser.feed(data):
+    # -- bytes (LinkIO moves them; this accounts for what came) ---------------------------
+    def _account(self, data: bytes, now: float) -> None:
+        """Account for bytes from the board (answers, real-time answers), resend what is due
+        and keep the watchdog fed; the caller holds the lock. A partial frame held longer
+        than :data:`PARTIAL_FRAME_S` (a corrupted ``LEN`` waiting for the frames behind it)
+        is given up and the bytes after its ``SYNC`` hunted again."""
+        frames = self.parser.feed(data)
+        if frames or not self.parser.pending:
+            self._partial_since = None if not self.parser.pending else now
+        elif self._partial_since is None:
+            self._partial_since = now
+        elif now - self._partial_since > PARTIAL_FRAME_S:
+            frames = self.parser.expire()
+            self._partial_since = now if self.parser.pending else None
+        for frame in frames:
             if frame.cmd == Cmd.RT_REPLY:  # a real-time command's answer: not the window's
                 rt = decode(frame)
                 self._rt[(rt.seq, rt.cmd)] = rt
@@ -156,18 +172,25 @@ class Board:
         if self.window.stats.go_backs > before:
             # the board has not answered for timeout_s: a corrupted LEN may hold its parser
             # waiting for a long frame; 206 zero bytes (no SYNC) complete any partial frame
-            self.link.write(FLUSH)
+            self._write([FLUSH], count=False)
         self._write(frames)
-        if (self.hello is not None and self.window.can_send_cmd(Cmd.HEARTBEAT)
-                and now - self._last_write >= HEARTBEAT_S):
-            self._write([self.window.send(Heartbeat(), now)])
+        # a heartbeat on a quiet line: in the window when it is empty (its answer measures
+        # the round trip), else outside it (the window's keepalive), so that heartbeats never
+        # take a set-point's place in the window nor in its go-back rounds
+        if self.hello is not None and now - self._last_write >= HEARTBEAT_S:
+            if self.window.in_flight == 0 and self.window.can_send_cmd(Cmd.HEARTBEAT):
+                self._write([self.window.send(Heartbeat(), now)])
+            else:
+                self._write([self.window.keepalive()])
 
     # -- streaming (the job runner) ---------------------------------------------------
+    @locked
     def service(self, wait_s: float = 0.002) -> None:
         """Read and account for the board's answers for up to ``wait_s`` (link clock), resend
         what is due and keep the watchdog fed (for a caller that streams set-points)."""
         self._service(wait_s)
 
+    @locked
     def send_setpoint(self, sp: Setpoint, *, wait: bool = False) -> bool:
         """Send one ``SETPOINT`` through the window without waiting for its answer (a job
         runner's streaming; build it with :meth:`make_setpoint`, send in index order).
@@ -200,6 +223,7 @@ class Board:
         self.highest_sent = max(self.highest_sent, sp.index)
         return True
 
+    @locked
     def take_setpoint_answers(self) -> dict[int, Any]:
         """The answers (:class:`Ack` / :class:`Nak`) to sent set-points that arrived since the
         last call, by index (the link is read by :meth:`service` and every other command)."""
@@ -214,6 +238,7 @@ class Board:
                                  f"does not answer ({self.window.in_flight} frames unanswered)")
             self._service()
 
+    @locked
     def request(self, payload: Any) -> Any:
         """Send one command and wait for its answer (an :class:`Ack`, :class:`Nak` or reply).
 
@@ -224,6 +249,8 @@ class Board:
         """
         name = type(payload).__name__.upper()
         deadline = self.link.now() + self.timeout_s
+        if isinstance(payload, Abort):  # the job ends: nothing of it may be sent after
+            self.window.drop_waiting()
         if payload.CMD in REALTIME_COMMANDS:  # outside the window: an RT_REPLY
             rt = self.realtime(payload)
             return Ack(rt.seq, AckCode.APPLIED) if rt.done else Nak(rt.seq, rt.reason)
@@ -255,6 +282,7 @@ class Board:
                 continue  # its reply was lost, a later answer acknowledged it: ask again
             return Ack(seq, AckCode.DUPLICATE)  # processed, its answer lost
 
+    @locked
     def realtime(self, payload: Any) -> RtReply:
         """Send a real-time command (``ESTOP``, ``HOLD``, ``CLEAR``) outside the window and
         wait for its ``RT_REPLY``: the board carries it out at once, ahead of frames lost or
@@ -284,16 +312,19 @@ class Board:
         raise BoardError(f"no answer to the real-time {Cmd(cmd).name} after "
                          f"{1 + self.window.max_resends} sends: is a board on the link?")
 
+    @locked
     def estop(self) -> None:
         """``ESTOP``: the board latches ``ESTOP`` at once (motors off, brakes engaged)."""
         self._need_session()
         self.realtime(Estop())
 
+    @locked
     def hold(self) -> None:
         """``HOLD``: the board slows its job clock to a stop along the path, then holds."""
         self._need_session()
         self.realtime(Hold())
 
+    @locked
     def stats(self, restart_max: bool = False) -> BoardStats:
         """The board's ``STATS`` (``restart_max``: its maxima, the longest step and gap,
         start again after this reply)."""
@@ -309,11 +340,12 @@ class Board:
         the robot file's; another minor version is reported in :attr:`warnings`."""
         fw = f"{hr.fw_major}.{hr.fw_minor}.{hr.fw_patch}"
         if hr.protocol_version != PROTOCOL_VERSION:
-            raise BoardError(f"the board speaks protocol version {hr.protocol_version} "
-                             f"(firmware {fw}), this host version {PROTOCOL_VERSION}")
+            raise FirmwareMismatchError(
+                f"the board speaks protocol version {hr.protocol_version} (firmware {fw}), "
+                f"this host version {PROTOCOL_VERSION}")
         if hr.fw_major != FIRMWARE_MAJOR:
-            raise BoardError(f"the board runs firmware {fw}; this host speaks to firmware "
-                             f"{FIRMWARE_MAJOR}.x")
+            raise FirmwareMismatchError(f"the board runs firmware {fw}; this host speaks to "
+                                        f"firmware {FIRMWARE_MAJOR}.x")
         if hr.fw_minor != FIRMWARE_MINOR:
             msg = (f"the board runs firmware {fw}, this host was written for "
                    f"{FIRMWARE_MAJOR}.{FIRMWARE_MINOR}: "
@@ -324,15 +356,19 @@ class Board:
                 self.warnings.append(msg)
         per_rev = self.robot.drive.encoder_counts_per_rev
         if hr.encoder_bits and 1 << hr.encoder_bits != per_rev:
-            raise BoardError(
+            raise FirmwareMismatchError(
                 f"the board's encoders count 2^{hr.encoder_bits} = {1 << hr.encoder_bits} a "
                 f"turn, the robot file's [drive] encoder_counts_per_rev is {per_rev}: every "
                 f"count would mean another length (fix the robot file, or the board's "
                 f"HP_ENC_BITS)")
 
+    @locked
     def connect(self, configure: bool = False) -> HelloReply:
         """``HELLO``, then compare versions and the configuration's CRC-32; configures an
         unconfigured board (or, with ``configure``, one configured for another robot).
+
+        :attr:`first_hello` keeps the reply as it came and :attr:`configured_it` says whether
+        this call configured the board (a board that reset has lost its configuration).
 
         Raises
         ------
@@ -346,9 +382,11 @@ class Board:
         self.hello = None
         self.unexpected_duplicates.clear()
         self.highest_sent = -1
+        self.configured_it = False
         hr = self.request(Hello())
         if not isinstance(hr, HelloReply):
             raise BoardError(f"HELLO was answered {hr!r}, not HELLO_REPLY")
+        self.first_hello = hr
         self._check_versions(hr)
         ours = self.config.crc32
         if hr.config_crc != ours:
@@ -372,6 +410,7 @@ class Board:
                 raise BoardError(f"the board refused CONFIG ({_answer_text(answer)}): it takes a "
                                  f"configuration only when idle, without faults")
             hr = replace(hr, n_tendons=self.map.n_tendons, config_crc=ours)
+            self.configured_it = True
         self.hello = hr
         log.info("HELLO: firmware %d.%d.%d, protocol %d, %d channels, queue %d, configuration "
                  "CRC-32 0x%08x", hr.fw_major, hr.fw_minor, hr.fw_patch, hr.protocol_version,
@@ -383,6 +422,7 @@ class Board:
             return self.connect()
         return self.hello
 
+    @locked
     def status_reply(self) -> StatusReply:
         """The raw ``STATUS_REPLY``."""
         self._need_session()
@@ -391,6 +431,7 @@ class Board:
             raise BoardError(f"STATUS was answered {_answer_text(r)}, not STATUS_REPLY")
         return r
 
+    @locked
     def status(self) -> BoardStatus:
         """The board's report in the robot's units."""
         hr = self._need_session()
@@ -427,6 +468,7 @@ class Board:
         )
 
     # -- the platform axis ----------------------------------------------------------------
+    @locked
     def home_platform(self, timeout_s: float | None = None) -> BoardStatus:
         """``HOME`` the platform axis to its limit switch and wait until it is homed.
 
@@ -518,6 +560,7 @@ class Board:
         return Setpoint(int(index), int(t_ms), tuple(int(v) for v in c), int(pump_permille),
                         int(flags), plat)
 
+    @locked
     def send_setpoints(self, t_ms: ArrayLike, counts: ArrayLike,
                        platform_steps: ArrayLike | None = None) -> None:
         """Stream set-points ``0 … M−1`` (``RUN`` after the first) and wait for every answer.
@@ -550,6 +593,7 @@ class Board:
                              "[drive.platform]")
         self._stream(t, c, p)
 
+    @locked
     def clear(self) -> None:
         """``CLEAR`` the latched faults.
 
@@ -566,6 +610,7 @@ class Board:
                              f"persists (faults: {', '.join(faults) or 'none'})")
 
     # -- moves ---------------------------------------------------------------------------
+    @locked
     def move_to_lengths(self, lengths_m: ArrayLike, tol_m: float = 5e-4,
                         settle_s: float = 5.0, platform_z_m: float | None = None,
                         hold: bool = False) -> BoardStatus:
@@ -598,6 +643,7 @@ class Board:
         return self.move_to_counts(target, tol_counts=tol_m / self.map.metres_per_count,
                                    settle_s=settle_s, platform_steps=plat, hold=hold)
 
+    @locked
     def move_to_counts(self, target: ArrayLike, tol_counts: float,
                        settle_s: float = 5.0, platform_steps: int | None = None,
                        hold: bool = False) -> BoardStatus:
@@ -671,6 +717,7 @@ class Board:
         self.request(Abort())  # the move is done: idle, the job and its index rule end
         return self.status()
 
+    @locked
     def keep_alive(self, seconds: float) -> None:
         """Serve the link for ``seconds`` of its clock (answers, resends, heartbeats), e.g.
         while a held pose is measured, so the board's watchdog does not stop the motors."""
@@ -678,6 +725,7 @@ class Board:
         while self.link.now() < end:
             self._service(0.01)
 
+    @locked
     def jog(self, tendon: int, delta_m: float, tol_m: float = 5e-4) -> BoardStatus:
         """Move one tendon (1-based, paper order) by ``delta_m`` from where it is."""
         n = self.map.n_tendons
@@ -752,31 +800,6 @@ def _answer_text(a: Any) -> str:
     return type(a).__name__
 
 
-def open_link(port: str, robot: Robot, speedup: float | str = 1.0,
-              plant: Any = "ideal", plant_robot: Robot | None = None) -> Link:
-    """The link named by ``--port``: ``"sim"`` (an in-process board for ``robot``, running
-    ``speedup`` × real time, ``"max"``: as fast as it can, with the ``plant`` ``"ideal"``,
-    ``"twin"`` or ``"dynamic"`` of :class:`~hoseprint.drive.sim.board.SimBoard`, or a
-    :class:`~hoseprint.drive.sim.hose.PlantSpec`; ``plant_robot``: the simulated machine's
-    own robot, see ``SimBoard``), ``"simavr"`` (the firmware's ELF in simavr, real time) or a
-    serial device path."""
-    if (plant_robot is not None or getattr(plant, "robot", None) is not None) and port != "sim":
-        from hoseprint.drive.link import LinkError
-
-        raise LinkError(f"a plant robot is only simulated with port 'sim', got port {port!r}")
-    if port == "sim":
-        from hoseprint.drive.sim.board import SimBoard, SimLink
-
-        return SimLink(SimBoard(robot, plant=plant, plant_robot=plant_robot), speedup=speedup)
-    if port == "simavr":
-        from hoseprint.drive.mapping import DriveMap
-        from hoseprint.drive.sim.simavr import SimavrLink
-
-        return SimavrLink(platform=DriveMap.from_robot(robot).platform)
-    from hoseprint.drive.link import SerialLink
-
-    return SerialLink(port)
-
-
-__all__ = ["Board", "BoardError", "BoardStats", "BoardStatus", "ConfigMismatchError",
-           "control_rate_hz", "fault_names", "move_profile", "move_profile_axes", "open_link"]
+__all__ = ["SETPOINT_PERIOD_S", "SPEED_MARGIN", "Board", "BoardError", "BoardStats",
+           "BoardStatus", "ConfigMismatchError", "FirmwareMismatchError", "control_rate_hz",
+           "fault_names", "move_profile", "move_profile_axes", "open_link"]

@@ -372,7 +372,7 @@ class SimBoard:
         return 1.0 / self._lib.hp_core_control_hz(self._core)
 
     # -- an external reset (the reset button, or DTR on a stock Mega's USB bridge) --------------
-    def reset(self, boot_s: float = 0.0) -> None:
+    def reset(self, boot_s: float = 0.0, cause: int = 2) -> None:
         """Reset the board as its reset pin does: the outputs drop at once (motors at 0, pump
         and vibrators off, no step pulses), the bootloader runs for ``boot_s`` seconds of
         simulated time (bytes from the host are lost meanwhile, :attr:`bytes_lost_booting`),
@@ -385,6 +385,9 @@ class SimBoard:
         ----------
         boot_s
             The bootloader's time before the firmware starts, s (≥ 0).
+        cause
+            What the AVR's ``MCUSR`` then says (``ResetCause`` bits; 2: ``EXTERNAL``, the
+            reset pin), reported by the firmware in ``HELLO_REPLY`` and ``STATUS_REPLY``.
         """
         nonnegative("boot_s", boot_s, error=LinkError)
         p = self.plant
@@ -392,6 +395,8 @@ class SimBoard:
         p.pump_on, p.pump_permille, p.vibrators = False, 0, 0
         self._tx.clear()
         self.resets += 1
+        self.reset_cause = int(cause)
+        self._hal.reset_cause = self.reset_cause
         self._boot_end = self.t_s + float(boot_s)
         if boot_s == 0:
             self._start_firmware()
@@ -471,6 +476,11 @@ class SimBoard:
         return (self.ms - self._ms_base) & 0xFFFFFFFF
 
 
+#: The most simulated time a :class:`SimLink` runs the board without reading the host's bytes
+#: when it is behind the wall clock, s (a quarter of the 200 ms watchdog).
+CATCH_UP_S = 0.05
+
+
 class SimLink:
     """The byte link to a :class:`SimBoard`; its clock is the simulated time.
 
@@ -499,13 +509,17 @@ class SimLink:
         self.board.feed(data)
 
     def _catch_up(self) -> None:
-        """In paced mode the board runs on while the host is busy: step it up to the wall
-        clock (at most 1 s of steps at a time)."""
+        """In paced mode the board runs on while the host is busy: step it towards the wall
+        clock, at most :data:`CATCH_UP_S` at a time, between which the host's bytes are
+        taken. A board that cannot keep the pace (a ``speedup`` beyond what this machine
+        simulates) falls behind the wall clock instead of running blind past its watchdog:
+        it runs as fast as it can, in step with the host (``docs/protocol.md``, "The sim
+        board")."""
         if not math.isfinite(self.speedup):
             return
         b = self.board
         target = self._sim0 + (time.monotonic() - self._wall0) * self.speedup
-        for _ in range(1000):
+        for _ in range(round(CATCH_UP_S / b.period_s)):
             if b.t_s >= target:
                 break
             b.step()
@@ -528,6 +542,12 @@ class SimLink:
     def now(self) -> float:
         """Simulated time, s."""
         return self.board.t_s
+
+    @property
+    def paced_by_host(self) -> bool:
+        """True at ``"max"``: simulated time passes only while the host reads, in lock-step
+        with it (a busy host cannot starve the board; no link thread is needed)."""
+        return not math.isfinite(self.speedup)
 
     def close(self) -> None:
         """Nothing to release."""
