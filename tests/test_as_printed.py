@@ -102,7 +102,7 @@ def test_the_papers_sweep_prints_on_motors_that_hold_it(tmp_path: Path) -> None:
     table = tomllib.loads((ROOT / "examples" / "triangle_twin.toml").read_text())
     table["layers"]["count"] = 1
     proto = Robot.prototype()
-    with pytest.raises(RunFaultError, match="STALL|RUNAWAY|FOLLOWING"):
+    with pytest.raises(RunFaultError, match=r"STALL|RUNAWAY|FOLLOWING"):
         print_on_sim(table, tmp_path / "stopped", model="twin")
     relaxed = replace(proto, drive=replace(
         proto.drive, following_error_m=1.0, following_error_ms=65535, stall_ms=65535,
