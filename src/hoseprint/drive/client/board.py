@@ -10,7 +10,6 @@ are checked on the host by
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import replace
 from typing import Any
 
@@ -18,6 +17,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hoseprint._checks import number, positive
+from hoseprint.drive.client.errors import (
+    BoardError,
+    ConfigMismatchError,
+    FirmwareMismatchError,
+    NoPlatformAxisError,
+)
 from hoseprint.drive.client.io import LinkIO, locked
 from hoseprint.drive.client.ports import open_link
 from hoseprint.drive.client.profile import SETPOINT_PERIOD_S, move_profile, move_profile_axes
@@ -61,7 +66,7 @@ from hoseprint.drive.protocol.wire import (
     encode,
     reset_cause_names,
 )
-from hoseprint.errors import ArgumentError, HoseprintError
+from hoseprint.errors import HoseprintError
 from hoseprint.robot import Robot
 
 FIRMWARE_MAJOR = 0  # the firmware major version this host speaks to
@@ -73,23 +78,6 @@ HEARTBEAT_S = 0.02
 #: LEN; the longest frame takes 8.2 ms at 250 000 baud)
 PARTIAL_FRAME_S = 0.02
 FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
-
-
-class BoardError(HoseprintError):
-    """The board cannot do what was asked (no answer, wrong firmware, a fault, a refusal)."""
-
-
-class ConfigMismatchError(BoardError):
-    """The board holds the configuration of another robot (both CRC-32s in the message)."""
-
-
-class NoPlatformAxisError(BoardError, ArgumentError):
-    """A platform command for a robot file without ``[drive.platform]`` (a usage error)."""
-
-
-class FirmwareMismatchError(BoardError):
-    """The board speaks another protocol or firmware major version, or counts its encoders
-    in other units than the robot file says: not a board this host can drive."""
 
 
 class Board(LinkIO):
@@ -801,5 +789,6 @@ def _answer_text(a: Any) -> str:
 
 
 __all__ = ["SETPOINT_PERIOD_S", "SPEED_MARGIN", "Board", "BoardError", "BoardStats",
-           "BoardStatus", "ConfigMismatchError", "FirmwareMismatchError", "control_rate_hz",
+           "BoardStatus", "ConfigMismatchError", "FirmwareMismatchError", "NoPlatformAxisError",
+           "control_rate_hz",
            "fault_names", "move_profile", "move_profile_axes", "open_link"]
