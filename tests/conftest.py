@@ -73,3 +73,12 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                            capture_output=True, text=True)
     if r.returncode != 0:
         raise pytest.UsageError(f"make firmware-host-lib failed:\n{r.stdout}\n{r.stderr}")
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):
+    """Keep each phase's report on its test item (``item.rep_setup``, ``item.rep_call``), so
+    that a fixture's teardown can tell that its test failed and save what it knows."""
+    report = yield
+    setattr(item, f"rep_{report.when}", report)
+    return report

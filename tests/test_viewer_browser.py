@@ -5,16 +5,18 @@ when a slider moves, and show the bead growing while a program plays."""
 from __future__ import annotations
 
 import csv
-import itertools
+import queue
 import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from hoseprint.runner.journal import Journal, RunIdentity, read_journal, rows_from_arrays
 
@@ -35,17 +37,31 @@ def _free_port() -> int:
 
 
 class _Viewer:
+    """``hoseprint view`` on a free port; its output (stdout and stderr) is read on a thread
+    of its own, so that a full pipe never blocks it and a failing test can show it."""
+
     def __init__(self, *args: str) -> None:
         self.port = _free_port()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "hoseprint.cli", "view", "--http-port", str(self.port), *args],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.output: list[str] = []
+        self._url = queue.SimpleQueue[str | None]()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        # the URL line, after any other (e.g. numba's cold-cache notice); None: it exited
+        url = self._url.get(timeout=300)
+        assert url, f"no URL printed: {''.join(self.output)!r}"
+        self.url = url
+
+    def _read(self) -> None:
         assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        m = re.search(r"serving on (http://127\.0\.0\.1:(\d+)/)", line)
-        assert m, f"no URL printed: {line!r}"
-        assert int(m.group(2)) == self.port
-        self.url = m.group(1)
+        for line in self.proc.stdout:
+            self.output.append(line)
+            m = re.search(r"serving on (http://127\.0\.0\.1:(\d+)/)", line)
+            if m and int(m.group(2)) == self.port:
+                self._url.put(m.group(1))
+        self._url.put(None)
 
     def close(self) -> None:
         self.proc.terminate()
@@ -54,6 +70,8 @@ class _Viewer:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        self._reader.join(10)
+        print(f"--- the viewer's output ---\n{''.join(self.output)}")  # shown when a test fails
 
 
 def _canvas(img: np.ndarray) -> np.ndarray:
@@ -114,6 +132,22 @@ def browser():
         yield b
 
 
+@pytest.fixture(autouse=True)
+def _page_on_failure(request, browser, tmp_path):
+    """When a test fails: its page's text and a screenshot, saved beside its tmp_path and
+    printed (pytest shows a failed test's teardown output)."""
+    yield
+    reports = [getattr(request.node, f"rep_{when}", None) for when in ("setup", "call")]
+    if not any(r is not None and r.failed for r in reports):
+        return
+    try:
+        text = browser.evaluate("document.body ? document.body.innerText : ''")
+        Image.fromarray(browser.screenshot()).save(tmp_path / "failed.png")
+    except Exception as exc:  # the page itself may be what failed
+        text = f"(page unavailable: {exc})"
+    print(f"--- page text ---\n{text}\n--- screenshot: {tmp_path / 'failed.png'}")
+
+
 @pytest.fixture(scope="module")
 def program(tmp_path_factory, plan_example_cylinder) -> Path:
     return plan_example_cylinder(tmp_path_factory.mktemp("viewer_job"), layers=3, rate_hz=20)
@@ -152,31 +186,57 @@ def test_hose_drawn_and_slider_changes_it(browser):
         viewer.close()
 
 
+_T_SHOWN = ("(() => { const m = document.body.innerText.match(/t = ([0-9.]+) s of/);"
+            " return m ? parseFloat(m[1]) : null; })()")
+
+
+def _steady_shot(browser: Browser, mask) -> np.ndarray:
+    """A screenshot once the drawing has settled: two in a row with the same ``mask`` count
+    (the scene's last update may still be on its way when the playback stops)."""
+    last = -1
+    for _ in range(40):
+        img = browser.screenshot()
+        n = int(mask(img).sum())
+        if n == last:
+            return img
+        last = n
+    raise AssertionError("the drawing never settled")
+
+
 def test_program_plays_bead_grows(browser, program):
+    """Play, pause at about a third and two thirds of the program, play to its end: the time
+    shown is where it stopped, and the bead grows from each stop to the next. The screenshots
+    are taken paused, so a slow browser cannot miss the playback (it did, under load, when
+    they were taken while it played)."""
     with program.open() as fh:  # the duration, by the csv module
         rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     duration = float(rows[-1]["t_s"])
+    playing = "document.body.innerText.includes('Pause')"
     viewer = _Viewer("--program", str(program))
     try:
         browser.open(viewer.url)
         browser.wait_for("document.body.innerText.includes('Connected')")
         _wait_shot(browser, lambda im: tube_mask(im).sum() > 500)
-        start = int(bead_mask(browser.screenshot()).sum())
+        start = int(bead_mask(_steady_shot(browser, bead_mask)).sum())
         assert browser.evaluate(f"document.body.innerText.includes('of {duration:.1f} s')")
-        _click_until(browser, "Play", "button",
-                     lambda im: browser.evaluate("document.body.innerText.includes('Pause')"))
-        counts = []
+        assert browser.evaluate(_T_SHOWN) == 0.0
+        stops = []
+        for frac in (0.3, 0.6):
+            _click_until(browser, "Play", "button", lambda im: browser.evaluate(playing))
+            browser.wait_for(f"{_T_SHOWN} >= {frac * duration:.3f}", timeout_s=120, poll_s=0.1)
+            _click_until(browser, "Pause", "button", lambda im: not browser.evaluate(playing))
+            img = _steady_shot(browser, bead_mask)
+            stops.append((browser.evaluate(_T_SHOWN), int(bead_mask(img).sum())))
+        _click_until(browser, "Play", "button", lambda im: browser.evaluate(playing))
         end = f"t = {duration:.1f} s of {duration:.1f} s"
-        while not browser.evaluate(f"document.body.innerText.includes({end!r})"):
-            counts.append(int(bead_mask(browser.screenshot()).sum()))
-            assert len(counts) < 200, "the program never reached its end"
-        final = int(bead_mask(browser.screenshot()).sum())
+        browser.wait_for(f"document.body.innerText.includes({end!r})", timeout_s=120)
+        final = int(bead_mask(_steady_shot(browser, bead_mask)).sum())
+        (t1, n1), (t2, n2) = stops
+        # paused where it was stopped: past each mark, before the end
+        assert 0.3 * duration <= t1 < t2 < duration, (stops, duration)
         assert start < 50
-        assert len(counts) >= 3
         assert final > 1000
-        # the bead grows as the program plays: later frames have more bead pixels
-        assert counts[0] < counts[len(counts) // 2] < final
-        assert sum(b > a + 20 for a, b in itertools.pairwise(counts)) >= 2
+        assert start < n1 < n2 < final, (start, stops, final)
     finally:
         viewer.close()
 
