@@ -46,10 +46,11 @@ $(FW_HOST)/test_core: $(FW_CORE) $(FW_TESTS) $(FW_HDRS) $(GOLDEN)
 
 # The same core as a shared library, for the in-process sim board (ctypes), where the
 # package loads it; `pip install` builds the same file with the same flags (setup.py).
-CORE_LIB := src/hoseprint/drive/sim/libhpcore.so
+CORE_LIB := src/hoseprint/drive/sim/native/libhpcore.so
 firmware-host-lib: $(CORE_LIB)
 
 $(CORE_LIB): $(FW_CORE) $(FW_HDRS) firmware/host_flags.mk
+	mkdir -p $(dir $@)
 	$(FW_CC) $(FW_CFLAGS) $(FW_LIB_FLAGS) -Ifirmware/core $(FW_CORE) -o $@
 
 # The ATmega2560 firmware: the core + firmware/board/avr. Installs gcc-avr and

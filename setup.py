@@ -2,7 +2,7 @@
 
 - **The firmware's C core** for the in-process sim board, built when the package is built
   or installed (``pip install``, ``pip wheel``, ``pip install -e``), into
-  ``hoseprint/drive/sim/libhpcore.so`` (loaded with ctypes; it is not a Python extension
+  ``hoseprint/drive/sim/native/libhpcore.so`` (loaded with ctypes; it is not a Python extension
   module and does not link to Python), with the Makefile's own flags: both read them from
   ``firmware/host_flags.mk``. Nothing is compiled at run time.
 - **The example job files** (``examples/``), which the demo plans, copied into the package
@@ -71,7 +71,7 @@ class BuildPyWithExamples(build_py):
 
 
 setup(
-    ext_modules=[Extension("hoseprint.drive.sim.libhpcore",
+    ext_modules=[Extension("hoseprint.drive.sim.native.libhpcore",
                            sources=sorted(f"{CORE}/{p.name}"
                                           for p in (HERE / CORE).glob("*.c")))],
     cmdclass={"build_ext": BuildCore, "build_py": BuildPyWithExamples},

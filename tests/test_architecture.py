@@ -302,3 +302,20 @@ def test_no_call_circle_between_the_firmware_core_files() -> None:
     assert "commands.c" in graph and "control.c" in graph  # the reader sees the core
     assert graph["rx.c"] >= {"commands.c", "reply.c"}  # and its calls
     assert cycles(graph) == [], f"call circles between firmware/core/*.c: {cycles(graph)}"
+
+
+def test_a_module_walk_finds_only_python_modules() -> None:
+    """``pkgutil.walk_packages`` over hoseprint (what documentation tools and plugin loaders
+    do) finds only Python source modules: the sim board's C core, a plain shared library
+    that ctypes loads, lives where no walk takes it for an extension module (one there did
+    not import: no ``PyInit_libhpcore``)."""
+    import importlib.util
+    import pkgutil
+
+    import hoseprint
+
+    found = {m.name: importlib.util.find_spec(m.name).origin
+             for m in pkgutil.walk_packages(hoseprint.__path__, "hoseprint.")
+             if not m.ispkg}
+    assert "hoseprint.drive.sim.board" in found  # the walk reached the sim's modules
+    assert {n: o for n, o in found.items() if not str(o).endswith(".py")} == {}

@@ -50,13 +50,13 @@ def test_the_wheel_installs_and_runs_the_sim_board_outside_the_checkout(tmp_path
           str(ROOT)])
     (wheel,) = wheels.glob("hoseprint-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert "hoseprint/drive/sim/libhpcore.so" in names
+    assert "hoseprint/drive/sim/native/libhpcore.so" in names
     assert {f"hoseprint/examples/{f}" for f in ("cylinder.toml", "cylinder_twin.toml",
                                                 "triangle.toml")} <= names
     assert not any(n.startswith("firmware/") for n in names)
     # the core was compiled with the Makefile's flags: gcc records them (-g) in the library
     lib = tmp_path / "libhpcore.so"
-    lib.write_bytes(zipfile.ZipFile(wheel).read("hoseprint/drive/sim/libhpcore.so"))
+    lib.write_bytes(zipfile.ZipFile(wheel).read("hoseprint/drive/sim/native/libhpcore.so"))
     producer = _run(["strings", "-a", str(lib)]).stdout
     line = next(s for s in producer.splitlines() if s.startswith("GNU C"))
     for flag in _flags():

@@ -1,6 +1,6 @@
 """The ``sim`` link: the board's own C core, in process, driving a plant written in Python.
 
-:class:`SimBoard` loads the firmware's C core, ``hoseprint/drive/sim/libhpcore.so`` (built
+:class:`SimBoard` loads the firmware's C core, ``hoseprint/drive/sim/native/libhpcore.so`` (built
 when the package is installed, or by ``make firmware-host-lib``), through ctypes, fills its HAL
 with a
 :class:`Plant` (six DC gearmotor capstans with quantised absolute encoders, unloaded or, with
@@ -36,7 +36,8 @@ from hoseprint.twin import Twin
 
 #: The C core's shared library, built at install time (setup.py) with the Makefile's flags
 #: (``firmware/host_flags.mk``), or by ``make firmware-host-lib`` in a checkout.
-CORE_LIB = Path(__file__).resolve().with_name("libhpcore.so")
+# in a folder that is not a package, so that no module walk (pkgutil) takes it for a module
+CORE_LIB = Path(__file__).resolve().with_name("native") / "libhpcore.so"
 #: The core's sources in a checkout (an editable install); absent in an installed package.
 SOURCE_CORE = Path(__file__).resolve().parents[4] / "firmware" / "core"
 
