@@ -118,6 +118,7 @@ def test_control_commands_status_and_meta(tmp_path):
     import os
 
     from hoseprint.runner.journal import journal_status, post_command
+    from hoseprint.runner.locks import RunLock
 
     path = tmp_path / "journal.sqlite"
     rng = np.random.default_rng(3)
@@ -140,10 +141,18 @@ def test_control_commands_status_and_meta(tmp_path):
                                                "abort, got 'stop'"):
             post_command(path, "stop")
         j.event("pause", "after 11")
+        # a runner_pid journaled is no runner: the run's lock says whether one is alive
         st = journal_status(path)
+        assert st["runner_alive"] is False and st["runner_pid"] is None
+        lock = RunLock(path).acquire()  # what run_program holds while it runs
+        try:
+            st = journal_status(path)
+        finally:
+            lock.release()
         assert st["state"] == "running" and st["applied"] == 12 and st["last_index"] == 11
         assert st["n_setpoints"] == 40 and st["runner_alive"] is True
         assert st["runner_pid"] == os.getpid()
+        assert journal_status(path)["runner_alive"] is False  # released: no runner
         assert st["events"][-1]["kind"] == "pause" and st["events"][-1]["index"] == 11
     # SQLite itself: the commands are rows of the control table
     con = sqlite3.connect(path)

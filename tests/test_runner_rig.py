@@ -189,19 +189,19 @@ def test_a_second_runner_is_refused_naming_the_first_and_job_control_keeps_worki
     _until(lambda: _rows(journal) >= 5, 60, "the first journaled rows")
     b = subprocess.run([*HOSEPRINT, "run", *args, "--resume"], capture_output=True, text=True,
                        timeout=60)
-    assert b.returncode == 2 and len(b.stderr.strip().splitlines()) == 1, b.stderr
+    assert b.returncode == 1 and len(b.stderr.strip().splitlines()) == 1, b.stderr  # run-time
     assert f"being run by another runner (pid {a.proc.pid})" in b.stderr
     other = tmp_path / "other.sqlite"
     c = subprocess.run([*HOSEPRINT, "run", str(tmp_path / "program.csv"), "--port", server.pty,
                         "--journal", str(other), "--robot", str(robot_file), "--no-prime"],
                        capture_output=True, text=True, timeout=60)
     held = c.stderr.split("held by pid ")[-1].strip().split(", ")
-    assert c.returncode == 2 and str(a.proc.pid) in held, c.stderr
+    assert c.returncode == 1 and str(a.proc.pid) in held, c.stderr  # a port in use: run-time
     assert a.proc.poll() is None  # A ran all along
     # nor can any other command reach the board mid-run (its HELLO would take the session)
     d = subprocess.run([*HOSEPRINT, "drive", "status", "--port", server.pty, "--robot",
                         str(robot_file)], capture_output=True, text=True, timeout=60)
-    assert d.returncode == 2 and str(a.proc.pid) in d.stderr, d.stderr
+    assert d.returncode == 1 and str(a.proc.pid) in d.stderr, d.stderr
     assert not other.exists()
     st = subprocess.run([*HOSEPRINT, "job", "status", "--journal", str(journal)],
                         capture_output=True, text=True)
@@ -218,10 +218,21 @@ def test_a_second_runner_is_refused_naming_the_first_and_job_control_keeps_worki
 
 
 def test_a_pulled_cable_that_comes_back_on_the_same_name_is_reopened_in_the_same_run(
-        tmp_path: Path, server: _Server, robot_file: Path) -> None:
+        tmp_path: Path, robot_file: Path) -> None:
     """The cable goes for seconds (the runner's descriptor fails) and comes back as a new
     pty under the same name: the runner closes and reopens the port, reporting each attempt,
-    settles the board and finishes the run in the same process, each row once."""
+    settles the board and finishes the run in the same process, each row once. The board's
+    auto-reset is off (a stock Mega resets when its cable comes back, and the runner then
+    stops as after any reset: ``test_a_board_reset_mid_run_behind_a_pty_is_refused_...``); with
+    it on, whether the rig saw the cable go before it came back was a race of its polling."""
+    server = _Server(tmp_path, robot_file, "--no-reset-on-open")
+    try:
+        _pulled_cable(tmp_path, server, robot_file)
+    finally:
+        server.stop()
+
+
+def _pulled_cable(tmp_path: Path, server: _Server, robot_file: Path) -> None:
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=6.0, layers=1)
     journal = tmp_path / "journal.sqlite"
     name = str(tmp_path / "ttyBOARD")

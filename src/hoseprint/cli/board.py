@@ -325,8 +325,8 @@ def _run(args: argparse.Namespace) -> int:
                          confirm_reset=args.confirm_reset)
     info = check_program(program, robot)
     plant = _plant_spec(args.plant, plant_robot, info.meta, primed=args.no_prime)
-    say(args, f"hoseprint run: {board_and_robot(args)}")  # once the input is known good
     _refuse_a_second_runner(journal)  # before the port is touched
+    say(args, f"hoseprint run: {board_and_robot(args)}")  # once the input is known good
     control = RunControl()
 
     def read_stdin() -> None:  # Enter resumes a pause or a platform wait

@@ -338,9 +338,13 @@ def _items(session: Session, r: object, next_row: int, speed: float
     session.approach_n += len(lead) - 2  # the priming's or the settle's two
     d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
         r.encoder_counts[:session.map.n_tendons]))))  # type: ignore[attr-defined]
+    move_s = (lead[-3].t_ms - lead[0].t_ms) / 1000 if len(lead) > 2 else 0.0
+    tail = "priming" if prime_ms > 0 else "held to settle"
     session.event("approach", f"{len(lead)} set-points to set-point {next_row} ({d} counts, "
-                              f"{(lead[-1].t_ms - lead[0].t_ms) / 1000:.2f} s"
-                              + (f", at {100 * speed:.0f} % speed" if speed < 1 else "") + ")")
+                              f"{move_s:.2f} s"
+                              + (f", at {100 * speed:.0f} % speed" if speed < 1 else "")
+                              + f"; then {(lead[-1].t_ms - lead[-3].t_ms) / 1000:.2f} s "
+                              f"{tail})")
     last = session.journal.last_platform()
     layer = -1 if last is None else last[0]
     if session.manual_platform:
