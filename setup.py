@@ -57,6 +57,15 @@ class BuildCore(build_ext):
         print(" ".join(cmd))
         subprocess.run(cmd, check=True, cwd=HERE)
 
+    def copy_extensions_to_source(self) -> None:
+        # an editable install copies the library into the source tree, whose native/ folder
+        # a fresh checkout does not have (it holds only the built file, which git ignores)
+        build_py = self.get_finalized_command("build_py")
+        for ext in self.extensions:
+            package = ".".join(self.get_ext_fullname(ext.name).split(".")[:-1])
+            Path(build_py.get_package_dir(package)).mkdir(parents=True, exist_ok=True)
+        super().copy_extensions_to_source()
+
 
 class BuildPyWithExamples(build_py):
     """build_py, and the example files into ``hoseprint/examples``."""
