@@ -35,12 +35,17 @@ CONFIG = P.config_from_robot(ROBOT)
 MID = 1 << 25  # the encoder's own zero: the middle of the 2^26 counts (docs/hardware.md)
 
 
-@pytest.fixture(scope="module")
-def built() -> None:
+def make_firmware() -> None:
+    """``make firmware simavr-harness``: fails (never skips) when it cannot build them."""
     r = subprocess.run(["make", "-s", "firmware", "simavr-harness"], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 0, f"make firmware simavr-harness failed:\n{r.stdout}\n{r.stderr}"
     assert ELF.is_file() and HARNESS.is_file()
+
+
+@pytest.fixture(scope="module")
+def built() -> None:
+    make_firmware()
 
 
 class Board:
@@ -152,7 +157,8 @@ class Board:
                 "duty": [int(v) for v in kv["duty"].split(",")],
                 "pump": [int(v) for v in kv["pump"].split(",")],
                 "steps": int(kv["enc_reads"]), "max_step_us": int(kv["max_step_us"]),
-                "brake": int(kv["brake"]), "resets": int(kv["resets"]), "vib": int(kv["vib"])}
+                "brake": int(kv["brake"]), "resets": int(kv["resets"]), "vib": int(kv["vib"]),
+                "turns_pending": int(kv["turns_pending"])}
 
     def configure(self) -> None:
         self.hello()

@@ -21,6 +21,10 @@
  *   encnoise CH N  the next N reads of encoder CH answer random words (seeded)
  *   encstuck CH 0|1 1 = encoder CH answers the position it had then, for ever
  *   encturns CH K  encoder CH's turn counter is K turns off (it lost its count)
+ *   encturnsonce CH K the next full read of encoder CH (the one that reads its
+ *                  turn word) answers turns K off, once (a word the line
+ *                  corrupted into another valid one); "state" counts the
+ *                  one-shots not yet read (turns_pending)
  *   invert CH 0|1  1 = motor CH is wired backwards
  *   jam CH 0|1     1 = capstan CH cannot turn
  *   load CH PERMILLE a tension on tendon CH worth PERMILLE of full duty, paying
@@ -36,14 +40,15 @@
  *   state          "state t_us=.. last_rx_us=.. last_tx_us=.. zero_since_us=.. counts=c0,..,c5
  *                   duty=d0,..,d5 pump=EN,OCR2B pind=.. enc_reads=.. cs0_cycles=..
  *                   cs_low_cycles=.. spi_bytes=.. max_step_us=.. brake=B resets=R
- *                   vib=V": simulated time, the time of the
+ *                   vib=V turns_pending=N": simulated time, the time of the
  *                   last byte fed to RX0 and out of TX0, since when all duties are 0 (-1: not), the
  *                   plant's counts (as the board should read them) and signed duties
  *                   in per mille, the pump pins, chip-select 0 falls (= control
  *                   steps), the last CS0 read's length, all CS-low time, SPI bytes,
  *                   the longest interval between two steps since resetmax, the brake
  *                   output (1 engaged), the resets the AVR went through since start
- *                   (a watchdog's, say), the vibrator pins (bit 0 PG0, bit 1 PG1)
+ *                   (a watchdog's, say), the vibrator pins (bit 0 PG0, bit 1 PG1),
+ *                   the encturnsonce one-shots not yet read
  *   resetmax       restart that maximum
  *   platform POS SWITCH min|max  the platform plant: the carriage at POS steps,
  *                  the limit switch closed at or below (min) / above (max) SWITCH
@@ -112,6 +117,8 @@ static int enc_fail[NCH];
 /* fault injection (the commands above) */
 static int enc_word_once[NCH] = {-1, -1, -1, -1, -1, -1};
 static int enc_noise[NCH], enc_stuck[NCH], enc_turns_off[NCH], motor_inverted[NCH], jammed[NCH];
+static int enc_turns_once[NCH]; /* one full read K turns off (0: none pending) */
+static int32_t spi_turns;       /* the turns latched at the select, for a one-shot */
 static int32_t enc_stuck_at[NCH];
 static double load_permille[NCH];
 static int brakes_fitted = 1, spi_hang;
@@ -269,6 +276,7 @@ static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
         pos = c - turns * 4096;
         wp = amt_word((uint16_t)(pos << 2));
         wt = amt_word((uint16_t)((turns + enc_turns_off[ch]) & 0x3FFF));
+        spi_turns = turns + enc_turns_off[ch];
         if (enc_fail[ch])
             wp = wt = 0xFFFF;
         if (enc_word_once[ch] >= 0) {
@@ -322,6 +330,13 @@ static void spdr_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
     a->data[A_SPSR] &= (uint8_t)~0x80u;
     a->data[addr] = v;
     spi_reply = 0xFF; /* no device selected: MISO pulled high */
+    if (spi_ch >= 0 && spi_idx == 2 && enc_turns_once[spi_ch] && !enc_fail[spi_ch] &&
+        !enc_noise[spi_ch]) { /* a full read: its turn word, once, off */
+        uint16_t wt = amt_word((uint16_t)((spi_turns + enc_turns_once[spi_ch]) & 0x3FFF));
+        spi_word[2] = (uint8_t)(wt >> 8);
+        spi_word[3] = (uint8_t)wt;
+        enc_turns_once[spi_ch] = 0;
+    }
     if (spi_ch >= 0 && spi_idx >= 0 && spi_idx < 4)
         spi_reply = spi_word[spi_idx++];
     spi_bytes++;
@@ -421,6 +436,8 @@ static int channel_cmd(const char *line)
             enc_stuck_at[ch] = counts_of((int)ch);
         } else if (strcmp(name, "encturns") == 0)
             enc_turns_off[ch] = (int)v;
+        else if (strcmp(name, "encturnsonce") == 0)
+            enc_turns_once[ch] = (int)v;
         else if (strcmp(name, "invert") == 0)
             motor_inverted[ch] = (int)v;
         else if (strcmp(name, "jam") == 0)
@@ -434,6 +451,14 @@ static int channel_cmd(const char *line)
     }
     printf("ok %s\n", line);
     return 1;
+}
+
+static int turns_pending(void)
+{
+    int i, n = 0;
+    for (i = 0; i < NCH; i++)
+        n += enc_turns_once[i] != 0;
+    return n;
 }
 
 static const char *slow_path(void) /* FILE.slow */
@@ -494,11 +519,12 @@ static void command(char *line)
         for (i = 0; i < NCH; i++)
             printf("%s%d", i ? "," : "", (int)lround(duty(i) * 1000.0));
         printf(" pump=%d,%d pind=%02x enc_reads=%lu cs0_cycles=%llu cs_low_cycles=%llu"
-               " spi_bytes=%lu max_step_us=%llu brake=%d resets=%lu vib=%d\n",
+               " spi_bytes=%lu max_step_us=%llu brake=%d resets=%lu vib=%d turns_pending=%d\n",
                (avr->data[A_PORTA] >> 6) & 1, avr->data[A_OCR2B], avr->data[A_PIND], enc_reads,
                (unsigned long long)cs0_last_len, (unsigned long long)cs_low_cycles, spi_bytes,
                (unsigned long long)(max_step_cycles / 16),
-               !((avr->data[A_PORTA] >> BRAKE_BIT) & 1u), resets, avr->data[A_PORTG] & 3);
+               !((avr->data[A_PORTA] >> BRAKE_BIT) & 1u), resets, avr->data[A_PORTG] & 3,
+               turns_pending());
     } else if (strncmp(line, "platform ", 9) == 0) {
         long long pos, sw;
         char side[8];
