@@ -97,3 +97,111 @@ def test_a_turn_counter_that_lost_its_count_de_energises(board: Board) -> None:
         assert time.monotonic() - t0 < 1.0, "CLEAR not accepted after the turns agree"
     s = board.status()
     assert s.faults == 0 and holding(board, s)
+
+
+# -- a set-point too fast from the one before: SPEED, and the job stops along its path -------
+def test_a_setpoint_too_fast_naks_speed_and_holds(board: Board) -> None:
+    configure(board)
+    here = board.status().encoder_counts
+    end = start_move(board, (1000,) * 6, 2000)  # 500 counts/s
+    # 300 counts in 100 ms (3000 counts/s) is within 3618 counts/s: applied
+    near = tuple(c + 300 for c in end)
+    assert board.ack(P.Setpoint(2, 2100, near)).code == P.AckCode.APPLIED
+    # 1000 counts in the next 100 ms (10 000 counts/s) is not
+    far = tuple(c + 1000 for c in near)
+    seq = board.send(P.Setpoint(3, 2200, far))
+    r = board.wait_for(lambda r: isinstance(r, (P.Ack, P.Nak)) and r.seq == seq)
+    assert r == P.Nak(seq=seq, reason=P.NakReason.LIMIT)
+    s = board.status_until(lambda s: s.state == P.State.FAULTED and not s.flags
+                           & P.StatusFlag.STOPPING, timeout_s=2.0)
+    assert s.faults == P.Fault.SPEED and s.state == P.State.FAULTED, s
+    assert holding(board, s)
+    # stopped along the path, well short of the move's end, and held there
+    assert all(0 < c - h < 900 for c, h in zip(s.encoder_counts, here, strict=True)), s
+    a = board.state()["counts"]
+    time.sleep(0.2)
+    b = board.state()["counts"]
+    assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= TOL_COUNTS, (a, b)
+
+
+# -- the pressure: a rise faster than runaway_bar_per_s over 100 ms --------------------------
+UA_PER_BAR = 16000 / (CONFIG.pressure_full_scale_mbar / 1000)  # 640 uA a bar (4-20 mA)
+
+
+def ramp_current(b: Board, ua0: float, bar_per_s: float, seconds: float) -> Any:
+    """The loop current from ``ua0`` up at ``bar_per_s``, in the harness's simulated time,
+    STATUS polled; the first STATUS with a fault, or the last after ``seconds``."""
+    t0 = b.state()["t_us"]
+    while True:
+        dt = (b.state()["t_us"] - t0) / 1e6
+        b.sim(f"current {round(ua0 + bar_per_s * UA_PER_BAR * min(dt, seconds))}")
+        s = b.status()
+        if s.faults or dt >= seconds:
+            return s
+        time.sleep(0.005)
+
+
+def test_a_pressure_rising_too_fast_stops_the_pump_and_holds(board: Board) -> None:
+    configure(board)
+    rate = CONFIG.runaway_mbar_per_s / 1000  # 5 bar/s
+    assert CONFIG.over_pressure_mbar == 15000
+    board.sim("current 6000")  # 3.1 bar
+    board.status_until(lambda s: abs(s.pressure_mbar - 3125) < 100)
+    time.sleep(0.15)  # the rate's 100 ms window filled at the new level
+    start_move(board, (0,) * 6, 5000, pump_permille=500)
+    assert board.status().faults == 0 and board.state()["pump"][0] == 1
+    # a rise at 0.4 of the limit for 0.6 s (2.4 bar): no fault
+    s = ramp_current(board, 6000, 0.4 * rate, 0.6)
+    assert s.faults == 0, s
+    p0 = s.pressure_mbar
+    # at twice the limit: PRESSURE_RUNAWAY once a 100 ms window holds it, long before the
+    # over-pressure (15 bar); the pump off at once, the hose held
+    s = ramp_current(board, 6000 + 0.4 * rate * 0.6 * UA_PER_BAR, 2 * rate, 1.0)
+    assert s.faults == P.Fault.PRESSURE_RUNAWAY, s
+    assert p0 + 400 < s.pressure_mbar < CONFIG.over_pressure_mbar, (p0, s.pressure_mbar)
+    assert board.state()["pump"][0] == 0 and holding(board, s)
+
+
+# -- the measured travel: an encoder reading outside [min, max] ------------------------------
+def test_a_tendon_pulled_past_its_travel_latches_limit_and_holds(board: Board) -> None:
+    top = list(CONFIG.max_counts)
+    top[3] = sim.MID + 15  # tendon 4's travel ends 15 counts above where it is
+    configure(board, dataclasses.replace(CONFIG, max_counts=tuple(top)))
+    # a tension worth 300 per mille pays it out (the counts grow): the loop (kp 10 per mille
+    # a count) lets it go ~30 counts before it holds it, and pulls it back
+    board.sim("load 3 300")
+    s = board.status_until(lambda s: s.faults != 0)
+    assert s.faults == P.Fault.LIMIT, s
+    assert s.encoder_counts[3] > top[3], s.encoder_counts
+    assert holding(board, s)  # a limit holds: the loop keeps pulling it back
+    # still outside (the integral takes about a second to pull it back against the load)
+    assert board.rt(P.Clear()).reason == P.NakReason.FAULTED
+    assert board.state()["counts"][3] > top[3]
+    board.sim("load 3 0")
+    t0 = time.monotonic()
+    while not board.rt(P.Clear()).done:  # once it reads inside its travel again
+        assert time.monotonic() - t0 < 2.0, board.status()
+    s = board.status()
+    assert s.faults == 0 and s.encoder_counts[3] <= top[3] and holding(board, s)
+
+
+# -- the following error on its own (the stall's time relaxed) ------------------------------
+def test_a_tendon_that_does_not_follow_latches_following(board: Board) -> None:
+    safety = CONFIG.safety
+    configure(board, with_safety(stall_ms=60000))  # a jam is a STALL first by default
+    here = board.status().encoder_counts
+    board.sim("jam 1 1")
+    start_move(board, (0, 2000, 0, 0, 0, 0), 1000)  # 2000 counts/s on tendon 2
+    last_ok = s = board.status()
+    t0 = time.monotonic()
+    while s.faults == 0 and time.monotonic() - t0 < 3.0:
+        last_ok = s
+        s = board.status()
+    assert s.faults == P.Fault.FOLLOWING, s
+    assert deenergised(board, s)
+    assert s.encoder_counts[1] == here[1]  # jammed: it never moved
+    # the error passed following_counts (435) at the earliest when the path did (435 counts
+    # at 2 counts per job ms), and the fault waits following_ms (500) after that, within the
+    # six steps the detectors take to come round to a tendon
+    earliest = safety.following_counts / 2 + safety.following_ms - 6
+    assert last_ok.job_ms < s.job_ms and s.job_ms >= earliest, (last_ok.job_ms, s.job_ms)
