@@ -205,3 +205,68 @@ def test_a_tendon_that_does_not_follow_latches_following(board: Board) -> None:
     # six steps the detectors take to come round to a tendon
     earliest = safety.following_counts / 2 + safety.following_ms - 6
     assert last_ok.job_ms < s.job_ms and s.job_ms >= earliest, (last_ok.job_ms, s.job_ms)
+
+
+# -- an underrun: the board slows along the path, holds at its last set-point, pump off -------
+def stats(b: Board) -> Any:
+    b.send(P.Stats())
+    return b.wait_for(lambda r: isinstance(r, P.StatsReply))
+
+
+def test_an_underrun_slows_along_the_path_holds_and_is_counted(board: Board) -> None:
+    configure(board)
+    assert stats(board).underruns == 0
+    here = board.status().encoder_counts
+    plan = [(k, 500 * k, tuple(c + 1000 * k for c in here)) for k in range(3)]  # 2000 c/s
+    for index, t_ms, counts in plan:
+        sp = P.Setpoint(index, t_ms, counts, pump_permille=500, flags=P.Setpoint.PUMP_ON)
+        assert board.ack(sp).code == P.AckCode.APPLIED
+    assert isinstance(board.ack(P.Run()), P.Ack)
+    # STATUS until the last set-point is applied: the board's clock against the job's
+    samples = [board.status()]
+    while samples[-1].last_applied_index != 2:
+        assert samples[-1].board_ms - samples[0].board_ms < 5000, samples[-1]
+        samples.append(board.status())
+        if len(samples) == 5:
+            assert board.state()["pump"] == [1, 500 * 255 // 1000]  # running, pump on
+    moving = [s for s in samples if 50 <= s.job_ms < 1000 and s.faults == 0]
+    offset = min(s.board_ms - s.job_ms for s in moving)  # the clock at full rate
+    lag = max(s.board_ms - s.job_ms for s in moving) - offset
+    # planned ahead: slowing (the UNDERRUN flag) while still on the path, and the last
+    # set-point reached late by the slowing: from 2000 c/s at 10 864 c/s^2 the clock falls to
+    # 1/32 over the last ~92 job ms, which takes ~178 ms (86 ms late; a dead stop: 0)
+    assert any(s.flags & P.StatusFlag.UNDERRUN for s in moving), moving
+    assert lag > 50, (lag, [(s.board_ms, s.job_ms) for s in moving[-5:]])
+    # then held at the last set-point, the motors powered, the pump off; no fault; counted
+    s, err = settle(board, plan[-1][2], 1000)
+    assert s.faults == 0 and s.state == P.State.RUNNING and s.flags & P.StatusFlag.UNDERRUN
+    assert holding(board, s) and board.state()["pump"][0] == 0
+    assert stats(board).underruns == 1
+    # a set-point again: the job goes on (and runs into its next underrun at the end)
+    target = tuple(c + 500 for c in plan[-1][2])
+    assert board.ack(P.Setpoint(3, 1500, target)).code == P.AckCode.APPLIED
+    s, err = settle(board, target, 1500)
+    assert s.faults == 0 and s.last_applied_index == 3
+    assert stats(board).underruns == 2
+
+
+# -- the tension estimate: the duty that holds a load, times tension_full_N -------------------
+def test_the_tension_estimate_under_a_load_and_its_flag(board: Board) -> None:
+    full = CONFIG.safety.tension_full_n  # 10 000 N at 1000 per mille (the prototype)
+    configure(board, with_safety(tension_limit_n=2500))
+    board.sim("load 2 300")  # a tension worth 300 per mille pays tendon 3 out
+
+    def held(s: Any) -> bool:  # the integral took the load: the duty holds it
+        return abs(s.motor_permille[2] + 300) <= 5 and s.tension_n[2] > 0
+    s = board.status_until(held, timeout_s=4.0)
+    assert held(s) and s.faults == 0, s
+    # the board's estimate is its own duty times tension_full_N / 1000 (hauling in: the
+    # duty's sign against the load's), the other tendons at ~0
+    assert s.tension_n[2] == round(-s.motor_permille[2] * full / 1000), s
+    assert abs(s.tension_n[2] - 3000) <= 50
+    assert max(t for i, t in enumerate(s.tension_n) if i != 2) <= 100, s.tension_n
+    assert s.flags & P.StatusFlag.TENSION  # 3000 N at or over the 2500 N limit
+    board.sim("load 2 100")
+    s = board.status_until(lambda s: abs(s.motor_permille[2] + 100) <= 5, timeout_s=4.0)
+    assert abs(s.tension_n[2] - 1000) <= 50 and not s.flags & P.StatusFlag.TENSION, s
+    assert s.faults == 0 and holding(board, s)  # a report, not a fault
