@@ -209,7 +209,8 @@ static void plant_ms(void)
         if (fb.jam[i] || (fb.brake && fb.brake_holds))
             continue;
         fb.pos[i] += (u + fb.load_permille[i] / 1000.0) * fb.plant_cpms;
-        fb.enc[i] = (int32_t)floor(fb.pos[i]);
+        if (!fb.stuck[i])
+            fb.enc[i] = (int32_t)floor(fb.pos[i]);
     }
 }
 

@@ -2,8 +2,8 @@
  * encoders, e-stop and loop current; it records every output and every byte
  * the core transmits. With plant = 1 the encoders follow the motors (a
  * capstan turning at duty x plant_cpms counts per ms, plus a load duty that
- * pays the tendon out), so that a test can jam a tendon, invert a motor or
- * overload it. */
+ * pays the tendon out), so that a test can jam a tendon, invert a motor,
+ * overload it or freeze its encoder. */
 #ifndef HP_FAKE_BOARD_H
 #define HP_FAKE_BOARD_H
 
@@ -47,6 +47,7 @@ typedef struct {
     double load_permille[HP_MAX_TENDONS]; /* the duty a tension takes off, paying out */
     uint8_t jam[HP_MAX_TENDONS];       /* 1: the capstan does not turn */
     uint8_t inverted[HP_MAX_TENDONS];  /* 1: the motor is wired backwards */
+    uint8_t stuck[HP_MAX_TENDONS];     /* 1: the encoder answers its last count, the capstan turns */
     uint8_t brake_holds;               /* 1: an engaged brake stops the capstan */
     uint32_t us_extra;                 /* added to the microsecond clock (a long step) */
     uint32_t us_tick;                  /* added to us_extra at every read of it */

@@ -402,6 +402,50 @@ static void test_stall(void)
     CHECK(fb_deenergised());
 }
 
+/* An encoder that stops following its capstan (a slipping coupling, a frozen
+ * chip: its words stay valid): the loop sees no motion and saturates while
+ * the capstan turns on unseen; the reading stays within stall_counts (5) for
+ * stall_ms (300) at the limit: STALL, de-energised, the brakes stop the
+ * capstan. Not a following error first (its threshold relaxed here as a jam's
+ * is in test_stall), not a runaway (the reading never moves against the drive). */
+static void test_stuck_encoder(void)
+{
+    test_cfg_t c = rig_cfg();
+    uint32_t k, sat_at = 0, fault_at = 0;
+    double at_fault;
+    c.following_counts = 60000;
+    start_rig(&c);
+    send_sp(0, 1000, 0, 0, 0);
+    EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    for (k = 1; k <= 40; k++) {
+        send_sp(k, 1000 + 50 * k, (int32_t)(100 * k), 0, 0);
+        EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    }
+    send_cmd(HP_CMD_RUN);
+    EXPECT_ACK(seq - 1, HP_ACK_APPLIED);
+    fb_step(300);
+    CHECK_EQ(hp_core_faults(&core), 0);
+    CHECK(fb.enc[4] > 500); /* following its target */
+    fb.stuck[4] = 1;
+    for (k = 0; k < 2000 && !fault_at; k++) {
+        fb_step(1);
+        if (!sat_at && fb.motor[4] == 1000)
+            sat_at = fb.now;
+        if (hp_core_faults(&core))
+            fault_at = fb.now;
+    }
+    CHECK_EQ(hp_core_faults(&core), HP_FAULT_STALL);
+    CHECK(sat_at > 0);
+    CHECK(fault_at - sat_at >= 300 - 6 && fault_at - sat_at <= 300 + 12);
+    CHECK(fb_deenergised());
+    /* the capstan turned on at full duty (3.6 counts/ms) for the stall's time:
+     * the hose moved ~1000 counts the board never saw */
+    CHECK(fb.pos[4] - fb.enc[4] > 3.6 * 300 * 0.9);
+    at_fault = fb.pos[4];
+    fb_step(100);
+    CHECK_EQ(fb.pos[4], at_fault); /* the brake holds it */
+}
+
 /* A motor wired backwards: the loop drives towards the target, the tendon
  * moves away; the motion against the drive passes runaway_counts (100):
  * RUNAWAY, de-energised, the brakes stop the tendon. */
@@ -900,6 +944,7 @@ void suite_safety(void)
     RUN(test_turn_count_mismatch);
     RUN(test_following_error);
     RUN(test_stall);
+    RUN(test_stuck_encoder);
     RUN(test_runaway_inverted_motor);
     RUN(test_runaway_overload);
     RUN(test_no_false_alarm_on_a_move);
