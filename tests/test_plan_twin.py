@@ -141,6 +141,33 @@ def test_twin_program_within_the_drive_limits(cylinder: tuple) -> None:
     assert summary.limits["tendon_speed"]["ratio"] <= 1.0
 
 
+def test_the_tension_warning_is_against_what_the_board_holds(tmp_path: Path) -> None:
+    """The cylinder's proximal tendons carry ~5.4 kN. The prototype's motors hold 10 kN at
+    full duty: no warning. With ``hold_output_limit_permille`` 400 they hold 4 kN while the
+    board holds (a pause, a fault's stop), whatever a running job's output limit: warned,
+    naming the 4 kN (3 N·m × 0.4 × 100 / 0.03 m)."""
+    import dataclasses
+
+    process = dict(CYLINDER["process"], rate_hz=10, speed_mps=0.1)  # a short plan
+    warnings, tensions = [], []
+    for limit in (None, 400):
+        r = Robot.prototype()
+        r = dataclasses.replace(r, drive=dataclasses.replace(
+            r.drive, hold_output_limit_permille=limit))
+        r.to_file(tmp_path / f"robot-{limit}.toml")
+        s = plan_job(job_from_dict(_job(robot=str(tmp_path / f"robot-{limit}.toml"),
+                                        process=process)), tmp_path / f"out-{limit}")
+        warnings.append([w for w in s.warnings if "its motor can hold" in w])
+        tensions.append(s.twin["tensions"])
+    top = max(tensions[0]["max_tension_N"])
+    assert 4000.0 < top < 10000.0, top
+    assert warnings[0] == [] and tensions[0]["within_hold"]
+    assert tensions[1]["hold_tension_N"] == pytest.approx(4000.0)
+    assert not tensions[1]["within_hold"]
+    assert len(warnings[1]) == 1 and "more than the 4000 N" in warnings[1][0], warnings
+    assert "hold_output_limit_permille" in warnings[1][0]
+
+
 def test_progress_is_reported_per_chunk(cylinder: tuple) -> None:
     summary, data = cylinder
     calls = data["calls"]

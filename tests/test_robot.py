@@ -227,3 +227,26 @@ def test_every_safety_key_is_in_the_configuration_crc(prototype: Robot) -> None:
         r = dataclasses.replace(prototype, drive=dataclasses.replace(prototype.drive,
                                                                      **{key: value}))
         assert config_crc(r) != base, key
+
+
+def test_what_the_motors_hold_is_at_the_boards_hold_limit(prototype: Robot) -> None:
+    """The tension the planner warns against and the board flags by default is the one the
+    board can hold while it holds (paused, held, stopped by a fault that holds): the stall
+    torque at ``hold_output_limit_permille`` through the gearbox onto the capstan."""
+    import dataclasses
+
+    from hoseprint.drive.protocol import config_from_robot
+
+    d = prototype.drive
+    # 3 N·m × 100 / 0.03 m at full duty: 10 kN; the hold limit unset is the output limit
+    assert d.hold_limit_permille == d.output_limit_permille == 1000
+    assert d.hold_tension_N == pytest.approx(3.0 * 100 / 0.03)
+    held = dataclasses.replace(d, output_limit_permille=900, hold_output_limit_permille=400)
+    assert held.hold_limit_permille == 400
+    assert held.hold_tension_N == pytest.approx(3.0 * 0.4 * 100 / 0.03)  # 4 kN, not 9 kN
+    cfg = config_from_robot(dataclasses.replace(prototype, drive=held))
+    # the board's hold limit and its TENSION flag's default limit are the same figure
+    assert cfg.safety.hold_limit_permille == 400 and cfg.output_limit_permille == 900
+    assert cfg.safety.tension_limit_n == 4000
+    assert cfg.safety.tension_limit_n == round(
+        cfg.safety.tension_full_n * cfg.safety.hold_limit_permille / 1000)

@@ -224,8 +224,8 @@ class Drive:
     motor_stall_torque_Nm
         The motor's stall torque at full voltage, N·m, motor shaft (default 3.0; assumed: the
         paper gives speed and ratio only). With the gear ratio, the capstan radius and the
-        output limit it sets the tension a motor can hold (:attr:`hold_tension_N`), which the
-        twin's planning checks and the sim plant uses.
+        hold output limit it sets the tension a motor can hold (:attr:`hold_tension_N`),
+        which the twin's planning checks; the sim plant uses it at the duty in force.
     output_limit_permille
         Largest motor duty, 1 … 1000 ‰ (default 1000).
     control_hz
@@ -255,7 +255,8 @@ class Drive:
     hold_output_limit_permille
         Largest motor duty while the board holds (idle, paused, stopped by a fault that
         holds), 1 … ``output_limit_permille`` ‰; ``None`` (default): the output limit. A DC
-        motor held still draws its current in proportion: the motors' continuous rating.
+        motor held still draws its current in proportion: the motors' continuous rating. It
+        sets :attr:`hold_tension_N`, what the planner warns against.
     following_error_m, following_error_ms
         A tendon whose ``|target − encoder|`` stays over ``following_error_m`` (m, default
         0.02) for ``following_error_ms`` (default 500) latches ``FOLLOWING``: the motors are
@@ -407,10 +408,21 @@ class Drive:
         return self.motor_speed_rpm / 60.0 / self.gear_ratio * 2.0 * math.pi * self.capstan_radius_m
 
     @property
+    def hold_limit_permille(self) -> int:
+        """The largest duty while the board holds (idle, paused, stopped by a fault that
+        holds), ‰: ``hold_output_limit_permille``, or the output limit when it is unset."""
+        return (self.output_limit_permille if self.hold_output_limit_permille is None
+                else self.hold_output_limit_permille)
+
+    @property
     def hold_tension_N(self) -> float:
-        """Largest tendon tension a motor can hold still, N: the stall torque at the output
-        limit through the gearbox (taken as lossless) onto the capstan."""
-        return (self.motor_stall_torque_Nm * self.output_limit_permille / 1000.0
+        """Largest tendon tension a motor can hold still while the board holds, N: the stall
+        torque at the hold output limit (:attr:`hold_limit_permille`) through the gearbox
+        (taken as lossless) onto the capstan. A pose the planner passes must be one the
+        board can keep when it pauses or a fault stops it along the path, so this, not the
+        output limit of a running job, is what the planner warns against and the board's
+        ``TENSION`` flag reports by default (``docs/safety.md``)."""
+        return (self.motor_stall_torque_Nm * self.hold_limit_permille / 1000.0
                 * self.gear_ratio / self.capstan_radius_m)
 
     @property

@@ -83,7 +83,8 @@ def safety_config(robot: Robot, m: DriveMap | None = None) -> SafetyConfig:
     d = robot.drive
     mpc = m.metres_per_count
     # the tension a motor holds still at full duty: the stall torque through the gearbox
-    # onto the capstan (the board's estimate is the duty times it); the limit reported
+    # onto the capstan (the board's estimate is the duty times it); the limit reported, by
+    # default what the motors hold at the hold output limit (what the planner warns against)
     full = round(d.motor_stall_torque_Nm * d.gear_ratio / d.capstan_radius_m)
     limit = round(d.hold_tension_N if d.tension_limit_N is None else d.tension_limit_N)
     for key, v in (("the tension at full duty (motor_stall_torque_Nm · gear_ratio / "
@@ -102,8 +103,7 @@ def safety_config(robot: Robot, m: DriveMap | None = None) -> SafetyConfig:
         flags=SafetyConfig.HAUL_UP if d.encoder_direction == -1 else 0,
         nm_per_count=check_field("[drive] the length of a count (nm)", nm, 1, 0xFFFFFFFF),
         pump_full_flow_dlpm=flow,
-        hold_limit_permille=(d.output_limit_permille if d.hold_output_limit_permille is None
-                             else d.hold_output_limit_permille),
+        hold_limit_permille=d.hold_limit_permille,
         following_counts=_counts("following_error_m", d.following_error_m, mpc, 0xFFFF),
         following_ms=d.following_error_ms,
         stall_counts=_counts("stall_m", d.stall_m, mpc, 0x7FFF),

@@ -526,9 +526,10 @@ def _tension_warning(tensions: dict[str, Any] | None) -> str | None:
     i = int(np.argmax(top))
     return (
         f"the twin puts up to {top[i]:.0f} N on tendon {i + 1}, more than the "
-        f"{tensions['hold_tension_N']:.0f} N its motor can hold ([drive] "
-        f"motor_stall_torque_Nm, gear_ratio, capstan_radius_m): the tendon would pay "
-        f"out and the nozzle miss the path (docs/compensation.md)"
+        f"{tensions['hold_tension_N']:.0f} N its motor can hold while the board holds "
+        f"([drive] motor_stall_torque_Nm, gear_ratio, capstan_radius_m, "
+        f"hold_output_limit_permille): paused or stopped there, the tendon would pay out and "
+        f"the nozzle miss the path (docs/compensation.md)"
     )
 
 
