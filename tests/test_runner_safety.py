@@ -141,3 +141,31 @@ def test_the_summary_carries_the_boards_own_record_of_its_loop(tmp_path: Path,
     assert d["control_rate_hz"] == pytest.approx(1000.0, rel=1e-3)  # the sim steps each ms
     assert d["overruns"] == 0 and d["max_step_gap_ms"] == pytest.approx(1.0)
     assert "control steps/s" in s.to_text()
+
+
+def test_the_boards_tension_flag_is_journaled_and_the_job_goes_on(tmp_path: Path,
+                                                                  robot: Robot) -> None:
+    """A ``tension_limit_N`` the motors' duty passes while the circle is printed: the board
+    sets its ``TENSION`` flag; the runner journals it (event ``tension``, naming the tendon
+    and the board's estimate) once per episode and prints on: a report, not a stop. With the
+    prototype's limit (10 kN) no such event."""
+    low = dataclasses.replace(robot, drive=dataclasses.replace(robot.drive, tension_limit_N=50.0))
+    path = _program(tmp_path, low, seconds=2.0)
+    runs = {}
+    for name, r in (("low", low), ("default", robot)):
+        s = run_program(path, r, SimLink(SimBoard(r), "max"), tmp_path / f"{name}.sqlite",
+                        options=FAST)
+        assert s.state == "done" and s.faults == [], name
+        runs[name] = read_journal(tmp_path / f"{name}.sqlite")
+    events = [e for e in runs["low"].events if e.kind == "tension"]
+    assert events, [e.kind for e in runs["low"].events]
+    import re
+
+    for e in events:
+        m = re.search(r"estimates (\d+) N on tendon ([1-6]), at or over \[drive\] "
+                      r"tension_limit_N \(50 N\)", e.detail)
+        assert m and int(m.group(1)) >= 50, e.detail
+    # once per episode, not once per poll (25 a second over the 2 s program)
+    assert len(events) <= 5, len(events)
+    assert list(runs["low"].rows.row) == list(range(len(runs["low"].rows.row)))
+    assert not [e for e in runs["default"].events if e.kind == "tension"]

@@ -55,7 +55,7 @@ STATES = ("running", "paused", "aborted", "faulted", "stopped", "done")
 #: The kinds of event a journal records.
 EVENT_KINDS = ("start", "pause", "resume", "abort", "fault", "clear", "platform_wait",
                "disconnect", "reconnect", "done", "approach", "reconcile", "prime", "home",
-               "underrun", "index", "warning", "stop", "reset", "moved", "hose")
+               "underrun", "index", "warning", "stop", "reset", "moved", "hose", "tension")
 
 #: The commands another process can leave for the runner (the ``control`` table).
 COMMANDS = ("pause", "resume", "abort")

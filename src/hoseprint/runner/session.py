@@ -190,6 +190,7 @@ class Session:
         self.pressure = 0.0
         self.stats0: BoardStats | None = None  # the board's STATS at the session's start
         self.in_underrun = False
+        self.in_over_tension = False  # the board's TENSION flag at the last poll
         #: the highest board index sent in this call (-1: none): rows above the last one
         #: seen applied and up to this one are uncertain after the board's record is lost
         self.sent_hi_index = -1

@@ -333,6 +333,7 @@ class Stream:
             raise self._faulted(st, "while running")
         self._watch_underrun(st, self.ran and self.phase is Phase.STREAMING
                              and self.gate is None and not self.exhausted)
+        self._watch_tension(st)
         if s.flush_due():
             s.flush()
         if (self.gate is not None and self.phase is not Phase.PLATFORM_WAIT and not self.pending
@@ -386,6 +387,25 @@ class Stream:
             s.event("underrun", msg)
             s.report(msg)
         s.in_underrun = under
+
+    def _watch_tension(self, st: StatusReply) -> None:
+        """The board's ``TENSION`` flag (a tension estimate at or over ``tension_limit_N``:
+        the hose near what the motors hold while the board holds): journaled and reported
+        once per episode, naming the tendon and the estimate; a report, not a stop
+        (``docs/safety.md``, "Tension")."""
+        s = self.session
+        over = bool(st.flags & StatusFlag.TENSION)
+        if over and not s.in_over_tension:
+            tensions = st.tension_n or (0,)
+            i = max(range(len(tensions)), key=tensions.__getitem__)
+            d = s.robot.drive
+            limit = d.hold_tension_N if d.tension_limit_N is None else d.tension_limit_N
+            msg = (f"tension after set-point {s.last_row}: the board estimates {tensions[i]} N "
+                   f"on tendon {i + 1}, at or over [drive] tension_limit_N ({limit:.0f} N): "
+                   f"the hose is near what the motors hold; going on")
+            s.event("tension", msg)
+            s.report(msg)
+        s.in_over_tension = over
 
     def _take_applied(self, st: StatusReply) -> None:
         """Take the set-points the board reports applied off the look-ahead, their measured
