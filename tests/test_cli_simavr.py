@@ -172,6 +172,52 @@ def test_a_job_with_the_platform_axis_runs_on_the_firmware_in_simavr(tmp_path: P
     assert abs(end - int(pm.z_to_steps(z[-1:])[0])) <= 8
 
 
+def _read_stats(pty: str) -> object:
+    """HELLO and STATS on the harness's pty with pyserial and the protocol module: the
+    board's own STATS_REPLY, read apart from the CLI."""
+    import time
+
+    import serial
+
+    from hoseprint.drive import protocol as P
+
+    parser, got = P.Parser(), []
+    with serial.Serial(pty, 250000, timeout=0.05) as port:
+        for seq, msg, kind in ((0, P.Hello(), P.HelloReply), (1, P.Stats(), P.StatsReply)):
+            port.write(P.encode(seq, msg.CMD, msg.pack()))
+            t0 = time.monotonic()
+            while not any(isinstance(r, kind) for r in got):
+                assert time.monotonic() - t0 < 2.0, got
+                got += [P.decode(f) for f in parser.feed(port.read(256))]
+    return next(r for r in got if isinstance(r, P.StatsReply))
+
+
+def _same_board_stats(cli_stats: dict, raw: object) -> None:
+    """``drive status --json``'s ``stats`` against a STATS_REPLY read after it from the same
+    board (its raw fields, docs/protocol.md): the counters that cannot move at an idle board
+    equal, the clock and the control steps on by the same milliseconds (1 kHz), the frames
+    on."""
+    from hoseprint.drive import protocol as P
+
+    for key in ("overruns", "underruns", "rx_overruns", "tx_dropped", "crc_errors",
+                "length_errors"):
+        assert cli_stats[key] == getattr(raw, key), (key, cli_stats, raw)
+    assert cli_stats["reset_cause"] == ["POWER_ON"]
+    assert raw.reset_cause == P.ResetCause.POWER_ON  # type: ignore[attr-defined]
+    dt = raw.board_ms - cli_stats["board_ms"]  # type: ignore[attr-defined]
+    assert 0 < dt < 60_000, (cli_stats, raw)
+    steps = raw.control_steps - cli_stats["control_steps"]  # type: ignore[attr-defined]
+    assert abs(steps - dt) <= 2 + dt // 100, (steps, dt)
+    # a step a millisecond since the board started (its clock and its steps both count from
+    # the start of the loop, a few ms after reset)
+    assert abs(cli_stats["control_steps"] - cli_stats["board_ms"]) <= 50, cli_stats
+    assert raw.frames_ok > cli_stats["frames_ok"] > 0  # type: ignore[attr-defined]
+    # the longest step and gap, µs on the wire, ms in the JSON: maxima since the start (the
+    # CLI restarts none), so the later read's are at least the CLI's
+    assert 0 < cli_stats["max_step_ms"] <= raw.max_step_us / 1000  # type: ignore[attr-defined]
+    assert 0 < cli_stats["max_step_gap_ms"] <= raw.max_gap_us / 1000  # type: ignore[attr-defined]
+
+
 def test_commands_one_after_another_at_a_powered_board(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -197,7 +243,7 @@ def test_commands_one_after_another_at_a_powered_board(
         assert s["faults"] == [] and s["state"] == "idle"
         # still where the move left it: the idle board held the hose
         np.testing.assert_allclose(s["tendon_lengths_m"], m["tendon_lengths_m"], atol=5e-4)
-        assert "stats" in s and s["stats"]["overruns"] >= 0
+        _same_board_stats(s["stats"], _read_stats(pty))
         assert cli.main(["drive", "clear", "--port", pty]) == 0, capsys.readouterr().err
         capsys.readouterr()
         time.sleep(0.5)
