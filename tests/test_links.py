@@ -509,3 +509,93 @@ def test_a_constant_tension_slows_the_motor_as_the_torque_term_says() -> None:
                                rtol=1e-9)
     assert m.stall_torque_nm == robot.drive.motor_stall_torque_Nm  # the robot file's motor
     assert ell[3] == pytest.approx(-0.15)  # 1500 N x 0.03 m / 100 / 3 N m
+
+
+# -- real-time commands ahead of a stuck window (docs/safety.md, "Real-time commands") --------
+class _AnswersLost:
+    """A sim link whose board → host direction is down until link time :attr:`back_s` (the
+    host's window fills with frames the board took but could not answer); every frame that
+    reaches the board is logged with the link time and the board's faults just after it."""
+
+    def __init__(self, inner: SimLink) -> None:
+        self.inner = inner
+        self.back_s = -1.0
+        self.parser = Parser("commands")
+        self.delivered: list[tuple[float, int, int]] = []  # (t, cmd, faults after it)
+
+    def write(self, data: bytes) -> None:
+        self.inner.write(data)
+        for f in self.parser.feed(data):
+            self.delivered.append((self.inner.now(), f.cmd, self.inner.board.faults))
+
+    def read(self, timeout_s: float) -> bytes:
+        data = self.inner.read(timeout_s)
+        return b"" if self.inner.now() < self.back_s else data
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def _serve(board: Board, seconds: float) -> None:
+    """The client serving the link (answers, resends, heartbeats) for ``seconds`` of link
+    time."""
+    end = board.link.now() + seconds
+    while board.link.now() < end:
+        board.service(0.005)
+
+
+def _stuck_window(outage_s: float) -> tuple[SimBoard, _AnswersLost, Board, float]:
+    """A running job (0 → +750 counts over 3 s on every tendon), then the board's answers
+    lost for ``outage_s`` while set-points fill the host's window; the board, the line, the
+    client and the link time the job started."""
+    robot, sb, link = sim()
+    line = _AnswersLost(link)
+    board = Board(line, robot)
+    board.connect()
+    here = np.array(board.status_reply().encoder_counts)
+    for index, t_ms, c in ((0, 0, here), (1, 3000, here + 750)):
+        assert board.send_setpoint(board.make_setpoint(index, t_ms, c), wait=True)
+    assert isinstance(board.request(Run()), Ack)
+    t_run = link.now()
+    _serve(board, 0.2)
+    assert sb.faults == 0 and sb.last_applied_index == 0
+    line.back_s = link.now() + outage_s
+    k = 2
+    while board.send_setpoint(board.make_setpoint(k, 3000 + 20 * k, here + 750 + k)):
+        k += 1
+    assert board.window.in_flight == board.window.size  # full, nothing answered
+    assert not board.window.can_send_cmd(Cmd.SETPOINT)
+    return sb, line, board, t_run
+
+
+def test_hold_reaches_the_board_ahead_of_a_full_window() -> None:
+    """``Board.hold()`` with 16 frames unanswered: its frame goes out at once, outside the
+    window, and the board stops its job there, not when the line comes back 0.3 s later
+    (a command that waited for room in the window would)."""
+    sb, line, board, t_run = _stuck_window(0.3)
+    t_call = line.now()
+    board.hold()
+    assert line.now() >= line.back_s  # answered only once the line came back
+    t_hold = next(t for t, cmd, _ in line.delivered if cmd == Cmd.HOLD)
+    assert t_hold - t_call < 0.005 and t_hold < line.back_s - 0.25
+    _serve(board, 0.3)
+    st = board.status_reply()
+    assert st.state == 2 and st.faults == 0  # holding, no fault
+    # the job clock stopped within the hold's slow-down (250 counts/s at 10 864 counts/s²:
+    # 23 ms, 12 job ms) of when hold() was called, not of when the window had room again
+    job_at_call = (t_call - t_run) * 1000.0
+    assert job_at_call - 5 <= st.job_ms <= job_at_call + 25, (st.job_ms, job_at_call)
+    assert st.last_applied_index == 0  # nothing queued behind it was reached
+
+
+def test_estop_reaches_the_board_ahead_of_a_full_window() -> None:
+    sb, line, board, _ = _stuck_window(0.3)
+    t_call = line.now()
+    board.estop()
+    t, _, faults = next(d for d in line.delivered if d[1] == Cmd.ESTOP)
+    assert t - t_call < 0.005 and t < line.back_s - 0.25
+    assert faults & Fault.ESTOP  # latched as its frame was parsed
+    assert sb.faults & Fault.ESTOP and sb.state == 3
