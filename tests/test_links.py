@@ -575,7 +575,7 @@ def test_hold_reaches_the_board_ahead_of_a_full_window() -> None:
     """``Board.hold()`` with 16 frames unanswered: its frame goes out at once, outside the
     window, and the board stops its job there, not when the line comes back 0.3 s later
     (a command that waited for room in the window would)."""
-    sb, line, board, t_run = _stuck_window(0.3)
+    _, line, board, t_run = _stuck_window(0.3)
     t_call = line.now()
     board.hold()
     assert line.now() >= line.back_s  # answered only once the line came back

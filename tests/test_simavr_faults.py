@@ -10,7 +10,6 @@ board's own record (``STATUS``, ``STATS``) or the harness's pins, never the host
 from __future__ import annotations
 
 import dataclasses
-import struct
 import sys
 import time
 from collections.abc import Iterator
@@ -238,14 +237,14 @@ def test_an_underrun_slows_along_the_path_holds_and_is_counted(board: Board) -> 
     assert any(s.flags & P.StatusFlag.UNDERRUN for s in moving), moving
     assert lag > 50, (lag, [(s.board_ms, s.job_ms) for s in moving[-5:]])
     # then held at the last set-point, the motors powered, the pump off; no fault; counted
-    s, err = settle(board, plan[-1][2], 1000)
+    s, _ = settle(board, plan[-1][2], 1000)
     assert s.faults == 0 and s.state == P.State.RUNNING and s.flags & P.StatusFlag.UNDERRUN
     assert holding(board, s) and board.state()["pump"][0] == 0
     assert stats(board).underruns == 1
     # a set-point again: the job goes on (and runs into its next underrun at the end)
     target = tuple(c + 500 for c in plan[-1][2])
     assert board.ack(P.Setpoint(3, 1500, target)).code == P.AckCode.APPLIED
-    s, err = settle(board, target, 1500)
+    s, _ = settle(board, target, 1500)
     assert s.faults == 0 and s.last_applied_index == 3
     assert stats(board).underruns == 2
 
