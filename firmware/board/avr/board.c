@@ -115,27 +115,105 @@ static volatile uint8_t rx_overruns;
 static volatile uint8_t tx_ring[128];
 static volatile uint8_t tx_head, tx_tail; /* masked with 127 */
 
-ISR(USART0_RX_vect)
+/* Every received byte pays this at the line's rate: a go-back-N resend comes
+ * at 22 700 bytes/s (simavr's 11-bit bytes; 25 000 on the wire) while the
+ * control step runs, and the step is late by what the interrupts take. By
+ * hand it is 71 cycles with the entry and the reti, where gcc's took 99 (no
+ * r0, r1 or RAMPZ, six bytes saved instead of thirteen): 640 cycles a
+ * millisecond at the line's rate. It does
+ *     b = UDR0; next = (rx_head + 1) & (RX_RING - 1);
+ *     if (next == rx_tail) rx_overruns++; else { rx_ring[rx_head] = b; rx_head = next; }
+ * (UDR0 read on both paths: the read clears the receive flag). */
+ISR(USART0_RX_vect, ISR_NAKED)
 {
-    uint8_t b = UDR0;
-    uint16_t head = rx_head; /* each volatile read once: every byte pays this */
-    uint16_t next = (uint16_t)((head + 1u) & (RX_RING - 1u));
-    if (next == rx_tail) {
-        rx_overruns++; /* the core sees a broken frame and NAKs / resyncs */
-        return;
-    }
-    rx_ring[head] = b;
-    rx_head = next;
+    __asm__ volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r23\n\t"
+        "push r22\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r23, %[udr]\n\t"
+        "lds r30, %[head]\n\t"
+        "lds r31, %[head]+1\n\t"
+        "movw r24, r30\n\t"
+        "adiw r24, 1\n\t"
+        "andi r25, %[mask_hi]\n\t"
+        "lds r22, %[tail]\n\t"
+        "cp r24, r22\n\t"
+        "lds r22, %[tail]+1\n\t"
+        "cpc r25, r22\n\t"
+        "breq 1f\n\t"
+        "subi r30, lo8(-(%[ring]))\n\t"
+        "sbci r31, hi8(-(%[ring]))\n\t"
+        "st Z, r23\n\t"
+        "sts %[head]+1, r25\n\t"
+        "sts %[head], r24\n\t"
+        "rjmp 2f\n\t"
+        "1:\n\t"
+        "lds r24, %[ovr]\n\t"
+        "subi r24, 0xFF\n\t"
+        "sts %[ovr], r24\n\t"
+        "2:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r22\n\t"
+        "pop r23\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        :
+        : [udr] "n"(_SFR_MEM_ADDR(UDR0)), [head] "i"(&rx_head), [tail] "i"(&rx_tail),
+          [ring] "i"(rx_ring), [ovr] "i"(&rx_overruns), [mask_hi] "M"((RX_RING - 1u) >> 8));
 }
 
-ISR(USART0_UDRE_vect)
+/* Every byte sent pays this (a STATUS_REPLY, the answers of a resent window):
+ * by hand, 56 cycles where gcc's took 78. It does
+ *     if (tx_head == tx_tail) UCSR0B &= ~(1 << UDRIE0);
+ *     else { UDR0 = tx_ring[tx_tail]; tx_tail = (tx_tail + 1) & 127; } */
+ISR(USART0_UDRE_vect, ISR_NAKED)
 {
-    if (tx_head == tx_tail) {
-        UCSR0B &= (uint8_t)~(1u << UDRIE0);
-        return;
-    }
-    UDR0 = tx_ring[tx_tail];
-    tx_tail = (uint8_t)((tx_tail + 1u) & 127u);
+    __asm__ volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r30, %[tail]\n\t"
+        "lds r25, %[head]\n\t"
+        "cp r30, r25\n\t"
+        "breq 1f\n\t"
+        "ldi r31, 0\n\t"
+        "subi r30, lo8(-(%[ring]))\n\t"
+        "sbci r31, hi8(-(%[ring]))\n\t"
+        "ld r24, Z\n\t"
+        "sts %[udr], r24\n\t"
+        "lds r24, %[tail]\n\t"
+        "subi r24, 0xFF\n\t"
+        "andi r24, 0x7F\n\t"
+        "sts %[tail], r24\n\t"
+        "rjmp 2f\n\t"
+        "1:\n\t"
+        "lds r24, %[ucsrb]\n\t"
+        "andi r24, %[no_udrie]\n\t"
+        "sts %[ucsrb], r24\n\t"
+        "2:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        :
+        : [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
+          [no_udrie] "M"(0xFFu & ~(1u << UDRIE0)), [head] "i"(&tx_head), [tail] "i"(&tx_tail),
+          [ring] "i"(tx_ring));
 }
 
 static uint8_t hal_uart_tx_byte(void *ctx, uint8_t b)
