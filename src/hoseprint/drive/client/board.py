@@ -77,7 +77,19 @@ HEARTBEAT_S = 0.02
 #: A partial reply frame held this long, s of the link's clock, is given up (a corrupted
 #: LEN; the longest frame takes 8.2 ms at 250 000 baud)
 PARTIAL_FRAME_S = 0.02
-FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
+FLUSH = bytes(206)  # a longest frame of zeros: what a resend after a timeout must bring
+
+
+def flush_for(frames: list[bytes]) -> bytes:
+    """The zeros sent before a go-back round after a timeout: enough that the round's bytes
+    and they make a longest frame (206 bytes), so that a frame whose corrupted ``LEN`` holds
+    the board's parser is complete by the round's end (``docs/protocol.md``, "Sequence
+    numbers"); none when the round is that long itself.
+
+    >>> len(flush_for([bytes(45)] * 3)), len(flush_for([bytes(45)] * 5))
+    (71, 0)
+    """
+    return FLUSH[:max(0, len(FLUSH) - sum(len(f) for f in frames))]
 
 
 class Board(LinkIO):
@@ -159,8 +171,10 @@ class Board(LinkIO):
         frames = self.window.poll(now)
         if self.window.stats.go_backs > before:
             # the board has not answered for timeout_s: a corrupted LEN may hold its parser
-            # waiting for a long frame; 206 zero bytes (no SYNC) complete any partial frame
-            self._write([FLUSH], count=False)
+            # waiting for a frame of up to 206 bytes. The round's own frames count towards
+            # them (the board hunts through a false frame's bytes for the frames inside it),
+            # so only the zeros (no SYNC) that bring the round to 206 bytes go first
+            self._write([flush_for(frames)], count=False)
         self._write(frames)
         # a heartbeat on a quiet line: in the window when it is empty (its answer measures
         # the round trip), else outside it (the window's keepalive), so that heartbeats never
