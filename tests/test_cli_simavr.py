@@ -217,9 +217,10 @@ def test_1_khz_under_the_runners_real_traffic(tmp_path: Path, drop: float) -> No
     set-points a second, its STATUS polls (25 a second), the resends after 5 % of the frames
     lost each way — with the platform axis at full speed (8000 steps/s, reached at 80 % of
     its acceleration): the board's own record (STATS, since the session's start, in the run's
-    summary). Without loss: 1000 control steps a second, no step more than 1.5 ms after the
-    last, no period missed. (The firmware of protocol 1 ran its step between received
-    frames: with this stream ~100 periods missed in 4 s and steps 2 ms apart.)
+    summary). With and without loss: 1000 control steps a second, no step more than 1.5 ms
+    after the last, no period missed. (The firmware of protocol 1 ran its step between
+    received frames: with this stream ~100 periods missed in 4 s and steps 2 ms apart; before
+    the hand-written UART interrupts and the shorter flush, 5 % loss cost 1 ... 8 periods.)
     ``firmware/bench`` has the cycle counts; docs/benchmarks.md the figures."""
     import dataclasses
     import sys
@@ -248,18 +249,10 @@ def test_1_khz_under_the_runners_real_traffic(tmp_path: Path, drop: float) -> No
     assert s.state == "done", s.to_text()
     assert s.control_rate_hz is not None and s.max_step_gap_ms is not None
     assert s.overruns is not None
-    if not drop:
-        assert s.control_rate_hz >= 999.0, s.to_text()
-        assert s.max_step_gap_ms <= 1.5 and s.overruns == 0, s.to_text()
-        return
-    assert s.window["resent"] > 0  # the loss was real: frames went again
-    # what five runs measured (docs/benchmarks.md): 998.6 … 999.8 steps a second, the
-    # longest gap 1.35 … 1.71 ms, 1 … 8 periods missed, each in a go-back-N burst (a whole
-    # window resent and a 206-byte flush, at line rate: the receive interrupt's share and
-    # the frames' locked parts make a step late). The bounds below catch a regression;
-    # the issue's figures (<= 1.5 ms, none missed) are the goal, not yet met under loss.
-    assert s.control_rate_hz >= 995.0, s.to_text()
-    assert s.max_step_gap_ms <= 2.0 and s.overruns <= 30, s.to_text()
-    if s.max_step_gap_ms > 1.5 or s.overruns:
-        pytest.xfail(f"under 5 % loss: longest gap {s.max_step_gap_ms} ms, {s.overruns} "
-                     f"periods missed (issue 16 asks for <= 1.5 ms and none)")
+    if drop:
+        assert s.window["resent"] > 0  # the loss was real: frames went again
+    # the issue's figures, with and without loss (docs/benchmarks.md: six seeds of 5 % loss,
+    # 0 periods missed, the longest gap 1.29 ... 1.36 ms, as long as the longest step)
+    assert s.control_rate_hz >= 999.0, s.to_text()
+    assert s.max_step_gap_ms <= 1.5, s.to_text()
+    assert s.overruns == 0, s.to_text()

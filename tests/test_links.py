@@ -136,6 +136,56 @@ def test_a_clean_sim_link_needs_no_resend_and_refused_setpoints_are_sent_again()
     assert ws.queue_full > 0 and ws.sent_again == ws.queue_full
 
 
+class _Recording:
+    """A link that keeps every write (the bytes the board got, in order)."""
+
+    def __init__(self, inner: SimLink) -> None:
+        self.inner, self.writes = inner, []
+
+    def write(self, data: bytes) -> None:
+        self.writes.append(bytes(data))
+        self.inner.write(data)
+
+    def read(self, timeout_s: float) -> bytes:
+        return self.inner.read(timeout_s)
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    @property
+    def paced_by_host(self) -> bool:
+        return self.inner.paced_by_host
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_a_corrupted_len_is_flushed_by_the_resend_round_and_zeros_up_to_206_bytes() -> None:
+    """A ``SYNC`` and a ``LEN`` of 200 on the line (a corrupted header) bury the next frame
+    in a false frame that the C core's parser holds until 206 bytes have come. The timeout's
+    go-back round completes it: zeros first, as many as bring the round to 206 bytes (not a
+    whole 206 more), then the resent frame, which the core finds by hunting through the
+    false frame's bytes and answers."""
+    robot, sb, inner = sim()
+    link = _Recording(inner)
+    board = Board(link, robot)
+    board.connect()
+    crc_errors = board.stats().crc_errors
+    link.writes.clear()
+    link.write(bytes([0xA5, 200]))
+    st = board.status()  # answered, after one go-back
+    assert st.state is not None
+    assert board.window.stats.go_backs == 1
+    zeros = [k for k, w in enumerate(link.writes) if w and not any(w)]
+    assert len(zeros) == 1
+    k = zeros[0]
+    status_frame = link.writes[1]  # the STATUS first sent, swallowed by the false frame
+    assert link.writes[k + 1] == status_frame  # the round: the STATUS again
+    assert len(link.writes[k]) == 206 - len(status_frame)
+    # the false frame ended in a CRC error; the parser went on to the resent STATUS
+    assert board.stats().crc_errors == crc_errors + 1
+
+
 def test_a_tendon_past_its_limit_is_refused_on_the_host_before_any_frame() -> None:
     robot, _, link = sim()
     board = Board(link, robot)

@@ -9,6 +9,9 @@
  * hex and decimal, one a line: firmware/bench/README.md maps them to functions),
  * and those of the slow control periods only (chip select 0 to chip select 0
  * over 1.5 ms, or $HOSEPRINT_SIM_SLOW_US) to FILE.slow. With
+ * $HOSEPRINT_SIM_TRACE=FILE, each chip select 0 fall (a control step) is a
+ * line "c CYCLE" in FILE, each byte fed to RX0 "r CYCLE BYTE" and each byte out
+ * of TX0 "t CYCLE BYTE" (what made a step late: the bytes around it). With
  * $HOSEPRINT_SIM_DEBUG set, each reset prints the PC it interrupted on
  * stderr (where a watchdog caught the firmware). Simulated time is paced to
  * wall time x X (default 1: real time; it lags, never leads, when the host is
@@ -238,11 +241,13 @@ static void step_changed(struct avr_irq_t *irq, uint32_t value, void *param)
     }
 }
 
+static FILE *trace_f; /* $HOSEPRINT_SIM_TRACE */
 static void cs_changed(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     int ch = (int)(intptr_t)param;
     (void)irq;
     if (ch == 0 && value == 0) {
+        if (trace_f) fprintf(trace_f, "c %llu\n", (unsigned long long)avr->cycle);
         enc_reads++;
         if (cs0_cycle && avr->cycle - cs0_cycle > max_step_cycles)
             max_step_cycles = avr->cycle - cs0_cycle;
@@ -341,6 +346,7 @@ static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
     (void)irq;
     (void)param;
     last_tx_cycle = avr->cycle;
+    if (trace_f) fprintf(trace_f, "t %llu %u\n", (unsigned long long)avr->cycle, b);
     if (pty_master >= 0 && write(pty_master, &b, 1) != 1) {
         /* the host is not reading (or gone): the byte is lost, as on a wire */
     }
@@ -356,6 +362,7 @@ static avr_cycle_count_t uart_feed(avr_t *a, avr_cycle_count_t when, void *p)
         rx_q_len--;
         avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), b);
         last_rx_cycle = when;
+        if (trace_f) fprintf(trace_f, "r %llu %u\n", (unsigned long long)when, b);
     }
     return when + BYTE_CYCLES;
 }
@@ -600,6 +607,8 @@ int main(int argc, char **argv)
         return 2;
     }
     elf = argv[i];
+    if (getenv("HOSEPRINT_SIM_TRACE"))
+        trace_f = fopen(getenv("HOSEPRINT_SIM_TRACE"), "w");
     if (profile_path)
         profile = calloc(0x20000u, sizeof *profile);
     if (profile_path)
