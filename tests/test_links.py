@@ -166,7 +166,7 @@ def test_a_corrupted_len_is_flushed_by_the_resend_round_and_zeros_up_to_206_byte
     go-back round completes it: zeros first, as many as bring the round to 206 bytes (not a
     whole 206 more), then the resent frame, which the core finds by hunting through the
     false frame's bytes and answers."""
-    robot, sb, inner = sim()
+    robot, _, inner = sim()
     link = _Recording(inner)
     board = Board(link, robot)
     board.connect()

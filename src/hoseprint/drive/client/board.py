@@ -23,7 +23,7 @@ from hoseprint.drive.client.errors import (
     FirmwareMismatchError,
     NoPlatformAxisError,
 )
-from hoseprint.drive.client.io import LinkIO, locked
+from hoseprint.drive.client.io import LinkIO, flush_for, locked
 from hoseprint.drive.client.ports import open_link
 from hoseprint.drive.client.profile import SETPOINT_PERIOD_S, move_profile, move_profile_axes
 from hoseprint.drive.client.status import BoardStats, BoardStatus, control_rate_hz, fault_names
@@ -77,19 +77,6 @@ HEARTBEAT_S = 0.02
 #: A partial reply frame held this long, s of the link's clock, is given up (a corrupted
 #: LEN; the longest frame takes 8.2 ms at 250 000 baud)
 PARTIAL_FRAME_S = 0.02
-FLUSH = bytes(206)  # a longest frame of zeros: what a resend after a timeout must bring
-
-
-def flush_for(frames: list[bytes]) -> bytes:
-    """The zeros sent before a go-back round after a timeout: enough that the round's bytes
-    and they make a longest frame (206 bytes), so that a frame whose corrupted ``LEN`` holds
-    the board's parser is complete by the round's end (``docs/protocol.md``, "Sequence
-    numbers"); none when the round is that long itself.
-
-    >>> len(flush_for([bytes(45)] * 3)), len(flush_for([bytes(45)] * 5))
-    (71, 0)
-    """
-    return FLUSH[:max(0, len(FLUSH) - sum(len(f) for f in frames))]
 
 
 class Board(LinkIO):

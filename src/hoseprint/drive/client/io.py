@@ -23,7 +23,22 @@ from typing import Any, TypeVar
 
 from hoseprint.drive.link import Link
 
-__all__ = ["IO_WAIT_S", "LinkIO", "host_paced", "locked"]
+__all__ = ["FLUSH", "IO_WAIT_S", "LinkIO", "flush_for", "host_paced", "locked"]
+
+FLUSH = bytes(206)  # a longest frame of zeros: what a resend after a timeout must bring
+
+
+def flush_for(frames: list[bytes]) -> bytes:
+    """The zeros sent before a go-back round after a timeout: enough that the round's bytes
+    and they make a longest frame (206 bytes), so that a frame whose corrupted ``LEN`` holds
+    the board's parser is complete by the round's end (``docs/protocol.md``, "Sequence
+    numbers"); none when the round is that long itself.
+
+    >>> len(flush_for([bytes(45)] * 3)), len(flush_for([bytes(45)] * 5))
+    (71, 0)
+    """
+    return FLUSH[:max(0, len(FLUSH) - sum(len(f) for f in frames))]
+
 
 #: How long the link's thread waits for bytes in one pass, s of the link's clock: the
 #: longest a queued frame waits before it is written.
