@@ -23,7 +23,7 @@ from hoseprint.drive.client.errors import (
     FirmwareMismatchError,
     NoPlatformAxisError,
 )
-from hoseprint.drive.client.io import LinkIO, locked
+from hoseprint.drive.client.io import LinkIO, flush_for, locked
 from hoseprint.drive.client.ports import open_link
 from hoseprint.drive.client.profile import SETPOINT_PERIOD_S, move_profile, move_profile_axes
 from hoseprint.drive.client.status import BoardStats, BoardStatus, control_rate_hz, fault_names
@@ -77,7 +77,6 @@ HEARTBEAT_S = 0.02
 #: A partial reply frame held this long, s of the link's clock, is given up (a corrupted
 #: LEN; the longest frame takes 8.2 ms at 250 000 baud)
 PARTIAL_FRAME_S = 0.02
-FLUSH = bytes(206)  # a longest frame of zeros, sent before a resend after a timeout
 
 
 class Board(LinkIO):
@@ -159,8 +158,10 @@ class Board(LinkIO):
         frames = self.window.poll(now)
         if self.window.stats.go_backs > before:
             # the board has not answered for timeout_s: a corrupted LEN may hold its parser
-            # waiting for a long frame; 206 zero bytes (no SYNC) complete any partial frame
-            self._write([FLUSH], count=False)
+            # waiting for a frame of up to 206 bytes. The round's own frames count towards
+            # them (the board hunts through a false frame's bytes for the frames inside it),
+            # so only the zeros (no SYNC) that bring the round to 206 bytes go first
+            self._write([flush_for(frames)], count=False)
         self._write(frames)
         # a heartbeat on a quiet line: in the window when it is empty (its answer measures
         # the round trip), else outside it (the window's keepalive), so that heartbeats never
