@@ -37,12 +37,18 @@ WATCHDOG_MS = 1000
 pytestmark = pytest.mark.slow
 
 
-def _until(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
-    """Wait for ``cond`` (a condition another process makes true), polling its files."""
+def _until(cond: Callable[[], bool], timeout_s: float, what: str,
+           runner: _Runner | None = None) -> None:
+    """Wait for ``cond`` (a condition another process makes true), polling its files; with
+    ``runner``, fail at once when it has ended, and show what it said."""
     end = time.monotonic() + timeout_s
     while not cond():
+        said = "" if runner is None else f"; the runner said {''.join(runner.err)[-2000:]!r}"
+        if runner is not None and runner.proc.poll() is not None:
+            raise AssertionError(f"the runner ended (exit {runner.proc.returncode}) before "
+                                 f"{what}{said}")
         if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {what}")
+            raise AssertionError(f"timed out waiting for {what}{said}")
         select_wait(0.02)
 
 
@@ -161,7 +167,7 @@ def test_a_signal_stops_in_order_with_the_board_held_then_resume_exactly_once(
     args = [str(tmp_path / "program.csv"), "--port", server.pty, "--journal", str(journal),
             "--robot", str(robot_file), "--no-prime"]
     run = _Runner(args)
-    _until(lambda: _rows(journal) >= 10, 60, "the first journaled rows")
+    _until(lambda: _rows(journal) >= 10, 60, "the first journaled rows", run)
     run.proc.send_signal(getattr(signal, sig))
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
@@ -186,7 +192,7 @@ def test_a_second_runner_is_refused_naming_the_first_and_job_control_keeps_worki
     args = [str(tmp_path / "program.csv"), "--port", server.pty, "--journal", str(journal),
             "--robot", str(robot_file), "--no-prime"]
     a = _Runner(args)
-    _until(lambda: _rows(journal) >= 5, 60, "the first journaled rows")
+    _until(lambda: _rows(journal) >= 5, 60, "the first journaled rows", a)
     b = subprocess.run([*HOSEPRINT, "run", *args, "--resume"], capture_output=True, text=True,
                        timeout=60)
     assert b.returncode == 1 and len(b.stderr.strip().splitlines()) == 1, b.stderr  # run-time
@@ -248,7 +254,7 @@ def _pulled_cable(tmp_path: Path, server: _Server, robot_file: Path) -> None:
                    "--robot", str(robot_file), "--no-prime"])
     second = None
     try:
-        _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows")
+        _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows", run)
         first.kill()
         first.wait()
         run.wait_line("link lost", 30)
@@ -331,7 +337,7 @@ def test_a_board_reset_mid_run_behind_a_pty_is_refused_and_repeats_nothing(
     journal = tmp_path / "journal.sqlite"
     run = _Runner([str(tmp_path / "program.csv"), "--port", server.pty, "--journal",
                    str(journal), "--robot", str(robot_file), "--no-prime"])
-    _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows")
+    _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows", run)
     server.proc.send_signal(signal.SIGUSR1)
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
