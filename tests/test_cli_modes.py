@@ -35,6 +35,7 @@ def test_free_hanging_hose_prints_the_ritz_beam_frequencies(capsys, fill) -> Non
     assert f[[0, 2]] == pytest.approx(reference[:2], rel=0.005)
     assert f[1] == pytest.approx(f[0], rel=1e-9)
     assert out["damping_ratios"] == [0.05] * 5  # the prototype's assumed [hose] damping
+    assert out["damping_source"] == "assumed" and out["damping_assumed"] is True
     assert out["tensions_n"] == [0.0] * 6 and out["servo"] is None
     assert out["kinds"][:4] == ["bending"] * 4
 
@@ -47,6 +48,7 @@ def test_held_tendons_and_a_robot_file(capsys, tmp_path) -> None:
     replace(robot, hose=Hose(damping_ratio=0.02)).to_file(path)
     held = run_json(capsys, "--robot", str(path), "--shapes", "--count", "3")
     assert held["damping_ratios"] == [0.02] * 3
+    assert held["damping_assumed"]  # a value written into the file is still an assumption
     assert 4.0 < held["frequencies_hz"][0] < 5.0  # measured 4.21 Hz
     assert min(held["tensions_n"]) > 1000.0
     shapes = np.array(held["node_shapes"])
@@ -66,6 +68,20 @@ def test_text_output(capsys) -> None:
     text = capsys.readouterr().out
     assert "tendons held (servo gains)" in text and "frequency_hz" in text
     assert len([line for line in text.splitlines() if "bending" in line]) == 2
+    assert "damping ratio: ASSUMED (the robot file's [hose] damping_ratio" in text
+
+
+def test_an_identified_damping_is_not_marked_assumed(capsys, tmp_path) -> None:
+    path = tmp_path / "robot.toml"
+    replace(Robot.prototype(), hose=Hose(damping_ratio=0.08, damping_source="ring-down")
+            ).to_file(path)
+    assert "damping_source = \"ring-down\"" in path.read_text()
+    out = run_json(capsys, "--robot", str(path), "--count", "1")
+    assert out["damping_ratios"] == [0.08] and out["damping_source"] == "ring-down"
+    assert not out["damping_assumed"]
+    assert main(["modes", "--robot", str(path), "--count", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "identified from a ring-down" in text and "ASSUMED" not in text
 
 
 @pytest.mark.parametrize(("argv", "words"), [

@@ -125,6 +125,10 @@ def test_cli_writes_the_damping_ratio_into_the_robot_file(tmp_path, capsys) -> N
     zeta = report["damping_ratio"][0]
     assert abs(zeta - 0.07) <= 3 * report["damping_ratio_std"][0]
     assert Robot.from_file(out).hose.damping_ratio == pytest.approx(zeta)
+    assert Robot.from_file(out).hose.damping_source == "ring-down"  # no longer assumed
+    assert main(["modes", "--robot", str(out), "--count", "1", "--json"]) == 0
+    modes = json.loads(capsys.readouterr().out)
+    assert modes["damping_ratios"] == [pytest.approx(zeta)] and not modes["damping_assumed"]
     assert report["twin_frequencies_hz"][0] == pytest.approx(lin.modes.frequencies_hz[0])
     assert main(["calibrate", str(path), "--model", "ringdown", "-o", str(out)]) == 0
     text = capsys.readouterr().out

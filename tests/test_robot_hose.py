@@ -48,8 +48,10 @@ def test_a_hose_table_round_trips_and_sets_the_fill_diameter(tmp_path: Path) -> 
      "hose: outer_diameter_m must be > bore_diameter_m (0.05), got 0.04"),
     ({"damping_ratio": 1.0}, "hose: damping_ratio must be in [0, 1), got 1.0"),
     ({"damping_ratio": "low"}, "hose: damping_ratio must be a number, got 'low' (str)"),
+    ({"damping_source": "guessed"},
+     "hose: damping_source must be one of 'assumed', 'ring-down', got 'guessed'"),
     ({"colour": "black"}, "hose: unknown key 'colour'; allowed keys are bore_diameter_m, "
-                          "outer_diameter_m, damping_ratio"),
+                          "outer_diameter_m, damping_ratio, damping_source"),
 ])
 def test_bad_hose_values_are_named(tmp_path: Path, table: dict, words: str) -> None:
     path = write(tmp_path, {**Robot.prototype().to_dict(), "hose": table})

@@ -9,7 +9,11 @@ from dataclasses import dataclass
 from hoseprint import _checks
 from hoseprint.errors import HoseprintError
 
-__all__ = ["Hose", "HoseError"]
+__all__ = ["DAMPING_SOURCES", "Hose", "HoseError"]
+
+#: Where a ``[hose] damping_ratio`` comes from: ``"assumed"`` (the default: a value written
+#: in, not measured) or ``"ring-down"`` (identified by ``hoseprint calibrate --model ringdown``).
+DAMPING_SOURCES = ("assumed", "ring-down")
 
 
 class HoseError(HoseprintError):
@@ -36,11 +40,16 @@ class Hose:
     damping_ratio
         Modal damping ratio of every vibration mode, ``[0, 1)`` (default 0.05; assumed: a
         reinforced rubber hose, to be identified from a ring-down).
+    damping_source
+        Where ``damping_ratio`` comes from, one of :data:`DAMPING_SOURCES` (default
+        ``"assumed"``; ``hoseprint calibrate --model ringdown`` writes ``"ring-down"``).
+        ``hoseprint modes`` says which.
     """
 
     bore_diameter_m: float = 0.0508
     outer_diameter_m: float = 0.068
     damping_ratio: float = 0.05
+    damping_source: str = "assumed"
 
     def __post_init__(self) -> None:
         bore = _checks.positive("hose: bore_diameter_m", self.bore_diameter_m, error=HoseError)
@@ -52,6 +61,8 @@ class Hose:
             )
         zeta = _checks.in_range("hose: damping_ratio", self.damping_ratio, 0.0, 1.0,
                                 high_open=True, error=HoseError)
+        _checks.one_of("hose: damping_source", self.damping_source, DAMPING_SOURCES,
+                       error=HoseError)
         for key, v in (("bore_diameter_m", bore), ("outer_diameter_m", outer),
                        ("damping_ratio", zeta)):
             object.__setattr__(self, key, v)

@@ -514,8 +514,8 @@ def ringdown_file(path: str | Path, out_path: str | Path | None = None, *,
     robot = Robot.prototype() if robot_path is None else Robot.from_file(robot_path)
     rd = read_ringdown(path, n_tendons=robot.n_tendons)
     fit = fit_ringdown(rd, start_s=start_s, end_s=end_s, n_modes=n_modes)
-    identified = replace(robot, hose=replace(robot.hose,
-                                             damping_ratio=float(fit.damping_ratio[0])))
+    identified = replace(robot, hose=replace(robot.hose, damping_ratio=float(fit.damping_ratio[0]),
+                                             damping_source="ring-down"))
     if out is not None:
         identified.to_file(out)
     return fit, identified

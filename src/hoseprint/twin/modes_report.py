@@ -40,6 +40,10 @@ class ModesReport:
         The nozzle at the equilibrium, in B.
     modes
         The modes (:class:`~hoseprint.twin.linear.HoseModes`), lowest first.
+    damping_source
+        Where their damping ratio comes from: the robot file's ``[hose] damping_source``
+        (``"assumed"``, the default, or ``"ring-down"``), or ``"given"`` when the caller gave
+        it.
     count
         How many of them the report shows.
     """
@@ -57,6 +61,12 @@ class ModesReport:
     axis_b: F64
     modes: HoseModes
     count: int
+    damping_source: str = "assumed"
+
+    @property
+    def damping_assumed(self) -> bool:
+        """True when the damping ratio is an assumed value, not identified or given."""
+        return self.damping_source == "assumed"
 
     def to_dict(self, shapes: bool = False) -> dict[str, Any]:
         """JSON-ready: the set-up, the equilibrium and ``frequencies_hz`` (ascending),
@@ -74,6 +84,8 @@ class ModesReport:
             "position_b_m": self.position_b.tolist(),
             "axis_b": self.axis_b.tolist(),
             **self.modes.to_dict(shapes=shapes, count=self.count),
+            "damping_source": self.damping_source,
+            "damping_assumed": self.damping_assumed,
         }
 
     def to_text(self) -> str:
@@ -90,6 +102,7 @@ class ModesReport:
             f"pretension {self.pretension_m * 1e3:g} mm; tensions, N: "
             + " ".join(f"{t:.0f}" for t in self.tensions_n)
             + f" (taut: {', '.join(taut) if taut else 'none'})",
+            "damping ratio: " + _DAMPING_NOTES.get(self.damping_source, self.damping_source),
             "mode  frequency_hz  damping_ratio  kind      nozzle moves along (B)",
         ]
         m = self.modes
@@ -98,6 +111,15 @@ class ModesReport:
             lines.append(f"{k + 1:4d}  {m.frequencies_hz[k]:12.4f}  {m.damping_ratios[k]:13.4f}"
                          f"  {m.kinds[k]:8s}  [{d[0]:+.3f} {d[1]:+.3f} {d[2]:+.3f}]")
         return "\n".join(lines)
+
+
+#: The text output's line on the damping, by its source.
+_DAMPING_NOTES = {
+    "assumed": "ASSUMED (the robot file's [hose] damping_ratio, not measured; identify it "
+               "from a ring-down: hoseprint calibrate --model ringdown)",
+    "ring-down": "identified from a ring-down (the robot file's [hose] damping_ratio)",
+    "given": "given by the caller",
+}
 
 
 def hose_modes(
@@ -153,4 +175,5 @@ def hose_modes(
         tendon_lengths_m=lengths, tensions_n=eq.tensions_n.copy(),
         position_b=eq.position_b.copy(), axis_b=eq.axis_b.copy(), modes=lin.modes,
         count=min(shown, len(lin.modes)),
+        damping_source="given" if damping_ratio is not None else robot.hose.damping_source,
     )
