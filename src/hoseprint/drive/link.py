@@ -43,19 +43,24 @@ class Link(Protocol):
         """Release the port (idempotent)."""
 
 
+def wrapped_links(link: Link) -> list[Link]:
+    """``link`` and the links it wraps, outermost first: a wrapper (a fault injector) names
+    the link it wraps ``inner`` (at most 8 deep)."""
+    chain = [link]
+    while len(chain) < 8 and getattr(chain[-1], "inner", None) is not None:
+        chain.append(chain[-1].inner)  # type: ignore[attr-defined]
+    return chain
+
+
 def reopen_link(link: Link) -> bool:
     """Close and open again the port of ``link`` (or of the link it wraps, ``inner``), where
     it has one (``reopen()``: a serial device, the simavr harness's pty); False when there is
     none to reopen (the in-process sim)."""
-    for _ in range(8):
-        fn = getattr(link, "reopen", None)
+    for each in wrapped_links(link):
+        fn = getattr(each, "reopen", None)
         if fn is not None:
             fn()
             return True
-        inner = getattr(link, "inner", None)
-        if inner is None:
-            return False
-        link = inner
     return False
 
 

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from hoseprint.drive.link import Link
+from hoseprint.drive.link import Link, wrapped_links
 
 __all__ = ["FLUSH", "IO_WAIT_S", "LinkIO", "flush_for", "host_paced", "locked"]
 
@@ -51,14 +51,7 @@ def host_paced(link: Link) -> bool:
     """Whether ``link`` (or a link it wraps, as ``inner``) has a clock that runs only while
     the host reads it (the sim link at ``speedup="max"``: ``paced_by_host``). Such a board
     cannot starve while the host is busy, and the link's thread is not started for it."""
-    for _ in range(8):
-        if getattr(link, "paced_by_host", False):
-            return True
-        inner = getattr(link, "inner", None)
-        if inner is None:
-            return False
-        link = inner
-    return False
+    return any(getattr(each, "paced_by_host", False) for each in wrapped_links(link))
 
 
 def locked(fn: _F) -> _F:
