@@ -108,9 +108,13 @@ def test_sigkill_mid_job_then_resume_no_gap_no_repeat(
     host.send_signal(signal.SIGKILL)
     host.wait()
     killed_at = _applied_rows(journal)
-    time.sleep(WATCHDOG_MS / 1000 + 0.5)
     # the board stopped by itself: WATCHDOG within watchdog_ms (+ one period) of the last bytes
+    _wait(lambda: any(bits & 1 for bits, _ in _board_log(log)[1]), 60,
+          "the board's WATCHDOG, in its own log")
     applied, faults, rx = _board_log(log)
+    # what the board applied that the killed host never journaled: the resume's reconcile
+    before = [v // INDEX_STRIDE - 1 for v in applied if v % INDEX_STRIDE == 0 and v > 0]
+    unjournaled = before[-1] + 1 - killed_at
     wd = [t for bits, t in faults if bits & 1]
     assert wd, "the board never latched WATCHDOG"
     last_rx = max(t for t in rx if t <= wd[0])
@@ -129,6 +133,11 @@ def test_sigkill_mid_job_then_resume_no_gap_no_repeat(
     kinds = [e.kind for e in j.events]
     assert kinds.count("fault") == 1 and "WATCHDOG" in j.events[kinds.index("fault")].detail
     assert killed_at <= m
+    # the reconcile path ran, for exactly the rows the board applied after the last commit
+    # (its queue ran on after the kill until the watchdog): journaled from the board's report
+    assert unjournaled > 0, (killed_at, before[-1])
+    rec = [e.detail for e in j.events if e.kind == "reconcile"]
+    assert len(rec) == 1 and rec[0].startswith(f"{unjournaled} set-points {killed_at}…"), rec
 
 
 @pytest.mark.slow
