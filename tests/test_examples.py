@@ -2,8 +2,10 @@
 drive's limits by two checks independent of the planner: the runner's pre-flight check
 (:func:`hoseprint.runner.check.check_program`, the board's whole counts and milliseconds) and
 finite differences of the program's rows, read back with the csv module, against the robot
-file's limits. ``examples/robot_*.toml`` are robot files: they load as robots, are refused
-as jobs by name, and a job uses each of them."""
+file's limits; then it runs with the defaults on the sim board (``hoseprint run``'s, as fast
+as the sim goes), each row applied once by the board's own record. ``examples/robot_*.toml``
+are robot files: they load as robots, are refused as jobs by name, and a job uses each of
+them."""
 
 from __future__ import annotations
 
@@ -26,14 +28,18 @@ JOB_FILES = [p for p in FILES if p not in ROBOT_FILES]
 
 
 def test_examples_are_jobs_and_robot_files_each_named_for_what_it_is() -> None:
-    assert [p.name for p in ROBOT_FILES] == ["robot_platform.toml"]
+    assert [p.name for p in ROBOT_FILES] == ["robot_5nm.toml", "robot_platform.toml"]
     assert len(JOB_FILES) >= 7
     for p in JOB_FILES:
         assert not p.name.startswith("robot_"), p
     used = {load_job(p).robot_ref for p in JOB_FILES}
+    assert Robot.from_file(EXAMPLES / "robot_platform.toml").drive.platform is not None
+    strong = Robot.from_file(EXAMPLES / "robot_5nm.toml")  # the prototype but for its motors
+    proto = Robot.prototype()
+    assert strong.drive.motor_stall_torque_Nm == 5.0
+    assert strong.drive.hold_tension_N == pytest.approx(proto.drive.hold_tension_N * 5 / 3)
+    assert strong.to_dict()["section"] == proto.to_dict()["section"]
     for p in ROBOT_FILES:
-        robot = Robot.from_file(p)
-        assert robot.drive.platform is not None
         with pytest.raises(JobError, match=rf"{p.name}: this is a robot file \(it has "
                                            r"\[\[section\]\] tables\), not a job"):
             load_job(p)
@@ -80,3 +86,28 @@ def test_every_example_job_plans_within_the_drive_limits(path: Path, tmp_path: P
     flow = prog["flow_lpm"]
     assert flow.min() >= 0.0 and flow.max() <= job.pump.max_flow_lpm * (1 + 1e-9)
     assert np.all(flow[prog["printing"] == 0] == 0.0)
+    assert not [w for w in summary.warnings if "more than" in w and "hold" in w], \
+        summary.warnings  # the motors hold what the plan asks
+    _runs_with_the_defaults(program, robot, info.n_setpoints)
+
+
+def _runs_with_the_defaults(program: Path, robot: Robot, n: int) -> None:
+    """``hoseprint run PROGRAM`` with the defaults, on the sim board at its fastest: the line
+    primed at the print's flow, done, every row applied once and in order by the board's own
+    record (``SimBoard.applied``), no fault latched."""
+    from hoseprint.drive.sim.board import SimBoard, SimLink
+    from hoseprint.runner import RunOptions, run_program
+    from hoseprint.runner.check import INDEX_STRIDE
+
+    board = SimBoard(robot)
+    link = SimLink(board, "max")
+    try:
+        s = run_program(program, robot, link, program.with_name("journal.sqlite"),
+                        options=RunOptions(manual_platform=False))
+    finally:
+        link.close()
+    assert s.state == "done" and s.applied == n, s.to_text()
+    assert s.priming_s is not None and s.priming_s > 0  # the line was primed first
+    rows = [v // INDEX_STRIDE - 1 for v in board.applied if v % INDEX_STRIDE == 0 and v > 0]
+    assert rows == list(range(n))
+    assert not list(board.fault_events)

@@ -298,6 +298,7 @@ def test_the_papers_sweep_plans_at_its_own_speed_with_every_tendon_snug() -> Non
     table = tomllib.loads((Path(__file__).parents[1] / "examples" / "triangle_twin.toml")
                           .read_text(encoding="utf-8"))
     table["layers"]["count"] = 1
+    table["robot"] = "prototype"  # the law's plan: the motors (robot_5nm.toml's) play no part
     # the law alone: an empty hose (the fresh twin below is empty) and no input shaping (its
     # ramps would lengthen the trapezoid the expected duration is computed from)
     table["twin"]["fill_density_kg_m3"] = 0.0
