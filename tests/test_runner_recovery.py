@@ -10,6 +10,7 @@ import collections
 import sqlite3
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -87,9 +88,87 @@ class _DeafLink:
         self.inner.close()
 
 
+class _Withhold:
+    """A link that, from the first moment ``when()`` is true (an event: the board's own
+    applied index, read as the host's bytes pass), withholds the host's bytes for
+    ``span_s`` of link time and then delivers them at once (a host stalled, its frames
+    written when it runs again), while the board's bytes still flow to the host."""
+
+    def __init__(self, inner: SimLink, when: Callable[[], bool], span_s: float) -> None:
+        self.inner, self.when, self.span_s = inner, when, span_s
+        self.t0: float | None = None
+        self.released = False
+        self.held: list[bytes] = []
+
+    def _closed(self) -> bool:
+        if self.t0 is None and self.when():
+            self.t0 = self.inner.now()
+        if self.t0 is not None and not self.released and \
+                self.inner.now() >= self.t0 + self.span_s:
+            self.released = True
+            for b in self.held:
+                self.inner.write(b)
+            self.held = []
+        return self.t0 is not None and not self.released
+
+    def write(self, data: bytes) -> None:
+        if self._closed():
+            self.held.append(data)
+        else:
+            self.inner.write(data)
+
+    def read(self, timeout_s: float) -> bytes:
+        end = self.inner.now() + timeout_s
+        out = b""
+        while True:
+            self._closed()
+            out += self.inner.read(0.001)
+            if out or self.inner.now() >= end - 1e-9:
+                return out
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def _past_row(board: SimBoard, row: int) -> Callable[[], bool]:
+    """True once the board's own record has applied program row ``row``."""
+    def when() -> bool:
+        k = board.last_applied_index
+        return k is not None and k >= INDEX_STRIDE * (row + 1)
+    return when
+
+
 @pytest.fixture
 def robot() -> Robot:
     return Robot.prototype()
+
+
+def test_a_watchdog_trip_in_the_call_that_configured_the_board_is_not_a_reset(
+        tmp_path: Path, robot: Robot) -> None:
+    """A fresh board (unconfigured, as after power-up): the run configures it. Mid-run the
+    host's frames are withheld for 0.4 s (twice the watchdog): the board latches WATCHDOG
+    and holds, with its record intact. The next session must not take the configuring of
+    this call's first connect for a reset (it refused, "the board reset ... unconfigured",
+    asking for --confirm-reset): it clears WATCHDOG, reconciles and finishes, each row once
+    by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    assert board.state == State.IDLE
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 40), 0.4)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert link.released
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and s.reconnects == 0
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]  # tripped, cleared
+    _exactly_once(board, m)
+    j = read_journal(tmp_path / "j.sqlite")
+    np.testing.assert_array_equal(j.rows.row, np.arange(m))
+    assert "reset" not in [e.kind for e in j.events]
+    assert "configured now" in j.events[0].detail  # this call configured the board
 
 
 def test_a_link_back_before_the_watchdog_never_applies_a_row_twice(

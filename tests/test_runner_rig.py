@@ -341,3 +341,28 @@ def test_a_board_reset_mid_run_behind_a_pty_is_refused_and_repeats_nothing(
     rows = server.rows()
     assert len(rows) == len(set(rows)) and rows == sorted(rows)
     assert read_journal(journal).state == "faulted"
+
+
+def test_a_runner_stopped_past_the_watchdog_in_the_run_that_configured_the_board_goes_on(
+        tmp_path: Path, server: _Server, robot_file: Path) -> None:
+    """A fresh rig: the run's first open resets the board and the run configures it. The
+    runner is then stopped (SIGSTOP) until the board's own log shows WATCHDOG, and let go on
+    (SIGCONT): the board held with its record intact, so the run clears WATCHDOG and
+    finishes in the same process, each row once by the board's log (it refused: "the board
+    reset ... unconfigured ... --confirm-reset", exit 3)."""
+    prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=6.0, layers=1)
+    journal = tmp_path / "journal.sqlite"
+    run = _Runner([str(tmp_path / "program.csv"), "--port", server.pty, "--journal",
+                   str(journal), "--robot", str(robot_file), "--no-prime"])
+    _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows")
+    run.proc.send_signal(signal.SIGSTOP)
+    try:
+        _until(lambda: any(int(f[0]) & 1 for f in server.lines("faults")), 30,
+               "WATCHDOG in the board's log")
+    finally:
+        run.proc.send_signal(signal.SIGCONT)
+    assert run.finish() == 0, "".join(run.err)
+    j = read_journal(journal)
+    assert j.state == "done" and "reset" not in [e.kind for e in j.events]
+    assert [f[0] for f in server.lines("reset")] == ["dtr"]  # reset once: the first open
+    _exactly_once(server.rows(), len(prog.t_s))

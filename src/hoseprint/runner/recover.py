@@ -117,8 +117,10 @@ def _uncertain_rows(session: Session) -> tuple[int, int] | None:
 
 def check_record(session: Session, r: StatusReply) -> bool:
     """Whether the board's record of applied set-points is this run's (True: reconcile from
-    it). A board that reset (it lost its configuration or its applied index) or ran another
-    job since (its index below this run's last row) has lost it: that is journaled
+    it). A board that reset (the connect this session follows had to configure it, or its
+    applied index is gone) or ran another job since (its index below this run's last row)
+    has lost it; a board this call configured at an earlier connect, and has streamed to
+    since, has not (a session after a ``WATCHDOG`` trip). A lost record is journaled
     (``reset``) and the run goes on after the journal's last row when no row is uncertain,
     or when the operator confirmed (``confirm_reset``); False then.
 
@@ -130,7 +132,8 @@ def check_record(session: Session, r: StatusReply) -> bool:
     j = session.last_row
     index = r.last_applied_index
     board = session.board
-    reset = board.configured_it or (index == _NONE and j >= 0)
+    configured = session.configured_at_connect
+    reset = configured or (index == _NONE and j >= 0)
     other = not reset and j >= 0 and index < board_index(j)
     if not reset and not other:
         return True
@@ -138,7 +141,7 @@ def check_record(session: Session, r: StatusReply) -> bool:
     if reset:
         causes = ", ".join(reset_cause_names(hello.reset_cause if hello else 0))
         what = (f"the board reset (reset cause {causes}, up {r.board_ms / 1000:.1f} s"
-                + (", unconfigured" if board.configured_it else "") + ")")
+                + (", unconfigured" if configured else "") + ")")
     else:
         what = (f"the board ran another job since (its last applied index {index} is below "
                 f"this run's set-point {j}, index {board_index(j)})")
@@ -295,6 +298,7 @@ def reconnect(session: Session, exc: BaseException) -> None:
         try:
             reopened = reopen_link(board.link)
             board.connect()
+            session.configured_at_connect = board.configured_it
             board.start_io()
         except FirmwareMismatchError:
             raise

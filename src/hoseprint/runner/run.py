@@ -292,6 +292,7 @@ def _session(session: Session, reconcile_first: bool) -> RunSummary:
         r = settle(session)
         if reconcile_first and check_record(session, r):
             reconcile(session, r)
+        session.configured_at_connect = False  # this connect's configuring is accounted for
         next_row = session.last_row + 1
         if next_row >= session.info.n_setpoints:
             session.set_state("done")

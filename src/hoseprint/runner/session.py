@@ -194,6 +194,11 @@ class Session:
         #: the highest board index sent in this call (-1: none): rows above the last one
         #: seen applied and up to this one are uncertain after the board's record is lost
         self.sent_hi_index = -1
+        #: the connect this session follows configured the board (it had lost its
+        #: configuration: a reset, or a new board); set at each connect (the first, a
+        #: reconnect), taken by the next session's start: a later session of the same
+        #: connection (after a WATCHDOG trip) finds the board as this call left it
+        self.configured_at_connect = board.configured_it
         self.reconnects = 0
         self.sessions = 0
         self.t0_ms = T0_MS  # the current session's gap before the program, ms of job time
