@@ -18,7 +18,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from hoseprint.drive.client.board import Board
-from hoseprint.drive.protocol.wire import Fault, State
+from hoseprint.drive.protocol.parser import Parser
+from hoseprint.drive.protocol.wire import Cmd, Fault, NakReason, State
 from hoseprint.drive.sim.board import SimBoard, SimLink
 from hoseprint.robot import Robot
 from hoseprint.runner import (
@@ -90,18 +91,23 @@ class _DeafLink:
 
 class _Withhold:
     """A link that, from the first moment ``when()`` is true (an event: the board's own
-    applied index, read as the host's bytes pass), withholds the host's bytes for
-    ``span_s`` of link time and then delivers them at once (a host stalled, its frames
-    written when it runs again), while the board's bytes still flow to the host."""
+    applied index, read as the host's bytes pass), or from the first frame of command
+    ``cmd`` the host writes after it, withholds the host's bytes for ``span_s`` of link
+    time and then delivers them at once (a host stalled, its frames written when it runs
+    again), while the board's bytes still flow to the host."""
 
-    def __init__(self, inner: SimLink, when: Callable[[], bool], span_s: float) -> None:
-        self.inner, self.when, self.span_s = inner, when, span_s
+    def __init__(self, inner: SimLink, when: Callable[[], bool], span_s: float,
+                 cmd: int | None = None) -> None:
+        self.inner, self.when, self.span_s, self.cmd = inner, when, span_s, cmd
         self.t0: float | None = None
         self.released = False
         self.held: list[bytes] = []
+        self._replies = Parser("replies")
+        self.naks_faulted = 0  # the board's NAK FAULTED answers, as they came
 
-    def _closed(self) -> bool:
-        if self.t0 is None and self.when():
+    def _closed(self, data: bytes = b"") -> bool:
+        if self.t0 is None and self.when() and (
+                self.cmd is None or (len(data) > 3 and data[3] == self.cmd)):
             self.t0 = self.inner.now()
         if self.t0 is not None and not self.released and \
                 self.inner.now() >= self.t0 + self.span_s:
@@ -112,7 +118,7 @@ class _Withhold:
         return self.t0 is not None and not self.released
 
     def write(self, data: bytes) -> None:
-        if self._closed():
+        if self._closed(data):
             self.held.append(data)
         else:
             self.inner.write(data)
@@ -122,7 +128,12 @@ class _Withhold:
         out = b""
         while True:
             self._closed()
-            out += self.inner.read(0.001)
+            got = self.inner.read(0.001)
+            for f in self._replies.feed(got):
+                if f.cmd == Cmd.NAK and len(f.payload) == 2 and \
+                        f.payload[1] == NakReason.FAULTED:
+                    self.naks_faulted += 1
+            out += got
             if out or self.inner.now() >= end - 1e-9:
                 return out
 
@@ -169,6 +180,28 @@ def test_a_watchdog_trip_in_the_call_that_configured_the_board_is_not_a_reset(
     np.testing.assert_array_equal(j.rows.row, np.arange(m))
     assert "reset" not in [e.kind for e in j.events]
     assert "configured now" in j.events[0].detail  # this call configured the board
+
+
+def test_the_last_sessions_refusals_are_not_read_by_the_next_one(
+        tmp_path: Path, robot: Robot) -> None:
+    """The host's frames are withheld for 0.3 s from a set-point it sends past row 40 (a
+    host stalled): the board latches WATCHDOG, then gets those set-points and refuses them
+    (NAK FAULTED) while the host waits for the STATUS behind them, which shows WATCHDOG:
+    a restart. The refusals were answers to the last session's set-points, kept past its
+    ABORT: the next session read one as its own, for an index the board never applied,
+    and died ("the board refused set-point index 108544 (NAK FAULTED)"). They end with the
+    job: the run finishes, each row once by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 40), 0.3, cmd=Cmd.SETPOINT)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert link.released and link.naks_faulted > 0  # the refusals came
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and s.reconnects == 0
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]
+    _exactly_once(board, m)
+    np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.row, np.arange(m))
 
 
 def test_a_link_back_before_the_watchdog_never_applies_a_row_twice(
