@@ -243,6 +243,30 @@ def _run_until_watchdog(board: SimBoard) -> None:
     assert board.faults & Fault.WATCHDOG
 
 
+def test_a_watchdog_seen_through_a_refused_setpoint_restarts_as_a_status_poll_does(
+        tmp_path: Path, robot: Robot) -> None:
+    """As in the test above, but with two status polls a second: the host reads the
+    board's refusals (NAK FAULTED) of the set-points it sent into a latched WATCHDOG before
+    its next poll, and asks the status: only WATCHDOG. That is the trip a poll rides through
+    (a restart), not a stop ("the board latched WATCHDOG (set-point index 91136 refused)",
+    state faulted): the run finishes, each row once by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 41), 0.3, cmd=Cmd.SETPOINT)
+    opts = RunOptions(manual_platform=False, prime=False, status_hz=2.0)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=opts)
+    assert link.naks_faulted > 0
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and not s.faults
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]
+    _exactly_once(board, m)
+    j = read_journal(tmp_path / "j.sqlite")
+    np.testing.assert_array_equal(j.rows.row, np.arange(m))
+    trip = [e.detail for e in j.events if e.kind == "fault"]
+    assert len(trip) == 2 and "refused NAK FAULTED" in trip[0] and "goes on" in trip[0]
+
+
 def test_a_board_reset_mid_run_is_refused_naming_the_uncertain_rows_until_confirmed(
         tmp_path: Path, robot: Robot) -> None:
     """The board resets while set-points are in its queue (a brown-out, its reset pin): its

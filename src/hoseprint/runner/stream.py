@@ -15,6 +15,7 @@ import enum
 import math
 from collections import deque
 from collections.abc import Iterator
+from typing import NoReturn
 
 import numpy as np
 
@@ -261,6 +262,8 @@ class Stream:
                                  f"it has reset")
             st = s.status()
             self._take_applied(st)
+            if st.faults == Fault.WATCHDOG:  # as a status poll sees it: a restart
+                self._watchdog_tripped(st, f"(set-point index {index} refused NAK FAULTED)")
             if st.faults:
                 raise self._faulted(st, f"(set-point index {index} refused)")
             s.flush()
@@ -323,12 +326,7 @@ class Stream:
         self._check_indices(st)
         self._take_applied(st)
         if st.faults == Fault.WATCHDOG:
-            st = self._until_stopped(st)
-            self._take_applied(st)
-            s.flush()
-            s.event("fault", "WATCHDOG while the link was up (the board heard no frame it "
-                             "could read for its watchdog's time): it held; the run goes on")
-            raise WatchdogTripped
+            self._watchdog_tripped(st)
         if st.faults:
             raise self._faulted(st, "while running")
         self._watch_underrun(st, self.ran and self.phase is Phase.STREAMING
@@ -350,6 +348,19 @@ class Stream:
             return True
         s.report()
         return False
+
+    def _watchdog_tripped(self, st: StatusReply, seen: str = "") -> NoReturn:
+        """Only ``WATCHDOG`` latched, seen by a status poll or through a refused set-point
+        (``seen``): the rows the board applies while it stops along the path taken and
+        journaled, the event; :class:`WatchdogTripped` (the next session clears it)."""
+        s = self.session
+        st = self._until_stopped(st)
+        self._take_applied(st)
+        s.flush()
+        s.event("fault", "WATCHDOG while the link was up" + (f" {seen}" if seen else "")
+                + " (the board heard no frame it could read for its watchdog's time): it "
+                  "held; the run goes on")
+        raise WatchdogTripped
 
     def _faulted(self, st: StatusReply, where: str) -> Exception:
         """A fault: the rows the board applies while it stops along the path taken, then
