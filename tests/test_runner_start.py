@@ -162,6 +162,98 @@ def test_the_line_is_primed_at_the_prints_flow_not_at_its_first_rows(
     assert ev and "at 10 L/min (the print's flow)" in ev[0]
 
 
+class _PumpRecord:
+    """The sim board's pump, measured every control period until the board applies row 0:
+    the litres it pumped (its plant's flow, ``PumpModel.q_max_m3_h`` at the per mille the
+    core writes), how many times it started and the litres of each start."""
+
+    def __init__(self, board: SimBoard) -> None:
+        self.litres = 0.0
+        self.starts = 0
+        self.per_start: list[float] = []  # the litres of each start
+        self._on = False
+        self._row0 = False
+        q_lpm = board.plant.pump.q_max_m3_h * 1000.0 / 60.0
+        step = board.step
+
+        def watch() -> None:
+            step()
+            if board.applied.total and board.applied[-1] == INDEX_STRIDE:
+                self._row0 = True
+            p = board.plant
+            on = p.pump_on and not self._row0
+            if on:
+                if not self._on:
+                    self.starts += 1
+                    self.per_start.append(0.0)
+                dv = q_lpm * p.pump_permille / 1000.0 * board.period_s / 60.0
+                self.litres += dv
+                self.per_start[-1] += dv
+            self._on = on
+
+        board.step = watch  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize("how", ["stop", "watchdog"])
+def test_a_priming_stopped_half_way_primes_only_the_rest(
+        tmp_path: Path, robot: Robot, how: str) -> None:
+    """The priming stops when the pump has filled half the line: a stop (SIGTERM) and a
+    resume in a new call, or a WATCHDOG trip (the host's frames withheld 0.4 s) and the
+    restart in the same call. By the sim pump's own record the line takes its volume
+    (``PumpLine.volume_l``) and the pump's dead time at each of its two starts, not the
+    half and then the whole again (at a fault, what the pump ran after the last status is
+    primed again: never less than the line's volume)."""
+    from hoseprint.process import PumpLine
+    from hoseprint.runner import RunControl
+    from hoseprint.runner.options import RunStoppedError
+    from runner_links import Withhold
+
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=3.0, layers=1, flow_lpm=10.0)
+    line = PumpLine.from_robot(robot)
+    board = SimBoard(robot)
+    pump = _PumpRecord(board)
+    half = lambda: pump.litres >= 0.5 * line.volume_l  # noqa: E731
+    jpath = tmp_path / "j.sqlite"
+    opts = RunOptions(manual_platform=False)
+    if how == "stop":
+        control = RunControl()
+
+        def on(p: RunProgress) -> None:
+            if half():
+                control.stop("SIGTERM")
+
+        with pytest.raises(RunStoppedError, match="stopped on SIGTERM"):
+            run_program(path, robot, SimLink(board, "max"), jpath, options=opts,
+                        control=control, progress=on)
+        assert 0.5 * line.volume_l <= pump.litres < 0.55 * line.volume_l
+        s = run_program(path, robot, SimLink(board, "max"), jpath, options=RunOptions(
+            manual_platform=False, resume=True))
+    else:
+        link = Withhold(SimLink(board, "max"), half, 0.4)
+        s = run_program(path, robot, link, jpath, options=opts)
+        assert link.released and s.sessions == 2
+        assert [f for _, f in board.fault_events] == [1, 0]  # WATCHDOG tripped, cleared
+    assert s.state == "done" and pump.starts == 2
+    dead_l = 10.0 * line.dead_time_s / 60.0  # what the pump moves in its dead time
+    over = pump.litres - (line.volume_l + 2 * dead_l)
+    if how == "stop":  # held: the pump follows the board's clock to the stop, all seen
+        assert over == pytest.approx(0.0, abs=0.01)
+    else:  # a fault stops the pump at once: what it ran since the last status without one
+        # (the watchdog's time and a poll) is not counted; the line is never short
+        unseen_s = robot.drive.watchdog_ms / 1000.0 + 1.0 / opts.status_hz
+        assert 0.0 <= over <= 10.0 * unseen_s / 60.0 + 0.005
+    j = read_journal(jpath)
+    ev = [e.detail for e in j.events if e.kind == "prime"]
+    assert len(ev) == 2 and "primed already, by the board's record" in ev[1], ev
+    left = float(ev[1].split(" L of ")[0])  # what the second priming was for
+    first, second = pump.per_start
+    rest = line.volume_l - (first - dead_l)  # the event's litres to two decimals
+    assert rest - 0.005 <= left <= rest + (0.01 if how == "stop" else 10.0 * unseen_s / 60.0)
+    assert second == pytest.approx(left + dead_l, abs=0.01)
+    np.testing.assert_array_equal(j.rows.row, np.arange(len(prog.t_s)))
+
+
 def test_a_priming_longer_than_the_fixed_gap_fits_its_session(robot: Robot, tmp_path: Path
                                                               ) -> None:
     """An hour of priming (a slow pump, a long line): the session's gap before the program

@@ -60,7 +60,7 @@ from hoseprint.runner.recover import (
     settle,
 )
 from hoseprint.runner.session import Item, Session, is_sim_link, program_rows
-from hoseprint.runner.start import approach, clear_faults, priming, session_t0_ms
+from hoseprint.runner.start import approach, clear_faults, prime_at, priming, session_t0_ms
 from hoseprint.runner.stream import Stream, WatchdogTripped
 
 __all__ = ["INDEX_STRIDE", "T0_MS", "RunControl", "RunError", "RunFaultError", "RunOptions",
@@ -336,6 +336,7 @@ def _items(session: Session, r: object, next_row: int, speed: float
     session.t0_ms = t0
     first.t_ms += t0
     lead = appr.items(first)
+    prime_at(session, lead, first)
     session.approach_n += len(lead) - 2  # the priming's or the settle's two
     d = int(np.max(np.abs(np.asarray(first.counts) - np.asarray(
         r.encoder_counts[:session.map.n_tendons]))))  # type: ignore[attr-defined]

@@ -40,7 +40,7 @@ from hoseprint.runner.options import (
 )
 from hoseprint.runner.platform import platform_target_m
 from hoseprint.runner.printed import BoardPrinted, PrintedTracker, printed_source
-from hoseprint.runner.pump import pump_scheduler
+from hoseprint.runner.pump import Priming, pump_scheduler
 
 __all__ = ["Item", "Sample", "Session", "is_sim_link", "program_rows"]
 
@@ -143,6 +143,11 @@ def program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
     yield from resolved(*scheduler.finish())
 
 
+def _float_meta(value: str | None) -> float:
+    """A number the runner journaled in the ``job`` table (0 when there is none)."""
+    return float(value) if value else 0.0
+
+
 class Session:
     """One session of a run (from a connect to a stop; a resume starts another): the state
     the steps of :func:`~hoseprint.runner.run.run_program` share, the journal's batched
@@ -173,6 +178,9 @@ class Session:
         self.reconciled = 0
         self.approach_n = 0
         self.priming_s = 0.0
+        #: the current session's priming (None: none), and the line primed as journaled
+        self.prime: Priming | None = None
+        self._primed_written = _float_meta(journal.meta().get("primed_l"))
         self.pauses = 0
         self.platform_waits = 0
         self.status_polls = 0
@@ -265,9 +273,19 @@ class Session:
         return (len(self.buffer) >= self.options.flush_rows
                 or time.monotonic() - self.last_flush >= self.options.flush_s)
 
+    def primed_l(self) -> float:
+        """The line primed so far, L: as journaled (``primed_l``, by the board's record of
+        the earlier sessions' priming) or as this session's priming has seen it."""
+        return max(self._primed_written, self.prime.primed_l if self.prime else 0.0)
+
     def flush(self) -> None:
-        """Journal the applied rows batched so far (one transaction)."""
+        """Journal the applied rows batched so far (one transaction), and how much of the
+        line is primed when that moved (``primed_l``)."""
         self.last_flush = time.monotonic()
+        primed = self.primed_l()
+        if primed > self._primed_written:
+            self.timed(self.journal.set_meta, "primed_l", f"{primed:.6f}")
+            self._primed_written = primed
         if not self.buffer:
             return
         t0 = time.perf_counter()

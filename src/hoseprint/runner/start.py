@@ -25,11 +25,11 @@ from hoseprint.drive.protocol.messages import Abort, Ack, Clear, Nak, Setpoint, 
 from hoseprint.drive.protocol.wire import Fault, PlatformFlag
 from hoseprint.runner.check import INDEX_STRIDE, ProgramInfo
 from hoseprint.runner.options import T0_MS, RunError, RunFaultError
-from hoseprint.runner.pump import pump_line
+from hoseprint.runner.pump import Priming, pump_line
 from hoseprint.runner.session import Item, Session
 
-__all__ = ["HOLD_MS", "SETTLE_MS", "Approach", "approach", "clear_faults", "priming",
-           "session_t0_ms"]
+__all__ = ["HOLD_MS", "SETTLE_MS", "Approach", "approach", "clear_faults", "prime_at",
+           "priming", "session_t0_ms"]
 
 #: The approach's last set-point, this long before the row it leads to, ms.
 HOLD_MS = 20
@@ -185,9 +185,13 @@ def _full_note(info: ProgramInfo, how: str) -> str:
 def priming(session: Session, next_row: int) -> tuple[int, int]:
     """``(ms, permille)`` of the empty line's priming before a new run's first printing row
     (``(0, 0)``: none), with its event: at the print's flow (the largest of its printing
-    rows), for the line's dead time and volume at that flow. The hose is full from then on
-    (the ``hose`` event with the first rows)."""
+    rows), for the line's dead time and the volume not yet primed at that flow (a stop, a
+    resume or a restart during the priming primes what is left: ``Session.primed_l``, by
+    the board's record). The hose is full from then on (the ``hose`` event with the first
+    rows)."""
     info = session.info
+    primed = session.primed_l()  # the earlier sessions' (this one's priming is its own)
+    session.prime = None
     new = session.journal.last_row() < 0 and info.first_printing_row >= 0
     if not session.options.prime and new:
         session.hose_note = _full_note(info, "the line taken as primed (prime off)")
@@ -195,9 +199,31 @@ def priming(session: Session, next_row: int) -> tuple[int, int]:
         return 0, 0
     line = pump_line(session.robot)
     q = info.print_flow_lpm or info.first_printing_flow_lpm
-    session.priming_s = line.priming_s(q)
-    session.event("prime", f"{line.volume_l:.2f} L at {q:g} L/min (the print's flow): the "
-                           f"pump runs {session.priming_s:.1f} s at set-point {next_row}'s "
-                           f"position before it")
+    primed = min(primed, line.volume_l)
+    left = line.volume_l - primed
+    if left <= 1e-6 * line.volume_l:
+        session.event("prime", f"{line.volume_l:.2f} L primed already (by the board's record "
+                               f"of the earlier priming): none before set-point {next_row}")
+        session.hose_note = _full_note(info, f"primed before set-point {next_row}")
+        return 0, 0
+    prime_s = line.dead_time_s + left / q * 60.0
+    session.priming_s += prime_s
+    what = (f"{line.volume_l:.2f} L" if primed <= 0.0 else
+            f"{left:.2f} L of {line.volume_l:.2f} L ({primed:.2f} L primed already, by the "
+            f"board's record)")
+    session.event("prime", f"{what} at {q:g} L/min (the print's flow): the pump runs "
+                           f"{prime_s:.1f} s at set-point {next_row}'s position before it")
     session.hose_note = _full_note(info, f"primed before set-point {next_row}")
-    return math.ceil(session.priming_s * 1000.0), int(session.map.pump_permille(q))
+    session.prime = Priming(0, 0, 0, 0, flow_lpm=q, dead_s=line.dead_time_s,
+                            before_l=primed, left_l=left)  # its set-points: prime_at
+    return math.ceil(prime_s * 1000.0), int(session.map.pump_permille(q))
+
+
+def prime_at(session: Session, lead: list[Item], target: Item) -> None:
+    """Place the session's priming (:func:`priming`) at its set-points: the approach's
+    last two (``lead``), before row ``target``."""
+    p = session.prime
+    if p is None:
+        return
+    p.first_index, p.t_start_ms = lead[-2].board_index, lead[-2].t_ms
+    p.row_index, p.t_end_ms = target.board_index, target.t_ms

@@ -441,6 +441,8 @@ class Stream:
                 pressure = prev.pressure_bar + w * (cur.pressure_bar - prev.pressure_bar)
                 host = prev.host_s + w * (cur.host_s - prev.host_s)
                 s.applied_row(it, measured, pressure, host)
+        if self.seen and s.prime is not None:  # what the pump ran, by the board's clock
+            s.prime.note(st)
         s.last_sample = cur
 
 
