@@ -24,7 +24,7 @@ from hoseprint.drive.mapping import DriveMap
 from hoseprint.drive.protocol.messages import Hello, HelloReply, Status, StatusReply
 from hoseprint.drive.protocol.wire import Fault, State
 from hoseprint.drive.sim.board import SimBoard, SimLink
-from hoseprint.drive.sim.serve import VirtualRig
+from hoseprint.drive.sim.serve import HOST_HEARTBEAT_S, VirtualRig, max_speedup
 from hoseprint.robot import Robot
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -77,7 +77,8 @@ def test_a_reset_restarts_the_firmware_and_leaves_the_hose_where_it_is() -> None
 
 def test_bad_rig_arguments_are_named_errors(tmp_path: Path) -> None:
     robot = Robot.prototype()
-    with pytest.raises(LinkError, match=r"speedup must be > 0, got -1.0"):
+    with pytest.raises(LinkError, match=r"speedup must be in \[1, 5\] for this robot's board, "
+                                        r"got -1: every wait of a host is timed in wall time"):
         VirtualRig(robot, speedup=-1.0)
     with pytest.raises(LinkError, match=r"speedup must be finite, got inf"):
         VirtualRig(robot, speedup=math.inf)
@@ -159,3 +160,72 @@ def test_dtr_rising_resets_the_board_and_hupcl_cleared_keeps_it_up() -> None:
             s = serial.Serial(rig.path, 250000, timeout=0)
             s.close()
         assert rig.state()["resets"] == 0
+
+
+# -- --speedup (issue 17, item 5) -------------------------------------------------------------
+def _robot_with_watchdog(tmp_path: Path, ms: int) -> Path:
+    d = Robot.prototype().to_dict()
+    d["drive"] = {**d["drive"], "watchdog_ms": ms}
+    path = tmp_path / f"robot_{ms}.toml"
+    Robot.from_dict(d).to_file(path)
+    return path
+
+
+def test_a_speedup_the_hosts_heartbeats_cannot_keep_up_with_is_refused_naming_the_range(
+        tmp_path: Path) -> None:
+    """The host beats every 20 ms of wall time (the client's own ``HEARTBEAT_S``), the
+    rig's board counts its watchdog in simulated time: two beats within it allow at most
+    ``watchdog_ms / 40 ms`` (5 for the prototype's 200 ms, 25 for a 1 s watchdog). At 10
+    ``drive clear`` then ``drive move`` latched WATCHDOG; now the rig refuses to start. Below
+    1 a host's waits (in wall time) end before the board's boot does. A ``--speedup`` with a
+    port that would ignore it is refused too."""
+    from hoseprint.drive.client import board as client
+
+    assert HOST_HEARTBEAT_S == client.HEARTBEAT_S
+    robot = Robot.prototype()
+    assert max_speedup(robot) == pytest.approx(0.2 / (2 * client.HEARTBEAT_S)) == 5.0
+    with pytest.raises(LinkError, match=r"speedup must be in \[1, 5\] for this robot's board, "
+                                        r"got 10: .*watchdog_ms 200 ms .* 20 ms of wall time"):
+        VirtualRig(robot, speedup=10.0)
+    r = hoseprint("sim", "serve", "--speedup", "10")
+    assert r.returncode == 2 and "--speedup must be in [1, 5]" in r.stderr, r.stderr
+    r = hoseprint("sim", "serve", "--speedup", "0.5")
+    assert r.returncode == 2 and "--speedup must be in [1, 5]" in r.stderr, r.stderr
+    slow = _robot_with_watchdog(tmp_path, 1000)
+    r = hoseprint("sim", "serve", "--speedup", "30", "--robot", str(slow))
+    assert r.returncode == 2 and "--speedup must be in [1, 25]" in r.stderr, r.stderr
+    assert "from 1 to the robot's [drive] watchdog_ms / 40 ms" in " ".join(
+        hoseprint("sim", "serve", "--help").stdout.split())  # the help says the same
+    for cmd in (["drive", "status", "--port", str(tmp_path / "ttyACM0")],
+                ["run", str(tmp_path / "program.csv"), "--port", "simavr"]):
+        r = hoseprint(*cmd, "--speedup", "2")
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().endswith(
+            "--speedup 2 needs --port sim (the in-process board), got --port "
+            f"{cmd[3] if cmd[0] == 'drive' else 'simavr'}: a serial board and simavr run in "
+            "real time (the virtual rig takes its own: hoseprint sim serve --speedup X)"), \
+            r.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("speedup", ["1", "5"])
+def test_drive_commands_one_after_another_across_the_rigs_speedups(
+        tmp_path: Path, speedup: str) -> None:
+    """At the least and the largest allowed speedup of the prototype's board: ``drive
+    clear``, ``move`` there and back and ``status``, each in its own process; by the rig's
+    own log the board never latched WATCHDOG, and it holds the hose where the last move
+    left it."""
+    log = tmp_path / "rig.log"
+    with virtual_rig("--speedup", speedup, "--log", str(log)) as rig:
+        for cmd in (["drive", "clear"], ["drive", "move", "0.1", "0", "0.05", "1.0"],
+                    ["drive", "move", "0", "0", "0", "0"], ["drive", "status"]):
+            r = hoseprint(*cmd, "--port", rig.path, "--json")
+            assert r.returncode == 0, f"{' '.join(cmd)} at {speedup}x: {r.stderr}"
+        last = json.loads(r.stdout)
+        st = rig.state()
+    assert st["speedup"] == float(speedup) and st["faults"] == [] and st["applied"] > 0
+    faults = [ln.split()[1] for ln in log.read_text().splitlines() if ln.startswith("faults ")]
+    assert not any(int(f) & Fault.WATCHDOG for f in faults), faults
+    straight = DriveMap.from_robot(Robot.prototype()).lengths_to_counts(
+        Robot.prototype().straight_tendon_lengths_m)
+    assert np.abs(np.subtract(last["encoder_counts"], straight)).max() <= 11  # back home

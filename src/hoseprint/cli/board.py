@@ -44,8 +44,10 @@ def _add_board_link(p: argparse.ArgumentParser) -> None:
                             "'simavr' (the firmware itself in simavr) or a serial device path "
                             "(default: $HOSEPRINT_PORT, the config file's port, else sim)")
     a.complete = FILE  # type: ignore[attr-defined]
-    p.add_argument("--speedup", default="1",
-                   help="sim only: simulated seconds per second, or 'max' (default 1)")
+    p.add_argument("--speedup", default=None,
+                   help="with --port sim only: simulated seconds per second, or 'max' "
+                        "(default 1; a serial board and simavr run in real time, and the "
+                        "virtual rig takes its own: hoseprint sim serve --speedup)")
     p.add_argument("--plant", choices=("ideal", "twin", "dynamic"), default="ideal",
                    help="sim only: 'ideal' (unloaded motors, the default), 'twin' (the "
                         "mechanics twin's tendon tensions load the motors; hoseprint run then "
@@ -68,6 +70,18 @@ def _check_plant(args: argparse.Namespace) -> None:
         raise CliError(f"--plant {args.plant} needs --port sim, got --port {args.port}")
 
 
+def _board_speedup(args: argparse.Namespace) -> float | str:
+    """``--speedup`` of the sim board (the command's default when not given: 1, or
+    ``default_speedup``); refused with another port, where it would do nothing."""
+    if args.speedup is None:
+        return _speedup(getattr(args, "default_speedup", "1"))
+    if args.port != "sim":
+        raise CliError(f"--speedup {args.speedup} needs --port sim (the in-process board), got "
+                       f"--port {args.port}: a serial board and simavr run in real time (the "
+                       f"virtual rig takes its own: hoseprint sim serve --speedup X)")
+    return _speedup(args.speedup)
+
+
 def _open_board_link(args: argparse.Namespace, robot: Robot, plant_robot: Robot | None = None,
                      speedup: float | str | None = None, plant: Any = None) -> Any:
     """The link of ``--port`` (``--plant`` only with the sim board; ``plant``: a
@@ -75,7 +89,7 @@ def _open_board_link(args: argparse.Namespace, robot: Robot, plant_robot: Robot 
     from hoseprint.drive.client import open_link
 
     _check_plant(args)
-    return open_link(args.port, robot, speedup=_speedup(args.speedup) if speedup is None
+    return open_link(args.port, robot, speedup=_board_speedup(args) if speedup is None
                      else speedup, plant=args.plant if plant is None else plant,
                      plant_robot=plant_robot if plant is None else None)
 
@@ -160,7 +174,7 @@ def _add_drive_measure(dsub: Any, common: Any) -> None:
                         "without it on a real board, Enter at each pose and fill in the CSV")
     common(q)
     _add_plant_robot(q)
-    q.set_defaults(func=_drive_measure, plant="twin", speedup="max")
+    q.set_defaults(func=_drive_measure, plant="twin", default_speedup="max")
 
 
 def _drive_measure(args: argparse.Namespace) -> int:
@@ -175,7 +189,7 @@ def _drive_measure(args: argparse.Namespace) -> int:
         tension_fraction=args.tension_fraction,
         pretension_m=args.pretension_mm * 1e-3, command_model=args.command_model,
         noise_m=args.noise_mm * 1e-3, noise_rad=np.deg2rad(args.noise_deg), seed=args.seed,
-        tracker_cmd=args.tracker_cmd, speedup=_speedup(args.speedup), configure=args.configure,
+        tracker_cmd=args.tracker_cmd, speedup=_board_speedup(args), configure=args.configure,
         progress=None if args.json else
         lambda i, n: print(f"\rpose {i}/{n}", end="\n" if i == n else "", file=sys.stderr,
                            flush=True),
@@ -309,7 +323,7 @@ def _run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
     if args.faults and args.port != "sim":
         raise CliError(f"--faults needs --port sim, got --port {args.port}")
-    speedup = _speedup(args.speedup)
+    speedup = _board_speedup(args)
     plant_robot = None
     if args.plant_robot:
         if args.plant == "ideal":

@@ -44,7 +44,10 @@ def _add_sim(sub: Any) -> None:
                    help="with --plant twin or dynamic: the line starts primed, the hose full of "
                         "the paper mix (default: empty until a run primes it)")
     q.add_argument("--speedup", type=float, default=1.0, metavar="X",
-                   help="simulated seconds per second, > 0 (default 1: real time)")
+                   help="simulated seconds per second (default 1: real time), from 1 to "
+                        "the robot's [drive] watchdog_ms / 40 ms (5 for the prototype's "
+                        "200 ms): a host times its waits in wall time, and beats every 20 ms "
+                        "of it; two beats must come within the board's watchdog")
     q.add_argument("--no-reset-on-open", action="store_true",
                    help="a board whose auto-reset is disabled: opening the port (DTR) does "
                         "not reset it (default: it does, as a stock Arduino Mega)")
@@ -60,9 +63,10 @@ def _add_sim(sub: Any) -> None:
 
 def _sim(args: argparse.Namespace) -> int:
     from hoseprint.drive.sim.hose import PlantSpec
-    from hoseprint.drive.sim.serve import BOOT_S, VirtualRig
+    from hoseprint.drive.sim.serve import BOOT_S, VirtualRig, check_speedup
 
     robot = _robot(args)
+    check_speedup(robot, args.speedup, name="--speedup", error=CliError)
     plant_robot = None
     for flag, given in (("--plant-robot", args.plant_robot), ("--hose-full", args.hose_full)):
         if given and args.plant == "ideal":

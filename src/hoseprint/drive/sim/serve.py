@@ -41,18 +41,60 @@ import tty
 from pathlib import Path
 from typing import IO, Any
 
-from hoseprint._checks import nonnegative, positive
+from hoseprint._checks import nonnegative, number
 from hoseprint.drive.link import LinkError
 from hoseprint.drive.protocol.wire import Fault, State
 from hoseprint.drive.sim.board import SimBoard
 from hoseprint.drive.sim.hose import PlantSpec
 from hoseprint.robot import Robot
 
-__all__ = ["BOOT_S", "MAX_LAG_S", "VirtualRig"]
+__all__ = ["BOOT_S", "HOST_HEARTBEAT_S", "MAX_LAG_S", "VirtualRig", "check_speedup",
+           "max_speedup"]
 
 BOOT_S = 1.0
 """The bootloader's time after a reset before the firmware runs, s (**assumed**: the stock
 Mega 2560's stk500v2 bootloader listens for a programmer for about a second)."""
+
+HOST_HEARTBEAT_S = 0.02
+"""How often a host beats on a quiet line, s of wall time (the client's ``HEARTBEAT_S``):
+its cadence, and every other of its timeouts, is the wall clock's, while the rig's board
+counts its watchdog in simulated time."""
+
+
+def max_speedup(robot: Robot, heartbeat_s: float = HOST_HEARTBEAT_S) -> float:
+    """The largest speedup the rig runs ``robot``'s board at: two of the host's heartbeats
+    (``heartbeat_s`` of wall time apart) within the board's watchdog (``[drive]
+    watchdog_ms`` of simulated time, ``watchdog_ms / speedup`` of wall time): 5 for the
+    prototype's 200 ms. Beyond it a host's silence between two heartbeats trips the
+    watchdog (at 10, ``drive clear`` then ``drive move`` latched ``WATCHDOG``)."""
+    return robot.drive.watchdog_ms / 1000.0 / (2.0 * heartbeat_s)
+
+
+def check_speedup(robot: Robot, speedup: Any, *, name: str = "speedup",
+                  error: type[Exception] = LinkError) -> float:
+    """``speedup`` for the rig of ``robot``, in ``[1, max_speedup(robot)]``: every wait of a
+    host is timed in wall time, so the board may not run slower than real time (at 0.5 the
+    bootloader's second after the first open outlasted the host's ``HELLO``, and a long
+    move the host's deadline for it), nor faster than its heartbeats feed its watchdog.
+
+    Raises
+    ------
+    error
+        Not a finite number, or outside the range (naming the value, the range and why).
+    """
+    v = number(name, speedup, error=error)
+    top = max_speedup(robot)
+    if not 1.0 <= v <= top:
+        d = robot.drive
+        why = (f"the host beats every {1000 * HOST_HEARTBEAT_S:.0f} ms of wall time, and "
+               f"its [drive] watchdog_ms {d.watchdog_ms} ms of simulated time are "
+               f"{d.watchdog_ms / v:.0f} ms of wall time at {v:g}x (two heartbeats must come "
+               f"within it; a robot file with a longer watchdog_ms allows more)" if v > top
+               else "every wait of a host is timed in wall time: its deadlines end before a "
+                    "slower board's boot and moves do")
+        raise error(f"{name} must be in [1, {top:g}] for this robot's board, got {v:g}: {why}")
+    return v
+
 
 _RX_LOG_S = 0.01  # at most one ``rx`` line a 10 ms
 _MAX_STEPS = 20  # control steps between two looks at the port and the console
@@ -128,8 +170,9 @@ class VirtualRig:
         The sim board's plant, one of ``PLANTS`` (``"ideal"``, ``"twin"``, ``"dynamic"``), or a
         :class:`~hoseprint.drive.sim.hose.PlantSpec` (then without ``plant_robot``).
     speedup
-        Simulated seconds per wall-clock second (> 0; 1: real time). The host's heartbeats
-        are timed in wall time, so the board's watchdog sees them ``speedup`` times apart.
+        Simulated seconds per wall-clock second (1: real time), in ``[1, max_speedup(robot)]``
+        (:func:`check_speedup`): the host's heartbeats are timed in wall time, so the board's
+        watchdog sees them ``speedup`` times apart.
     reset_on_open
         Model the stock Mega's reset when DTR rises (see the module); False: auto-reset
         disabled.
@@ -149,7 +192,7 @@ class VirtualRig:
                  log: str | Path | None = None, link: str | Path | None = None,
                  plant_robot: Robot | None = None) -> None:
         spec = PlantSpec.of(plant, plant_robot)
-        self.speedup = positive("speedup", speedup, error=LinkError)  # finite: it runs alone
+        self.speedup = check_speedup(robot, speedup)  # finite: it runs alone
         self.boot_s = nonnegative("boot_s", boot_s, error=LinkError)
         self.reset_on_open = bool(reset_on_open)
         self.board = SimBoard(robot, plant=spec)
