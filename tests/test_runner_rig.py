@@ -165,7 +165,9 @@ def test_a_signal_stops_in_order_with_the_board_held_then_resume_exactly_once(
     run.proc.send_signal(getattr(signal, sig))
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1 and f"stopped on {sig} after set-point" in err[0], run.err
+    # the documented exit of a stopped run that can be resumed, and its one line, said once
+    assert rc == 3 and len(err) == 1 and f"stopped on {sig} after set-point" in err[0], run.err
+    assert sum("stopped on" in ln for ln in run.err) == 1, run.err
     j = read_journal(journal)
     assert j.state == "stopped" and j.events[-1].kind == "stop"
     # the board, by its own log: no WATCHDOG after the runner went (HOLD, then ABORT: the
@@ -285,7 +287,7 @@ def test_a_full_disk_stops_in_order_and_the_resume_finishes(
     run = _Runner(args, preexec_fn=limit)
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1, run.err
+    assert rc == 3 and len(err) == 1, run.err  # stopped, resumable
     assert "journal write that failed" in err[0] and "the board holds" in err[0], err
     assert "Traceback" not in "".join(run.err)
     assert not any(int(f[0]) & 1 for f in server.lines("faults")), server.lines("faults")
@@ -335,7 +337,7 @@ def test_a_board_reset_mid_run_behind_a_pty_is_refused_and_repeats_nothing(
     server.proc.send_signal(signal.SIGUSR1)
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1, run.err
+    assert rc == 3 and len(err) == 1, run.err  # refused, resumable once confirmed
     assert "the board reset (reset cause EXTERNAL" in err[0] and "--confirm-reset" in err[0]
     assert [f[0] for f in server.lines("reset")] == ["dtr", "console"]
     rows = server.rows()

@@ -411,7 +411,7 @@ class Session:
         err = self.fault_error(bits, where)
         self.event("fault", f"{', '.join(self.faults)} {where}")
         self.set_state("faulted")
-        self.report(str(err))
+        self.report()  # the state; the message is the error's, said once by its catcher
         return err
 
     def stop_index(self, detail: str) -> RunError:
@@ -427,5 +427,5 @@ class Session:
         self.set_state("faulted")
         err = RunError(f"{detail}: the job stopped after set-point {self.last_row} (the board "
                        f"holds; journal {self.journal.path})")
-        self.report(str(err))
+        self.report()
         return err

@@ -205,7 +205,7 @@ class Stream:
                + (": the board holds where it stopped" if held else "")
                + f" (journal {s.journal.path}, {state}); continue with --resume")
         try:
-            s.report(msg)
+            s.report()  # the state; the message is the error's, said once by its catcher
         except JournalWriteError:
             pass
         return RunStoppedError(msg, [], s.last_row)
