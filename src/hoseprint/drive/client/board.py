@@ -264,21 +264,14 @@ class Board(LinkIO):
                                      f"time: is a board on the link?")
                 self._service()
             o = self._answers.pop(seq)
-            if isinstance(payload, Abort):
-                self._end_job_answers()
+            if isinstance(payload, Abort):  # the job ended, every older frame answered first:
+                self._sp_done.clear()  # its set-points' untaken answers are not the next job's
+                self.unexpected_duplicates.clear()
             if o.answer is not None:
                 return o.answer
             if o.cmd in (Cmd.HELLO, Cmd.STATUS, Cmd.STATS):
                 continue  # its reply was lost, a later answer acknowledged it: ask again
             return Ack(seq, AckCode.DUPLICATE)  # processed, its answer lost
-
-    def _end_job_answers(self) -> None:
-        """The job ended (its ``ABORT`` answered; the board took every frame older than it
-        first): the answers to its set-points that nobody took are forgotten, so that the
-        next job (a runner's next session) does not read a refusal of the last job's as its
-        own (a ``NAK FAULTED`` of a set-point sent while ``WATCHDOG`` was latched)."""
-        self._sp_done.clear()
-        self.unexpected_duplicates.clear()
 
     @locked
     def realtime(self, payload: Any) -> RtReply:
