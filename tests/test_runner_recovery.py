@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from hoseprint.drive.client.board import Board
-from hoseprint.drive.protocol.wire import Fault, State
+from hoseprint.drive.protocol.wire import Cmd, Fault, State
 from hoseprint.drive.sim.board import SimBoard, SimLink
 from hoseprint.robot import Robot
 from hoseprint.runner import (
@@ -29,6 +29,8 @@ from hoseprint.runner import (
     run_program,
 )
 from hoseprint.runner.check import INDEX_STRIDE
+from runner_links import Withhold as _Withhold
+from runner_links import past_row as _past_row
 from runner_programs import circle_program
 
 FAST = RunOptions(manual_platform=False, prime=False)
@@ -92,6 +94,53 @@ def robot() -> Robot:
     return Robot.prototype()
 
 
+def test_a_watchdog_trip_in_the_call_that_configured_the_board_is_not_a_reset(
+        tmp_path: Path, robot: Robot) -> None:
+    """A fresh board (unconfigured, as after power-up): the run configures it. Mid-run the
+    host's frames are withheld for 0.4 s (twice the watchdog): the board latches WATCHDOG
+    and holds, with its record intact. The next session must not take the configuring of
+    this call's first connect for a reset (it refused, "the board reset ... unconfigured",
+    asking for --confirm-reset): it clears WATCHDOG, reconciles and finishes, each row once
+    by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    assert board.state == State.IDLE
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 40), 0.4)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert link.released
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and s.reconnects == 0
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]  # tripped, cleared
+    _exactly_once(board, m)
+    j = read_journal(tmp_path / "j.sqlite")
+    np.testing.assert_array_equal(j.rows.row, np.arange(m))
+    assert "reset" not in [e.kind for e in j.events]
+    assert "configured now" in j.events[0].detail  # this call configured the board
+
+
+def test_the_last_sessions_refusals_are_not_read_by_the_next_one(
+        tmp_path: Path, robot: Robot) -> None:
+    """The host's frames are withheld for 0.3 s from a set-point it sends past row 40 (a
+    host stalled): the board latches WATCHDOG, then gets those set-points and refuses them
+    (NAK FAULTED) while the host waits for the STATUS behind them, which shows WATCHDOG:
+    a restart. The refusals were answers to the last session's set-points, kept past its
+    ABORT: the next session read one as its own, for an index the board never applied,
+    and died ("the board refused set-point index 108544 (NAK FAULTED)"). They end with the
+    job: the run finishes, each row once by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 40), 0.3, cmd=Cmd.SETPOINT)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=FAST)
+    assert link.released and link.naks_faulted > 0  # the refusals came
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and s.reconnects == 0
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]
+    _exactly_once(board, m)
+    np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.row, np.arange(m))
+
+
 def test_a_link_back_before_the_watchdog_never_applies_a_row_twice(
         tmp_path: Path, robot: Robot) -> None:
     """1.5 s in which the host hears nothing while the board, fed, runs on; 20 ms on every
@@ -129,6 +178,30 @@ def _run_until_watchdog(board: SimBoard) -> None:
     while board.t_s < end:
         board.step()
     assert board.faults & Fault.WATCHDOG
+
+
+def test_a_watchdog_seen_through_a_refused_setpoint_restarts_as_a_status_poll_does(
+        tmp_path: Path, robot: Robot) -> None:
+    """As in the test above, but with two status polls a second: the host reads the
+    board's refusals (NAK FAULTED) of the set-points it sent into a latched WATCHDOG before
+    its next poll, and asks the status: only WATCHDOG. That is the trip a poll rides through
+    (a restart), not a stop ("the board latched WATCHDOG (set-point index 91136 refused)",
+    state faulted): the run finishes, each row once by the board's own record."""
+    path = tmp_path / "program.csv"
+    prog = circle_program(path, robot, seconds=4.0)
+    board = SimBoard(robot)
+    link = _Withhold(SimLink(board, "max"), _past_row(board, 41), 0.3, cmd=Cmd.SETPOINT)
+    opts = RunOptions(manual_platform=False, prime=False, status_hz=2.0)
+    s = run_program(path, robot, link, tmp_path / "j.sqlite", options=opts)
+    assert link.naks_faulted > 0
+    m = len(prog.t_s)
+    assert s.state == "done" and s.sessions == 2 and not s.faults
+    assert [f for _, f in board.fault_events] == [int(Fault.WATCHDOG), 0]
+    _exactly_once(board, m)
+    j = read_journal(tmp_path / "j.sqlite")
+    np.testing.assert_array_equal(j.rows.row, np.arange(m))
+    trip = [e.detail for e in j.events if e.kind == "fault"]
+    assert len(trip) == 2 and "refused NAK FAULTED" in trip[0] and "goes on" in trip[0]
 
 
 def test_a_board_reset_mid_run_is_refused_naming_the_uncertain_rows_until_confirmed(

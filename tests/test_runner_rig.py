@@ -171,7 +171,9 @@ def test_a_signal_stops_in_order_with_the_board_held_then_resume_exactly_once(
     run.proc.send_signal(getattr(signal, sig))
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1 and f"stopped on {sig} after set-point" in err[0], run.err
+    # the documented exit of a stopped run that can be resumed, and its one line, said once
+    assert rc == 3 and len(err) == 1 and f"stopped on {sig} after set-point" in err[0], run.err
+    assert sum("stopped on" in ln for ln in run.err) == 1, run.err
     j = read_journal(journal)
     assert j.state == "stopped" and j.events[-1].kind == "stop"
     # the board, by its own log: no WATCHDOG after the runner went (HOLD, then ABORT: the
@@ -291,7 +293,7 @@ def test_a_full_disk_stops_in_order_and_the_resume_finishes(
     run = _Runner(args, preexec_fn=limit)
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1, run.err
+    assert rc == 3 and len(err) == 1, run.err  # stopped, resumable
     assert "journal write that failed" in err[0] and "the board holds" in err[0], err
     assert "Traceback" not in "".join(run.err)
     assert not any(int(f[0]) & 1 for f in server.lines("faults")), server.lines("faults")
@@ -341,9 +343,34 @@ def test_a_board_reset_mid_run_behind_a_pty_is_refused_and_repeats_nothing(
     server.proc.send_signal(signal.SIGUSR1)
     rc = run.finish()
     err = [ln for ln in run.err if ln.startswith("hoseprint run: error:")]
-    assert rc != 0 and len(err) == 1, run.err
+    assert rc == 3 and len(err) == 1, run.err  # refused, resumable once confirmed
     assert "the board reset (reset cause EXTERNAL" in err[0] and "--confirm-reset" in err[0]
     assert [f[0] for f in server.lines("reset")] == ["dtr", "console"]
     rows = server.rows()
     assert len(rows) == len(set(rows)) and rows == sorted(rows)
     assert read_journal(journal).state == "faulted"
+
+
+def test_a_runner_stopped_past_the_watchdog_in_the_run_that_configured_the_board_goes_on(
+        tmp_path: Path, server: _Server, robot_file: Path) -> None:
+    """A fresh rig: the run's first open resets the board and the run configures it. The
+    runner is then stopped (SIGSTOP) until the board's own log shows WATCHDOG, and let go on
+    (SIGCONT): the board held with its record intact, so the run clears WATCHDOG and
+    finishes in the same process, each row once by the board's log (it refused: "the board
+    reset ... unconfigured ... --confirm-reset", exit 3)."""
+    prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=6.0, layers=1)
+    journal = tmp_path / "journal.sqlite"
+    run = _Runner([str(tmp_path / "program.csv"), "--port", server.pty, "--journal",
+                   str(journal), "--robot", str(robot_file), "--no-prime"])
+    _until(lambda: _rows(journal) >= 20, 60, "the first journaled rows")
+    run.proc.send_signal(signal.SIGSTOP)
+    try:
+        _until(lambda: any(int(f[0]) & 1 for f in server.lines("faults")), 30,
+               "WATCHDOG in the board's log")
+    finally:
+        run.proc.send_signal(signal.SIGCONT)
+    assert run.finish() == 0, "".join(run.err)
+    j = read_journal(journal)
+    assert j.state == "done" and "reset" not in [e.kind for e in j.events]
+    assert [f[0] for f in server.lines("reset")] == ["dtr"]  # reset once: the first open
+    _exactly_once(server.rows(), len(prog.t_s))

@@ -40,7 +40,7 @@ from hoseprint.runner.options import (
 )
 from hoseprint.runner.platform import platform_target_m
 from hoseprint.runner.printed import BoardPrinted, PrintedTracker, printed_source
-from hoseprint.runner.pump import pump_scheduler
+from hoseprint.runner.pump import Priming, pump_scheduler
 
 __all__ = ["Item", "Sample", "Session", "is_sim_link", "program_rows"]
 
@@ -143,6 +143,11 @@ def program_rows(path: Path, start: int, robot: Robot, dmap: DriveMap,
     yield from resolved(*scheduler.finish())
 
 
+def _float_meta(value: str | None) -> float:
+    """A number the runner journaled in the ``job`` table (0 when there is none)."""
+    return float(value) if value else 0.0
+
+
 class Session:
     """One session of a run (from a connect to a stop; a resume starts another): the state
     the steps of :func:`~hoseprint.runner.run.run_program` share, the journal's batched
@@ -173,6 +178,9 @@ class Session:
         self.reconciled = 0
         self.approach_n = 0
         self.priming_s = 0.0
+        #: the current session's priming (None: none), and the line primed as journaled
+        self.prime: Priming | None = None
+        self._primed_written = _float_meta(journal.meta().get("primed_l"))
         self.pauses = 0
         self.platform_waits = 0
         self.status_polls = 0
@@ -194,6 +202,11 @@ class Session:
         #: the highest board index sent in this call (-1: none): rows above the last one
         #: seen applied and up to this one are uncertain after the board's record is lost
         self.sent_hi_index = -1
+        #: the connect this session follows configured the board (it had lost its
+        #: configuration: a reset, or a new board); set at each connect (the first, a
+        #: reconnect), taken by the next session's start: a later session of the same
+        #: connection (after a WATCHDOG trip) finds the board as this call left it
+        self.configured_at_connect = board.configured_it
         self.reconnects = 0
         self.sessions = 0
         self.t0_ms = T0_MS  # the current session's gap before the program, ms of job time
@@ -260,9 +273,19 @@ class Session:
         return (len(self.buffer) >= self.options.flush_rows
                 or time.monotonic() - self.last_flush >= self.options.flush_s)
 
+    def primed_l(self) -> float:
+        """The line primed so far, L: as journaled (``primed_l``, by the board's record of
+        the earlier sessions' priming) or as this session's priming has seen it."""
+        return max(self._primed_written, self.prime.primed_l if self.prime else 0.0)
+
     def flush(self) -> None:
-        """Journal the applied rows batched so far (one transaction)."""
+        """Journal the applied rows batched so far (one transaction), and how much of the
+        line is primed when that moved (``primed_l``)."""
         self.last_flush = time.monotonic()
+        primed = self.primed_l()
+        if primed > self._primed_written:
+            self.timed(self.journal.set_meta, "primed_l", f"{primed:.6f}")
+            self._primed_written = primed
         if not self.buffer:
             return
         t0 = time.perf_counter()
@@ -388,7 +411,7 @@ class Session:
         err = self.fault_error(bits, where)
         self.event("fault", f"{', '.join(self.faults)} {where}")
         self.set_state("faulted")
-        self.report(str(err))
+        self.report()  # the state; the message is the error's, said once by its catcher
         return err
 
     def stop_index(self, detail: str) -> RunError:
@@ -404,5 +427,5 @@ class Session:
         self.set_state("faulted")
         err = RunError(f"{detail}: the job stopped after set-point {self.last_row} (the board "
                        f"holds; journal {self.journal.path})")
-        self.report(str(err))
+        self.report()
         return err

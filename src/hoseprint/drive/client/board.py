@@ -265,6 +265,9 @@ class Board(LinkIO):
                                      f"time: is a board on the link?")
                 self._service()
             o = self._answers.pop(seq)
+            if isinstance(payload, Abort):  # the job ended, every older frame answered first:
+                self._sp_done.clear()  # its set-points' untaken answers are not the next job's
+                self.unexpected_duplicates.clear()
             if o.answer is not None:
                 return o.answer
             if o.cmd in (Cmd.HELLO, Cmd.STATUS, Cmd.STATS):
@@ -368,6 +371,7 @@ class Board(LinkIO):
         """
         self.window.restart()
         self._answers.clear()
+        self._sp_done.clear()
         self.hello = None
         self.unexpected_duplicates.clear()
         self.highest_sent = -1
