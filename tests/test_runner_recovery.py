@@ -365,8 +365,11 @@ def test_a_main_thread_stalled_for_a_second_latches_nothing_and_loses_nothing(
     assert s.state == "done" and not s.faults
     _exactly_once(board, m)
     np.testing.assert_array_equal(read_journal(tmp_path / "j.sqlite").rows.row, np.arange(m))
-    if speedup == 1.0:  # the link's thread passed every few ms through the stall
-        assert 0 < s.link_longest_gap_ms < 100.0
+    if speedup == 1.0:
+        # the link's thread ran through the stall (a link served by the main thread would
+        # show the whole second); how often it ran is the scheduler's on a loaded machine,
+        # and what matters of it, the board's watchdog fed, is asserted above by its record
+        assert 0 < s.link_longest_gap_ms < 0.5 * 1000.0 * stalls[0]
 
 
 def test_speedup_ten_with_a_slow_journal_keeps_the_board_fed(
