@@ -99,10 +99,21 @@ simavr-dev:
 
 simavr-harness: simavr-dev $(FW_BUILD)/sim/hoseprint_sim
 
-$(FW_BUILD)/sim/hoseprint_sim: $(wildcard firmware/sim/*.c firmware/sim/*.h)
+$(FW_BUILD)/sim/hoseprint_sim: firmware/sim/hoseprint_sim.c $(wildcard firmware/sim/*.h) \
+  $(FW_BUILD)/sim/core_offsets.h firmware/core/hp_proto.h
 	mkdir -p $(FW_BUILD)/sim
-	$(FW_CC) -std=gnu99 -O2 -Wall -Wextra -Werror $(filter %.c,$^) -o $@ \
-	  -lsimavr -lutil -lm
+	$(FW_CC) -std=gnu99 -O2 -Wall -Wextra -Werror -I$(FW_BUILD)/sim -Ifirmware/core \
+	  firmware/sim/hoseprint_sim.c -o $@ -lsimavr -lutil -lm
+
+# Where the core's fields the harness reads lie in the board's hp_core_t, as
+# avr-gcc lays it out (firmware/sim/core_offsets.c, compiled to assembly only)
+$(FW_BUILD)/sim/core_offsets.h: firmware/sim/core_offsets.c $(FW_HDRS) $(FW_BHDRS)
+	@command -v $(AVR_CC) >/dev/null || $(MAKE) --no-print-directory avr-toolchain
+	mkdir -p $(FW_BUILD)/sim
+	$(AVR_CC) $(filter-out -Wl%,$(AVR_FLAGS)) -Ifirmware/core -Ifirmware/board/avr -S -o - $< \
+	  | sed -n 's/^@@HP_SIM \([A-Z_]*\) \([0-9]*\)$$/#define \1 \2u/p' > $@.tmp
+	@[ "$$(wc -l < $@.tmp)" -eq 2 ] || { echo "$@: expected 2 offsets"; cat $@.tmp; exit 1; }
+	mv $@.tmp $@
 
 # Headless Chromium for the viewer's browser tests (tests/test_viewer_browser.py): Debian's
 # chromium, installed when missing (WebGL runs on its bundled SwiftShader; nothing else).

@@ -109,16 +109,19 @@ def test_the_simavr_link_places_the_platform_plant_and_the_axis_homes_and_moves(
 def test_a_job_with_the_platform_axis_runs_on_the_firmware_in_simavr(tmp_path: Path) -> None:
     """The whole chain on the real firmware: a two-ring job on the motorised axis planned
     (the layer change timed within the axis), run by ``run_program`` on ``--port simavr``: homed,
-    every row applied once in order, and the harness's count of the STEP pulses (the
-    independent record) puts the carriage at the last row's platform target."""
+    every row applied once in order by the harness's record of what the firmware applied
+    (the journal agrees), and the harness's count of the STEP pulses (the independent
+    record) puts the carriage at the last row's platform target."""
     import dataclasses
 
     from hoseprint.drive.client.board import open_link
     from hoseprint.drive.mapping import DriveMap
+    from hoseprint.drive.sim.simavr import SimavrLink
     from hoseprint.plan import plan_job
     from hoseprint.plan.pipeline.job import job_from_dict
     from hoseprint.plan.pipeline.programfile import read_program
     from hoseprint.runner import RunOptions, run_program
+    from hoseprint.runner.check import INDEX_STRIDE
     from hoseprint.runner.journal import read_journal
 
     # the example's axis with its 0.2 m of travel at the hose's working height (simavr runs
@@ -153,6 +156,10 @@ def test_a_job_with_the_platform_axis_runs_on_the_firmware_in_simavr(tmp_path: P
     finally:
         link.close()
     assert summary.state == "done" and summary.faults == []
+    assert isinstance(link, SimavrLink)
+    applied = link.applied_indices()  # the firmware's own record: the rows, each once
+    assert [k // INDEX_STRIDE - 1 for k in applied if k % INDEX_STRIDE == 0] == list(
+        range(len(z)))
     j = read_journal(tmp_path / "journal.sqlite")
     np.testing.assert_array_equal(j.rows.row, np.arange(len(z)))
     assert [e.kind for e in j.events].count("home") == 1

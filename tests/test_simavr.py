@@ -51,8 +51,9 @@ def built() -> None:
 class Board:
     """The harness process, its pty opened with pyserial, and a host-side sequence counter."""
 
-    def __init__(self) -> None:
-        self.proc = subprocess.Popen([str(HARNESS), str(ELF)], stdin=subprocess.PIPE,
+    def __init__(self, *harness_args: str) -> None:
+        self.proc = subprocess.Popen([str(HARNESS), *harness_args, str(ELF)],
+                                     stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, bufsize=1)
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
