@@ -8,6 +8,7 @@ import signal
 import sys
 from typing import Any
 
+from hoseprint._checks import nonnegative
 from hoseprint.cli._common import CliError, _add_robot, _ex, _robot
 from hoseprint.cli.logs import say
 from hoseprint.robot import Robot
@@ -16,6 +17,7 @@ _SERVE_EPILOG = """examples:
   hoseprint sim serve --plant twin            # prints: pty /dev/pts/N
   hoseprint drive status --port /dev/pts/N    # from another terminal, as on /dev/ttyACM0
   hoseprint sim serve --link /tmp/hoseprint-rig --log rig.log   # a stable name, a record
+  hoseprint sim serve --latency-ms 16         # behind a USB-serial adapter's latency timer
 
 console (stdin, one command a line): state, estop 0|1, encfail CH 0|1, reset, quit"""
 
@@ -55,6 +57,9 @@ def _add_sim(sub: Any) -> None:
                         "resets (one line each)")
     q.add_argument("--link", metavar="PATH",
                    help="also make PATH a symbolic link to the pty (removed when it stops)")
+    q.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
+                   help="delay every byte, each way, by MS ms of the rig's time (>= 0, "
+                        "default 0): a USB-serial adapter's latency timer, a long line")
     p.set_defaults(func=_sim)
 
 
@@ -63,6 +68,7 @@ def _sim(args: argparse.Namespace) -> int:
     from hoseprint.drive.sim.serve import BOOT_S, VirtualRig
 
     robot = _robot(args)
+    latency_ms = nonnegative("--latency-ms", args.latency_ms, error=CliError)
     plant_robot = None
     for flag, given in (("--plant-robot", args.plant_robot), ("--hose-full", args.hose_full)):
         if given and args.plant == "ideal":
@@ -73,7 +79,7 @@ def _sim(args: argparse.Namespace) -> int:
                      speedup=args.speedup,
                      reset_on_open=not args.no_reset_on_open,
                      boot_s=BOOT_S if args.boot_s is None else args.boot_s,
-                     log=args.log, link=args.link)
+                     log=args.log, link=args.link, latency_ms=latency_ms)
     stop = lambda *_: rig.stop()  # noqa: E731
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -82,6 +88,7 @@ def _sim(args: argparse.Namespace) -> int:
         say(args, f"hoseprint sim serve: a powered board on {rig.path}"
             + (f" (also {args.link})" if args.link else "")
             + f": robot {name}, plant {args.plant}, {args.speedup:g}x real time, "
+            + (f"{latency_ms:g} ms latency each way, " if latency_ms else "")
             + ("resets when its port is opened (DTR)" if not args.no_reset_on_open
                else "no reset on open")
             + f"; use --port {args.link or rig.path}; Ctrl-C stops it")

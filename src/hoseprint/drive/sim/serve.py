@@ -25,6 +25,11 @@ change of the latched fault bits), ``rx BOARD_S`` (bytes arrived, at most one li
 BOARD_S``. Its console (one command a line on ``console``, one answer a line on ``out``):
 ``state`` (the board as JSON: :meth:`VirtualRig.state`), ``estop 0|1``, ``encfail CH 0|1``,
 ``reset``, ``quit``.
+
+**Latency** (``latency_ms``, :class:`LineLatency`): every byte, each way, reaches the other
+end that long after it was sent, in the rig's time — a USB-serial adapter's latency timer
+(an FTDI's is 16 ms by default), a long line, a radio bridge. The board's ``rx`` record and
+``last_rx_s`` are when bytes reach its UART.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import select
 import termios
 import time
 import tty
+from collections import deque
 from pathlib import Path
 from typing import IO, Any
 
@@ -48,7 +54,7 @@ from hoseprint.drive.sim.board import SimBoard
 from hoseprint.drive.sim.hose import PlantSpec
 from hoseprint.robot import Robot
 
-__all__ = ["BOOT_S", "MAX_LAG_S", "VirtualRig"]
+__all__ = ["BOOT_S", "MAX_LAG_S", "LineLatency", "VirtualRig"]
 
 BOOT_S = 1.0
 """The bootloader's time after a reset before the firmware runs, s (**assumed**: the stock
@@ -117,6 +123,57 @@ class _OpenWatch:
             self.fd = -1
 
 
+class LineLatency:
+    """A line that delivers every byte a fixed time after it was sent, each way, in order
+    (``docs/hardware.md``, "The virtual rig": ``--latency-ms``).
+
+    Parameters
+    ----------
+    latency_ms
+        The delay of every byte, each way, ms of the rig's time (finite, >= 0; 0: none).
+
+    Raises
+    ------
+    LinkError
+        ``latency_ms`` negative, not finite or not a number (named).
+    """
+
+    def __init__(self, latency_ms: float = 0.0) -> None:
+        self.latency_ms = nonnegative("latency_ms", latency_ms, error=LinkError)
+        self._delay_s = self.latency_ms / 1000.0
+        #: bytes on the way, (when they arrive, s of the rig's time, the bytes), each way
+        self._to_board: deque[tuple[float, bytes]] = deque()
+        self._to_host: deque[tuple[float, bytes]] = deque()
+
+    @staticmethod
+    def _due(q: deque[tuple[float, bytes]], t_s: float) -> bytes:
+        out = bytearray()
+        while q and q[0][0] <= t_s:
+            out += q.popleft()[1]
+        return bytes(out)
+
+    def to_board(self, t_s: float, data: bytes) -> None:
+        """Bytes the host sent, read from the port at ``t_s`` (s of the rig's time)."""
+        if data:
+            self._to_board.append((t_s + self._delay_s, bytes(data)))
+
+    def at_board(self, t_s: float) -> bytes:
+        """The bytes from the host that have reached the board's UART by ``t_s``."""
+        return self._due(self._to_board, t_s)
+
+    def to_host(self, t_s: float, data: bytes) -> bytes:
+        """Bytes out of the board's UART at ``t_s``; returns those that reach the host's
+        port by then (these, at once, without latency)."""
+        if data:
+            self._to_host.append((t_s + self._delay_s, bytes(data)))
+        return self._due(self._to_host, t_s)
+
+    def host_gone(self) -> None:
+        """The host closed the port: the bytes still on their way to it are lost (those on
+        their way to the board arrive)."""
+        self._to_host.clear()
+
+
 class VirtualRig:
     """A powered :class:`SimBoard` behind a pty (``docs/hardware.md``, "The virtual rig").
 
@@ -142,16 +199,20 @@ class VirtualRig:
         when the rig stops; None: none.
     plant_robot
         The simulated machine's own robot (``SimBoard``'s ``plant_robot``), or None.
+    latency_ms
+        Every byte, each way, delayed by this long, ms of the rig's time (finite, >= 0;
+        default 0): :class:`LineLatency`.
     """
 
     def __init__(self, robot: Robot, plant: str | PlantSpec = "ideal", speedup: float = 1.0, *,
                  reset_on_open: bool = True, boot_s: float = BOOT_S,
                  log: str | Path | None = None, link: str | Path | None = None,
-                 plant_robot: Robot | None = None) -> None:
+                 plant_robot: Robot | None = None, latency_ms: float = 0.0) -> None:
         spec = PlantSpec.of(plant, plant_robot)
         self.speedup = positive("speedup", speedup, error=LinkError)  # finite: it runs alone
         self.boot_s = nonnegative("boot_s", boot_s, error=LinkError)
         self.reset_on_open = bool(reset_on_open)
+        self.line = LineLatency(latency_ms)
         self.board = SimBoard(robot, plant=spec)
         self.plant = spec.kind
         self._master, slave = os.openpty()
@@ -194,7 +255,7 @@ class VirtualRig:
         ``motor_permille``, ``pump_on`` / ``pump_permille``, the port (``port_open``,
         ``dtr``, ``last_rx_s``: the rig's time of the last byte from a host), ``resets``,
         ``booting``, ``lag_s`` (how far the simulation trails the wall clock × speedup) and
-        ``slipped_s`` (:data:`MAX_LAG_S`)."""
+        ``slipped_s`` (:data:`MAX_LAG_S`), ``latency_ms`` (:class:`LineLatency`)."""
         b = self.board
         p = b.plant
         return {
@@ -212,6 +273,7 @@ class VirtualRig:
             "booting": b.booting, "lag_s": round(max(0.0, self._target() - b.t_s), 6),
             "slipped_s": round(self.slipped_s, 6),
             "plant": self.plant, "speedup": self.speedup, "path": self.path,
+            "latency_ms": self.line.latency_ms,
         }
 
     # -- the port ------------------------------------------------------------------------
@@ -239,16 +301,19 @@ class VirtualRig:
                 if e.errno not in (errno.EIO, errno.EAGAIN):
                     raise
                 data = b""
-            if data:
-                self.board.feed(data)
-                self.last_rx_s = self.board.t_s
-                if self.board.t_s - self._last_rx >= _RX_LOG_S:
-                    self._note("rx")
-                    self._last_rx = self.board.t_s
+            self.line.to_board(self.board.t_s, data)
+        data = self.line.at_board(self.board.t_s)
+        if data:
+            self.board.feed(data)
+            self.last_rx_s = self.board.t_s
+            if self.board.t_s - self._last_rx >= _RX_LOG_S:
+                self._note("rx")
+                self._last_rx = self.board.t_s
 
     def _send(self) -> None:
-        out = self.board.take()
+        out = self.line.to_host(self.board.t_s, self.board.take())
         if not self.port_open:
+            self.line.host_gone()
             return  # no host: the bytes leave the UART and are lost
         self._pending += out
         if len(self._pending) > _MAX_PENDING:
