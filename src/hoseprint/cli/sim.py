@@ -68,13 +68,13 @@ def _sim(args: argparse.Namespace) -> int:
     from hoseprint.drive.sim.serve import BOOT_S, VirtualRig
 
     robot = _robot(args)
-    latency_ms = nonnegative("--latency-ms", args.latency_ms, error=CliError)
     plant_robot = None
     for flag, given in (("--plant-robot", args.plant_robot), ("--hose-full", args.hose_full)):
         if given and args.plant == "ideal":
             raise CliError(f"{flag} needs --plant twin or dynamic, got --plant {args.plant}")
     if args.plant_robot:
         plant_robot = Robot.from_file(args.plant_robot)
+    latency_ms = nonnegative("--latency-ms", args.latency_ms, error=CliError)
     rig = VirtualRig(robot, plant=PlantSpec(args.plant, plant_robot, hose_full=args.hose_full),
                      speedup=args.speedup,
                      reset_on_open=not args.no_reset_on_open,
