@@ -72,8 +72,9 @@ def test_each_byte_arrives_the_latency_later_each_way_in_order() -> None:
 def test_a_status_round_trip_takes_twice_the_latency_of_the_boards_clock() -> None:
     """``drive status`` asks STATUS, then STATS once STATUS is answered: the board's clock
     between its two replies is a round trip (the reply's way out, the host, the request's
-    way in), at least 2 × 30 ms behind a 30 ms line."""
-    with virtual_rig("--latency-ms", "30") as rig:
+    way in), at least 2 × 30 ms behind a 30 ms line. (A Mega without the auto-reset: the
+    round trip, not the host's patience with the 1 s bootloader, is what is measured.)"""
+    with virtual_rig("--latency-ms", "30", "--no-reset-on-open") as rig:
         assert rig.state()["latency_ms"] == 30.0
         r = hoseprint("drive", "status", "--port", rig.path, "--json")
         assert r.returncode == 0, r.stderr
@@ -85,11 +86,12 @@ def test_a_status_round_trip_takes_twice_the_latency_of_the_boards_clock() -> No
 @pytest.mark.slow
 def test_a_run_behind_a_20_ms_line_applies_each_row_once_in_order(tmp_path: Path) -> None:
     """``hoseprint run`` of a 2 s program on the rig behind a 20 ms line each way: done,
-    every row applied once, in order, by the rig's record."""
+    every row applied once, in order, by the rig's record. (Without the auto-reset, as
+    above.)"""
     prog = circle_program(tmp_path / "program.csv", Robot.prototype(), seconds=2.0,
                           layers=1)
     log = tmp_path / "rig.log"
-    with virtual_rig("--latency-ms", "20", "--log", str(log)) as rig:
+    with virtual_rig("--latency-ms", "20", "--no-reset-on-open", "--log", str(log)) as rig:
         r = hoseprint("run", str(tmp_path / "program.csv"), "--port", rig.path, "--no-prime",
                       "--journal", str(tmp_path / "journal.sqlite"), "--json")
         assert r.returncode == 0, r.stderr
