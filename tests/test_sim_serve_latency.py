@@ -83,6 +83,20 @@ def test_a_status_round_trip_takes_twice_the_latency_of_the_boards_clock() -> No
     assert st["stats"]["board_ms"] - st["board_ms"] >= 60, st
 
 
+def test_a_stock_megas_first_open_behind_a_slow_line_is_waited_for() -> None:
+    """A stock Mega resets when its port is opened and its bootloader listens ~1 s before the
+    firmware answers; behind a 150 ms line each way the first HELLO's answer comes ~1.3 s
+    after the open, later than one window's resends (21 × 50 ms) last. The host keeps
+    sending HELLO for ``BOOT_PATIENCE_S`` of the link's clock: ``drive status`` works the
+    first time, and the rig's log shows the reset the open made."""
+    with virtual_rig("--latency-ms", "150") as rig:
+        r = hoseprint("drive", "status", "--port", rig.path, "--json")
+        assert r.returncode == 0, r.stderr
+        st = json.loads(r.stdout)
+        assert rig.state()["resets"] >= 1  # the open reset it, as a stock Mega's does
+    assert st["faults"] == [] and st["state"] == "idle"
+
+
 @pytest.mark.slow
 def test_a_run_behind_a_20_ms_line_applies_each_row_once_in_order(tmp_path: Path) -> None:
     """``hoseprint run`` of a 2 s program on the rig behind a 20 ms line each way: done,

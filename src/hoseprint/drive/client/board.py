@@ -23,7 +23,7 @@ from hoseprint.drive.client.errors import (
     FirmwareMismatchError,
     NoPlatformAxisError,
 )
-from hoseprint.drive.client.io import LinkIO, flush_for, locked
+from hoseprint.drive.client.io import LinkIO, flush_for, locked, patiently
 from hoseprint.drive.client.ports import open_link
 from hoseprint.drive.client.profile import SETPOINT_PERIOD_S, move_profile, move_profile_axes
 from hoseprint.drive.client.status import BoardStats, BoardStatus, control_rate_hz, fault_names
@@ -376,7 +376,7 @@ class Board(LinkIO):
         self.unexpected_duplicates.clear()
         self.highest_sent = -1
         self.configured_it = False
-        hr = self.request(Hello())
+        hr = patiently(self.link, lambda: self.request(Hello()), self.window.restart)
         if not isinstance(hr, HelloReply):
             raise BoardError(f"HELLO was answered {hr!r}, not HELLO_REPLY")
         self.first_hello = hr

@@ -22,8 +22,10 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from hoseprint.drive.link import Link, wrapped_links
+from hoseprint.drive.protocol.wire import LinkDownError
 
-__all__ = ["FLUSH", "IO_WAIT_S", "LinkIO", "flush_for", "host_paced", "locked"]
+__all__ = ["BOOT_PATIENCE_S", "FLUSH", "IO_WAIT_S", "LinkIO", "flush_for", "host_paced", "locked",
+           "patiently"]
 
 FLUSH = bytes(206)  # a longest frame of zeros: what a resend after a timeout must bring
 
@@ -38,6 +40,30 @@ def flush_for(frames: list[bytes]) -> bytes:
     (71, 0)
     """
     return FLUSH[:max(0, len(FLUSH) - sum(len(f) for f in frames))]
+
+
+#: How long a first ``HELLO`` keeps being sent, s of the link's clock: a board whose port was
+#: opened a moment ago may still be in its bootloader (a stock Mega listens about 1 s after
+#: the reset the open makes); a serial link waits for that itself, a pty (the virtual rig, a
+#: USB-serial bridge's) cannot tell, and one window's resends (21 × 50 ms) barely cover it.
+BOOT_PATIENCE_S = 3.0
+
+_T = TypeVar("_T")
+
+
+def patiently(link: Link, attempt: Callable[[], _T], restart: Callable[[], None],
+              patience_s: float = BOOT_PATIENCE_S) -> _T:
+    """``attempt()`` again (after ``restart()``) while it finds the link down
+    (:class:`~hoseprint.drive.protocol.wire.LinkDownError`), until ``patience_s`` of the
+    link's clock have passed since the first; then the last error."""
+    end = link.now() + patience_s
+    while True:
+        try:
+            return attempt()
+        except LinkDownError:
+            if link.now() >= end:
+                raise
+            restart()
 
 
 #: How long the link's thread waits for bytes in one pass, s of the link's clock: the
