@@ -3,7 +3,7 @@
 :class:`LinkIO` is the part of :class:`~hoseprint.drive.client.board.Board` that moves bytes:
 ``_write`` (frames out) and ``_service`` (bytes in, accounted by the board's ``_account``:
 answers, resends, heartbeats). Without its thread every wait of the caller reads the link
-itself, as before; after :meth:`LinkIO.start_io` one thread, ``hoseprint-link``, is the only
+itself; after :meth:`LinkIO.start_io` one thread, ``hoseprint-link``, is the only
 one that touches the link: it writes what the caller queued, reads, accounts, resends and
 beats, every few milliseconds, so that the board's watchdog is fed and its answers are taken
 while the caller commits a journal batch, solves a twin or parses the next chunk of a
@@ -164,7 +164,7 @@ class LinkIO:
 
     def start_io(self) -> None:
         """Start the link's thread (idempotent): from now on it alone reads and writes the
-        link; the board's methods work as before. Not for a link whose clock runs only while
+        link; the board's methods work the same. Not for a link whose clock runs only while
         the host reads it (:func:`host_paced`: the sim at ``"max"``, in lock-step with the
         host, which a busy host cannot starve)."""
         with self._cond:
