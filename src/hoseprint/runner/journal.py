@@ -387,25 +387,24 @@ class Journal:
         """The run's state as last written."""
         return str(self._con.execute("SELECT value FROM job WHERE key = 'state'").fetchone()[0])
 
-    def last_measured(self) -> tuple[float, F64] | None:
-        """``(t_s, measured lengths (n,))`` of the last recorded set-point, None when none."""
-        n = self.identity.n_tendons
-        cols = ", ".join(f"l_meas_{i + 1}_m" for i in range(n))
-        row = self._con.execute(f"SELECT t_s, {cols} FROM applied ORDER BY idx DESC LIMIT 1"
-                                ).fetchone()
+    def _last_lengths(self, kind: str) -> tuple[int, float, F64] | None:
+        """``(row, t_s, lengths (n,))`` of the last recorded set-point: ``kind`` "meas" or "cmd"."""
+        cols = ", ".join(f"l_{kind}_{i + 1}_m" for i in range(self.identity.n_tendons))
+        row = self._con.execute(f"SELECT idx, t_s, {cols} FROM applied ORDER BY idx DESC "
+                                "LIMIT 1").fetchone()
         if row is None:
             return None
-        return float(row[0]), np.asarray(row[1:], dtype=np.float64)
+        return int(row[0]), float(row[1]), np.asarray(row[2:], dtype=np.float64)
+
+    def last_measured(self) -> tuple[float, F64] | None:
+        """``(t_s, measured lengths (n,))`` of the last recorded set-point, None when none."""
+        last = self._last_lengths("meas")
+        return None if last is None else (last[1], last[2])
 
     def last_commanded(self) -> tuple[int, F64] | None:
         """``(row, commanded lengths (n,))`` of the last recorded set-point, None when none."""
-        n = self.identity.n_tendons
-        cols = ", ".join(f"l_cmd_{i + 1}_m" for i in range(n))
-        row = self._con.execute(f"SELECT idx, {cols} FROM applied ORDER BY idx DESC LIMIT 1"
-                                ).fetchone()
-        if row is None:
-            return None
-        return int(row[0]), np.asarray(row[1:], dtype=np.float64)
+        last = self._last_lengths("cmd")
+        return None if last is None else (last[0], last[2])
 
     def last_platform(self) -> tuple[int, float] | None:
         """``(layer, platform_z_m)`` of the last recorded set-point (``platform_z_m`` NaN for
