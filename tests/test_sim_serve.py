@@ -100,6 +100,48 @@ def test_bad_rig_arguments_are_named_errors(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_the_console_empties_and_fills_the_hose_and_the_tensions_follow() -> None:
+    """``hose empty|fill``: the plant's line, and its tendons' tensions, are those of a twin
+    solved afresh, empty or full of the mortar, at the lengths the encoders read."""
+    from hoseprint.drive.sim.hose import MORTAR_KG_M3, PlantSpec
+    from hoseprint.twin import Twin
+
+    robot = Robot.prototype()
+    rig = VirtualRig(robot, plant=PlantSpec("twin", hose_full=True))
+    try:
+        p = rig.board.plant
+        # a bent pose: the paths of one tendon pulled (a twin in tension mode)
+        pulled = Twin(robot).solve(tensions_n=[3000.0, 0, 0, 0, 0, 0]).tendon_path_m
+        p.position = p.drive.lengths_to_counts(pulled).astype(np.float64)
+        p.solve_twin()
+        lengths = p.drive.counts_to_lengths(p.encoder_counts())
+
+        def expected(rho: float) -> np.ndarray:
+            return np.asarray(Twin(robot, fill_density_kg_m3=rho).solve(lengths_m=lengths)
+                              .tensions_n)
+
+        assert json.loads(rig.command("state"))["hose_fill"] == 1.0
+        full = expected(MORTAR_KG_M3)
+        np.testing.assert_allclose(p.tensions_n, full, rtol=1e-6, atol=1e-6)
+        assert rig.command("hose empty") == "ok hose empty"
+        assert json.loads(rig.command("state"))["hose_fill"] == 0.0
+        empty = expected(0.0)
+        np.testing.assert_allclose(p.tensions_n, empty, rtol=1e-6, atol=1e-6)
+        assert full.sum() > empty.sum() + 100.0  # the mortar's weight, carried by the tendons
+        assert rig.command("hose fill") == "ok hose fill"
+        np.testing.assert_allclose(p.tensions_n, full, rtol=1e-6, atol=1e-6)
+        assert rig.command("hose drain").startswith("error unknown command 'hose drain'")
+    finally:
+        rig.close()
+    ideal = VirtualRig(robot)
+    try:
+        assert ideal.command("hose empty") == ("error hose empty: the 'ideal' plant has no hose "
+                                               "(plant 'twin' or 'dynamic' has one)")
+        assert json.loads(ideal.command("state"))["hose_fill"] is None
+    finally:
+        ideal.close()
+
+
 def test_the_rig_outlives_its_commands_and_keeps_the_hose_and_the_board_state(
         tmp_path: Path) -> None:
     log = tmp_path / "rig.log"

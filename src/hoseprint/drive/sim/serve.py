@@ -22,9 +22,11 @@ The rig's own record (``log``, one line a change, ``BOARD_S`` the rig's simulate
 ``applied INDEX BOARD_S`` (every new ``last_applied_index``), ``faults BITS BOARD_S`` (every
 change of the latched fault bits), ``rx BOARD_S`` (bytes arrived, at most one line per 10 ms),
 ``open BOARD_S`` / ``close BOARD_S`` (a host opened / closed the port), ``reset dtr|console
-BOARD_S``. Its console (one command a line on ``console``, one answer a line on ``out``):
+BOARD_S``, ``hose empty|fill BOARD_S``. Its console (one command a line on ``console``, one
+answer a line on ``out``):
 ``state`` (the board as JSON: :meth:`VirtualRig.state`), ``estop 0|1``, ``encfail CH 0|1``,
-``reset``, ``quit``.
+``hose empty|fill`` (the line cleaned out after a print, or primed by hand: a plant with a
+hose only), ``reset``, ``quit``.
 
 **Latency** (``latency_ms``, :class:`LineLatency`): every byte, each way, reaches the other
 end that long after it was sent, in the rig's time — a USB-serial adapter's latency timer
@@ -298,7 +300,8 @@ class VirtualRig:
         ``motor_permille``, ``pump_on`` / ``pump_permille``, the port (``port_open``,
         ``dtr``, ``last_rx_s``: the rig's time of the last byte from a host), ``resets``,
         ``booting``, ``lag_s`` (how far the simulation trails the wall clock × speedup) and
-        ``slipped_s`` (:data:`MAX_LAG_S`), ``latency_ms`` (:class:`LineLatency`)."""
+        ``slipped_s`` (:data:`MAX_LAG_S`), ``latency_ms`` (:class:`LineLatency`),
+        ``hose_fill`` (how full of mortar the hose is, 0 … 1; None: a plant without a hose)."""
         b = self.board
         p = b.plant
         return {
@@ -317,6 +320,7 @@ class VirtualRig:
             "slipped_s": round(self.slipped_s, 6),
             "plant": self.plant, "speedup": self.speedup, "path": self.path,
             "latency_ms": self.line.latency_ms,
+            "hose_fill": None if p.fill_fraction is None else round(p.fill_fraction, 6),
         }
 
     # -- the port ------------------------------------------------------------------------
@@ -424,6 +428,13 @@ class VirtualRig:
                     return f"error encfail: channel {ch} is not 0 … {self.board.n - 1}"
                 p.encoder_ok[ch] = words[2] == "0"
                 return f"ok encfail {ch} {words[2]}"
+            if len(words) == 2 and words[0] == "hose" and words[1] in ("empty", "fill"):
+                if p.line is None:
+                    return (f"error hose {words[1]}: the {self.plant!r} plant has no hose "
+                            f"(plant 'twin' or 'dynamic' has one)")
+                (p.empty_hose if words[1] == "empty" else p.fill_hose)()
+                self._note(f"hose {words[1]}")
+                return f"ok hose {words[1]}"
             if words == ["reset"]:
                 self.reset("console")
                 return "ok reset"
@@ -433,7 +444,7 @@ class VirtualRig:
         except ValueError:
             pass
         return (f"error unknown command {line.strip()!r}: state, estop 0|1, encfail CH 0|1, "
-                f"reset, quit")
+                f"hose empty|fill, reset, quit")
 
     # -- the loop ------------------------------------------------------------------------
     def serve(self, console: IO[str] | None = None, out: IO[str] | None = None) -> None:
