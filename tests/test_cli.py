@@ -157,9 +157,11 @@ def _subcommands(parser: Any) -> list[tuple[tuple[str, ...], Any]]:
     return out
 
 
-def test_every_command_has_an_example_in_its_help() -> None:
+def test_every_command_has_an_example_in_its_help(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 11: every command's --help shows an example; the examples on the built-in
-    prototype (no board, no file of the user's) run as written and exit 0."""
+    prototype (no board, no file of the user's) run as written and exit 0 (in a directory of
+    their own: ``compare`` writes its figure, ``compare.png``, where it runs)."""
     import shlex
 
     from hoseprint.cli import build_parser
@@ -176,5 +178,7 @@ def test_every_command_has_an_example_in_its_help() -> None:
                                 "hoseprint compare ")):
                 runnable.append(line)
     assert len(runnable) == 4
+    monkeypatch.chdir(tmp_path)
     for line in runnable:
         assert main(shlex.split(line)[1:]) == 0, line
+    assert (tmp_path / "compare.png").stat().st_size > 0
