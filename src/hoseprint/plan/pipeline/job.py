@@ -24,6 +24,7 @@ from hoseprint.models import known_models
 from hoseprint.plan.pose.mount import Mount, mount_from_table
 from hoseprint.plan.pose.twinpath import TwinSpec
 from hoseprint.plan.timing.schedule import ON_LIMIT
+from hoseprint.plan.timing.following import FOLLOWING
 from hoseprint.plan.timing.shaper import SHAPERS
 from hoseprint.plan.toolpath.layers import LayerSpec
 from hoseprint.plan.toolpath.paths import PATH_KINDS, PathError, PathWarning, check_radius_for_bead
@@ -80,7 +81,7 @@ _MATERIAL_KEYS = ("preset", "open_time_s", "strict_open_time", "waste_fraction",
 _PUMP_KEYS = ("min_flow_lpm", "max_flow_lpm", "max_pressure_bar")
 _IK_KEYS = ("secondary", "step_m", "max_deviation_m")
 _PLAN_KEYS = ("max_setpoints",)
-_DYNAMICS_KEYS = ("shaper",)
+_DYNAMICS_KEYS = ("shaper", "following")
 #: The input shaper a job gets without ``[dynamics] shaper``: EI, robust to ±20 % of the
 #: frequency (``docs/dynamics.md``, "Shaping the motion").
 DEFAULT_SHAPER = "ei"
@@ -274,9 +275,16 @@ class DynamicsSpec:
     ``shaper``: the input shaper of the nozzle's motion for the hose's first modes at each
     stretch's poses and fill, one of :data:`~hoseprint.plan.timing.shaper.SHAPERS`
     (``"none"``: not shaped); default :data:`DEFAULT_SHAPER`.
+
+    ``following``: ``"compensated"`` — each set-point's tendon lengths carry the board's
+    predicted following error (:mod:`~hoseprint.plan.timing.following`: the PI loop supplying
+    the twin's tension and the motor's back-EMF), so that the tendons follow the plan; only a
+    twin plan knows its tensions, so it is the default of ``model = "twin"`` and refused for
+    the others — ``"none"``: the lengths as planned (the default of a kinematic plan).
     """
 
     shaper: str = DEFAULT_SHAPER
+    following: str = "none"
 
 
 @dataclass(frozen=True)
@@ -589,9 +597,17 @@ def _ik(data: Any, source: str) -> IKSpec:
     )
 
 
-def _dynamics(data: Any, source: str) -> DynamicsSpec:
+def _dynamics(data: Any, source: str, twin_model: bool) -> DynamicsSpec:
     t = _Table(source, "dynamics", data, _DYNAMICS_KEYS)
-    return DynamicsSpec(shaper=t.string("shaper", DEFAULT_SHAPER, choices=SHAPERS))
+    following = t.string("following", "compensated" if twin_model else "none",
+                         choices=FOLLOWING)
+    if following == "compensated" and not twin_model:
+        raise JobError(
+            f"{source}: [dynamics] following = \"compensated\" needs model = \"twin\" (the "
+            "compensation is computed from the twin's tendon tensions at each set-point); "
+            "allowed with this model: \"none\"")
+    return DynamicsSpec(shaper=t.string("shaper", DEFAULT_SHAPER, choices=SHAPERS),
+                        following=following)
 
 
 def _fill(data: dict[str, Any], material: MaterialSpec, robot: Robot, source: str,
@@ -724,7 +740,7 @@ def job_from_dict(
     pump = _pump(data.get("pump", {}), source)
     ik = _ik(data.get("ik", {}), source)
     limits = _plan(data.get("plan", {}), source)
-    dynamics = _dynamics(data.get("dynamics", {}), source)
+    dynamics = _dynamics(data.get("dynamics", {}), source, model_name == TWIN_MODEL)
     fill = _fill(data, material, robot, source, model_name == TWIN_MODEL)
     twin = None
     if model_name == TWIN_MODEL:

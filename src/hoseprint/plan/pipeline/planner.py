@@ -38,6 +38,7 @@ from hoseprint.plan.pose.twinpath import (
     axis_errors,
     hanging_twin,
 )
+from hoseprint.plan.timing.following import FollowingCompensation, FollowingLoop
 from hoseprint.plan.timing.limits import ChannelLimits, LimitCheck, LimitError, RateCheck
 from hoseprint.plan.timing.schedule import (
     SlowDown,
@@ -116,6 +117,7 @@ class _Setup:
     predict: str | None = None
     shaping: HoseShaping | None = None  # the hose's modes per stretch, the shapers
     sway: SwayPredictor | None = None
+    following: FollowingCompensation | None = None  # [dynamics] following = "compensated"
 
 
 @dataclass(frozen=True)
@@ -234,7 +236,19 @@ def _setup(job: Job | str | Path, progress: Progress | None = None,
         raise JobError(f"{job.source}: {exc}") from None
     return _Setup(job, kin, ik, waypoints, limits, options, t_start, twin_path, progress,
                   predictor, predict, HoseShaping(hanging, job.dynamics.shaper),
-                  SwayPredictor(proc.rate_hz))
+                  SwayPredictor(proc.rate_hz), _following(job))
+
+
+def _following(job: Job) -> FollowingCompensation | None:
+    """The following-error compensation of a ``[dynamics] following = "compensated"`` job
+    (the job refuses it without the twin's tensions)."""
+    if job.dynamics.following != "compensated":
+        return None
+    try:
+        return FollowingCompensation(FollowingLoop.from_robot(job.robot))
+    except ValueError as exc:
+        raise JobError(f"{job.source}: [dynamics] following = \"compensated\": {exc}; "
+                       "allowed: \"none\"") from None
 
 
 def _fill_density(job: Job) -> float:
@@ -338,6 +352,7 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
             shape = shape_from_bending(interpolate_channels(w.uv, seg, frac))
             shape[..., 1], prev_phi, carry = _unwrap(shape[..., 1], prev_phi, carry)
             platform = interpolate_channels(w.platforms, seg, frac)
+            commanded: F64 | None = None
             if s.twin is None:
                 lengths = kin.tendon_lengths(shape)
                 nozzle, axis_k = s.ik.forward(shape, platform)
@@ -349,19 +364,22 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
                 assert w.lengths is not None
                 lengths = interpolate_channels(w.lengths, seg, frac)
                 nozzle, axis = s.twin.predict(lengths, platform)
+                if s.following is not None:  # the drive's lag commanded away
+                    commanded = s.following.shift(t, lengths, s.twin.last_tensions_n)
+                    _check_travel(s, commanded, k0)
                 target = interpolate_channels(np.asarray(tp.points_w), seg, frac)
                 assert w.axes is not None
                 aim = interpolate_channels(w.axes, seg, frac)
                 aim /= np.linalg.norm(aim, axis=1, keepdims=True)
                 s.twin.stats.add_rows(k0, np.linalg.norm(nozzle - target, axis=1),
                                       axis_errors(axis, aim))
-            if s.sway is not None and w.stretches:
+            if s.sway is not None and w.stretches:  # the hose moves by the lengths followed
                 s.sway.add(k0, t, lengths, w.stretches, w.timing.stop_times_s)
             printing = tp.printing[seg]
             yield Program(
                 t_s=t,
                 shape=shape,
-                tendon_lengths_m=lengths,
+                tendon_lengths_m=lengths if commanded is None else commanded,
                 nozzle_w=nozzle,
                 platform_w=platform,
                 flow_lpm=np.where(printing, speed * area * LPM_PER_M3S, 0.0),
@@ -372,6 +390,27 @@ def _setpoints(s: _Setup, windows: Iterator[_Window]) -> Iterator[Program]:
                 axis_names=axis_names,
                 meta=meta,
             )
+
+
+def _check_travel(s: _Setup, commanded: F64, first: int) -> None:
+    """The compensated lengths within the tendons' travel (the planned ones are): else the
+    :class:`LimitError` naming the tendon, the set-point and the travel."""
+    robot = s.job.robot
+    d = robot.drive
+    disp = commanded - robot.straight_tendon_lengths_m
+    bad = (disp < d.travel_min_m) | (disp > d.travel_max_m)
+    if not bad.any():
+        return
+    k, i = (int(v) for v in np.argwhere(bad)[0])
+    value = float(disp[k, i])
+    allowed = d.travel_min_m if value < d.travel_min_m else d.travel_max_m
+    raise LimitError(
+        f"{s.job.source}: [dynamics] following = \"compensated\" shifts tendon {i + 1} to "
+        f"{value:.6g} m from straight at set-point {first + k}, past its travel "
+        f"[{d.travel_min_m:g}, {d.travel_max_m:g}] m; plan within the travel or set "
+        f"following = \"none\"; no program written",
+        limit="tendon travel", channel=f"l_{i + 1}_m", value=value, allowed=allowed,
+        setpoint=first + k, t_s=float((first + k) / s.job.process.rate_hz))
 
 
 def _unwrap(phi: F64, prev: F64 | None, carry: F64 | None) -> tuple[F64, F64, F64]:
@@ -620,6 +659,8 @@ def _dynamics(s: _Setup) -> dict[str, Any] | None:
     out = s.shaping.to_dict()
     if s.sway is not None:
         out["predicted_sway"] = s.sway.to_dict()
+    out["following"] = ({"following": "none", "applied": False} if s.following is None
+                        else s.following.to_dict())
     return out
 
 

@@ -224,6 +224,8 @@ class TwinPredictor:
         self.twin = twin
         self.stats = TwinStats()
         self._warm: TwinResult | None = None
+        #: the tendon tensions at the last call's set-points, ``(n, n_tendons)`` N
+        self.last_tensions_n: F64 = np.zeros((0, twin.robot.n_tendons))
 
     def predict(self, lengths: F64, platforms: F64) -> tuple[F64, F64]:
         """The twin's nozzle position and axis in W at set-points, in order (each solve
@@ -243,14 +245,17 @@ class TwinPredictor:
         """
         pos = np.empty((lengths.shape[0], 3))
         ax = np.empty((lengths.shape[0], 3))
+        tensions = np.empty(lengths.shape)
         for i in range(0, lengths.shape[0], PREDICT_CHUNK):
             j = min(i + PREDICT_CHUNK, lengths.shape[0])
             tw = self.twin.solve(lengths_m=lengths[i:j], warm_start=self._warm)
             self.stats.twin_solves += j - i
-            self.stats.add_tensions(np.asarray(tw.tensions_n).reshape(j - i, -1))
+            tensions[i:j] = np.asarray(tw.tensions_n).reshape(j - i, -1)
+            self.stats.add_tensions(tensions[i:j])
             pos[i:j] = platforms[i:j] + tw.position_b @ R_WB.T
             ax[i:j] = tw.axis_b @ R_WB.T
             self._warm = tw
+        self.last_tensions_n = tensions
         return pos, ax
 
 
@@ -454,6 +459,11 @@ class TwinPath:
     def predict(self, lengths: F64, platforms: F64) -> tuple[F64, F64]:
         """The twin's nozzle at set-points (:meth:`TwinPredictor.predict`)."""
         return self._predictor.predict(lengths, platforms)
+
+    @property
+    def last_tensions_n(self) -> F64:
+        """The tendon tensions at the last :meth:`predict`'s set-points, ``(n, n_tendons)`` N."""
+        return self._predictor.last_tensions_n
 
 
 def _angle(a: F64, b: F64) -> float:
