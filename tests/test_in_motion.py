@@ -16,6 +16,11 @@ References, none of them the planner's own prediction:
 - **the static twin plant** (a hose that cannot sway): the drive's own floor at the corners;
 - **the square's geometry**: each corner's error recomputed here as the distance of the
   printed points to the square's four sides (the G-code's corners at the layer's height).
+
+The first test leaves the drive's following error in (``[dynamics] following = "none"``: the
+shaping's own effect); the second commands it away (``"compensated"``, the twin plans'
+default) and holds issue 19's target: shaped, the largest error at a corner ≤ 1 mm on the
+dynamic, filled plant with the prototype's encoders.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ MORTAR = PAPER_MIX.per_cubic_metre().fresh_density_kg_m3
 #: layer starts and ends at the last one.
 CORNERS = np.array([[0.15, -0.15], [0.15, 0.15], [-0.15, 0.15], [-0.15, -0.15]])
 SPEED_MPS, ACCEL_MPS2 = 0.05, 0.25
+#: The tendon length of one encoder count on the prototype, m (46 µm).
+PROTO_COUNT_M = Robot.prototype().drive.metres_per_count
 #: How long after a stop the ringing is fitted, s (about 5 periods; it decays by ~4).
 WINDOW_S = 1.5
 
@@ -149,7 +156,7 @@ def test_shaping_takes_the_hoses_sway_out_of_the_corners(tmp_path: Path) -> None
     runs = {(r.plant, r.shaper): r
             for plant in ("dynamic", "twin")
             for r in print_in_motion(jobs, tmp_path / plant, shapers=("none", "ei"),
-                                     plant=plant)}
+                                     plant=plant, following="none")}
     rows = {key: _rows(r) for key, r in runs.items()}
 
     # corner_errors is the as-printed distance to the square's own sides, near each corner
@@ -184,3 +191,37 @@ def test_shaping_takes_the_hoses_sway_out_of_the_corners(tmp_path: Path) -> None
     worst = {key: max(r.corner_errors_m) for key, r in runs.items()}
     assert worst["dynamic", "none"] >= worst["twin", "none"] + 0.3e-3
     assert worst["dynamic", "ei"] <= worst["twin", "ei"] + 0.15e-3
+
+
+@pytest.mark.slow
+def test_compensating_the_drives_following_error_meets_a_millimetre_at_the_corners(
+        tmp_path: Path) -> None:
+    """EI-shaped, one layer: the set-points carrying the board's predicted following error
+    print within 1 mm of the square at every corner on the dynamic, filled plant, and on the
+    static twin plant (the drive's floor) well inside the uncompensated plan's error."""
+    jobs = {"square": (_one_layer(tmp_path), CORNERS)}
+    runs = {(plant, following): print_in_motion(jobs, tmp_path / plant, shapers=("ei",),
+                                                plant=plant, following=following)[0]
+            for plant, following in (("dynamic", "compensated"), ("twin", "compensated"),
+                                     ("twin", "none"))}
+    for key, r in runs.items():
+        assert r.following == key[1]
+        np.testing.assert_allclose(r.corner_errors_m, _square_corner_errors(_rows(r)),
+                                   atol=1e-5, err_msg=str(key))
+    # the tendons follow the plan: the uncompensated run's commands are the planned lengths
+    # (the same plan unshifted); the encoders' lengths lag them by counts uncompensated and
+    # by less than a count compensated (46 µm a count)
+    planned = _rows(runs["twin", "none"]).commanded_m
+    lag = {key: np.sqrt(np.mean((_rows(runs[key]).measured_m - planned) ** 2, axis=0))
+           for key in (("twin", "none"), ("twin", "compensated"))}
+    assert np.all(lag["twin", "none"] >= 1.5 * PROTO_COUNT_M)
+    assert np.all(lag["twin", "compensated"] <= 0.3 * lag["twin", "none"])
+    assert np.all(lag["twin", "compensated"] <= 0.6 * PROTO_COUNT_M)
+    worst = {key: max(r.corner_errors_m) for key, r in runs.items()}
+    assert worst["dynamic", "compensated"] <= 1.0e-3  # issue 19's target (0.94 mm measured)
+    # the drive's floor: 1.08 mm uncompensated, 0.54 mm compensated
+    assert worst["twin", "compensated"] <= 0.7 * worst["twin", "none"]
+    assert worst["twin", "compensated"] <= 0.7e-3
+    # the whole layer too
+    assert (runs["twin", "compensated"].run.path_error_rms_m
+            <= 0.7 * runs["twin", "none"].run.path_error_rms_m)

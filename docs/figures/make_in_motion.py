@@ -1,8 +1,11 @@
 """As printed, in motion (docs/dynamics.md): the demo's cylinder (4 layers) and the
 sharp-cornered G-code square (examples/square_twin.toml, 2 layers), planned with the twin for
 the full hose, unshaped and EI-shaped, run on the dynamic, filled sim plant (and the shaped
-square on the static twin plant: the drive's own floor). Writes docs/figures/in_motion.png
-and out/in_motion/in_motion.json, prints the table. About 3 minutes on this machine.
+square on the static twin plant: the drive's own floor), with the drive's following error
+left in (``[dynamics] following = "none"``) and the EI-shaped square also with it commanded
+away (``"compensated"``, the twin plans' default) on both plants. Writes
+docs/figures/in_motion.png and out/in_motion/in_motion.json, prints the table. About 4
+minutes on this machine.
 ``--fine-encoders``: the square only, for the prototype with encoders 16 times finer (the
 loop's gains per count divided by 16: the same stiffness per metre), on both plants.
 
@@ -51,30 +54,36 @@ def main() -> None:
         print(MOTION_HEADER)
         for plant in ("dynamic", "twin"):
             for r in print_in_motion({"square": (square, SQUARE_CORNERS)}, OUT / "fine" / plant,
-                                     plant=plant, robot=robot, say=print):
+                                     plant=plant, robot=robot, say=print, following="none"):
                 print(f"{r.job:<10} {r.shaper:<6} {plant:<8} corners (mm): "
                       f"{np.round(np.array(r.corner_errors_m) * 1e3, 2).tolist()}")
         return
     cylinder = demo_job("print_cylinder_twin")  # the demo's: 4 layers of the R = 0.2 m circle
     jobs = {"cylinder": (cylinder, np.array([[0.2, 0.0]])), "square": (square, SQUARE_CORNERS)}
     print(MOTION_HEADER)
-    runs = print_in_motion(jobs, OUT / "dynamic", say=print)
+    runs = print_in_motion(jobs, OUT / "dynamic", say=print, following="none")
     static = print_in_motion({"square": jobs["square"]}, OUT / "static", shapers=("ei",),
-                             plant="twin", say=lambda r: print(r + "   (static twin plant)"))
+                             plant="twin", say=print, following="none")
+    comp = [r for plant in ("dynamic", "twin")
+            for r in print_in_motion({"square": jobs["square"]}, OUT / plant, shapers=("ei",),
+                                     plant=plant, say=print, following="compensated")]
+    runs = [*runs, *comp]
     for r in (*runs, *static):
-        print(f"{r.job:<10} {r.shaper:<6} {r.plant:<8} corners (mm): "
+        print(f"{r.job:<10} {r.shaper:<6} {r.following:<11} {r.plant:<8} corners (mm): "
               f"{np.round(np.array(r.corner_errors_m) * 1e3, 2).tolist()}")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "in_motion.json").write_text(json.dumps([asdict(r) for r in (*runs, *static)],
                                                    indent=1))
-    by = {(r.job, r.shaper, r.plant): Path(r.run.plan_dir) / "journal.sqlite"
+    by = {(r.job, r.shaper, r.plant, r.following): Path(r.run.plan_dir) / "journal.sqlite"
           for r in (*runs, *static)}
     png = corner_sway_figure(
-        [("unshaped, dynamic plant", by["square", "none", "dynamic"]),
-         ("EI-shaped, dynamic plant", by["square", "ei", "dynamic"]),
-         ("EI-shaped, static twin plant", by["square", "ei", "twin"])],
-        [("unshaped", by["cylinder", "none", "dynamic"]),
-         ("EI-shaped", by["cylinder", "ei", "dynamic"])],
+        [("unshaped, dynamic plant", by["square", "none", "dynamic", "none"]),
+         ("EI-shaped, dynamic plant", by["square", "ei", "dynamic", "none"]),
+         ("EI-shaped, static twin plant", by["square", "ei", "twin", "none"]),
+         ("EI-shaped + following compensated, dynamic",
+          by["square", "ei", "dynamic", "compensated"])],
+        [("unshaped", by["cylinder", "none", "dynamic", "none"]),
+         ("EI-shaped", by["cylinder", "ei", "dynamic", "none"])],
         (0.15, 0.15), ROOT / "docs" / "figures" / "in_motion.png")
     print(f"wrote {png}")
 

@@ -85,7 +85,8 @@ def corner_sway_figure(corner_runs: Sequence[tuple[str, str | Path]],
     for ax in (ax_xy, ax_c, ax_s):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle("Twin plans on the dynamic, filled sim plant: unshaped and EI-shaped", fontsize=11)
+    fig.suptitle("Twin plans on the dynamic, filled sim plant: unshaped, EI-shaped, and with "
+                 "the drive's following error compensated", fontsize=11)
     out = Path(path)
     fig.savefig(out, dpi=100, bbox_inches="tight")
     return out

@@ -123,12 +123,12 @@ def print_on_sim(table: dict[str, Any], out_dir: str | Path, *, model: str,
                  robot: str | Path = "prototype", plant_robot: Robot | None = None,
                  label: str | None = None, speedup: float | str = "max",
                  say: Say | None = None, plant: str = "twin",
-                 shaper: str | None = None) -> PrintRun:
+                 shaper: str | None = None, following: str | None = None) -> PrintRun:
     """Plan ``table`` (a job table, as in a job file) with ``model`` for ``robot``, run it on the
     sim drive with the twin as plant (``plant_robot``'s twin when given; ``plant="dynamic"``:
     the swaying hose), its line full of the job's mortar from the start (a primed line: the
-    run does not prime), and report. ``shaper``: the job's ``[dynamics] shaper`` (None: the
-    table's, else the default).
+    run does not prime), and report. ``shaper``, ``following``: the job's ``[dynamics]
+    shaper`` and ``following`` (None: the table's, else the default).
 
     Returns
     -------
@@ -143,6 +143,8 @@ def print_on_sim(table: dict[str, Any], out_dir: str | Path, *, model: str,
         t.pop("twin", None)  # [twin] is the twin planner's table only
     if shaper is not None:
         t["dynamics"] = {**t.get("dynamics", {}), "shaper": shaper}
+    if following is not None:
+        t["dynamics"] = {**t.get("dynamics", {}), "following": following}
     job = job_from_dict(t, source=f"{label or model} job")
     summary = plan_job(job, out, predict=None if model == "twin" else "twin")
     rob = job.robot
@@ -292,6 +294,9 @@ class MotionRun:
     ----------
     job, shaper, plant
         What was printed, its ``[dynamics] shaper`` and the sim's plant.
+    following
+        Its ``[dynamics] following`` (``"compensated"``: the set-points carry the drive's
+        predicted following error).
     run
         The print (:class:`PrintRun`: the path error over every printed point).
     corner_errors_m
@@ -307,6 +312,7 @@ class MotionRun:
     job: str
     shaper: str
     plant: str
+    following: str
     run: PrintRun
     corner_errors_m: tuple[float, ...]
     duration_s: float
@@ -322,23 +328,24 @@ class MotionRun:
     def row(self) -> str:
         """One line of the table (mm)."""
         r = self.run
-        return (f"{self.job:<10} {self.shaper:<6} {self.duration_s:8.1f} "
+        return (f"{self.job:<10} {self.shaper:<6} {self.following[:4]:<5} {self.plant:<8} "
+                f"{self.duration_s:8.1f} "
                 f"{r.path_error_rms_m * 1e3:8.2f} {r.path_error_max_m * 1e3:8.2f} "
                 f"{self.corner_error_max_m * 1e3:8.2f} {self.predicted_at_stops_m * 1e3:9.3f} "
                 f"{self.predicted_max_m * 1e3:9.3f}")
 
 
 #: The two header lines of the in-motion table (:meth:`MotionRun.row`).
-MOTION_HEADER = (f"{'job':<10} {'shaper':<6} {'time':>8} {'printed':>8} {'(mm)':>8} "
-                 f"{'corners':>8} {'predicted':>9} {'sway (mm)':>9}\n"
-                 f"{'':<10} {'':<6} {'(s)':>8} {'RMS':>8} {'max':>8} {'max':>8} "
-                 f"{'at stops':>9} {'max':>9}")
+MOTION_HEADER = (f"{'job':<10} {'shaper':<6} {'foll.':<5} {'plant':<8} {'time':>8} "
+                 f"{'printed':>8} {'(mm)':>8} {'corners':>8} {'predicted':>9} {'sway (mm)':>9}\n"
+                 f"{'':<10} {'':<6} {'':<5} {'':<8} {'(s)':>8} {'RMS':>8} {'max':>8} "
+                 f"{'max':>8} {'at stops':>9} {'max':>9}")
 
 
 def print_in_motion(jobs: dict[str, tuple[dict[str, Any], F64]], out_dir: str | Path, *,
                     shapers: Sequence[str] = ("none", "ei"), plant: str = "dynamic",
                     robot: str | Path = "prototype", speedup: float | str = "max",
-                    say: Say | None = None) -> list[MotionRun]:
+                    say: Say | None = None, following: str | None = None) -> list[MotionRun]:
     """Each job planned with the twin for the full hose, shaped with each of ``shapers``,
     printed on the sim's ``plant`` (the swaying hose, its line full), and measured at its
     corners.
@@ -355,20 +362,25 @@ def print_in_motion(jobs: dict[str, tuple[dict[str, Any], F64]], out_dir: str | 
         The sim's plant (``"dynamic"``; ``"twin"``: the static one, for comparison).
     robot
         The robot planned for and simulated (``"prototype"`` or a robot file).
+    following
+        ``[dynamics] following`` (None: the job's, else the default, ``"compensated"`` for
+        these twin plans); the folders are named with it when given.
     """
     out = Path(out_dir)
     runs = []
     for name, (table, corners) in jobs.items():
         for shaper in shapers:
-            run = print_on_sim(table, out / f"{name}_{shaper}", model="twin", plant=plant,
+            tag = f"{name}_{shaper}" + ("" if following is None else f"_{following}")
+            run = print_on_sim(table, out / tag, model="twin", plant=plant,
                                robot=robot, shaper=shaper, label=f"{name}, {shaper}",
-                               speedup=speedup)
+                               speedup=speedup, following=following)
             summary = json.loads((Path(run.plan_dir) / "summary.json").read_text(
                 encoding="utf-8"))
             dyn = summary["dynamics"]
             pred = dyn["predicted_sway"]
             errs = corner_errors(Path(run.plan_dir) / "journal.sqlite", corners)
-            m = MotionRun(name, shaper, plant, run, tuple(float(e) for e in errs),
+            m = MotionRun(name, shaper, plant, dyn["following"]["following"], run,
+                          tuple(float(e) for e in errs),
                           float(summary["duration_s"]), tuple(dyn["first_mode_hz"]),
                           float(pred["at_stops_max_m"]), float(pred["max_m"]))
             runs.append(m)
