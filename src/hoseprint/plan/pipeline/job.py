@@ -23,8 +23,8 @@ from hoseprint.errors import HoseprintError
 from hoseprint.models import known_models
 from hoseprint.plan.pose.mount import Mount, mount_from_table
 from hoseprint.plan.pose.twinpath import TwinSpec
-from hoseprint.plan.timing.schedule import ON_LIMIT
 from hoseprint.plan.timing.following import FOLLOWING
+from hoseprint.plan.timing.schedule import ON_LIMIT
 from hoseprint.plan.timing.shaper import SHAPERS
 from hoseprint.plan.toolpath.layers import LayerSpec
 from hoseprint.plan.toolpath.paths import PATH_KINDS, PathError, PathWarning, check_radius_for_bead
