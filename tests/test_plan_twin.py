@@ -38,6 +38,9 @@ CYLINDER = {
     "process": {"bead_width_m": 0.05, "bead_height_m": 0.015, "speed_mps": 0.05,
                 "rate_hz": 50},
     "material": {"preset": "paper", "open_time_s": 1200},
+    # the program's lengths as the twin planned them (not shifted by the drive's predicted
+    # following error, docs/dynamics.md): the twin's nozzle at them is what is checked here
+    "dynamics": {"following": "none"},
 }
 
 
@@ -302,7 +305,7 @@ def test_the_papers_sweep_plans_at_its_own_speed_with_every_tendon_snug() -> Non
     # the law alone: an empty hose (the fresh twin below is empty) and no input shaping (its
     # ramps would lengthen the trapezoid the expected duration is computed from)
     table["twin"]["fill_density_kg_m3"] = 0.0
-    table["dynamics"] = {"shaper": "none"}
+    table["dynamics"] = {"shaper": "none", "following": "none"}
     p = plan(job_from_dict(table))
     s = p.summary
     assert s.twin["min_tension_n"] == 100.0 and not s.slowdowns

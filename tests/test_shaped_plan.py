@@ -37,9 +37,12 @@ WALL = {
 
 def _job(shaper: str | None = None, **changes: object) -> dict:
     data = copy.deepcopy(WALL)
+    # the lengths as planned (not shifted by the drive's predicted following error): the hose
+    # stepped through the program's lengths is the hose the plan meant
+    data["dynamics"] = {"following": "none"}
     data.update(changes)
     if shaper is not None:
-        data["dynamics"] = {"shaper": shaper}
+        data["dynamics"] = {**data["dynamics"], "shaper": shaper}
     return data
 
 
