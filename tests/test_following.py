@@ -107,6 +107,47 @@ def test_chunks_continue_the_state() -> None:
     np.testing.assert_array_equal(np.concatenate(parts), whole)
 
 
+def test_the_commands_stay_within_the_drive_limits_and_catch_up() -> None:
+    """A tendon that reverses at the acceleration limit (its second difference ``a_max h²``
+    at one set-point, as a timed plan may have) and goes taut there (the tension ramping
+    up): the shifted commands break the limits the final check has (first and second
+    differences, ``check_limits``); held to them, they pass it, equal the shift wherever it
+    was within reach, and catch up with it within a few set-points."""
+    from hoseprint.plan.timing.limits import ChannelLimits, check_limits
+
+    limits = ChannelLimits.tendons(PROTO)
+    h = 1.0 / RATE_HZ
+    t = np.arange(0.0, 2.0, h)
+    v = PROTO.drive.max_accel_mps2 * h / 2  # 5 mm/s: ±v is a_max over one set-point
+    t_k = 0.8  # the reversal
+    x = 0.69 - v * np.where(t <= t_k, t, 2 * t_k - t)
+    n = PROTO.n_tendons
+    lengths = np.repeat(x[:, None], n, axis=1)
+    tensions = (100.0 + 2000.0 * np.clip((t - t_k) / 0.3, 0.0, 1.0))[:, None] * np.ones(n)
+    plan_check = check_limits(lengths, RATE_HZ, limits)
+    assert plan_check.ok and plan_check.accel_ratio.max() == pytest.approx(1.0, rel=1e-6)
+    wanted = FollowingCompensation(_loop()).shift(t, lengths, tensions)
+    assert not check_limits(wanted, RATE_HZ, limits).ok
+    bounded = (limits.max_speed[:n], limits.max_accel[:n], RATE_HZ)
+    comp = FollowingCompensation(_loop(), bounded)
+    out = comp.shift(t, lengths, tensions)
+    assert check_limits(out, RATE_HZ, limits).ok
+    held = np.abs(out - wanted).max(axis=1)
+    assert 0 < comp.limited_setpoints == int(np.count_nonzero(held)) <= 10
+    assert comp.max_held_back_m == pytest.approx(float(held.max()), rel=1e-12)
+    # held back only where the tendon starts from rest (the back-EMF's step on top of the
+    # start) and at the reversal; caught up within a quarter second
+    when = t[np.flatnonzero(held)]
+    assert np.all((when <= 2 * h) | ((when >= t_k - 1e-9) & (when < t_k + 0.25))), when
+    np.testing.assert_array_equal(out[held == 0], wanted[held == 0])
+    assert comp.to_dict()["limited_setpoints"] == comp.limited_setpoints
+    # in chunks: the same commands (the limits' state carries over)
+    parts = FollowingCompensation(_loop(), bounded)
+    chunks = [parts.shift(t[a:b], lengths[a:b], tensions[a:b]) for a, b in
+              ((0, 3), (3, 41), (41, t.size))]
+    np.testing.assert_array_equal(np.concatenate(chunks), out)
+
+
 def test_a_loop_without_gains_is_refused() -> None:
     with pytest.raises(ValueError, match="no gains"):
         FollowingCompensation(replace(_loop(), kp=0.0, ki=0.0))

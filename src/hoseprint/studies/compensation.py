@@ -41,7 +41,8 @@ class SweepOnTwin:
         ``(m, 3)``: the twin's nozzle at every set-point of the ``model = "twin"`` program
         of the same sweep (printing rows).
     planned_lengths_m
-        ``(m, n_tendons)``: that program's commanded lengths on those rows, m.
+        ``(m, n_tendons)``: that program's lengths on those rows, m (as planned: the
+        program is planned with ``[dynamics] following = "none"``, there is no drive).
     summary
         That plan's summary.
     """
@@ -115,6 +116,9 @@ def shape_sweep_on_twin(
         # the empty hose, as the open-loop twins above (the paper's Fig. 8)
         "twin": {"pretension_m": float(pretension_m), "intent_model": "euler",
                  "fill_density_kg_m3": 0.0},
+        # no drive here: the twin's nozzle at the lengths as planned, not shifted by a
+        # board's predicted following error
+        "dynamics": {"following": "none"},
     })
     p = plan(replace(job, robot=robot))
     rows = p.program.printing

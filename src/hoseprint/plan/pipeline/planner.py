@@ -236,16 +236,19 @@ def _setup(job: Job | str | Path, progress: Progress | None = None,
         raise JobError(f"{job.source}: {exc}") from None
     return _Setup(job, kin, ik, waypoints, limits, options, t_start, twin_path, progress,
                   predictor, predict, HoseShaping(hanging, job.dynamics.shaper),
-                  SwayPredictor(proc.rate_hz), _following(job))
+                  SwayPredictor(proc.rate_hz), _following(job, limits))
 
 
-def _following(job: Job) -> FollowingCompensation | None:
+def _following(job: Job, limits: ChannelLimits) -> FollowingCompensation | None:
     """The following-error compensation of a ``[dynamics] following = "compensated"`` job
-    (the job refuses it without the twin's tensions)."""
+    (the job refuses it without the twin's tensions), its commands held to the tendons'
+    limits of the final check."""
     if job.dynamics.following != "compensated":
         return None
+    n = job.robot.n_tendons
     try:
-        return FollowingCompensation(FollowingLoop.from_robot(job.robot))
+        return FollowingCompensation(FollowingLoop.from_robot(job.robot), (
+            limits.max_speed[:n], limits.max_accel[:n], job.process.rate_hz))
     except ValueError as exc:
         raise JobError(f"{job.source}: [dynamics] following = \"compensated\": {exc}; "
                        "allowed: \"none\"") from None

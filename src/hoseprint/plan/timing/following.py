@@ -105,10 +105,24 @@ class FollowingCompensation:
     set-point starts settled (``e = 0``, the integral holding its load: the run's approach ends
     with a hold).
 
+    **Within the drive's limits.** The shift adds its own speed and acceleration to the
+    commanded lengths, most where the planned motion is already timed at the tendons'
+    acceleration limit and the tension bends (a tendon going taut). With ``limits``, each
+    commanded length is kept within the speed and acceleration the planner's final check
+    allows (the first and second differences at the set-point rate, from the commands
+    before): where the shifted length is not, the command goes as far toward it as the limits
+    allow and the rest of the shift follows at the next set-points. The planned motion is
+    never changed; the summary counts the set-points where the shift was held back and by
+    how much (:meth:`to_dict`).
+
     Parameters
     ----------
     loop
         The board's loop and motor (:meth:`FollowingLoop.from_robot`).
+    limits
+        ``(max_speed_mps, max_accel_mps2, rate_hz)``: per tendon, the largest speed, m/s, and
+        acceleration, m/s², of the commanded lengths, and the set-point rate, Hz; None: the
+        shift is not held to them (the final check still is).
 
     Raises
     ------
@@ -117,12 +131,23 @@ class FollowingCompensation:
         predict.
     """
 
-    def __init__(self, loop: FollowingLoop) -> None:
+    #: the share of a limit the commands use (the final check allows the limit itself; this
+    #: keeps the projection's rounding inside it)
+    LIMIT_SHARE = 1.0 - 1e-6
+
+    def __init__(self, loop: FollowingLoop,
+                 limits: tuple[F64, F64, float] | None = None) -> None:
         if loop.kp == 0 and loop.ki == 0 and loop.kd == 0:
             raise ValueError("the board's loop has no gains ([drive] kp_permille_per_count, "
                              "ki_permille_per_count_s, kd_permille_s_per_count all 0): its "
                              "following error cannot be predicted")
         self.loop = loop
+        self._limits = None if limits is None else (
+            np.asarray(limits[0], dtype=np.float64) * self.LIMIT_SHARE,
+            np.asarray(limits[1], dtype=np.float64) * self.LIMIT_SHARE, float(limits[2]))
+        self._c: F64 | None = None  # the last two commanded rows, m (2, n)
+        self.limited_setpoints = 0
+        self.max_held_back_m = 0.0
         self._t: float | None = None
         self._x: F64 | None = None  # last set-point, counts
         self._e: F64 | None = None  # its predicted error, counts
@@ -184,8 +209,38 @@ class FollowingCompensation:
             self.n_setpoints += d.shape[0]
         if d.size:
             self.last_shift_m = d[-1].copy()
+        out = np.asarray(lengths_m, dtype=np.float64) + d
+        if self._limits is not None:
+            out = self._within_limits(out)
         self.time_s += time.perf_counter() - t0
-        return np.asarray(lengths_m, dtype=np.float64) + d
+        return out
+
+    def _within_limits(self, wanted: F64) -> F64:
+        """``wanted`` ``(M, n)`` commanded lengths, each row moved as far toward it as the
+        speed and acceleration limits allow from the two commanded rows before (at rest
+        before the first row, as the final check has it)."""
+        assert self._limits is not None
+        v_max, a_max, rate = self._limits
+        dv, da = v_max / rate, a_max / rate / rate  # per set-point: m, m
+        out = np.empty_like(wanted)
+        c = self._c
+        for k in range(wanted.shape[0]):
+            if c is None:  # the first row: at rest before it (it carries no shift)
+                row = wanted[k].copy()
+                c = np.stack([row, row])
+            else:
+                coast = 2.0 * c[1] - c[0]
+                lo = np.maximum(coast - da, c[1] - dv)
+                hi = np.minimum(coast + da, c[1] + dv)
+                row = np.minimum(np.maximum(wanted[k], lo), hi)
+                held = float(np.abs(row - wanted[k]).max())
+                if held > 0.0:
+                    self.limited_setpoints += 1
+                    self.max_held_back_m = max(self.max_held_back_m, held)
+                c = np.stack([c[1], row])
+            out[k] = row
+        self._c = c
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """``summary.json`` ``dynamics.following``: what was applied, the shifts (m)."""
@@ -201,11 +256,13 @@ class FollowingCompensation:
                       "twin's tension and the back-EMF duty of the speed (motor_stall_torque_Nm, "
                       "motor_speed_rpm, gear_ratio, capstan_radius_m); only as good as those "
                       "constants on a rig"),
-            "time_constant_s": lp.kp / lp.ki if lp.ki > 0 else math.inf,
+            "time_constant_s": lp.kp / lp.ki if lp.ki > 0 else None,  # None: no integral
             "setpoints": self.n_setpoints,
             "max_shift_m": ([0.0] * width if self.max_shift_m is None
                             else [float(v) for v in self.max_shift_m]),
             "rms_shift_m": math.sqrt(self._sum_sq / (n * width)),
             "final_shift_m": None if last is None else [float(v) for v in last],
+            "limited_setpoints": self.limited_setpoints,
+            "max_held_back_m": self.max_held_back_m,
             "time_s": self.time_s,
         }
