@@ -202,6 +202,12 @@ class Plant:
         self.twin_time_s = 0.0  # wall-clock time spent in the twin's solves
         self._since_solve_s = 0.0
         self._solved_counts = np.full(n, np.nan)
+        # bend_rad's sections without a twin, worked out once (it runs every control period
+        # while the pump runs): per section its tendons, their offset and their number
+        self._bend_sections = tuple(
+            (np.asarray(idx, dtype=np.intp), float(self.offsets_m[idx[0]]), len(idx))
+            for idx in ([i for i, k in enumerate(self.section_of) if k == s]
+                        for s in set(self.section_of)))
         if self.hose is not None:
             self.tensions_n = self.hose.tensions_n.copy()
         if self.twin is not None:
@@ -301,10 +307,8 @@ class Plant:
             return total
         dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
         worst = 0.0
-        for s in set(self.section_of):
-            idx = [i for i, k in enumerate(self.section_of) if k == s]
-            d = float(self.offsets_m[idx[0]])
-            worst = max(worst, math.sqrt(2.0 * float(np.sum(dl[idx] ** 2)) / len(idx)) / d)
+        for idx, d, k in self._bend_sections:
+            worst = max(worst, math.sqrt(2.0 * float(np.sum(dl[idx] ** 2)) / k) / d)
         return worst
 
     def advance(self, h: float) -> None:
