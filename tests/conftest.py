@@ -4,11 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from hypothesis import settings
 
 from hoseprint import Robot
+
+if TYPE_CHECKING:
+    from hoseprint.plan import PlanSummary
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 settings.register_profile("hoseprint", derandomize=True, deadline=None, max_examples=200)
 settings.load_profile("hoseprint")
@@ -38,6 +44,27 @@ def plan_example_cylinder() -> Callable[[Path, int, int], Path]:
     """Plans a small ``examples/cylinder.toml``: ``plan_example_cylinder(out, layers,
     rate_hz)`` → its ``program.csv``."""
     return _plan_example_cylinder
+
+
+@pytest.fixture(scope="session")
+def planned_example(tmp_path_factory: pytest.TempPathFactory
+                    ) -> Callable[[str], tuple[PlanSummary, Path]]:
+    """``planned_example(name)`` → ``(summary, folder)``: ``plan_job(examples/NAME, folder,
+    preview=None)`` (the defaults), once per session, whichever test asks first; later asks
+    get the same folder. The planner is deterministic (its inputs are the file), so a second
+    plan of the same example would write the same program: each test still reads and checks
+    the program and summary itself. The folder is read-only by agreement: a test that writes
+    (a run's journal) writes into its own ``tmp_path``."""
+    from hoseprint.plan import plan_job
+
+    done: dict[str, tuple[PlanSummary, Path]] = {}
+
+    def get(name: str) -> tuple[PlanSummary, Path]:
+        if name not in done:
+            out = tmp_path_factory.mktemp(f"plan-{Path(name).stem}")
+            done[name] = (plan_job(EXAMPLES / name, out, preview=None), out)
+        return done[name]
+    return get
 
 
 # A rig's settings (HOSEPRINT_PORT, HOSEPRINT_ROBOT, the user's config file) must not reach

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import csv
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hoseprint.plan import plan_job
+from hoseprint.plan import PlanSummary
 from hoseprint.plan.pipeline.job import JobError, load_job
 from hoseprint.robot import Robot
 from hoseprint.runner.check import check_program
@@ -55,10 +56,11 @@ def _rows(path: Path) -> dict[str, np.ndarray]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", JOB_FILES, ids=[p.stem for p in JOB_FILES])
-def test_every_example_job_plans_within_the_drive_limits(path: Path, tmp_path: Path) -> None:
+def test_every_example_job_plans_within_the_drive_limits(
+        path: Path, tmp_path: Path,
+        planned_example: Callable[[str], tuple[PlanSummary, Path]]) -> None:
     job = load_job(path)
-    out = tmp_path / path.stem
-    summary = plan_job(job, out)
+    summary, out = planned_example(path.name)  # plan_job(path, out): once a session
     program = out / "program.csv"
     robot = job.robot
     info = check_program(program, robot)  # the runner's check, as before the first frame
@@ -88,10 +90,10 @@ def test_every_example_job_plans_within_the_drive_limits(path: Path, tmp_path: P
     assert np.all(flow[prog["printing"] == 0] == 0.0)
     assert not [w for w in summary.warnings if "more than" in w and "hold" in w], \
         summary.warnings  # the motors hold what the plan asks
-    _runs_with_the_defaults(program, robot, info.n_setpoints)
+    _runs_with_the_defaults(program, robot, info.n_setpoints, tmp_path / "journal.sqlite")
 
 
-def _runs_with_the_defaults(program: Path, robot: Robot, n: int) -> None:
+def _runs_with_the_defaults(program: Path, robot: Robot, n: int, journal: Path) -> None:
     """``hoseprint run PROGRAM`` with the defaults, on the sim board at its fastest: the line
     primed at the print's flow, done, every row applied once and in order by the board's own
     record (``SimBoard.applied``), no fault latched."""
@@ -102,7 +104,7 @@ def _runs_with_the_defaults(program: Path, robot: Robot, n: int) -> None:
     board = SimBoard(robot)
     link = SimLink(board, "max")
     try:
-        s = run_program(program, robot, link, program.with_name("journal.sqlite"),
+        s = run_program(program, robot, link, journal,
                         options=RunOptions(manual_platform=False))
     finally:
         link.close()

@@ -616,9 +616,9 @@ def test_open_time(tmp_path: Path) -> None:
 
 # -- examples and the command line ----------------------------------------------------------
 @pytest.mark.parametrize("name", ["triangle.toml", "wall.toml", "gcode_tower.toml"])
-def test_examples_plan(name: str, tmp_path: Path) -> None:
-    summary = plan_job(EXAMPLES / name, tmp_path, preview=None)
-    _, cols = _read_csv(tmp_path / "program.csv")
+def test_examples_plan(name: str, planned_example) -> None:
+    summary, out = planned_example(name)  # plan_job(EXAMPLES / name, out, preview=None)
+    _, cols = _read_csv(out / "program.csv")
     _check_rows(cols, Robot.prototype())
     assert summary.n_setpoints == cols["t_s"].size and summary.slowdowns == []
 
