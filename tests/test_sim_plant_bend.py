@@ -70,8 +70,9 @@ BENT_COUNTS = np.array([600.0, -300.0, -300.0, 400.0, -200.0, -200.0])
 
 
 def _primed_hold(board: SimBoard) -> tuple[list[int], list[float], bytes]:
-    """Configure, queue two set-points 0.5 s apart at a bent hose (BENT_COUNTS) with the pump at half,
-    RUN, and step 0.8 s: the board's applied record, the line pressure each period, its bytes."""
+    """Configure, queue two set-points 0.5 s apart at a bent hose (``BENT_COUNTS``) with the
+    pump at half, RUN, and step 0.8 s: the board's applied record, the line pressure each
+    period, its bytes."""
     robot = ROBOTS["prototype"]
     cfg = P.config_from_robot(robot)
     plant = board.plant
