@@ -12,6 +12,7 @@ the header ``SEQ``. docs/hardware.md ("simavr") has the plant and the timing.
 from __future__ import annotations
 
 import os
+import select
 import struct
 import subprocess
 import time
@@ -33,6 +34,10 @@ HARNESS = ROOT / "firmware/build/sim/hoseprint_sim"
 ROBOT = Robot.prototype()
 CONFIG = P.config_from_robot(ROBOT)
 MID = 1 << 25  # the encoder's own zero: the middle of the 2^26 counts (docs/hardware.md)
+#: The wall-clock time a wait on the harness's simulated clock may take at most, s: the
+#: harness paces simulated time to wall time and lags (never leads) on a loaded host, so a
+#: wait of a few simulated seconds that takes this long means a stalled harness: it fails.
+WALL_TIMEOUT_S = 60.0
 
 
 def make_firmware() -> None:
@@ -95,16 +100,20 @@ class Board:
 
     def wait_for(self, match: Callable[[Any], bool], timeout_s: float = 2.0,
                  heartbeat: bool = True) -> Any:
-        """The first reply that ``match`` accepts; HEARTBEATs every 50 ms while waiting."""
+        """The first reply that ``match`` accepts; HEARTBEATs every 50 ms while waiting.
+        Between reads it waits for the pty to have bytes (``select``), at most until the next
+        heartbeat is due."""
         t0 = last = time.monotonic()
         while time.monotonic() - t0 < timeout_s:
             for r in self._read():
                 if match(r):
                     return r
-            if heartbeat and time.monotonic() - last > 0.05:
+            now = time.monotonic()
+            if heartbeat and now - last > 0.05:
                 self.send(P.Heartbeat())
-                last = time.monotonic()
-            time.sleep(0.002)
+                last = now
+            due = min(t0 + timeout_s, last + 0.05 if heartbeat else t0 + timeout_s)
+            select.select([self.port.fileno()], [], [], max(0.0, due - now))
         raise AssertionError(f"no matching reply in {timeout_s} s; got {self.replies[-5:]}")
 
     def ack(self, msg: Any) -> Any:
@@ -131,12 +140,15 @@ class Board:
         return self.wait_for(lambda r: isinstance(r, P.StatusReply))
 
     def status_until(self, match: Callable[[Any], bool], timeout_s: float = 1.0) -> Any:
-        """STATUS until a reply ``match`` accepts (an input is sampled once per control
-        step, the pressure every 10 ms); the last reply if none did by ``timeout_s``."""
-        t0 = time.monotonic()
+        """STATUS every 5 ms of simulated time until a reply ``match`` accepts (an input is
+        sampled once per control step, the pressure every 10 ms); the last reply if none did
+        by ``timeout_s`` of simulated time (the harness's clock: a loaded host slows it, not
+        the check)."""
+        end_us = self.state()["t_us"] + round(timeout_s * 1e6)
         s = self.status()
-        while not match(s) and time.monotonic() - t0 < timeout_s:
-            time.sleep(0.005)
+        while not match(s):
+            if self.wait_sim_us(5000)["t_us"] >= end_us:
+                return self.status()
             s = self.status()
         return s
 
@@ -160,6 +172,33 @@ class Board:
                 "steps": int(kv["enc_reads"]), "max_step_us": int(kv["max_step_us"]),
                 "brake": int(kv["brake"]), "resets": int(kv["resets"]), "vib": int(kv["vib"]),
                 "turns_pending": int(kv["turns_pending"])}
+
+    def wait_state(self, match: Callable[[dict[str, Any]], bool], what: str,
+                   heartbeat_us: int | None = None,
+                   timeout_s: float = WALL_TIMEOUT_S) -> dict[str, Any]:
+        """The harness's :meth:`state` until ``match`` accepts it: the state then. Each
+        ``state`` is answered at the harness's next simulated millisecond (it reads its
+        commands once a simulated ms), so the loop runs on the simulated clock, not on
+        sleeps. With ``heartbeat_us``, a HEARTBEAT each that many simulated µs (the board's
+        watchdog fed). Fails, saying ``what`` it waited for, after ``timeout_s`` of wall time."""
+        t0 = time.monotonic()
+        st = self.state()
+        beat = st["t_us"]
+        while not match(st):
+            if time.monotonic() - t0 > timeout_s:
+                raise AssertionError(f"{what}: not in {timeout_s} s of wall time; {st}")
+            if heartbeat_us is not None and st["t_us"] - beat >= heartbeat_us:
+                self.send(P.Heartbeat())
+                beat = st["t_us"]
+            st = self.state()
+        return st
+
+    def wait_sim_us(self, us: int, heartbeat_us: int | None = None) -> dict[str, Any]:
+        """Until the harness's simulated clock has run ``us`` µs from now (``state``'s
+        ``t_us``): the state then (:meth:`wait_state`)."""
+        t_end = self.state()["t_us"] + us
+        return self.wait_state(lambda st: st["t_us"] >= t_end, f"{us} us of simulated time",
+                               heartbeat_us)
 
     def configure(self) -> None:
         self.hello()
@@ -229,7 +268,7 @@ def settle(board: Board, target: tuple[int, ...], end_ms: int,
                 return s, err
         else:
             since = None
-        time.sleep(0.02)
+        board.wait_sim_us(20_000)
     raise AssertionError(f"not settled in {timeout_s} s: {s.encoder_counts} vs {target}")
 
 
@@ -278,21 +317,20 @@ def test_control_rate_holds_1_khz_during_a_six_tendon_move(board: Board) -> None
     sign = (1, -1, 1, -1, 1, -1)
     # 1.8 s (61 set-points fill the queue), 667 counts/s on every tendon (< 3618, the speed
     # limit): the count needs 1.05 s of it, the rest is margin for a loaded host (the
-    # harness keeps simulated time near wall time; the sleeps and reads around the count can
+    # harness keeps simulated time near wall time; the waits and reads around the count can
     # take longer than they say)
     for k in range(61):
         counts = tuple(c + s_ * 20 * k for c, s_ in zip(here, sign, strict=True))
         assert board.ack(P.Setpoint(k, 30 * k, counts)).code == P.AckCode.APPLIED
     assert isinstance(board.ack(P.Run()), P.Ack)
-    time.sleep(0.1)
+    board.wait_sim_us(100_000, heartbeat_us=50_000)  # the move under way
     board.sim("resetmax")
     a = board.state()
-    while True:  # heartbeats only (no STATUS polling, which adds its own parse cost)
-        board.send(P.Heartbeat())
-        time.sleep(0.05)
-        b = board.state()
-        if b["t_us"] - a["t_us"] >= 1_050_000:
-            break
+    # heartbeats only, each 50 ms of simulated time (no STATUS polling, which adds its own
+    # parse cost)
+    board.send(P.Heartbeat())
+    b = board.wait_state(lambda st: st["t_us"] - a["t_us"] >= 1_050_000,
+                         "1.05 s of the move", heartbeat_us=50_000)
     assert all(d != 0 for d in b["duty"]), b  # still moving at the end of the count
     rate = (b["steps"] - a["steps"]) / ((b["t_us"] - a["t_us"]) / 1e6)
     assert rate >= 990.0, (rate, b["max_step_us"])
@@ -309,28 +347,20 @@ def test_lost_host_stops_the_pump_within_200_ms_and_holds_the_hose(board: Board)
     while time.monotonic() - t0 < 0.3:  # moving, STATUS polled, heartbeats flowing
         board.status()
     assert board.sim("resetmax") == "ok resetmax"  # the step intervals from here on
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 0.2:
-        board.send(P.Heartbeat())
-        time.sleep(0.05)
-    st = board.state()
+    board.send(P.Heartbeat())
+    st = board.wait_sim_us(200_000, heartbeat_us=50_000)
     assert all(d != 0 for d in st["duty"]), st
     assert st["pump"] == [1, 500 * 255 // 1000], st  # enable pin high, OCR2B = 127
-    # silence: no byte from now on
-    t_end = time.monotonic() + 5.0
-    while time.monotonic() < t_end:
-        st = board.state()
-        if st["t_us"] - st["last_rx_us"] > 1_500_000:
-            break
-        time.sleep(0.05)
+    # silence: no byte from now on, for 1.5 s of simulated time
+    st = board.wait_state(lambda st: st["t_us"] - st["last_rx_us"] > 1_500_000,
+                          "1.5 s of silence")
     # the pump went off with the fault (docs/safety.md: a lost host stops the pump at once
     # and the tendons along their path); the motors stay powered and hold the hose where
     # the stop ended: the brakes released, the counts still (no duty is 0 needed: the
     # loops hold against the plant's zero load with little output)
     assert st["pump"][0] == 0 and st["brake"] == 0, st
     a = board.state()["counts"]
-    time.sleep(0.3)
-    b = board.state()["counts"]
+    b = board.wait_sim_us(300_000)["counts"]
     assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= 2, (a, b)
     s = board.status()
     assert s.faults & P.Fault.WATCHDOG and s.state == P.State.FAULTED
@@ -498,15 +528,12 @@ def control_rate_with_the_platform(board: Board, sps: int) -> tuple[float, dict,
         plat = round(0.5 * acc * min(t, t_up) ** 2 + sps * max(0.0, t - t_up))
         assert board.ack(P.Setpoint(k, 30 * k, counts, platform_steps=plat)).code == 0
     assert isinstance(board.ack(P.Run()), P.Ack)
-    time.sleep(0.1)
+    board.wait_sim_us(100_000, heartbeat_us=50_000)  # the move under way
     board.sim("resetmax")
     a, pa = board.state(), platform(board)
-    while True:
-        board.send(P.Heartbeat())
-        time.sleep(0.05)
-        b = board.state()
-        if b["t_us"] - a["t_us"] >= 1_000_000:
-            break
+    board.send(P.Heartbeat())
+    b = board.wait_state(lambda st: st["t_us"] - a["t_us"] >= 1_000_000, "1 s of the move",
+                         heartbeat_us=50_000)
     pb = platform(board)
     assert all(d != 0 for d in b["duty"]), b
     assert board.status().faults == 0
@@ -625,13 +652,14 @@ def test_a_hung_bus_resets_the_board_by_its_watchdog(board: Board) -> None:
     board.configure()
     assert board.hello().reset_cause == P.ResetCause.POWER_ON
     board.sim("spihang 1")  # the encoder read's busy-wait never ends
-    t0 = time.monotonic()
-    while board.state()["resets"] == 0 and time.monotonic() - t0 < 2.0:
-        time.sleep(0.01)
+    t_hang = board.state()["t_us"]
+    # the watchdog's reset, within 2 s of simulated time
+    board.wait_state(lambda st: st["resets"] > 0 or st["t_us"] - t_hang > 2_000_000,
+                     "a reset by the watchdog")
     board.sim("spihang 0")
     st = board.state()
     assert st["resets"] >= 1 and st["duty"] == [0] * 6 and st["brake"] == 1, st
-    time.sleep(0.1)  # the reboot (the board's start-up) before anyone talks to it
+    board.wait_sim_us(100_000)  # the reboot (the board's start-up) before anyone talks to it
     board.seq = 0  # a new session with the rebooted board
     h = board.hello()
     assert h.reset_cause & P.ResetCause.WATCHDOG and h.config_crc == 0, h
@@ -653,8 +681,7 @@ def test_hold_and_estop_act_ahead_of_a_lost_frame_and_the_queue(board: Board) ->
     # move's end (3 s), powered
     def still() -> bool:
         a = board.state()
-        time.sleep(0.1)
-        b = board.state()
+        b = board.wait_sim_us(100_000)
         return max(abs(x - y) for x, y in zip(a["counts"], b["counts"], strict=True)) <= 2
     t0 = time.monotonic()
     while not still() and time.monotonic() - t0 < 2.0:

@@ -68,9 +68,9 @@ def test_one_full_read_whose_turns_disagree_is_no_fault(board: Board) -> None:
     configure(board)
     here = board.status().encoder_counts
     assert board.sim("encturnsonce 1 1") == "ok encturnsonce 1 1"
-    t0 = time.monotonic()
-    while board.state()["turns_pending"] and time.monotonic() - t0 < 1.0:
-        time.sleep(0.005)
+    t_us = board.state()["t_us"]
+    board.wait_state(lambda st: not st["turns_pending"] or st["t_us"] - t_us > 1_000_000,
+                     "the one-shot read, within 1 s of simulated time")
     assert board.state()["turns_pending"] == 0  # the board read it (a full read of channel 1)
     for _ in range(10):  # ~60 ms: every channel read in full again, several times
         s = board.status()
@@ -118,8 +118,7 @@ def test_a_setpoint_too_fast_naks_speed_and_holds(board: Board) -> None:
     # stopped along the path, well short of the move's end, and held there
     assert all(0 < c - h < 900 for c, h in zip(s.encoder_counts, here, strict=True)), s
     a = board.state()["counts"]
-    time.sleep(0.2)
-    b = board.state()["counts"]
+    b = board.wait_sim_us(200_000)["counts"]
     assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= TOL_COUNTS, (a, b)
 
 
@@ -137,7 +136,7 @@ def ramp_current(b: Board, ua0: float, bar_per_s: float, seconds: float) -> Any:
         s = b.status()
         if s.faults or dt >= seconds:
             return s
-        time.sleep(0.005)
+        b.wait_sim_us(5000)
 
 
 def test_a_pressure_rising_too_fast_stops_the_pump_and_holds(board: Board) -> None:
@@ -146,7 +145,7 @@ def test_a_pressure_rising_too_fast_stops_the_pump_and_holds(board: Board) -> No
     assert CONFIG.over_pressure_mbar == 15000
     board.sim("current 6000")  # 3.1 bar
     board.status_until(lambda s: abs(s.pressure_mbar - 3125) < 100)
-    time.sleep(0.15)  # the rate's 100 ms window filled at the new level
+    board.wait_sim_us(150_000)  # the rate's 100 ms window filled at the new level
     start_move(board, (0,) * 6, 5000, pump_permille=500)
     assert board.status().faults == 0 and board.state()["pump"][0] == 1
     # a rise at 0.4 of the limit for 0.6 s (2.4 bar): no fault
