@@ -307,8 +307,9 @@ class Plant:
             return total
         dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
         worst = 0.0
+        add = np.add.reduce  # what np.sum runs, without its wrapper's cost per call
         for idx, d, k in self._bend_sections:
-            worst = max(worst, math.sqrt(2.0 * float(np.sum(dl[idx] ** 2)) / k) / d)
+            worst = max(worst, math.sqrt(2.0 * float(add(dl[idx] ** 2)) / k) / d)
         return worst
 
     def advance(self, h: float) -> None:
