@@ -225,14 +225,32 @@ def _same_board_stats(cli_stats: dict, raw: object) -> None:
     assert 0 < cli_stats["max_step_gap_ms"] <= raw.max_gap_us / 1000  # type: ignore[attr-defined]
 
 
+def _quiet_for(harness: subprocess.Popen[str], us: int, timeout_s: float = 60.0) -> None:
+    """Until the harness's simulated clock is ``us`` µs past the last byte the board
+    received (its ``state``: ``t_us``, ``last_rx_us``): the host gone that long, by the
+    board's clock. Each ``state`` is answered at the harness's next simulated ms (no sleep);
+    fails after ``timeout_s`` of wall time."""
+    import time
+
+    assert harness.stdin is not None and harness.stdout is not None
+    t0 = time.monotonic()
+    while True:
+        harness.stdin.write("state\n")
+        harness.stdin.flush()
+        line = harness.stdout.readline()
+        kv = dict(w.split("=", 1) for w in line.split()[1:])
+        assert line.startswith("state "), line
+        if int(kv["t_us"]) - int(kv["last_rx_us"]) >= us:
+            return
+        assert time.monotonic() - t0 < timeout_s, f"the line not quiet for {us} us: {line}"
+
+
 def test_commands_one_after_another_at_a_powered_board(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     """A person at a powered board types one command after another, each opening the port
     anew, with pauses between them longer than the board's watchdog: an idle board whose
     host went away holds where it is, and that is no fault the next command must clear."""
-    import time
-
     harness = subprocess.Popen([str(ROOT / "firmware/build/sim/hoseprint_sim"),
                                 str(ROOT / "firmware/build/hoseprint.elf")],
                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
@@ -242,10 +260,10 @@ def test_commands_one_after_another_at_a_powered_board(
         pty = next(line.split()[1] for line in harness.stdout if line.startswith("pty "))
         s = _json(capsys, ["drive", "status", "--port", pty, "--json"])
         assert s["faults"] == []
-        time.sleep(0.5)  # the host is gone for longer than watchdog_ms (200)
+        _quiet_for(harness, 500_000)  # the host is gone for longer than watchdog_ms (200)
         m = _json(capsys, ["drive", "move", "0", "0", "0.2", "0", "--port", pty, "--json"])
         assert m["faults"] == []
-        time.sleep(0.5)
+        _quiet_for(harness, 500_000)
         s = _json(capsys, ["drive", "status", "--port", pty, "--json"])
         assert s["faults"] == [] and s["state"] == "idle"
         # still where the move left it: the idle board held the hose
@@ -253,7 +271,7 @@ def test_commands_one_after_another_at_a_powered_board(
         _same_board_stats(s["stats"], _read_stats(pty))
         assert cli.main(["drive", "clear", "--port", pty]) == 0, capsys.readouterr().err
         capsys.readouterr()
-        time.sleep(0.5)
+        _quiet_for(harness, 500_000)
         j = _json(capsys, ["drive", "jog", "1", "0.001", "--port", pty, "--json"])
         assert j["faults"] == []
     finally:
