@@ -153,9 +153,10 @@ def test_sigint_pauses_job_resume_continues_second_sigint_aborts(
         _wait(lambda: _applied_rows(journal) >= 10, 60, "the first journaled rows")
         host.send_signal(signal.SIGINT)
         _wait(lambda: _state(journal) == "paused", 10, "the pause")
-        time.sleep(0.3)
+        # a paused journal holds every row the board applied (the runner journals them once
+        # the board's clock has stopped, then the state: stream.py's _hold)
         held = _applied_rows(journal)
-        time.sleep(1.0)
+        time.sleep(1.0)  # not a synchronisation: the second watched for rows while held
         assert _applied_rows(journal) == held  # nothing applied while held
         st = subprocess.run([*HOSEPRINT, "job", "status", "--journal", str(journal)],
                             capture_output=True, text=True)
