@@ -2,7 +2,9 @@
 while the pump runs) works out its sections once at construction: against the formula as it
 was written per call (kept here verbatim as the reference), bit for bit, on random capstan
 positions of every robot of the examples; against the closed form of a constant-curvature
-bend; and two boards, one with the reference, give the same record of a primed hold."""
+bend; and two boards, one with the reference, give the same record of a primed hold. It
+also keeps its last value with the capstan positions it is of (a hose at rest has the same
+bend period after period)."""
 
 from __future__ import annotations
 
@@ -42,6 +44,22 @@ def test_the_bend_is_the_per_call_formula_bit_for_bit(name: str) -> None:
         for _ in range(200):
             plant.position = zero + rng.normal(0.0, scale, zero.size)
             assert plant.bend_rad() == reference_bend_rad(plant)
+
+
+def test_the_bend_follows_positions_changed_in_place_and_replaced() -> None:
+    # the bend is kept with the positions it is of: a change in place, or a new array, is
+    # a new bend; the same positions again the same
+    plant = SimBoard(ROBOTS["prototype"]).plant
+    straight = plant.bend_rad()
+    assert straight == reference_bend_rad(plant) == 0.0
+    plant.position += BENT_COUNTS
+    bent = plant.bend_rad()
+    assert bent == reference_bend_rad(plant) > 0.1
+    assert plant.bend_rad() == bent
+    plant.position[0] += 1.0
+    assert plant.bend_rad() == reference_bend_rad(plant) != bent
+    plant.position = plant.drive.zero_counts.astype(np.float64)
+    assert plant.bend_rad() == 0.0
 
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))

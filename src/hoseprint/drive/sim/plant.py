@@ -208,6 +208,9 @@ class Plant:
             (np.asarray(idx, dtype=np.intp), float(self.offsets_m[idx[0]]), len(idx))
             for idx in ([i for i, k in enumerate(self.section_of) if k == s]
                         for s in set(self.section_of)))
+        # ... and its last value, with the capstan positions it is of (their bytes): a hose
+        # at rest (the priming's hold, minutes of it) has the same bend period after period
+        self._bend_last: tuple[bytes, float] = (b"", 0.0)
         if self.hose is not None:
             self.tensions_n = self.hose.tensions_n.copy()
         if self.twin is not None:
@@ -305,11 +308,15 @@ class Plant:
             for i, j in itertools.pairwise(ends):
                 total += math.acos(min(1.0, max(-1.0, float(np.dot(z[i], z[j])))))
             return total
+        key = self.position.tobytes()
+        if key == self._bend_last[0]:  # the same positions: the same bend
+            return self._bend_last[1]
         dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
         worst = 0.0
         add = np.add.reduce  # what np.sum runs, without its wrapper's cost per call
         for idx, d, k in self._bend_sections:
             worst = max(worst, math.sqrt(2.0 * float(add(dl[idx] ** 2)) / k) / d)
+        self._bend_last = (key, worst)
         return worst
 
     def advance(self, h: float) -> None:
