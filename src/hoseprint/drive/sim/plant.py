@@ -205,7 +205,7 @@ class Plant:
         # bend_rad's sections without a twin, worked out once (it runs every control period
         # while the pump runs): per section its tendons, their offset and their number
         self._bend_sections = tuple(
-            (np.asarray(idx, dtype=np.intp), float(self.offsets_m[idx[0]]), len(idx))
+            (tuple(idx), float(self.offsets_m[idx[0]]), len(idx))
             for idx in ([i for i, k in enumerate(self.section_of) if k == s]
                         for s in set(self.section_of)))
         # ... and its last value, with the capstan positions it is of (their bytes): a hose
@@ -311,11 +311,17 @@ class Plant:
         key = self.position.tobytes()
         if key == self._bend_last[0]:  # the same positions: the same bend
             return self._bend_last[1]
-        dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
+        # in Python floats, element by element, as numpy would: (position - zero) * mpc, its
+        # square, summed left to right from 0 (numpy's sum of fewer than 8 values)
+        mpc = self.drive.metres_per_count
+        dl = [(x - z) * mpc for x, z in zip(self.position.tolist(),
+                                            self.drive.zero_counts.tolist(), strict=True)]
         worst = 0.0
-        add = np.add.reduce  # what np.sum runs, without its wrapper's cost per call
         for idx, d, k in self._bend_sections:
-            worst = max(worst, math.sqrt(2.0 * float(add(dl[idx] ** 2)) / k) / d)
+            sq = 0.0
+            for i in idx:
+                sq += dl[i] * dl[i]
+            worst = max(worst, math.sqrt(2.0 * sq / k) / d)
         self._bend_last = (key, worst)
         return worst
 
