@@ -256,18 +256,19 @@ class SimBoard:
 
         def read_encoders(_ctx: int, counts: C.Array[C.c_int32], ok: C.Array[C.c_uint8],
                           n: int) -> None:
-            enc = p.encoder_counts()
+            enc = p.encoder_counts().tolist()  # Python ints and bools, not numpy scalars
+            good = p.encoder_ok.tolist()
             for i in range(n):
                 if i < self.n:
-                    counts[i] = int(enc[i])
-                    ok[i] = ENC_FULL if p.encoder_ok[i] else ENC_BAD
+                    counts[i] = enc[i]
+                    ok[i] = ENC_FULL if good[i] else ENC_BAD
                 else:  # a channel without a tendon: parked mid-range
                     counts[i] = int(p.drive.counts_range // 2)
                     ok[i] = ENC_FULL
 
         def write_motors(_ctx: int, permille: C.Array[C.c_int16], n: int) -> None:
-            for i in range(min(n, self.n)):
-                p.duty[i] = permille[i] / 1000.0
+            k = min(n, self.n)
+            p.duty[:k] = [permille[i] / 1000.0 for i in range(k)]
 
         def write_pump(_ctx: int, enable: int, permille: int) -> None:
             p.pump_on, p.pump_permille = bool(enable), int(permille)
