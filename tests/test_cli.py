@@ -157,10 +157,14 @@ def _subcommands(parser: Any) -> list[tuple[tuple[str, ...], Any]]:
     return out
 
 
-def test_every_command_has_an_example_in_its_help() -> None:
+def test_every_command_has_an_example_in_its_help(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 11: every command's --help shows an example; the examples on the built-in
-    prototype (no board, no file of the user's) run as written and exit 0."""
+    prototype (no board, no file of the user's) run as written and exit 0 (in a fresh
+    folder: ``hoseprint compare`` writes compare.png where it runs, not into the checkout)."""
     import shlex
+
+    monkeypatch.chdir(tmp_path)
 
     from hoseprint.cli import build_parser
 
