@@ -202,6 +202,15 @@ class Plant:
         self.twin_time_s = 0.0  # wall-clock time spent in the twin's solves
         self._since_solve_s = 0.0
         self._solved_counts = np.full(n, np.nan)
+        # bend_rad's sections without a twin, worked out once (it runs every control period
+        # while the pump runs): per section its tendons, their offset and their number
+        self._bend_sections = tuple(
+            (tuple(idx), float(self.offsets_m[idx[0]]), len(idx))
+            for idx in ([i for i, k in enumerate(self.section_of) if k == s]
+                        for s in set(self.section_of)))
+        # ... and its last value, with the capstan positions it is of (their bytes): a hose
+        # at rest (the priming's hold, minutes of it) has the same bend period after period
+        self._bend_last: tuple[bytes, float] = (b"", 0.0)
         if self.hose is not None:
             self.tensions_n = self.hose.tensions_n.copy()
         if self.twin is not None:
@@ -299,12 +308,21 @@ class Plant:
             for i, j in itertools.pairwise(ends):
                 total += math.acos(min(1.0, max(-1.0, float(np.dot(z[i], z[j])))))
             return total
-        dl = (self.position - self.drive.zero_counts) * self.drive.metres_per_count
+        key = self.position.tobytes()
+        if key == self._bend_last[0]:  # the same positions: the same bend
+            return self._bend_last[1]
+        # in Python floats, element by element, as numpy would: (position - zero) * mpc, its
+        # square, summed left to right from 0 (numpy's sum of fewer than 8 values)
+        mpc = self.drive.metres_per_count
+        dl = [(x - z) * mpc for x, z in zip(self.position.tolist(),
+                                            self.drive.zero_counts.tolist(), strict=True)]
         worst = 0.0
-        for s in set(self.section_of):
-            idx = [i for i, k in enumerate(self.section_of) if k == s]
-            d = float(self.offsets_m[idx[0]])
-            worst = max(worst, math.sqrt(2.0 * float(np.sum(dl[idx] ** 2)) / len(idx)) / d)
+        for idx, d, k in self._bend_sections:
+            sq = 0.0
+            for i in idx:
+                sq += dl[i] * dl[i]
+            worst = max(worst, math.sqrt(2.0 * sq / k) / d)
+        self._bend_last = (key, worst)
         return worst
 
     def advance(self, h: float) -> None:
