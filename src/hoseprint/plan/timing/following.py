@@ -82,7 +82,7 @@ class FollowingLoop:
                    kd=d.kd_permille_s_per_count,
                    load_permille_per_n=1000.0 * d.capstan_radius_m / (
                        d.gear_ratio * d.motor_stall_torque_Nm),
-                   no_load_cps=d.motor_speed_rpm / 60.0 / d.gear_ratio * d.encoder_counts_per_rev,
+                   no_load_cps=d.max_tendon_speed_mps / d.metres_per_count,
                    direction=int(d.encoder_direction), metres_per_count=d.metres_per_count)
 
     def counts(self, lengths_m: F64) -> F64:
@@ -145,7 +145,7 @@ class FollowingCompensation:
         self._limits = None if limits is None else (
             np.asarray(limits[0], dtype=np.float64) * self.LIMIT_SHARE,
             np.asarray(limits[1], dtype=np.float64) * self.LIMIT_SHARE, float(limits[2]))
-        self._c: F64 | None = None  # the last two commanded rows, m (2, n)
+        self._c: tuple[F64, F64] | None = None  # the last two commanded rows, m
         self.limited_setpoints = 0
         self.max_held_back_m = 0.0
         self._t: float | None = None
@@ -207,7 +207,6 @@ class FollowingCompensation:
                 self.max_shift_m, top)
             self._sum_sq += float(np.sum(d * d))
             self.n_setpoints += d.shape[0]
-        if d.size:
             self.last_shift_m = d[-1].copy()
         out = np.asarray(lengths_m, dtype=np.float64) + d
         if self._limits is not None:
@@ -227,17 +226,18 @@ class FollowingCompensation:
         for k in range(wanted.shape[0]):
             if c is None:  # the first row: at rest before it (it carries no shift)
                 row = wanted[k].copy()
-                c = np.stack([row, row])
+                c = (row, row)
             else:
-                coast = 2.0 * c[1] - c[0]
-                lo = np.maximum(coast - da, c[1] - dv)
-                hi = np.minimum(coast + da, c[1] + dv)
+                before, last = c
+                coast = 2.0 * last - before
+                lo = np.maximum(coast - da, last - dv)
+                hi = np.minimum(coast + da, last + dv)
                 row = np.minimum(np.maximum(wanted[k], lo), hi)
                 held = float(np.abs(row - wanted[k]).max())
                 if held > 0.0:
                     self.limited_setpoints += 1
                     self.max_held_back_m = max(self.max_held_back_m, held)
-                c = np.stack([c[1], row])
+                c = (last, row)
             out[k] = row
         self._c = c
         return out
